@@ -1,0 +1,63 @@
+//! `planner`: plan battery swaps offline, generate scenarios, benchmark.
+//!
+//! Exit codes: 0 a plan (optimal or feasible), 1 infeasible or unsolved,
+//! 2 bad input or usage.
+
+mod bench;
+mod generate_cmd;
+mod plan_cmd;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// Battery-swap planner for UAV fleets on Droneport stations.
+#[derive(Debug, Parser)]
+#[command(name = "planner", version, about, propagate_version = true)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Plan the swaps of a scenario (FORMAT.md); without SCENARIO, the built-in survey.
+    Plan(plan_cmd::PlanArgs),
+    /// Generate a scenario file.
+    #[command(subcommand)]
+    Gen(generate_cmd::GenCommand),
+    /// Solve the benchmark suite and print its table.
+    Bench(bench::BenchArgs),
+}
+
+/// How a command ended, as the exit code says it.
+pub enum Outcome {
+    /// A plan was found (optimal or feasible), or the command did its job.
+    Done,
+    /// No plan: infeasible or unsolved.
+    NoPlan,
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Plan(a) => plan_cmd::run(a),
+        Command::Gen(g) => generate_cmd::run(g),
+        Command::Bench(b) => bench::run(b),
+    };
+    match result {
+        Ok(Outcome::Done) => ExitCode::SUCCESS,
+        Ok(Outcome::NoPlan) => ExitCode::from(1),
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}

@@ -1,0 +1,251 @@
+//! Flying one UAV's route with a set of swaps, and checking a whole plan
+//! against the four feasibility rules. The arithmetic runs leg after leg,
+//! in the order an independent checker does, so reported numbers agree.
+
+use super::{SOC_EPS, Scenario, TIME_EPS, windows_overlap};
+
+/// Times and charges of one swap, recomputed from `(k, station)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SwapTiming {
+    /// Route index the swap leaves from.
+    pub k: usize,
+    /// Index of the station in the scenario.
+    pub station: usize,
+    pub depart_s: f64,
+    pub arrive_station_s: f64,
+    pub swap_end_s: f64,
+    pub resume_s: f64,
+    pub soc_at_station: f64,
+    /// Round trip Pk -> station -> Pk, in SoC.
+    pub energy_soc: f64,
+    /// One-way flight time Pk -> station.
+    pub to_station_s: f64,
+}
+
+/// Where a UAV arrives, and with how much charge.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Arrival {
+    /// Route point Pk on the way out (not after a swap).
+    Point { k: usize },
+    /// A station, for the swap leaving from Pk.
+    Station { k: usize, station: usize },
+    /// Back at Pk after the swap.
+    Back { k: usize, station: usize },
+}
+
+/// A UAV's flight with its swaps.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trace {
+    pub swaps: Vec<SwapTiming>,
+    /// Every arrival with its time and SoC, in flight order.
+    pub arrivals: Vec<(Arrival, f64, f64)>,
+    /// Arrival time at Pn.
+    pub planned_time_s: f64,
+    /// Lowest SoC of the flight: the initial SoC and every arrival.
+    pub min_soc: f64,
+}
+
+/// Fly UAV `uav` (index) with swaps `(k, station index)` in increasing k.
+///
+/// The caller guarantees the swaps are well formed (strictly increasing k
+/// below the route's last index, known stations); [`validate`] checks that.
+pub fn simulate(scn: &Scenario, uav: usize, swaps: &[(usize, usize)]) -> Trace {
+    let u = &scn.uavs[uav];
+    let (mut t, mut soc) = (0.0_f64, u.soc);
+    let mut arrivals = Vec::with_capacity(u.route.points.len() + 2 * swaps.len());
+    let mut out = Vec::with_capacity(swaps.len());
+    let mut next = swaps.iter().peekable();
+    for k in 0..=u.route.last() {
+        if k > 0 {
+            let leg = u.leg_time(k);
+            t += leg;
+            soc -= u.soc_use(leg);
+            arrivals.push((Arrival::Point { k }, t, soc));
+        }
+        if let Some(&&(sk, si)) = next.peek()
+            && sk == k
+        {
+            next.next();
+            let st = &scn.stations[si];
+            let to_t = u.time_to_station(k, st);
+            let to_soc = u.soc_use(to_t);
+            let arrive = t + to_t;
+            let soc_st = soc - to_soc;
+            arrivals.push((Arrival::Station { k, station: si }, arrive, soc_st));
+            let end = arrive + st.swap_time_s;
+            let resume = end + to_t;
+            out.push(SwapTiming {
+                k,
+                station: si,
+                depart_s: t,
+                arrive_station_s: arrive,
+                swap_end_s: end,
+                resume_s: resume,
+                soc_at_station: soc_st,
+                energy_soc: 2.0 * to_soc,
+                to_station_s: to_t,
+            });
+            t = resume;
+            soc = 1.0 - to_soc;
+            arrivals.push((Arrival::Back { k, station: si }, t, soc));
+        }
+    }
+    let min_soc = arrivals.iter().map(|a| a.2).fold(u.soc, f64::min);
+    Trace {
+        swaps: out,
+        arrivals,
+        planned_time_s: t,
+        min_soc,
+    }
+}
+
+/// A broken rule of a plan.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Violation {
+    /// A swap names a UAV or station index that does not exist, or a k
+    /// outside 0..n, or a UAV's ks do not strictly increase.
+    Malformed(String),
+    /// Rule 1: an arrival below min SoC.
+    LowSoc {
+        uav: usize,
+        arrival: Arrival,
+        time_s: f64,
+        soc: f64,
+    },
+    /// Rule 2: more swaps than charged batteries.
+    Batteries {
+        station: usize,
+        swaps: usize,
+        batteries: u32,
+    },
+    /// Rule 3: two blocking windows of one station overlap.
+    Windows {
+        station: usize,
+        a: (usize, usize),
+        b: (usize, usize),
+    },
+    /// Rule 4: a flight to a station longer than allowed.
+    LegTooLong { uav: usize, k: usize, seconds: f64 },
+}
+
+impl std::fmt::Display for Violation {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Violation::Malformed(s) => write!(f, "malformed plan: {s}"),
+            Violation::LowSoc {
+                uav,
+                arrival,
+                time_s,
+                soc,
+            } => write!(
+                f,
+                "rule 1: uav index {uav} arrives at {arrival:?} at {time_s:.3} s with SoC {soc:.6}"
+            ),
+            Violation::Batteries {
+                station,
+                swaps,
+                batteries,
+            } => write!(
+                f,
+                "rule 2: station index {station} does {swaps} swaps with {batteries} batteries"
+            ),
+            Violation::Windows { station, a, b } => write!(
+                f,
+                "rule 3: station index {station}: windows of (uav, k) {a:?} and {b:?} overlap"
+            ),
+            Violation::LegTooLong { uav, k, seconds } => write!(
+                f,
+                "rule 4: uav index {uav} k {k}: flight to the station takes {seconds:.3} s"
+            ),
+        }
+    }
+}
+
+/// Check a plan, given per UAV (by index) its swaps `(k, station index)`.
+/// Returns every violation and, when the plan is well formed, the traces.
+pub fn validate(
+    scn: &Scenario,
+    swaps: &[Vec<(usize, usize)>],
+) -> (Vec<Violation>, Option<Vec<Trace>>) {
+    let mut v = Vec::new();
+    if swaps.len() != scn.uavs.len() {
+        v.push(Violation::Malformed(format!(
+            "{} swap lists for {} UAVs",
+            swaps.len(),
+            scn.uavs.len()
+        )));
+        return (v, None);
+    }
+    for (ui, list) in swaps.iter().enumerate() {
+        let n = scn.uavs[ui].route.last();
+        let mut prev: Option<usize> = None;
+        for &(k, s) in list {
+            if s >= scn.stations.len() || k >= n || prev.is_some_and(|p| k <= p) {
+                v.push(Violation::Malformed(format!(
+                    "uav index {ui}: swap (k {k}, station index {s}) with route last index {n}"
+                )));
+            }
+            prev = Some(k);
+        }
+    }
+    if !v.is_empty() {
+        return (v, None);
+    }
+    let lim = scn.min_soc - SOC_EPS;
+    let traces: Vec<Trace> = (0..scn.uavs.len())
+        .map(|ui| simulate(scn, ui, &swaps[ui]))
+        .collect();
+    let mut per_station: Vec<Vec<([f64; 2], usize, usize)>> = vec![Vec::new(); scn.stations.len()];
+    for (ui, tr) in traces.iter().enumerate() {
+        for &(arrival, time_s, soc) in &tr.arrivals {
+            if soc < lim {
+                v.push(Violation::LowSoc {
+                    uav: ui,
+                    arrival,
+                    time_s,
+                    soc,
+                });
+            }
+        }
+        for sw in &tr.swaps {
+            let st = &scn.stations[sw.station];
+            per_station[sw.station].push((scn.window(st, sw.arrive_station_s), ui, sw.k));
+            if let Some(max) = scn.max_leg_to_station_s
+                && sw.to_station_s > max + TIME_EPS
+            {
+                v.push(Violation::LegTooLong {
+                    uav: ui,
+                    k: sw.k,
+                    seconds: sw.to_station_s,
+                });
+            }
+        }
+    }
+    for (si, ws) in per_station.iter_mut().enumerate() {
+        let st = &scn.stations[si];
+        if ws.len() > st.batteries as usize {
+            v.push(Violation::Batteries {
+                station: si,
+                swaps: ws.len(),
+                batteries: st.batteries,
+            });
+        }
+        ws.sort_by(|a, b| a.0[0].total_cmp(&b.0[0]));
+        for i in 0..ws.len() {
+            for j in i + 1..ws.len() {
+                if !windows_overlap(ws[i].0, ws[j].0) {
+                    if ws[j].0[0] >= ws[i].0[1] - TIME_EPS {
+                        break;
+                    }
+                    continue;
+                }
+                v.push(Violation::Windows {
+                    station: si,
+                    a: (ws[i].1, ws[i].2),
+                    b: (ws[j].1, ws[j].2),
+                });
+            }
+        }
+    }
+    (v, Some(traces))
+}

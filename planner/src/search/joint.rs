@@ -1,0 +1,723 @@
+//! A* over the joint state of the fleet, allocation-free once started.
+//!
+//! A node adds one decision for one UAV: its next swap, or "no more swaps".
+//! Which UAV a node decides for is a fixed function of the node (the open
+//! UAV whose SoC would reach min_soc first), so every set of swaps is built
+//! in exactly one order and the search space is a tree: no permutations of
+//! one plan, and no merging of states that differ in station windows or
+//! batteries, because states are never merged at all.
+//!
+//! Nodes live in an arena reserved once; each holds its parent's index and
+//! the one decision it adds, and the state of a node (where each UAV is, the
+//! windows and batteries each station has given out) is read by walking its
+//! chain to the root. The open list is a binary heap of small cursors
+//! `(key, depth, node, next)`: "node's children from position `next` of its
+//! UAV's candidate list". Candidates are sorted once per UAV by the bound
+//! they add, so a node generates one child per pop, best first, and a
+//! cursor's key is a lower bound on every child it has not yet generated
+//! (partial expansion). Ties break toward deeper nodes, then newer ones.
+//!
+//! The heuristic of a node sums, over the UAVs still open, the cheapest next
+//! decision that is still possible given the windows and batteries the node
+//! has already given out (plus that UAV's own relaxed cost-to-go after it):
+//! a one-step lookahead on top of the per-UAV relaxation. It stays a lower
+//! bound, since every completion makes one of those next decisions and
+//! given-out windows never go away, and it never decreases from a node to its
+//! children, so A* with it returns an optimal plan.
+
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+
+use super::relax::UavTable;
+use crate::model::{Scenario, TIME_EPS};
+
+/// Objective values closer than this are equal (SoC).
+pub const ENERGY_EPS: f64 = 1e-9;
+
+pub(crate) const ROOT: u32 = u32::MAX;
+pub(crate) const FINISH: u32 = u32::MAX - 1;
+const NO_UAV: u16 = u16::MAX;
+const UNSET: u32 = u32::MAX;
+
+/// One decision in the search tree.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Node {
+    /// Energy of the decisions so far.
+    g: f64,
+    /// g + lookahead bound of every open UAV.
+    f: f64,
+    /// f without the branching UAV's lookahead: a child that adds value v
+    /// to that UAV has f >= base + v.
+    base: f64,
+    /// Station arrival time of this swap; unused for FINISH and the root.
+    arrive: f64,
+    /// Accumulated delay of `uav` after this decision.
+    delay: f64,
+    parent: u32,
+    /// Option index into the UAV's table, FINISH or ROOT.
+    opt: u32,
+    uav: u16,
+    /// UAV whose decision the children add; NO_UAV when all are done.
+    branch: u16,
+    depth: u32,
+}
+
+/// An entry of the open list.
+#[derive(Debug, Clone, Copy)]
+struct Cursor {
+    /// Lower bound on every child not yet generated.
+    key: f64,
+    depth: u32,
+    node: u32,
+    /// Next candidate position (0 = finish, i >= 1 = by_value[i - 1]).
+    next: u32,
+}
+
+impl PartialEq for Cursor {
+    fn eq(&self, o: &Self) -> bool {
+        self.cmp(o) == Ordering::Equal
+    }
+}
+impl Eq for Cursor {}
+impl PartialOrd for Cursor {
+    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
+        Some(self.cmp(o))
+    }
+}
+impl Ord for Cursor {
+    /// BinaryHeap pops the greatest: lowest key, then deepest, then newest.
+    fn cmp(&self, o: &Self) -> Ordering {
+        o.key
+            .total_cmp(&self.key)
+            .then(self.depth.cmp(&o.depth))
+            .then(self.node.cmp(&o.node))
+    }
+}
+
+/// Per-UAV state read off a chain.
+#[derive(Debug, Clone, Copy)]
+struct UavState {
+    /// Last decision's node, or UNSET for the start.
+    node: u32,
+    finished: bool,
+    /// First route index the next swap may use.
+    next_k: u32,
+    budget: f64,
+    delay: f64,
+    /// Time the SoC would reach min_soc flying on: the branching key.
+    deadline: f64,
+}
+
+/// A possible next decision of one UAV.
+#[derive(Debug, Clone, Copy)]
+struct Cand {
+    /// Option index, or FINISH.
+    opt: u32,
+    /// What it adds to the UAV's bound: energy + relaxed cost-to-go.
+    value: f64,
+    energy: f64,
+    arrive: f64,
+    delay: f64,
+}
+
+/// Why candidates were refused at a node (for explaining infeasibility).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Refusals {
+    pub no_battery: u32,
+    pub window: u32,
+}
+
+/// The deepest dead end met: a node at which a UAV had no valid next step.
+#[derive(Debug, Clone, Copy)]
+pub struct DeadEnd {
+    pub depth: u32,
+    pub uav: usize,
+    /// Route index the UAV was at (its last swap's k), None at its start.
+    pub at_k: Option<u32>,
+    pub refusals: Refusals,
+}
+
+/// What a search run produced.
+#[derive(Debug, Clone)]
+pub struct SearchResult {
+    /// Best plan found: per UAV, its swaps as option indices in k order.
+    pub best: Option<Vec<Vec<u32>>>,
+    /// Energy of `best`.
+    pub energy: f64,
+    /// Proven lower bound on the optimum.
+    pub bound: f64,
+    /// Whether the search finished (best is optimal, or none exists).
+    pub complete: bool,
+    pub expanded: u64,
+    pub generated: u64,
+    pub peak_bytes: usize,
+    pub dead_end: Option<DeadEnd>,
+}
+
+/// Search limits.
+#[derive(Debug, Clone, Copy)]
+pub struct Limits {
+    /// Nodes the A* arena holds; the search stops when it is full.
+    pub max_nodes: usize,
+    /// Steps of the depth-first dive that looks for a first plan.
+    pub dive_steps: usize,
+    /// Candidates a lookahead examines before it settles for a lower bound.
+    pub lookahead_scan: u32,
+}
+
+impl Limits {
+    /// Bytes one node costs in the arena and the open list.
+    pub const BYTES_PER_NODE: usize = std::mem::size_of::<Node>() + std::mem::size_of::<Cursor>();
+
+    /// Nodes that fit in `bytes`.
+    pub fn nodes_for_bytes(bytes: usize) -> usize {
+        bytes / Self::BYTES_PER_NODE
+    }
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Limits {
+            max_nodes: Self::nodes_for_bytes(64 << 20),
+            dive_steps: 20_000,
+            lookahead_scan: 256,
+        }
+    }
+}
+
+/// Reusable search buffers: reserved in [`Search::prepare`], never grown by
+/// [`Search::run`].
+#[derive(Debug, Default)]
+pub struct Search {
+    nodes: Vec<Node>,
+    heap: BinaryHeap<Cursor>,
+    /// The dive's path from the root, a stack: `dive[i].parent == i - 1`.
+    dive: Vec<Node>,
+    dive_next: Vec<u32>,
+    sc: Scratch,
+    /// Best plan so far, as (uav, option) decisions.
+    best: Vec<(u16, u32)>,
+    best_energy: f64,
+    max_nodes: usize,
+}
+
+/// State read off one chain by [`Scratch::walk`].
+#[derive(Debug, Default)]
+struct Scratch {
+    states: Vec<UavState>,
+    /// Blocking windows given out, with their station.
+    windows: Vec<(u16, [f64; 2])>,
+    /// Swaps given out per station.
+    used: Vec<u32>,
+    refusals: Refusals,
+    lookahead_scan: u32,
+}
+
+/// Read-only inputs of a run.
+#[derive(Clone, Copy)]
+struct World<'a> {
+    scn: &'a Scenario,
+    tables: &'a [UavTable],
+}
+
+impl Search {
+    /// Reserve every buffer for this scenario and these limits.
+    pub fn prepare(&mut self, scn: &Scenario, tables: &[UavTable], limits: &Limits) {
+        let total_batteries: usize = scn.stations.iter().map(|s| s.batteries as usize).sum();
+        let total_points: usize = tables.iter().map(|t| t.n).sum();
+        let max_swaps = total_batteries.min(total_points);
+        let max_depth = max_swaps + scn.uavs.len();
+        self.max_nodes = limits.max_nodes.max(1);
+        reserve_exact(&mut self.nodes, self.max_nodes);
+        self.heap.clear();
+        if self.heap.capacity() < self.max_nodes + 2 {
+            self.heap.reserve_exact(self.max_nodes + 2);
+        }
+        reserve_exact(&mut self.dive, max_depth + 1);
+        reserve_exact(&mut self.dive_next, max_depth + 1);
+        // One more than the swaps, for the window a lookahead tries out.
+        reserve_exact(&mut self.sc.windows, max_swaps + 1);
+        reserve_exact(&mut self.best, max_depth);
+        self.sc.states.clear();
+        self.sc.states.resize(scn.uavs.len(), UavState::START);
+        self.sc.used.clear();
+        self.sc.used.resize(scn.stations.len(), 0);
+    }
+
+    /// Bytes reserved by [`Search::prepare`].
+    pub fn reserved_bytes(&self) -> usize {
+        self.nodes.capacity() * std::mem::size_of::<Node>()
+            + self.heap.capacity() * std::mem::size_of::<Cursor>()
+    }
+
+    /// Run the search. Allocates nothing: every buffer was reserved by
+    /// [`Search::prepare`], which must have been called with the same inputs.
+    pub fn run(&mut self, scn: &Scenario, tables: &[UavTable], limits: &Limits) -> SearchResult {
+        let w = World { scn, tables };
+        self.nodes.clear();
+        self.heap.clear();
+        self.best.clear();
+        self.best_energy = f64::INFINITY;
+        self.sc.lookahead_scan = limits.lookahead_scan.max(1);
+        let root = self.root(w);
+        let mut result = SearchResult {
+            best: None,
+            energy: f64::INFINITY,
+            bound: root.f,
+            complete: true,
+            expanded: 0,
+            generated: 1,
+            peak_bytes: 0,
+            dead_end: None,
+        };
+        if !root.f.is_finite() {
+            return result; // some UAV cannot finish even alone
+        }
+        if root.branch == NO_UAV {
+            self.best_energy = 0.0; // nothing to decide
+        } else {
+            let exhausted = self.dive_from_root(w, root, limits.dive_steps, &mut result);
+            tracing::debug!(
+                root_f = root.f,
+                dive_best = self.best_energy,
+                exhausted,
+                "dive done"
+            );
+            if !exhausted {
+                self.astar(w, root, &mut result);
+            }
+        }
+        if self.best_energy.is_finite() {
+            result.energy = self.best_energy;
+            let mut per_uav = vec![Vec::new(); scn.uavs.len()];
+            for &(u, o) in &self.best {
+                per_uav[u as usize].push(o);
+            }
+            for list in &mut per_uav {
+                list.sort_unstable();
+            }
+            result.best = Some(per_uav);
+        }
+        if result.complete {
+            result.bound = self.best_energy;
+        }
+        result
+    }
+
+    fn astar(&mut self, w: World, root: Node, result: &mut SearchResult) {
+        self.nodes.push(root);
+        self.heap.push(Cursor {
+            key: root.f,
+            depth: 0,
+            node: 0,
+            next: 0,
+        });
+        let mut peak_heap = 1usize;
+        while let Some(c) = self.heap.pop() {
+            if c.key >= self.best_energy - ENERGY_EPS {
+                self.heap.push(c); // the rest cannot beat the incumbent
+                break;
+            }
+            result.expanded += 1;
+            let node = self.nodes[c.node as usize];
+            self.sc.walk(w, &self.nodes, c.node);
+            let found = self
+                .sc
+                .next_child(w, c.node, &node, c.next, self.best_energy);
+            let Some((pos, key, child)) = found else {
+                if c.next == 0 {
+                    self.sc.note_dead_end(&node, result);
+                }
+                continue;
+            };
+            let sibling = Cursor {
+                key,
+                depth: c.depth,
+                node: c.node,
+                next: pos + 1,
+            };
+            if child.branch == NO_UAV {
+                result.generated += 1;
+                record_goal(&mut self.best, &self.nodes, c.node, &child);
+                self.best_energy = child.f;
+                self.heap.push(sibling);
+                continue;
+            }
+            if self.nodes.len() >= self.max_nodes {
+                self.heap.push(c); // keep its bound; the budget is spent
+                result.complete = false;
+                break;
+            }
+            let id = self.nodes.len() as u32;
+            self.nodes.push(child);
+            result.generated += 1;
+            self.heap.push(Cursor {
+                key: child.f,
+                depth: child.depth,
+                node: id,
+                next: 0,
+            });
+            self.heap.push(sibling);
+            peak_heap = peak_heap.max(self.heap.len());
+        }
+        if !result.complete {
+            let open_min = self.heap.peek().map_or(f64::INFINITY, |c| c.key);
+            result.bound = open_min.min(self.best_energy).max(root.f);
+        }
+        result.peak_bytes = self.nodes.len() * std::mem::size_of::<Node>()
+            + peak_heap * std::mem::size_of::<Cursor>()
+            + self.dive.capacity() * std::mem::size_of::<Node>();
+    }
+
+    /// Depth-first branch and bound from the root for at most `steps` steps:
+    /// best child first, so its first leaf is the greedy plan; later leaves
+    /// only replace it when cheaper. Gives A* an incumbent to prune with.
+    /// Returns whether it searched the whole tree (then its best is optimal).
+    fn dive_from_root(
+        &mut self,
+        w: World,
+        root: Node,
+        steps: usize,
+        result: &mut SearchResult,
+    ) -> bool {
+        self.dive.clear();
+        self.dive_next.clear();
+        self.dive.push(root);
+        self.dive_next.push(0);
+        for _ in 0..steps {
+            let Some(&top) = self.dive.last() else {
+                return true;
+            };
+            let at = (self.dive.len() - 1) as u32;
+            let from = self.dive_next[at as usize];
+            result.expanded += 1;
+            self.sc.walk(w, &self.dive, at);
+            match self.sc.next_child(w, at, &top, from, self.best_energy) {
+                Some((pos, _, child)) => {
+                    result.generated += 1;
+                    self.dive_next[at as usize] = pos + 1;
+                    if child.branch == NO_UAV {
+                        record_goal(&mut self.best, &self.dive, at, &child);
+                        self.best_energy = child.f;
+                    } else if self.dive.len() < self.dive.capacity() {
+                        self.dive.push(child);
+                        self.dive_next.push(0);
+                    }
+                }
+                None => {
+                    if from == 0 {
+                        self.sc.note_dead_end(&top, result);
+                    }
+                    self.dive.pop();
+                    self.dive_next.pop();
+                }
+            }
+        }
+        self.dive.is_empty()
+    }
+
+    fn root(&mut self, w: World) -> Node {
+        self.sc.walk(w, &[], UNSET);
+        let mut root = Node {
+            g: 0.0,
+            f: 0.0,
+            base: 0.0,
+            arrive: f64::NAN,
+            delay: 0.0,
+            parent: UNSET,
+            opt: ROOT,
+            uav: NO_UAV,
+            branch: NO_UAV,
+            depth: 0,
+        };
+        let (f, branch, branch_look) = self.sc.bound(w, None);
+        root.f = f;
+        root.branch = branch;
+        root.base = f - branch_look;
+        root
+    }
+}
+
+/// Store the plan ending in `child` (whose parent is `parent` in `nodes`).
+fn record_goal(best: &mut Vec<(u16, u32)>, nodes: &[Node], parent: u32, child: &Node) {
+    best.clear();
+    let mut push = |n: &Node| {
+        if n.opt != FINISH && n.opt != ROOT {
+            best.push((n.uav, n.opt));
+        }
+    };
+    push(child);
+    let mut i = parent;
+    while i != UNSET {
+        let n = &nodes[i as usize];
+        push(n);
+        i = n.parent;
+    }
+}
+
+impl UavState {
+    const START: UavState = UavState {
+        node: UNSET,
+        finished: false,
+        next_k: 0,
+        budget: 0.0,
+        delay: 0.0,
+        deadline: 0.0,
+    };
+
+    fn start(t: &UavTable, tmax: f64) -> UavState {
+        UavState {
+            node: UNSET,
+            finished: t.n == 0,
+            next_k: 0,
+            budget: t.start_budget,
+            delay: 0.0,
+            deadline: t.start_budget * tmax,
+        }
+    }
+
+    fn after_swap(t: &UavTable, tmax: f64, opt: u32, delay: f64, node: u32) -> UavState {
+        let o = &t.options[opt as usize];
+        let k = o.k as usize;
+        UavState {
+            node,
+            finished: false,
+            next_k: o.k + 1,
+            budget: o.budget,
+            delay,
+            deadline: t.cum_t[k] + delay + (o.budget - t.cum_soc[k]) * tmax,
+        }
+    }
+}
+
+/// How a candidate scan ended.
+enum Scan {
+    /// A valid candidate at this position.
+    Found(u32, Cand),
+    /// None left.
+    Exhausted,
+    /// Stopped at the scan limit; the value is a lower bound on what is left.
+    Limit(f64),
+}
+
+impl Scratch {
+    /// Read the state of the chain ending at `from` (UNSET: the root).
+    fn walk(&mut self, w: World, nodes: &[Node], from: u32) {
+        for (ui, s) in self.states.iter_mut().enumerate() {
+            *s = UavState::start(&w.tables[ui], w.scn.uavs[ui].max_flight_time_s);
+        }
+        self.windows.clear();
+        self.used.iter_mut().for_each(|u| *u = 0);
+        self.refusals = Refusals::default();
+        let mut i = from;
+        while i != UNSET {
+            let n = &nodes[i as usize];
+            if n.opt != ROOT {
+                let u = n.uav as usize;
+                if self.states[u].node == UNSET {
+                    self.states[u] = if n.opt == FINISH {
+                        UavState {
+                            node: i,
+                            finished: true,
+                            ..self.states[u]
+                        }
+                    } else {
+                        let tmax = w.scn.uavs[u].max_flight_time_s;
+                        UavState::after_swap(&w.tables[u], tmax, n.opt, n.delay, i)
+                    };
+                }
+                if n.opt != FINISH {
+                    let o = &w.tables[u].options[n.opt as usize];
+                    let st = &w.scn.stations[o.station as usize];
+                    self.windows.push((o.station, w.scn.window(st, n.arrive)));
+                    self.used[o.station as usize] += 1;
+                }
+            }
+            i = n.parent;
+        }
+    }
+
+    /// The first valid next decision of UAV `u` in state `st`, from
+    /// candidate position `from` on, examining at most `limit` candidates.
+    fn scan(&mut self, w: World, u: u16, st: &UavState, from: u32, limit: u32) -> Scan {
+        let t = &w.tables[u as usize];
+        let mut pos = from;
+        if pos == 0 {
+            if t.can_finish(st.budget) {
+                let c = Cand {
+                    opt: FINISH,
+                    value: 0.0,
+                    energy: 0.0,
+                    arrive: f64::NAN,
+                    delay: st.delay,
+                };
+                return Scan::Found(0, c);
+            }
+            pos = 1;
+        }
+        let mut examined = 0u32;
+        while let Some(&oi) = t.by_value.get(pos as usize - 1) {
+            let o = &t.options[oi as usize];
+            if examined >= limit {
+                return Scan::Limit(o.value());
+            }
+            examined += 1;
+            if o.k < st.next_k || o.need > st.budget {
+                pos += 1;
+                continue;
+            }
+            let si = o.station as usize;
+            let station = &w.scn.stations[si];
+            if self.used[si] >= station.batteries {
+                self.refusals.no_battery += 1;
+                pos += 1;
+                continue;
+            }
+            let arrive = t.cum_t[o.k as usize] + st.delay + o.to_t;
+            let win = w.scn.window(station, arrive);
+            let clash = self.windows.iter().any(|&(s, x)| {
+                s == o.station && x[0] < win[1] - TIME_EPS && win[0] < x[1] - TIME_EPS
+            });
+            if clash {
+                self.refusals.window += 1;
+                pos += 1;
+                continue;
+            }
+            let c = Cand {
+                opt: oi,
+                value: o.value(),
+                energy: o.energy,
+                arrive,
+                delay: st.delay + 2.0 * o.to_t + station.swap_time_s,
+            };
+            return Scan::Found(pos, c);
+        }
+        Scan::Exhausted
+    }
+
+    /// Lookahead bound of every open UAV with the chain's windows, UAV
+    /// `changed.0` in state `changed.1`: (sum, UAV to branch on, its share).
+    /// The sum is inf when some open UAV has no valid next decision.
+    fn bound(&mut self, w: World, changed: Option<(u16, UavState)>) -> (f64, u16, f64) {
+        let mut sum = 0.0;
+        let mut branch = NO_UAV;
+        let mut branch_deadline = f64::INFINITY;
+        let mut branch_look = 0.0;
+        for ui in 0..self.states.len() {
+            let st = match changed {
+                Some((cu, cs)) if cu as usize == ui => cs,
+                _ => self.states[ui],
+            };
+            if st.finished {
+                continue;
+            }
+            let look = match self.scan(w, ui as u16, &st, 0, self.lookahead_scan) {
+                Scan::Found(_, c) => c.value,
+                Scan::Limit(lb) => lb,
+                Scan::Exhausted => return (f64::INFINITY, NO_UAV, 0.0),
+            };
+            sum += look;
+            if branch == NO_UAV || st.deadline < branch_deadline {
+                branch = ui as u16;
+                branch_deadline = st.deadline;
+                branch_look = look;
+            }
+        }
+        (sum, branch, branch_look)
+    }
+
+    /// The next child of `node` (at index `at`) from candidate position
+    /// `from` on that could beat `best`: (position, key for its later
+    /// siblings, child). Needs [`Scratch::walk`] of `at`.
+    fn next_child(
+        &mut self,
+        w: World,
+        at: u32,
+        node: &Node,
+        from: u32,
+        best: f64,
+    ) -> Option<(u32, f64, Node)> {
+        let u = node.branch;
+        let st = self.states[u as usize];
+        let tmax = w.scn.uavs[u as usize].max_flight_time_s;
+        let mut pos = from;
+        loop {
+            let Scan::Found(p, c) = self.scan(w, u, &st, pos, u32::MAX) else {
+                return None;
+            };
+            pos = p + 1;
+            let key = node.base + c.value;
+            if key >= best - ENERGY_EPS {
+                return None; // it and every later candidate cannot improve
+            }
+            let (next, window) = if c.opt == FINISH {
+                (
+                    UavState {
+                        finished: true,
+                        ..st
+                    },
+                    None,
+                )
+            } else {
+                let t = &w.tables[u as usize];
+                let s = t.options[c.opt as usize].station;
+                let win = w.scn.window(&w.scn.stations[s as usize], c.arrive);
+                (
+                    UavState::after_swap(t, tmax, c.opt, c.delay, UNSET - 1),
+                    Some((s, win)),
+                )
+            };
+            if let Some(win) = window {
+                self.windows.push(win);
+                self.used[win.0 as usize] += 1;
+            }
+            let saved = self.refusals;
+            let (look, branch, branch_look) = self.bound(w, Some((u, next)));
+            self.refusals = saved;
+            if let Some(win) = window {
+                self.windows.pop();
+                self.used[win.0 as usize] -= 1;
+            }
+            let g = node.g + c.energy;
+            let f = g + look;
+            if !f.is_finite() || f >= best - ENERGY_EPS {
+                continue;
+            }
+            let child = Node {
+                g,
+                f,
+                base: f - branch_look,
+                arrive: c.arrive,
+                delay: c.delay,
+                parent: at,
+                opt: c.opt,
+                uav: u,
+                branch,
+                depth: node.depth + 1,
+            };
+            return Some((p, key, child));
+        }
+    }
+
+    /// Remember the deepest node whose UAV had no valid next step at all.
+    fn note_dead_end(&self, node: &Node, result: &mut SearchResult) {
+        if result.dead_end.is_some_and(|d| d.depth >= node.depth) {
+            return;
+        }
+        let u = node.branch as usize;
+        let st = &self.states[u];
+        result.dead_end = Some(DeadEnd {
+            depth: node.depth,
+            uav: u,
+            at_k: (st.node != UNSET).then(|| st.next_k - 1),
+            refusals: self.refusals,
+        });
+    }
+}
+
+fn reserve_exact<T>(v: &mut Vec<T>, n: usize) {
+    v.clear();
+    if v.capacity() < n {
+        v.reserve_exact(n);
+    }
+}

@@ -1,0 +1,225 @@
+//! Per-UAV tables the joint search reuses: every swap a UAV may make, what
+//! it costs, and the cheapest way for that UAV alone to finish after it.
+//!
+//! The joint problem couples UAVs only through stations (windows, battery
+//! counts), so the sum over UAVs of each one's own optimum is a lower bound
+//! on any joint plan, and it is consistent: a UAV's cost-to-go is by
+//! construction the minimum over its next decisions of their cost plus the
+//! cost-to-go after them.
+//!
+//! A swap option o = (k, station) is reachable from a state with budget B if
+//! `k >= next_k` and `need(o) = C[k] + to_soc(o) <= B`, where C is the
+//! cumulative SoC used along the route and `B = C[k_state] + soc_state -
+//! min_soc + eps`. SoC only falls in flight and C only grows, so that one
+//! comparison covers every route point on the way and the station arrival.
+
+use crate::model::{SOC_EPS, Scenario, TIME_EPS};
+
+/// A swap a UAV may make, with the static facts the search needs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SwapOption {
+    /// Route index Pk the swap leaves from.
+    pub k: u32,
+    /// Station index.
+    pub station: u16,
+    /// One-way flight time Pk -> station.
+    pub to_t: f64,
+    /// Round-trip SoC: the objective's share of this swap.
+    pub energy: f64,
+    /// C[k] + one-way SoC: reachable from a state whose budget is at least this.
+    pub need: f64,
+    /// Budget of the state after the swap: C[k] + (1 - to_soc) - min_soc + eps.
+    pub budget: f64,
+    /// Least energy for the UAV alone to finish after this swap (inf: cannot).
+    pub h: f64,
+    /// Least number of further swaps for the UAV alone to finish (u32::MAX: cannot).
+    pub h_swaps: u32,
+}
+
+impl SwapOption {
+    /// `energy + h`: what choosing this swap adds to the UAV's bound.
+    pub fn value(&self) -> f64 {
+        self.energy + self.h
+    }
+}
+
+/// The relaxation of one UAV.
+#[derive(Debug, Clone, Default)]
+pub struct UavTable {
+    /// Index of the last route point Pn.
+    pub n: usize,
+    /// C[k]: SoC used from P0 to Pk, summed leg by leg.
+    pub cum_soc: Vec<f64>,
+    /// T[k]: flight time from P0 to Pk without swaps.
+    pub cum_t: Vec<f64>,
+    /// Every allowed swap, ordered by (k, station).
+    pub options: Vec<SwapOption>,
+    /// Budget at the start: soc - min_soc + eps (C[0] = 0).
+    pub start_budget: f64,
+    /// Least energy for the UAV alone from the start (inf: cannot finish).
+    pub start_h: f64,
+    /// Least number of swaps for the UAV alone from the start.
+    pub start_swaps: u32,
+    /// Option indices with finite h, by increasing value (ties: k, station):
+    /// the order in which the search tries a UAV's next swap.
+    pub by_value: Vec<u32>,
+}
+
+impl UavTable {
+    /// Can a UAV in a state with this budget reach Pn without another swap?
+    pub fn can_finish(&self, budget: f64) -> bool {
+        self.cum_soc[self.n] <= budget
+    }
+}
+
+/// Prefix minimum over ranks, for "best option whose need fits the budget".
+struct MinFenwick<T: Copy + PartialOrd> {
+    tree: Vec<T>,
+    top: T,
+}
+
+impl<T: Copy + PartialOrd> MinFenwick<T> {
+    fn new(len: usize, top: T) -> Self {
+        MinFenwick {
+            tree: vec![top; len + 1],
+            top,
+        }
+    }
+    /// Offer `v` at 0-based rank `r`.
+    fn offer(&mut self, r: usize, v: T) {
+        let mut i = r + 1;
+        while i < self.tree.len() {
+            if v < self.tree[i] {
+                self.tree[i] = v;
+            }
+            i += i & i.wrapping_neg();
+        }
+    }
+    /// Minimum over the first `count` ranks.
+    fn min_of_first(&self, count: usize) -> T {
+        let mut best = self.top;
+        let mut i = count;
+        while i > 0 {
+            if self.tree[i] < best {
+                best = self.tree[i];
+            }
+            i &= i - 1;
+        }
+        best
+    }
+}
+
+/// Build every UAV's table.
+pub fn relax(scn: &Scenario) -> Vec<UavTable> {
+    (0..scn.uavs.len()).map(|u| relax_uav(scn, u)).collect()
+}
+
+/// Build the table of UAV `ui` by dynamic programming over (k, station),
+/// from the route's end backwards: O(nS log nS).
+pub fn relax_uav(scn: &Scenario, ui: usize) -> UavTable {
+    let u = &scn.uavs[ui];
+    let n = u.route.last();
+    let mut cum_soc = Vec::with_capacity(n + 1);
+    let mut cum_t = Vec::with_capacity(n + 1);
+    let (mut c, mut t) = (0.0, 0.0);
+    for k in 0..=n {
+        let leg = u.leg_time(k);
+        t += leg;
+        c += u.soc_use(leg);
+        cum_t.push(t);
+        cum_soc.push(c);
+    }
+    let lim = scn.min_soc - SOC_EPS;
+    let mut options = Vec::new();
+    for k in 0..n {
+        for (si, st) in scn.stations.iter().enumerate() {
+            if st.batteries == 0 {
+                continue;
+            }
+            let to_t = u.time_to_station(k, st);
+            if let Some(max) = scn.max_leg_to_station_s
+                && to_t > max + TIME_EPS
+            {
+                continue;
+            }
+            let to_soc = u.soc_use(to_t);
+            if 1.0 - to_soc < lim {
+                continue; // could not even fly back to Pk on a fresh battery
+            }
+            options.push(SwapOption {
+                k: k as u32,
+                station: si as u16,
+                to_t,
+                energy: 2.0 * to_soc,
+                need: cum_soc[k] + to_soc,
+                budget: cum_soc[k] + (1.0 - to_soc) - scn.min_soc + SOC_EPS,
+                h: f64::INFINITY,
+                h_swaps: u32::MAX,
+            });
+        }
+    }
+    // Ranks by need, so that "need <= budget" is a prefix.
+    let mut order: Vec<u32> = (0..options.len() as u32).collect();
+    order.sort_by(|&a, &b| {
+        options[a as usize]
+            .need
+            .total_cmp(&options[b as usize].need)
+    });
+    let sorted_need: Vec<f64> = order.iter().map(|&o| options[o as usize].need).collect();
+    let mut rank = vec![0usize; options.len()];
+    for (r, &o) in order.iter().enumerate() {
+        rank[o as usize] = r;
+    }
+    let fits = |budget: f64| sorted_need.partition_point(|&x| x <= budget);
+    let mut best_energy = MinFenwick::new(options.len(), f64::INFINITY);
+    let mut best_swaps = MinFenwick::new(options.len(), u32::MAX);
+    let finish_energy = |b: f64| if cum_soc[n] <= b { 0.0 } else { f64::INFINITY };
+    let finish_swaps = |b: f64| if cum_soc[n] <= b { 0 } else { u32::MAX };
+
+    // Options at one k cannot follow each other: compute a whole k, then offer it.
+    let mut hi = options.len();
+    while hi > 0 {
+        let k = options[hi - 1].k;
+        let mut lo = hi;
+        while lo > 0 && options[lo - 1].k == k {
+            lo -= 1;
+        }
+        for o in &mut options[lo..hi] {
+            let r = fits(o.budget);
+            o.h = finish_energy(o.budget).min(best_energy.min_of_first(r));
+            o.h_swaps = finish_swaps(o.budget).min(best_swaps.min_of_first(r));
+        }
+        for (i, o) in options[lo..hi].iter().enumerate() {
+            if o.h.is_finite() {
+                best_energy.offer(rank[lo + i], o.value());
+                best_swaps.offer(rank[lo + i], o.h_swaps.saturating_add(1));
+            }
+        }
+        hi = lo;
+    }
+    let start_budget = u.soc - scn.min_soc + SOC_EPS;
+    let r = fits(start_budget);
+    let start_h = finish_energy(start_budget).min(best_energy.min_of_first(r));
+    let start_swaps = finish_swaps(start_budget).min(best_swaps.min_of_first(r));
+
+    let mut by_value: Vec<u32> = (0..options.len() as u32)
+        .filter(|&o| options[o as usize].h.is_finite())
+        .collect();
+    by_value.sort_by(|&a, &b| {
+        let (x, y) = (&options[a as usize], &options[b as usize]);
+        x.value()
+            .total_cmp(&y.value())
+            .then(x.k.cmp(&y.k))
+            .then(x.station.cmp(&y.station))
+    });
+    UavTable {
+        n,
+        cum_soc,
+        cum_t,
+        options,
+        start_budget,
+        start_h,
+        start_swaps,
+        by_value,
+    }
+}

@@ -1,0 +1,12 @@
+//! Data types that cross a process or file boundary: mission items as
+//! vehicles and planning tools store them, and battery-swap plans as the
+//! planner writes them (`../shared/scenarios/FORMAT.md`, "Plan (JSON)").
+//!
+//! Kept free of planning logic so that every process (planner, bridge,
+//! monitors) can depend on it without pulling the planner in.
+
+pub mod mission;
+pub mod plan;
+
+pub use mission::{MavCmd, MavFrame, MissionItem};
+pub use plan::{Objective, PlanFile, PlanStats, PlanStatus, StationRecord, SwapRecord, UavRecord};
