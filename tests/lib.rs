@@ -1,1 +1,76 @@
-//! Helpers for the end-to-end tests (see tests/).
+//! Helpers for the end-to-end tests in `tests/tests/`: where the shared data
+//! and the `planner` binary are, and running the independent checker.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+/// The shared folder: `$DRONEPORT_SHARED`, else `../shared` beside the repo.
+pub fn shared_dir() -> PathBuf {
+    std::env::var_os("DRONEPORT_SHARED")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared"))
+}
+
+/// Every scenario file under `shared/scenarios/*/`.
+pub fn shared_scenarios() -> Vec<PathBuf> {
+    let root = shared_dir().join("scenarios");
+    let mut out = Vec::new();
+    let dirs = std::fs::read_dir(&root).unwrap_or_else(|e| panic!("{}: {e}", root.display()));
+    for d in dirs.flatten() {
+        if let Ok(files) = std::fs::read_dir(d.path()) {
+            for f in files.flatten() {
+                if f.path().extension().is_some_and(|x| x == "toml") {
+                    out.push(f.path());
+                }
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+/// The workspace's `planner` binary, built by `cargo test --workspace`
+/// beside this test executable.
+pub fn planner_bin() -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable path");
+    let profile_dir = exe
+        .parent()
+        .and_then(Path::parent)
+        .expect("target/<profile>/deps/<test>");
+    let bin = profile_dir.join(format!("planner{}", std::env::consts::EXE_SUFFIX));
+    assert!(
+        bin.exists(),
+        "{} not built: run the tests with `cargo test --workspace`",
+        bin.display()
+    );
+    bin
+}
+
+/// Run `planner ARGS...`.
+pub fn planner(args: &[&std::ffi::OsStr]) -> Output {
+    Command::new(planner_bin())
+        .args(args)
+        .env("RUST_LOG", "warn")
+        .output()
+        .expect("run planner")
+}
+
+/// Run `check_plan.py SCENARIO PLAN`: (exit code, stdout).
+pub fn check_plan(scenario: &Path, plan: &Path) -> (i32, String) {
+    let script = shared_dir().join("tools/check_plan.py");
+    let out = Command::new(python())
+        .arg(&script)
+        .arg(scenario)
+        .arg(plan)
+        .output()
+        .unwrap_or_else(|e| panic!("run {}: {e}", script.display()));
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+    )
+}
+
+/// Python 3.11+ (the checker needs tomllib): `$PYTHON`, else `python3`.
+pub fn python() -> String {
+    std::env::var("PYTHON").unwrap_or_else(|_| "python3".into())
+}

@@ -104,6 +104,34 @@ pub enum LoadError {
     },
 }
 
+/// Where a scenario's `mission = "..."` files come from.
+#[derive(Debug, Clone, Copy)]
+pub enum MissionSource<'a> {
+    /// Files relative to this folder (the scenario file's own).
+    Dir(&'a Path),
+    /// Missions held in memory by name, for generated scenarios.
+    Memory(&'a [(String, Vec<MissionItem>)]),
+}
+
+impl MissionSource<'_> {
+    fn get(&self, name: &str) -> Result<Vec<MissionItem>, MissionFileError> {
+        match self {
+            MissionSource::Dir(dir) => load_mission(&dir.join(name)).map(|m| m.items),
+            MissionSource::Memory(list) => list
+                .iter()
+                .find(|(n, _)| n == name)
+                .map(|(_, items)| items.clone())
+                .ok_or_else(|| MissionFileError::Read {
+                    path: PathBuf::from(name),
+                    source: std::io::Error::new(
+                        std::io::ErrorKind::NotFound,
+                        "no such generated mission",
+                    ),
+                }),
+        }
+    }
+}
+
 /// Load and validate a scenario file; mission files are found relative to it.
 pub fn load(path: &Path) -> Result<Scenario, LoadError> {
     let text = std::fs::read_to_string(path).map_err(|source| LoadError::Read {
@@ -129,7 +157,7 @@ pub fn from_toml(
         path: path.to_path_buf(),
         message: e.to_string().trim_end().to_string(),
     })?;
-    build(&file, path, base_dir, stem)
+    build(&file, path, MissionSource::Dir(base_dir), stem)
 }
 
 /// Write a scenario file as TOML.
@@ -240,11 +268,13 @@ impl Frame {
     }
 }
 
-fn build(
+/// Validate a scenario held in memory. `path` is only used in error
+/// messages; `default_name` is the name when the file gives none.
+pub fn build(
     file: &ScenarioFile,
     path: &Path,
-    base_dir: &Path,
-    stem: &str,
+    missions: MissionSource,
+    default_name: &str,
 ) -> Result<Scenario, LoadError> {
     let cx = Ctx { path };
     let pl = &file.planner;
@@ -264,7 +294,16 @@ fn build(
         }
         FrameKind::Geodetic => {
             let origin = match (&file.origin, file.stations.first()) {
-                (Some(o), _) => cx.lat_lon("origin", cx.triple("origin", o)?)?,
+                (Some(o), _) => {
+                    let o = cx.lat_lon("origin", cx.triple("origin", o)?)?;
+                    if o[0] == 0.0 && o[1] == 0.0 {
+                        return Err(cx.err(
+                            "origin",
+                            "lat = lon = 0 is not a position (it means 'none')",
+                        ));
+                    }
+                    o
+                }
                 (None, Some(st)) => {
                     let p = cx.lat_lon(
                         "station[0].position",
@@ -296,7 +335,7 @@ fn build(
         let batteries = u32::try_from(st.batteries).map_err(|_| {
             cx.err(
                 format!("{what}.batteries"),
-                format!("expected a count >= 0, got {}", st.batteries),
+                format!("expected a count in 0..={}, got {}", u32::MAX, st.batteries),
             )
         })?;
         stations.push(Station {
@@ -366,14 +405,19 @@ fn build(
                     ));
                 };
                 let field = format!("{what}.mission");
-                let mission = load_mission(&base_dir.join(file_name)).map_err(|source| {
-                    LoadError::Mission {
+                let items = missions
+                    .get(file_name)
+                    .map_err(|source| LoadError::Mission {
                         path: path.to_path_buf(),
                         field: field.clone(),
                         source,
-                    }
-                })?;
-                let items = mission.items;
+                    })?;
+                if !items.iter().any(is_route_point) {
+                    return Err(cx.err(
+                        field,
+                        format!("{file_name}: the mission has no positional navigation items"),
+                    ));
+                }
                 let cur_field = format!("{what}.mission_current");
                 let cur = u.mission_current.unwrap_or(0);
                 let last = items.last().map_or(0, |it| i64::from(it.seq));
@@ -381,12 +425,6 @@ fn build(
                     return Err(cx.err(
                         cur_field,
                         format!("expected a mission seq in 0..={last}, got {cur}"),
-                    ));
-                }
-                if !items.iter().any(is_route_point) {
-                    return Err(cx.err(
-                        field,
-                        format!("{file_name}: the mission has no positional navigation items"),
                     ));
                 }
                 let mut points = vec![p0];
@@ -408,7 +446,10 @@ fn build(
         });
     }
 
-    let name = file.name.clone().unwrap_or_else(|| stem.to_string());
+    let name = file
+        .name
+        .clone()
+        .unwrap_or_else(|| default_name.to_string());
     let origin = match frame {
         Frame::Geodetic(_, o) => Some(o),
         Frame::Local => None,

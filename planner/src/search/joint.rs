@@ -140,9 +140,9 @@ pub struct DeadEnd {
 /// What a search run produced.
 #[derive(Debug, Clone)]
 pub struct SearchResult {
-    /// Best plan found: per UAV, its swaps as option indices in k order.
-    pub best: Option<Vec<Vec<u32>>>,
-    /// Energy of `best`.
+    /// Whether a plan was found ([`Search::best`] holds it).
+    pub found: bool,
+    /// Energy of the best plan.
     pub energy: f64,
     /// Proven lower bound on the optimum.
     pub bound: f64,
@@ -199,6 +199,10 @@ pub struct Search {
     best: Vec<(u16, u32)>,
     best_energy: f64,
     max_nodes: usize,
+    /// Most cursors the open list held in the last run.
+    peak_heap: usize,
+    /// Deepest the dive went in the last run.
+    peak_dive: usize,
 }
 
 /// State read off one chain by [`Scratch::walk`].
@@ -244,6 +248,12 @@ impl Search {
         self.sc.used.resize(scn.stations.len(), 0);
     }
 
+    /// The best plan of the last run as `(uav index, option index)` swaps, in
+    /// no particular order.
+    pub fn best(&self) -> Option<&[(u16, u32)]> {
+        self.best_energy.is_finite().then_some(&self.best[..])
+    }
+
     /// Bytes reserved by [`Search::prepare`].
     pub fn reserved_bytes(&self) -> usize {
         self.nodes.capacity() * std::mem::size_of::<Node>()
@@ -258,10 +268,12 @@ impl Search {
         self.heap.clear();
         self.best.clear();
         self.best_energy = f64::INFINITY;
+        self.peak_heap = 0;
+        self.peak_dive = 0;
         self.sc.lookahead_scan = limits.lookahead_scan.max(1);
         let root = self.root(w);
         let mut result = SearchResult {
-            best: None,
+            found: false,
             energy: f64::INFINITY,
             bound: root.f,
             complete: true,
@@ -289,18 +301,14 @@ impl Search {
         }
         if self.best_energy.is_finite() {
             result.energy = self.best_energy;
-            let mut per_uav = vec![Vec::new(); scn.uavs.len()];
-            for &(u, o) in &self.best {
-                per_uav[u as usize].push(o);
-            }
-            for list in &mut per_uav {
-                list.sort_unstable();
-            }
-            result.best = Some(per_uav);
+            result.found = true;
         }
         if result.complete {
             result.bound = self.best_energy;
         }
+        result.peak_bytes = self.nodes.len() * std::mem::size_of::<Node>()
+            + self.peak_heap * std::mem::size_of::<Cursor>()
+            + self.peak_dive * (std::mem::size_of::<Node>() + std::mem::size_of::<u32>());
         result
     }
 
@@ -364,9 +372,7 @@ impl Search {
             let open_min = self.heap.peek().map_or(f64::INFINITY, |c| c.key);
             result.bound = open_min.min(self.best_energy).max(root.f);
         }
-        result.peak_bytes = self.nodes.len() * std::mem::size_of::<Node>()
-            + peak_heap * std::mem::size_of::<Cursor>()
-            + self.dive.capacity() * std::mem::size_of::<Node>();
+        self.peak_heap = peak_heap;
     }
 
     /// Depth-first branch and bound from the root for at most `steps` steps:
@@ -402,6 +408,7 @@ impl Search {
                     } else if self.dive.len() < self.dive.capacity() {
                         self.dive.push(child);
                         self.dive_next.push(0);
+                        self.peak_dive = self.peak_dive.max(self.dive.len());
                     }
                 }
                 None => {

@@ -112,18 +112,16 @@ impl Planner {
         stats.expanded = r.expanded;
         stats.generated = r.generated;
         stats.peak_arena_bytes = r.peak_bytes;
-        let swaps = r.best.as_ref().map(|best| {
-            best.iter()
-                .enumerate()
-                .map(|(u, opts)| {
-                    opts.iter()
-                        .map(|&o| {
-                            let o = &tables[u].options[o as usize];
-                            (o.k as usize, o.station as usize)
-                        })
-                        .collect::<Vec<_>>()
-                })
-                .collect::<Vec<_>>()
+        let swaps = self.search.best().map(|best| {
+            let mut per_uav = vec![Vec::new(); scn.uavs.len()];
+            for &(u, o) in best {
+                let o = &tables[u as usize].options[o as usize];
+                per_uav[u as usize].push((o.k as usize, o.station as usize));
+            }
+            for list in &mut per_uav {
+                list.sort_unstable();
+            }
+            per_uav
         });
         stats.solve_ms = t0.elapsed().as_secs_f64() * 1e3;
         let Some(swaps) = swaps else {

@@ -1,7 +1,121 @@
-pub fn run(_a: GenCommand) -> anyhow::Result<crate::Outcome> {
-    anyhow::bail!("todo")
-}
-#[derive(Debug, clap::Subcommand)]
+//! `planner gen`: write generated scenarios in FORMAT.md.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use clap::{Args, Subcommand};
+use planner::generate::{RandomParams, SurveyParams, random, survey};
+use planner::mission::wpl::write_wpl;
+use planner::scenario::{ScenarioFile, to_toml};
+
+use crate::Outcome;
+
+#[derive(Debug, Subcommand)]
 pub enum GenCommand {
-    Random,
+    /// The paper's random ellipse missions (local frame, inline waypoints).
+    Random(RandomArgs),
+    /// Lawn-mower survey missions over rectangles (geodetic, .waypoints files beside the scenario).
+    Survey(SurveyArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct RandomArgs {
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    #[arg(long, default_value_t = 6)]
+    uavs: usize,
+    /// Waypoints per mission.
+    #[arg(long, default_value_t = 50)]
+    waypoints: usize,
+    #[arg(long, default_value_t = 5)]
+    stations: usize,
+    /// Charged batteries per station.
+    #[arg(long, default_value_t = 10)]
+    batteries: u32,
+    /// Scenario file to write.
+    #[arg(short, long)]
+    output: PathBuf,
+}
+
+#[derive(Debug, Args)]
+pub struct SurveyArgs {
+    /// Survey parameters (TOML, the fields of config/survey.toml); flags override them.
+    #[arg(long)]
+    params: Option<PathBuf>,
+    #[arg(long)]
+    uavs: Option<usize>,
+    #[arg(long)]
+    stations: Option<usize>,
+    /// Rectangle width (east-west), metres.
+    #[arg(long)]
+    width_m: Option<f64>,
+    /// Rectangle height (north-south), metres.
+    #[arg(long)]
+    height_m: Option<f64>,
+    /// Transect spacing, metres.
+    #[arg(long)]
+    spacing_m: Option<f64>,
+    /// Flight time on one battery, seconds.
+    #[arg(long)]
+    max_flight_time_s: Option<f64>,
+    /// Scenario file to write; missions go beside it as STEM-uavN.waypoints.
+    #[arg(short, long)]
+    output: PathBuf,
+}
+
+pub fn run(cmd: GenCommand) -> anyhow::Result<Outcome> {
+    match cmd {
+        GenCommand::Random(a) => {
+            let p = RandomParams {
+                seed: a.seed,
+                uavs: a.uavs,
+                waypoints: a.waypoints,
+                stations: a.stations,
+                batteries: a.batteries,
+                ..RandomParams::default()
+            };
+            let file = random(&p).map_err(anyhow::Error::msg)?;
+            write_scenario(&a.output, &file)?;
+        }
+        GenCommand::Survey(a) => {
+            let mut p: SurveyParams = match &a.params {
+                Some(path) => {
+                    let text = std::fs::read_to_string(path)
+                        .with_context(|| format!("{}: cannot read", path.display()))?;
+                    toml::from_str(&text)
+                        .with_context(|| format!("{}: not survey parameters", path.display()))?
+                }
+                None => toml::from_str(planner::generate::BUILTIN_SURVEY_TOML)?,
+            };
+            p.uavs = a.uavs.unwrap_or(p.uavs);
+            p.stations = a.stations.unwrap_or(p.stations);
+            p.width_m = a.width_m.unwrap_or(p.width_m);
+            p.height_m = a.height_m.unwrap_or(p.height_m);
+            p.spacing_m = a.spacing_m.unwrap_or(p.spacing_m);
+            p.max_flight_time_s = a.max_flight_time_s.unwrap_or(p.max_flight_time_s);
+            p.name = stem(&a.output);
+            let g = survey(&p).map_err(anyhow::Error::msg)?;
+            let dir = a.output.parent().unwrap_or(Path::new("."));
+            for (name, items) in &g.missions {
+                let path = dir.join(name);
+                std::fs::write(&path, write_wpl(items))
+                    .with_context(|| format!("{}: cannot write", path.display()))?;
+            }
+            write_scenario(&a.output, &g.scenario)?;
+        }
+    }
+    Ok(Outcome::Done)
+}
+
+fn stem(path: &Path) -> String {
+    path.file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "survey".into())
+}
+
+fn write_scenario(path: &Path, file: &ScenarioFile) -> anyhow::Result<()> {
+    std::fs::write(path, to_toml(file))
+        .with_context(|| format!("{}: cannot write", path.display()))?;
+    tracing::info!(path = %path.display(), "scenario written");
+    Ok(())
 }

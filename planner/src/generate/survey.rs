@@ -1,0 +1,230 @@
+//! Lawn-mower coverage missions over rectangles, one per UAV, the way
+//! QGroundControl's Survey pattern flies them: take off, set the camera
+//! trigger distance, fly parallel transects at a fixed spacing, stop
+//! triggering, return to launch. Stations stand around the surveyed block.
+
+use serde::{Deserialize, Serialize};
+use shared_types::{MavCmd, MavFrame, MissionItem};
+
+use crate::model::Point;
+use crate::model::geo::EnuFrame;
+use crate::scenario::{FrameKind, PlannerSection, ScenarioFile, StationEntry, UavEntry};
+
+/// Parameters of a survey fleet.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SurveyParams {
+    pub name: String,
+    /// `[lat_deg, lon_deg, alt_m]` of the block's centre.
+    pub origin: [f64; 3],
+    pub uavs: usize,
+    pub stations: usize,
+    /// Size of each UAV's rectangle, metres (east-west, north-south).
+    pub width_m: f64,
+    pub height_m: f64,
+    /// Distance between rectangles.
+    pub gap_m: f64,
+    /// Transect spacing (and camera trigger distance).
+    pub spacing_m: f64,
+    pub altitude_m: f64,
+    pub speed_mps: f64,
+    pub max_flight_time_s: f64,
+    pub soc: f64,
+    pub batteries: u32,
+    pub swap_time_s: f64,
+    pub safety_margin_s: f64,
+    pub min_soc: f64,
+}
+
+impl Default for SurveyParams {
+    fn default() -> Self {
+        SurveyParams {
+            name: "survey".into(),
+            origin: [49.7206839, 13.3680989, 0.0],
+            uavs: 4,
+            stations: 3,
+            width_m: 400.0,
+            height_m: 250.0,
+            gap_m: 40.0,
+            spacing_m: 25.0,
+            altitude_m: 50.0,
+            speed_mps: 5.0,
+            max_flight_time_s: 600.0,
+            soc: 1.0,
+            batteries: 4,
+            swap_time_s: 60.0,
+            safety_margin_s: 30.0,
+            min_soc: 0.2,
+        }
+    }
+}
+
+/// A generated scenario with its mission files' contents.
+#[derive(Debug, Clone)]
+pub struct Generated {
+    pub scenario: ScenarioFile,
+    /// `(file name, items)` for each `mission = "..."` of the scenario.
+    pub missions: Vec<(String, Vec<MissionItem>)>,
+}
+
+/// Generate the fleet.
+pub fn survey(p: &SurveyParams) -> Result<Generated, String> {
+    let positive = |name: &str, v: f64| {
+        if v.is_finite() && v > 0.0 {
+            Ok(())
+        } else {
+            Err(format!("{name}: expected a number > 0, got {v}"))
+        }
+    };
+    positive("width_m", p.width_m)?;
+    positive("height_m", p.height_m)?;
+    positive("spacing_m", p.spacing_m)?;
+    positive("speed_mps", p.speed_mps)?;
+    positive("max_flight_time_s", p.max_flight_time_s)?;
+    if !(1..=100).contains(&p.uavs) {
+        return Err(format!("uavs: expected 1..=100, got {}", p.uavs));
+    }
+    if p.stations > 54 {
+        return Err(format!("stations: expected 0..=54, got {}", p.stations));
+    }
+    if !(p.gap_m.is_finite() && p.gap_m >= 0.0) {
+        return Err(format!("gap_m: expected a number >= 0, got {}", p.gap_m));
+    }
+    let enu = EnuFrame::new(p.origin);
+    let cols = (p.uavs as f64).sqrt().ceil() as usize;
+    let rows = p.uavs.div_ceil(cols);
+    let total_w = cols as f64 * p.width_m + (cols - 1) as f64 * p.gap_m;
+    let total_h = rows as f64 * p.height_m + (rows - 1) as f64 * p.gap_m;
+    let geo = |x: f64, y: f64| enu.to_geodetic(&Point::new(x, y, 0.0));
+    let mut uavs = Vec::new();
+    let mut missions = Vec::new();
+    for i in 0..p.uavs {
+        let (c, r) = (i % cols, i / cols);
+        let x0 = -total_w / 2.0 + c as f64 * (p.width_m + p.gap_m);
+        let y0 = -total_h / 2.0 + r as f64 * (p.height_m + p.gap_m);
+        let items = lawn_mower(p, x0, y0, &geo);
+        let start = geo(x0, y0);
+        let file_name = format!("{}-uav{}.waypoints", p.name, i + 1);
+        uavs.push(UavEntry {
+            id: i as i64 + 1,
+            speed_mps: p.speed_mps,
+            max_flight_time_s: p.max_flight_time_s,
+            soc: p.soc,
+            position: vec![start[0], start[1], 0.0],
+            mission: Some(file_name.clone()),
+            mission_current: Some(0),
+            waypoints: None,
+        });
+        missions.push((file_name, items));
+    }
+    // Stations evenly along the block's outline, just outside it.
+    let (hw, hh) = (total_w / 2.0 + p.gap_m / 2.0, total_h / 2.0 + p.gap_m / 2.0);
+    let perimeter = 4.0 * (hw + hh);
+    let stations = (0..p.stations)
+        .map(|j| {
+            let s = perimeter * (j as f64 + 0.5) / p.stations as f64;
+            let (x, y) = along_outline(hw, hh, s);
+            let g = geo(x, y);
+            StationEntry {
+                id: 201 + j as i64,
+                position: vec![g[0], g[1], 0.0],
+                batteries: i64::from(p.batteries),
+                swap_time_s: p.swap_time_s,
+            }
+        })
+        .collect();
+    Ok(Generated {
+        scenario: ScenarioFile {
+            name: Some(p.name.clone()),
+            frame: FrameKind::Geodetic,
+            origin: Some(p.origin.to_vec()),
+            planner: PlannerSection {
+                min_soc: p.min_soc,
+                safety_margin_s: p.safety_margin_s,
+                max_leg_to_station_s: None,
+            },
+            uavs,
+            stations,
+        },
+        missions,
+    })
+}
+
+/// Point at arc length `s` along the rectangle [-hw, hw] x [-hh, hh],
+/// starting at the south-west corner, counter-clockwise.
+fn along_outline(hw: f64, hh: f64, s: f64) -> (f64, f64) {
+    let (w, h) = (2.0 * hw, 2.0 * hh);
+    if s < w {
+        (-hw + s, -hh)
+    } else if s < w + h {
+        (hw, -hh + (s - w))
+    } else if s < 2.0 * w + h {
+        (hw - (s - w - h), hh)
+    } else {
+        (-hw, hh - (s - 2.0 * w - h))
+    }
+}
+
+fn lawn_mower(
+    p: &SurveyParams,
+    x0: f64,
+    y0: f64,
+    geo: &dyn Fn(f64, f64) -> [f64; 3],
+) -> Vec<MissionItem> {
+    let mut items = Vec::new();
+    let mut push = |command: u16, frame: u8, params: [f64; 7]| {
+        let seq = items.len() as u16;
+        items.push(MissionItem {
+            seq,
+            current: seq == 0,
+            frame,
+            command,
+            params,
+            autocontinue: true,
+        });
+    };
+    let nan = f64::NAN;
+    // MAV_CMD_SET_CAMERA_MODE (530): image mode, as QGroundControl starts a survey.
+    push(530, MavFrame::MISSION, [0.0, 0.0, nan, nan, nan, nan, nan]);
+    let t = geo(x0, y0);
+    push(
+        MavCmd::NAV_TAKEOFF,
+        MavFrame::GLOBAL_RELATIVE_ALT,
+        [0.0, 0.0, 0.0, nan, t[0], t[1], p.altitude_m],
+    );
+    let lines = (p.height_m / p.spacing_m).floor() as usize + 1;
+    for l in 0..lines {
+        let y = y0 + l as f64 * p.spacing_m;
+        let (xa, xb) = if l % 2 == 0 {
+            (x0, x0 + p.width_m)
+        } else {
+            (x0 + p.width_m, x0)
+        };
+        let a = geo(xa, y);
+        push(
+            MavCmd::NAV_WAYPOINT,
+            MavFrame::GLOBAL_RELATIVE_ALT,
+            [0.0, 0.0, 0.0, nan, a[0], a[1], p.altitude_m],
+        );
+        if l == 0 {
+            push(
+                MavCmd::DO_SET_CAM_TRIGG_DIST,
+                MavFrame::MISSION,
+                [p.spacing_m, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0],
+            );
+        }
+        let b = geo(xb, y);
+        push(
+            MavCmd::NAV_WAYPOINT,
+            MavFrame::GLOBAL_RELATIVE_ALT,
+            [0.0, 0.0, 0.0, nan, b[0], b[1], p.altitude_m],
+        );
+    }
+    push(
+        MavCmd::DO_SET_CAM_TRIGG_DIST,
+        MavFrame::MISSION,
+        [0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0],
+    );
+    push(MavCmd::NAV_RETURN_TO_LAUNCH, MavFrame::MISSION, [0.0; 7]);
+    items
+}

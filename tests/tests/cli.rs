@@ -1,0 +1,200 @@
+//! The CLI as a user meets it: the built-in default, generated scenarios
+//! checked independently, and exit codes for every way a run can end.
+
+use std::ffi::OsStr;
+
+use droneport_tests::{check_plan, planner};
+use shared_types::{PlanFile, PlanStatus};
+
+fn os(s: &str) -> &OsStr {
+    OsStr::new(s)
+}
+
+#[test]
+fn builtin_default_plans_optimally() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("survey.json");
+    let run = planner(&[os("plan"), os("-o"), out.as_os_str()]);
+    assert_eq!(
+        run.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let plan: PlanFile = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert_eq!(plan.status, PlanStatus::Optimal);
+    assert!(!plan.swaps.is_empty(), "the default survey needs swaps");
+    assert_eq!(plan.uavs.len(), 4);
+}
+
+#[test]
+fn generated_random_and_survey_scenarios_pass_the_checker() {
+    let dir = tempfile::tempdir().unwrap();
+    for (kind, extra) in [
+        (
+            "random",
+            vec![
+                "--seed",
+                "7",
+                "--uavs",
+                "5",
+                "--waypoints",
+                "40",
+                "--stations",
+                "4",
+            ],
+        ),
+        ("survey", vec!["--uavs", "3"]),
+    ] {
+        let scn = dir.path().join(format!("{kind}.toml"));
+        let mut args = vec![os("gen"), os(kind), os("-o"), scn.as_os_str()];
+        args.extend(extra.iter().map(|s| os(s)));
+        let run = planner(&args);
+        assert_eq!(
+            run.status.code(),
+            Some(0),
+            "gen {kind}: {}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        let out = dir.path().join(format!("{kind}.json"));
+        let run = planner(&[os("plan"), scn.as_os_str(), os("-o"), out.as_os_str()]);
+        assert_eq!(
+            run.status.code(),
+            Some(0),
+            "plan {kind}: {}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        let (code, report) = check_plan(&scn, &out);
+        assert_eq!(code, 0, "{kind}: {report}");
+    }
+}
+
+#[test]
+fn random_generation_is_deterministic_per_seed() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut texts = Vec::new();
+    for (i, seed) in ["3", "3", "4"].iter().enumerate() {
+        let f = dir.path().join(format!("r{i}.toml"));
+        let run = planner(&[
+            os("gen"),
+            os("random"),
+            os("--seed"),
+            os(seed),
+            os("-o"),
+            f.as_os_str(),
+        ]);
+        assert_eq!(run.status.code(), Some(0));
+        texts.push(std::fs::read_to_string(&f).unwrap());
+    }
+    assert_eq!(texts[0], texts[1]);
+    assert_ne!(texts[0], texts[2]);
+}
+
+#[test]
+fn infeasible_scenario_exits_1_with_the_reason() {
+    let dir = tempfile::tempdir().unwrap();
+    let scn = dir.path().join("far.toml");
+    std::fs::write(
+        &scn,
+        r#"
+frame = "local"
+[planner]
+min_soc = 0.2
+safety_margin_s = 10.0
+[[uav]]
+id = 7
+speed_mps = 1.0
+max_flight_time_s = 100.0
+soc = 1.0
+position = [0.0, 0.0, 0.0]
+waypoints = [[60.0, 0.0, 0.0], [120.0, 0.0, 0.0]]
+[[station]]
+id = 201
+position = [0.0, 500.0, 0.0]
+batteries = 3
+swap_time_s = 30.0
+"#,
+    )
+    .unwrap();
+    let out = dir.path().join("far.json");
+    let run = planner(&[os("plan"), scn.as_os_str(), os("-o"), out.as_os_str()]);
+    assert_eq!(run.status.code(), Some(1));
+    let plan: PlanFile = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert_eq!(plan.status, PlanStatus::Infeasible);
+    let reason = plan.reason.unwrap();
+    assert!(
+        reason.contains("uav 7") && reason.contains("station 201"),
+        "{reason}"
+    );
+    assert!(plan.swaps.is_empty());
+    let (code, report) = check_plan(&scn, &out);
+    assert_eq!(code, 0, "{report}");
+}
+
+#[test]
+fn bad_input_exits_2_naming_the_file_and_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let scn = dir.path().join("bad.toml");
+    std::fs::write(
+        &scn,
+        "frame = \"local\"\n[planner]\nmin_soc = 0.2\nsafety_margin_s = 1.0\n[[uav]]\nid = 1\nspeed_mps = -3.0\nmax_flight_time_s = 10.0\nsoc = 1.0\nposition = [0.0, 0.0, 0.0]\nwaypoints = [[1.0, 0.0, 0.0]]\n",
+    )
+    .unwrap();
+    let run = planner(&[os("plan"), scn.as_os_str()]);
+    assert_eq!(run.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(
+        err.contains("bad.toml") && err.contains("uav[0] (id 1).speed_mps") && err.contains("> 0"),
+        "{err}"
+    );
+
+    let missing = dir.path().join("nope.toml");
+    let run = planner(&[os("plan"), missing.as_os_str()]);
+    assert_eq!(run.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&run.stderr).contains("nope.toml: cannot read"));
+
+    let run = planner(&[os("plan"), os("--max-nodes"), os("lots")]);
+    assert_eq!(run.status.code(), Some(2), "usage errors exit 2");
+    let run = planner(&[os("plan"), os("--max-leg-to-station-s"), os("-5")]);
+    assert_eq!(run.status.code(), Some(2));
+}
+
+#[test]
+fn tiny_budget_gives_feasible_or_unsolved_with_a_bound() {
+    let dir = tempfile::tempdir().unwrap();
+    let scn = dir.path().join("r.toml");
+    let run = planner(&[
+        os("gen"),
+        os("random"),
+        os("--seed"),
+        os("1"),
+        os("--uavs"),
+        os("16"),
+        os("-o"),
+        scn.as_os_str(),
+    ]);
+    assert_eq!(run.status.code(), Some(0));
+    let out = dir.path().join("r.json");
+    let run = planner(&[
+        os("plan"),
+        scn.as_os_str(),
+        os("--max-nodes"),
+        os("200"),
+        os("-o"),
+        out.as_os_str(),
+    ]);
+    let plan: PlanFile = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    match plan.status {
+        PlanStatus::Feasible => {
+            assert_eq!(run.status.code(), Some(0));
+            let (code, report) = check_plan(&scn, &out);
+            assert_eq!(code, 0, "{report}");
+            assert!(plan.bound.unwrap() <= plan.objective.unwrap().energy_soc + 1e-9);
+        }
+        PlanStatus::Unsolved => {
+            assert_eq!(run.status.code(), Some(1));
+            assert!(plan.bound.is_some() && plan.reason.is_some());
+        }
+        other => panic!("with 200 nodes expected feasible or unsolved, got {other:?}"),
+    }
+}
