@@ -4,8 +4,10 @@
 //! FORMAT.md alone, in this file (it never calls `planner::model::simulate`
 //! or `validate`), and against an exhaustive oracle that tries every
 //! combination of per-UAV swap sets. Random scenarios live on a coarse grid
-//! (multiples of 10 m, integer speeds, round times) so that exact ties,
-//! touching windows and limits met exactly happen often.
+//! (steps of 5 m or 10 m, integer speeds, round times), and ties are planted
+//! on purpose (UAVs that reach a point or station with exactly min_soc left,
+//! leg limits met exactly, windows that exactly touch), so the tolerances of
+//! FORMAT.md are exercised, not just the typical case.
 
 use planner::model::{Point, Route, Scenario, Station, Uav};
 use planner::search::{Limits, Planner, Solution};
@@ -19,6 +21,9 @@ const EPS: f64 = 1e-9;
 
 /// The oracle enumerates at most this many combinations of per-UAV swap sets.
 const MAX_COMBINATIONS: u64 = 200_000;
+
+/// One UAV's swaps, `(k, station index)` in increasing k.
+type Swaps = Vec<(usize, usize)>;
 
 // ---------------------------------------------------------------------------
 // The independent model (FORMAT.md, "The model").
@@ -35,6 +40,8 @@ fn dist(a: &Point, b: &Point) -> f64 {
 struct UavFlight {
     /// Sum of the swaps' round trips Pk -> station -> Pk, in SoC.
     energy: f64,
+    /// Lowest SoC on arrival anywhere (the initial SoC if nothing is reached).
+    lowest_soc: f64,
     /// Per swap: (station index, arrival time at the station, uav index, k).
     visits: Vec<(usize, f64, usize, usize)>,
 }
@@ -66,12 +73,14 @@ fn check_uav(scn: &Scenario, ui: usize, swaps: &[(usize, usize)]) -> Result<UavF
     let mut soc = u.soc;
     let mut energy = 0.0;
     let mut visits = Vec::new();
+    let mut lowest_soc = soc;
     let mut next = 0;
     for k in 0..=n {
         if k > 0 {
             let leg_s = dist(&p[k - 1], &p[k]) / u.speed_mps;
             t += leg_s;
             soc -= leg_s / u.max_flight_time_s;
+            lowest_soc = lowest_soc.min(soc);
             if soc < lim {
                 return Err(format!(
                     "rule 1: uav index {ui} reaches P{k} at {t} s with SoC {soc}"
@@ -93,6 +102,7 @@ fn check_uav(scn: &Scenario, ui: usize, swaps: &[(usize, usize)]) -> Result<UavF
                 ));
             }
             let arrive = t + to_s;
+            lowest_soc = lowest_soc.min(soc - to_soc);
             if soc - to_soc < lim {
                 return Err(format!(
                     "rule 1: uav index {ui} reaches station index {si} from P{k} with SoC {}",
@@ -102,6 +112,7 @@ fn check_uav(scn: &Scenario, ui: usize, swaps: &[(usize, usize)]) -> Result<UavF
             visits.push((si, arrive, ui, k));
             t = arrive + st.swap_time_s + to_s;
             soc = 1.0 - to_soc;
+            lowest_soc = lowest_soc.min(soc);
             if soc < lim {
                 return Err(format!(
                     "rule 1: uav index {ui} is back at P{k} from station index {si} with SoC {soc}"
@@ -110,7 +121,11 @@ fn check_uav(scn: &Scenario, ui: usize, swaps: &[(usize, usize)]) -> Result<UavF
             energy += 2.0 * d / u.speed_mps / u.max_flight_time_s;
         }
     }
-    Ok(UavFlight { energy, visits })
+    Ok(UavFlight {
+        energy,
+        lowest_soc,
+        visits,
+    })
 }
 
 /// Rules 2 and 3 over all UAVs' station visits.
@@ -209,9 +224,9 @@ fn all_swap_sets(scn: &Scenario, ui: usize) -> Vec<Vec<(usize, usize)>> {
 /// is valid. Tries every combination of per-UAV swap sets (a combination in
 /// which some UAV's own set already breaks rule 1 or 4 is invalid whatever
 /// the others do, so those sets are dropped first).
-fn oracle(scn: &Scenario) -> Option<(f64, Vec<Vec<(usize, usize)>>)> {
+fn oracle(scn: &Scenario) -> Option<(f64, Vec<Swaps>)> {
     assert!(total_combinations(scn) <= MAX_COMBINATIONS);
-    let per_uav: Vec<Vec<(Vec<(usize, usize)>, UavFlight)>> = (0..scn.uavs.len())
+    let per_uav: Vec<Vec<(Swaps, UavFlight)>> = (0..scn.uavs.len())
         .map(|ui| {
             all_swap_sets(scn, ui)
                 .into_iter()
@@ -311,30 +326,89 @@ fn grid_point() -> impl Strategy<Value = [u32; 2]> {
     [coord(), coord()]
 }
 
+fn index() -> impl Strategy<Value = prop::sample::Index> {
+    any::<prop::sample::Index>()
+}
+
 /// A battery: max flight time in tens of seconds (6..=40), or relative to
-/// the route's own flight time, in tenths (so that swaps are needed often).
-#[derive(Debug, Clone, Copy)]
+/// the route's own flight time, in tenths (so that swaps are needed often),
+/// rounded to 10 s within 60..=400 s; or `Tie(k, station, j)`: exactly so
+/// long that after a swap at that station from Pk the UAV reaches Pj with
+/// min_soc left (k in 0..n, j in k+1..=n; `Relative(10)` if that is not
+/// within 60..=400 s or the route has no leg).
+#[derive(Debug, Clone)]
 enum Battery {
     Tens(u32),
     Relative(u32),
+    Tie(
+        prop::sample::Index,
+        prop::sample::Index,
+        prop::sample::Index,
+    ),
 }
 
-/// Route (grid steps), speed (m/s), battery, SoC, and for UAVs after the
-/// first, maybe a shift (grid steps) by which to copy the first UAV's route
-/// instead, so that UAVs want the same stations at the same times.
-type UavParams = (Vec<[u32; 2]>, u32, Battery, f64, Option<[i32; 2]>);
+/// The SoC now: a value, or exactly enough to reach some route point
+/// (`Tie(k, None)`, k in 1..=n) or some station from some Pk (`Tie(k,
+/// Some(station))`, k in 0..n) with exactly min_soc left (at most 1.0).
+#[derive(Debug, Clone)]
+enum Soc {
+    Value(f64),
+    Tie(prop::sample::Index, Option<prop::sample::Index>),
+}
 
-fn uav_params() -> impl Strategy<Value = UavParams> {
+/// For UAVs after the first: fly the first UAV's route instead, at its
+/// speed, with its battery, shifted by `shift` grid steps, so that UAVs want
+/// the same stations at the same times. With `lag`, start with an extra leg
+/// along -x that makes it arrive everywhere later by the blocking time of
+/// the station `lag.0` (swap time plus both margins) plus `lag.1` seconds,
+/// so that windows touch, just miss or just overlap; its SoC is then the
+/// first UAV's plus that leg's (at most 1.0).
+#[derive(Debug, Clone)]
+struct Follow {
+    shift: [i32; 2],
+    lag: Option<(prop::sample::Index, i32)>,
+}
+
+#[derive(Debug, Clone)]
+struct RawUav {
+    /// Grid steps.
+    route: Vec<[u32; 2]>,
+    speed_mps: u32,
+    battery: Battery,
+    soc: Soc,
+    follow: Option<Follow>,
+}
+
+fn raw_uav() -> impl Strategy<Value = RawUav> {
     (
         prop::collection::vec(grid_point(), 1..=6),
         1..=5u32,
         prop_oneof![
             (6..=40u32).prop_map(Battery::Tens),
             (6..=15u32).prop_map(Battery::Relative),
+            (index(), index(), index()).prop_map(|(k, s, j)| Battery::Tie(k, s, j)),
         ],
-        prop_oneof![Just(1.0), (30..=100u32).prop_map(|v| f64::from(v) / 100.0)],
-        prop::option::weighted(0.3, [-2..=2i32, -2..=2i32]),
+        prop_oneof![
+            2 => Just(Soc::Value(1.0)),
+            2 => (30..=100u32).prop_map(|v| Soc::Value(f64::from(v) / 100.0)),
+            1 => (index(), prop::option::of(index())).prop_map(|(k, s)| Soc::Tie(k, s)),
+        ],
+        prop::option::weighted(
+            0.4,
+            (
+                prop_oneof![Just([0, 0]), [-2..=2i32, -2..=2i32]],
+                prop::option::weighted(0.6, (index(), prop_oneof![Just(0), -1..=1i32])),
+            )
+                .prop_map(|(shift, lag)| Follow { shift, lag }),
+        ),
     )
+        .prop_map(|(route, speed_mps, battery, soc, follow)| RawUav {
+            route,
+            speed_mps,
+            battery,
+            soc,
+            follow,
+        })
 }
 
 /// Where a station is: anywhere on the grid, or within two grid steps of
@@ -345,110 +419,288 @@ enum StationPos {
     Near(prop::sample::Index, prop::sample::Index, [i32; 2]),
 }
 
-/// Position, batteries, swap time (multiples of 5 s).
-type StationParams = (StationPos, u32, u32);
+#[derive(Debug, Clone)]
+struct RawStation {
+    pos: StationPos,
+    batteries: u32,
+    /// Multiples of 5 s.
+    swap: u32,
+}
 
-fn station_params() -> impl Strategy<Value = StationParams> {
+fn raw_station() -> impl Strategy<Value = RawStation> {
     (
         prop_oneof![
             grid_point().prop_map(StationPos::Free),
-            (
-                any::<prop::sample::Index>(),
-                any::<prop::sample::Index>(),
-                [-2..=2i32, -2..=2i32]
-            )
+            (index(), index(), [-2..=2i32, -2..=2i32])
                 .prop_map(|(u, p, d)| StationPos::Near(u, p, d)),
         ],
         0..=3u32,
         0..=12u32,
     )
+        .prop_map(|(pos, batteries, swap)| RawStation {
+            pos,
+            batteries,
+            swap,
+        })
+}
+
+/// max_leg_to_station_s: tens of seconds, or exactly the flight time from
+/// some UAV's Pk to some station.
+#[derive(Debug, Clone)]
+enum MaxLeg {
+    Tens(u32),
+    Tie(
+        prop::sample::Index,
+        prop::sample::Index,
+        prop::sample::Index,
+    ),
+}
+
+#[derive(Debug, Clone)]
+struct Raw {
+    uavs: Vec<RawUav>,
+    stations: Vec<RawStation>,
+    /// Metres per grid step.
+    step: f64,
+    /// Hundredths.
+    min_soc: u32,
+    /// Multiples of 5 s.
+    margin: u32,
+    max_leg: Option<MaxLeg>,
+    /// A "crowded" scenario, with the lag of every follower: see [`build`].
+    crowd: Option<(prop::sample::Index, i32)>,
+}
+
+fn raw() -> impl Strategy<Value = Raw> {
+    (
+        prop::collection::vec(raw_uav(), 1..=3),
+        prop::collection::vec(raw_station(), 1..=3),
+        prop_oneof![Just(5.0), Just(10.0)],
+        10..30u32,
+        0..=12u32,
+        prop::option::weighted(
+            0.3,
+            prop_oneof![
+                (1..=30u32).prop_map(MaxLeg::Tens),
+                (index(), index(), index()).prop_map(|(u, k, s)| MaxLeg::Tie(u, k, s)),
+            ],
+        ),
+        prop::option::weighted(0.35, (index(), prop_oneof![Just(0), -1..=1i32])),
+    )
+        .prop_map(
+            |(uavs, stations, step, min_soc, margin, max_leg, crowd)| Raw {
+                uavs,
+                stations,
+                step,
+                min_soc,
+                margin,
+                max_leg,
+                crowd,
+            },
+        )
+}
+
+/// SoC used from P0 to each route point, leg by leg.
+fn cumulative_soc(u: &Uav) -> Vec<f64> {
+    let p = &u.route.points;
+    let mut c = vec![0.0];
+    for k in 1..p.len() {
+        c.push(c[k - 1] + dist(&p[k - 1], &p[k]) / u.speed_mps / u.max_flight_time_s);
+    }
+    c
+}
+
+/// Turn the raw parameters into a scenario.
+///
+/// A crowded scenario has at least two UAVs, all but the first following it
+/// with the crowd's lag, a first UAV that needs swaps, stations near its
+/// route with at least two batteries, and short swaps and margins: UAVs
+/// then compete for stations and their windows touch.
+///
+/// Routes are cut from the end until the oracle has at most
+/// [`MAX_COMBINATIONS`] combinations.
+fn build(mut raw: Raw) -> Scenario {
+    if let Some(lag) = &raw.crowd {
+        if raw.uavs.len() == 1 {
+            raw.uavs.push(raw.uavs[0].clone());
+        }
+        raw.uavs[0].battery = match &raw.uavs[0].battery {
+            Battery::Relative(r) => Battery::Relative((*r).clamp(6, 10)),
+            Battery::Tens(_) => Battery::Relative(8),
+            tie @ Battery::Tie(..) => tie.clone(),
+        };
+        for u in &mut raw.uavs[1..] {
+            let shift = u.follow.as_ref().map_or([0, 0], |f| f.shift);
+            u.follow = Some(Follow {
+                shift,
+                lag: Some(*lag),
+            });
+        }
+        // Short blocking times: short lead-ins.
+        raw.margin %= 3;
+        for st in &mut raw.stations {
+            st.batteries = st.batteries.max(2);
+            st.swap %= 7;
+        }
+    }
+    let step = raw.step;
+    let at = |p: &[u32; 2]| [f64::from(p[0]) * step, f64::from(p[1]) * step];
+    let min_soc = f64::from(raw.min_soc) / 100.0;
+    let margin_s = f64::from(raw.margin) * 5.0;
+    let swap_s = |st: &RawStation| f64::from(st.swap) * 5.0;
+
+    // Routes (metres), speeds and, for followers, the lead-in's flight time.
+    let first = &raw.uavs[0];
+    let flights: Vec<(Vec<[f64; 2]>, f64, Option<f64>)> = raw
+        .uavs
+        .iter()
+        .enumerate()
+        .map(|(i, u)| match &u.follow {
+            Some(f) if i > 0 => {
+                let speed = f64::from(first.speed_mps);
+                let d = [f64::from(f.shift[0]) * step, f64::from(f.shift[1]) * step];
+                let mut pts: Vec<[f64; 2]> = first
+                    .route
+                    .iter()
+                    .map(|p| {
+                        let q = at(p);
+                        [q[0] + d[0], q[1] + d[1]]
+                    })
+                    .collect();
+                let mut lead_s = 0.0;
+                if let Some((si, delta)) = &f.lag {
+                    let lag_s = swap_s(si.get(&raw.stations)) + 2.0 * margin_s + f64::from(*delta);
+                    if lag_s > 0.0 {
+                        pts.insert(0, [pts[0][0] - lag_s * speed, pts[0][1]]);
+                        lead_s = lag_s;
+                    }
+                }
+                (pts, speed, Some(lead_s))
+            }
+            _ => (
+                u.route.iter().map(at).collect(),
+                f64::from(u.speed_mps),
+                None,
+            ),
+        })
+        .collect();
+    let stations: Vec<Station> = raw
+        .stations
+        .iter()
+        .enumerate()
+        .map(|(i, st)| {
+            let xy = match &st.pos {
+                StationPos::Free(p) => at(p),
+                StationPos::Near(u, p, d) => {
+                    let pts = if raw.crowd.is_some() {
+                        &flights[0].0
+                    } else {
+                        &u.get(&flights).0
+                    };
+                    let q = p.get(pts);
+                    [q[0] + f64::from(d[0]) * step, q[1] + f64::from(d[1]) * step]
+                }
+            };
+            station(201 + i as u8, xy, st.batteries, swap_s(st))
+        })
+        .collect();
+
+    let own_tmax = |battery: &Battery, pts: &[[f64; 2]], speed: f64| {
+        let len = |a: usize, b: usize| -> f64 {
+            pts[a..=b]
+                .windows(2)
+                .map(|w| (w[0][0] - w[1][0]).hypot(w[0][1] - w[1][1]))
+                .sum()
+        };
+        let n = pts.len() - 1;
+        let relative = |r: u32| {
+            (len(0, n) / speed * f64::from(r) / 100.0)
+                .round()
+                .clamp(6.0, 40.0)
+                * 10.0
+        };
+        match battery {
+            Battery::Tens(t) => f64::from(*t) * 10.0,
+            Battery::Relative(r) => relative(*r),
+            Battery::Tie(_, _, _) if n == 0 => relative(10),
+            Battery::Tie(k, s, j) => {
+                let k = k.index(n);
+                let j = k + 1 + j.index(n - k);
+                let p = Point::new(pts[k][0], pts[k][1], 0.0);
+                let to_s = dist(&p, &s.get(&stations).position) / speed;
+                let t = (to_s + len(k, j) / speed) / (1.0 - min_soc);
+                if (60.0..=400.0).contains(&t) {
+                    t
+                } else {
+                    relative(10)
+                }
+            }
+        }
+    };
+    let tmax0 = own_tmax(&first.battery, &flights[0].0, flights[0].1);
+    let mut uavs: Vec<Uav> = raw
+        .uavs
+        .iter()
+        .zip(&flights)
+        .enumerate()
+        .map(|(i, (u, (pts, speed, lead)))| {
+            let tmax = if lead.is_some() {
+                tmax0
+            } else {
+                own_tmax(&u.battery, pts, *speed)
+            };
+            uav(1 + i as u8, *speed, tmax, 1.0, pts)
+        })
+        .collect();
+
+    // SoC, now that routes, batteries and stations are known.
+    for i in 0..uavs.len() {
+        let u = &uavs[i];
+        let c = cumulative_soc(u);
+        let n = c.len() - 1;
+        let soc = match (&raw.uavs[i].soc, &flights[i].2) {
+            (_, Some(lead_s)) => uavs[0].soc + lead_s / tmax0,
+            (Soc::Value(v), None) => *v,
+            (Soc::Tie(_, _), None) if n == 0 => 1.0,
+            (Soc::Tie(k, None), None) => min_soc + c[1 + k.index(n)],
+            (Soc::Tie(k, Some(s)), None) => {
+                let k = k.index(n);
+                let st = s.get(&stations);
+                min_soc
+                    + c[k]
+                    + dist(&u.route.points[k], &st.position) / u.speed_mps / u.max_flight_time_s
+            }
+        };
+        uavs[i].soc = soc.min(1.0);
+    }
+
+    let max_leg = raw.max_leg.as_ref().map(|m| match m {
+        MaxLeg::Tens(t) => f64::from(*t) * 10.0,
+        MaxLeg::Tie(u, k, s) => {
+            let u = u.get(&uavs);
+            let k = k.get(&u.route.points);
+            dist(k, &s.get(&stations).position) / u.speed_mps
+        }
+    });
+
+    let mut scn = scenario(min_soc, margin_s, max_leg, uavs, stations);
+    while total_combinations(&scn) > MAX_COMBINATIONS {
+        let longest = (0..scn.uavs.len())
+            .max_by_key(|&ui| (scn.uavs[ui].route.points.len(), ui))
+            .unwrap();
+        let r = &mut scn.uavs[longest].route;
+        r.points.pop();
+        r.seqs.pop();
+    }
+    scn
 }
 
 /// A tiny random scenario in the local frame: 1..=3 UAVs with 1..=6 route
 /// points, 1..=3 stations, on a grid of 5 m or 10 m steps in 0..=100 m or
-/// 0..=200 m (z = 0). It has at most [`MAX_COMBINATIONS`] combinations for
-/// the oracle: longer routes are cut from the end until it fits.
+/// 0..=200 m (z = 0), with exact ties in SoC, leg limits and windows
+/// planted often (see [`Soc`], [`MaxLeg`], [`Follow`], [`build`]).
 fn tiny_scenario() -> impl Strategy<Value = Scenario> {
-    (
-        prop::collection::vec(uav_params(), 1..=3),
-        prop::collection::vec(station_params(), 1..=3),
-        prop_oneof![Just(5.0), Just(10.0)],
-        10..30u32,
-        0..=12u32,
-        prop::option::weighted(0.3, 1..=30u32),
-    )
-        .prop_map(|(us, ss, step, min_soc, margin, max_leg)| {
-            let at = |p: &[u32; 2]| [f64::from(p[0]) * step, f64::from(p[1]) * step];
-            let routes: Vec<Vec<[f64; 2]>> = us
-                .iter()
-                .enumerate()
-                .map(|(i, u)| match u.4 {
-                    Some(d) if i > 0 => us[0]
-                        .0
-                        .iter()
-                        .map(|p| {
-                            let q = at(p);
-                            [q[0] + f64::from(d[0]) * step, q[1] + f64::from(d[1]) * step]
-                        })
-                        .collect(),
-                    _ => u.0.iter().map(at).collect(),
-                })
-                .collect();
-            let uavs: Vec<Uav> = us
-                .iter()
-                .zip(&routes)
-                .enumerate()
-                .map(|(i, ((_, speed, battery, soc, _), pts))| {
-                    let speed = f64::from(*speed);
-                    let tmax = match *battery {
-                        Battery::Tens(t) => f64::from(t) * 10.0,
-                        Battery::Relative(r) => {
-                            let len: f64 = pts
-                                .windows(2)
-                                .map(|w| (w[0][0] - w[1][0]).hypot(w[0][1] - w[1][1]))
-                                .sum();
-                            // Rounded to 10 s, within 60..=400 s.
-                            (len / speed * f64::from(r) / 100.0)
-                                .round()
-                                .clamp(6.0, 40.0)
-                                * 10.0
-                        }
-                    };
-                    uav(1 + i as u8, speed, tmax, *soc, pts)
-                })
-                .collect();
-            let stations = ss
-                .iter()
-                .enumerate()
-                .map(|(i, (pos, batteries, swap))| {
-                    let xy = match pos {
-                        StationPos::Free(p) => at(p),
-                        StationPos::Near(u, p, d) => {
-                            let pts = &routes[u.index(routes.len())];
-                            let q = pts[p.index(pts.len())];
-                            [q[0] + f64::from(d[0]) * step, q[1] + f64::from(d[1]) * step]
-                        }
-                    };
-                    station(201 + i as u8, xy, *batteries, f64::from(*swap) * 5.0)
-                })
-                .collect();
-            let mut scn = scenario(
-                f64::from(min_soc) / 100.0,
-                f64::from(margin) * 5.0,
-                max_leg.map(|m| f64::from(m) * 10.0),
-                uavs,
-                stations,
-            );
-            while total_combinations(&scn) > MAX_COMBINATIONS {
-                let longest = (0..scn.uavs.len())
-                    .max_by_key(|&ui| (scn.uavs[ui].route.points.len(), ui))
-                    .unwrap();
-                let r = &mut scn.uavs[longest].route;
-                r.points.pop();
-                r.seqs.pop();
-            }
-            scn
-        })
+    raw().prop_map(build)
 }
 
 fn config() -> ProptestConfig {
@@ -530,7 +782,7 @@ proptest! {
     #[test]
     fn small_budgets_stay_sound(
         scn in tiny_scenario(),
-        max_nodes in 1..50usize,
+        max_nodes in prop_oneof![1..=4usize, 1..50usize],
         dive_steps in 0..20usize,
     ) {
         let limits = Limits { max_nodes, dive_steps, ..Limits::default() };
@@ -742,8 +994,8 @@ fn empty_station_forces_the_other() {
 
 #[test]
 fn battery_count_limits_a_station() {
-    // Both UAVs of the contention test, far apart in time (UAV 2 later), but
-    // A has one battery: as there, 0.3.
+    // UAV 1 and the late UAV 2 (windows at A [55, 85] and [85, 115] would be
+    // fine), but A has one battery.
     let scn = scenario(
         0.2,
         0.0,
@@ -876,88 +1128,76 @@ fn independent_checker_catches_each_rule() {
     assert!((check_plan(&scn, &[vec![(1, 0)], vec![(1, 1)]]).unwrap() - 0.3).abs() <= EPS);
 }
 
+/// Does a valid plan have two windows of one station that touch (end of one
+/// = start of the other, within EPS)?
+fn has_touching_windows(scn: &Scenario, plan: &[Vec<(usize, usize)>]) -> bool {
+    let visits: Vec<(usize, f64)> = plan
+        .iter()
+        .enumerate()
+        .flat_map(|(ui, s)| check_uav(scn, ui, s).unwrap().visits)
+        .map(|v| (v.0, v.1))
+        .collect();
+    let m = scn.safety_margin_s;
+    visits.iter().enumerate().any(|(i, &(s, a))| {
+        let end = a + scn.stations[s].swap_time_s + m;
+        visits
+            .iter()
+            .enumerate()
+            .any(|(j, &(t, b))| i != j && t == s && ((b - m) - end).abs() <= EPS)
+    })
+}
+
+/// The random scenarios are worth checking: a fair share needs swaps, needs
+/// swaps of several UAVs, is infeasible only jointly (every UAV could finish
+/// alone), makes some UAV take a worse swap than it would alone, or has an
+/// optimum that only the tolerances allow (touching windows, a UAV arriving
+/// somewhere with exactly min_soc).
 #[test]
-fn tmp_distribution() {
+fn generator_covers_interesting_cases() {
     use proptest::strategy::ValueTree;
-    let mut runner = proptest::test_runner::TestRunner::deterministic();
-    let strat = tiny_scenario();
-    let (mut inf, mut zero, mut swaps, mut multi, mut contended, mut combos_total) =
-        (0, 0, 0, 0, 0, 0u64);
-    let mut statuses = std::collections::HashMap::new();
-    let n = 3000;
-    for _ in 0..n {
-        let scn = strat.new_tree(&mut runner).unwrap().current();
-        combos_total += total_combinations(&scn);
+    use proptest::test_runner::TestRunner;
+    let mut runner = TestRunner::deterministic();
+    let strategy = tiny_scenario();
+    let samples = 2000;
+    let (mut swaps, mut several, mut joint_infeasible, mut contended) = (0, 0, 0, 0);
+    let (mut touching, mut soc_tie) = (0, 0);
+    for _ in 0..samples {
+        let scn = strategy.new_tree(&mut runner).unwrap().current();
+        // Each UAV's least energy with every station to itself.
+        let alone: Vec<Option<f64>> = (0..scn.uavs.len())
+            .map(|ui| {
+                all_swap_sets(&scn, ui)
+                    .iter()
+                    .filter_map(|s| check_uav(&scn, ui, s).ok())
+                    .map(|f| f.energy)
+                    .reduce(f64::min)
+            })
+            .collect();
         match oracle(&scn) {
-            None => {
-                inf += 1;
-                let mut why = String::new();
-                for ui in 0..scn.uavs.len() {
-                    let u = &scn.uavs[ui];
-                    let leg_max = u
-                        .route
-                        .points
-                        .windows(2)
-                        .map(|w| dist(&w[0], &w[1]))
-                        .fold(0.0, f64::max)
-                        / u.speed_mps
-                        / u.max_flight_time_s;
-                    let ok = all_swap_sets(&scn, ui)
-                        .iter()
-                        .any(|s| check_uav(&scn, ui, s).is_ok());
-                    if !ok {
-                        why.push(if leg_max > 1.0 - scn.min_soc {
-                            'L'
-                        } else if u.route.points.len() > 1
-                            && dist(&u.route.points[0], &u.route.points[1])
-                                / u.speed_mps
-                                / u.max_flight_time_s
-                                > u.soc - scn.min_soc
-                        {
-                            'F'
-                        } else {
-                            'S'
-                        });
-                    }
-                }
-                *statuses.entry(format!("inf-{why}")).or_insert(0) += 1;
-            }
+            None => joint_infeasible += usize::from(alone.iter().all(Option::is_some)),
             Some((e, plan)) => {
-                if e == 0.0 {
-                    zero += 1
-                } else {
-                    swaps += 1
-                }
-                if plan.iter().filter(|p| !p.is_empty()).count() > 1 {
-                    multi += 1
-                }
-                // contended: the sum of per-uav optima (ignoring stations) < joint optimum
-                let mut alone = 0.0;
-                for ui in 0..scn.uavs.len() {
-                    let mut b = f64::INFINITY;
-                    for s in all_swap_sets(&scn, ui) {
-                        if let Ok(f) = check_uav(&scn, ui, &s) {
-                            b = f64::min(b, f.energy);
-                        }
-                    }
-                    alone += b;
-                }
-                if alone.is_finite() && e > alone + 1e-9 {
-                    contended += 1
-                }
+                swaps += usize::from(e > 0.0);
+                several += usize::from(plan.iter().filter(|p| !p.is_empty()).count() > 1);
+                let sum: f64 = alone.iter().flatten().sum();
+                contended += usize::from(e > sum + EPS);
+                touching += usize::from(has_touching_windows(&scn, &plan));
+                soc_tie += usize::from(plan.iter().enumerate().any(|(ui, s)| {
+                    let f = check_uav(&scn, ui, s).unwrap();
+                    (f.lowest_soc - scn.min_soc).abs() <= EPS
+                }));
             }
         }
-        let lim = Limits {
-            max_nodes: 10,
-            dive_steps: 5,
-            ..Limits::default()
-        };
-        let s = Planner::new(lim).solve(&scn);
-        *statuses.entry(format!("{:?}", s.status)).or_insert(0) += 1;
     }
     eprintln!(
-        "n {n} infeasible {inf} zero {zero} swaps {swaps} multi-uav-swaps {multi} contended {contended} avg combos {}",
-        combos_total / n
+        "{samples} scenarios: {swaps} need swaps, {several} of several UAVs, \
+         {joint_infeasible} infeasible only jointly, {contended} contended, \
+         {touching} with touching windows and {soc_tie} with a UAV at exactly min_soc \
+         in the optimum"
     );
-    eprintln!("small-limit statuses {statuses:?}");
+    assert!(swaps * 10 >= samples, "{swaps}");
+    assert!(several * 100 >= samples, "{several}");
+    assert!(joint_infeasible * 50 >= samples, "{joint_infeasible}");
+    assert!(contended * 100 >= samples, "{contended}");
+    assert!(touching * 200 >= samples, "{touching}");
+    assert!(soc_tie * 100 >= samples, "{soc_tie}");
 }

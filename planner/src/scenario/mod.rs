@@ -100,7 +100,7 @@ pub enum LoadError {
     Mission {
         path: PathBuf,
         field: String,
-        source: MissionFileError,
+        source: Box<MissionFileError>,
     },
 }
 
@@ -410,7 +410,7 @@ pub fn build(
                     .map_err(|source| LoadError::Mission {
                         path: path.to_path_buf(),
                         field: field.clone(),
-                        source,
+                        source: Box::new(source),
                     })?;
                 if !items.iter().any(is_route_point) {
                     return Err(cx.err(

@@ -203,6 +203,9 @@ pub struct Search {
     peak_heap: usize,
     /// Deepest the dive went in the last run.
     peak_dive: usize,
+    /// The whole problem's sub-problem parts, kept to avoid allocating.
+    all_active: Vec<bool>,
+    no_fixed_used: Vec<u32>,
 }
 
 /// State read off one chain by [`Scratch::walk`].
@@ -222,6 +225,22 @@ struct Scratch {
 struct World<'a> {
     scn: &'a Scenario,
     tables: &'a [UavTable],
+    sub: &'a SubProblem<'a>,
+}
+
+/// Part of a scenario to search: some UAVs plan, the others' swaps stay as
+/// they are and only occupy their stations. The whole problem is every UAV
+/// active, nothing fixed and no incumbent.
+#[derive(Debug, Clone, Copy)]
+pub struct SubProblem<'a> {
+    /// Per UAV: does it plan? (Inactive UAVs count as finished.)
+    pub active: &'a [bool],
+    /// Blocking windows of the inactive UAVs' swaps, with their station.
+    pub fixed: &'a [(u16, [f64; 2])],
+    /// Swaps of the inactive UAVs per station.
+    pub fixed_used: &'a [u32],
+    /// Energy of the active UAVs' current plan: only cheaper plans count.
+    pub incumbent: f64,
 }
 
 impl Search {
@@ -246,12 +265,16 @@ impl Search {
         self.sc.states.resize(scn.uavs.len(), UavState::START);
         self.sc.used.clear();
         self.sc.used.resize(scn.stations.len(), 0);
+        self.all_active.clear();
+        self.all_active.resize(scn.uavs.len(), true);
+        self.no_fixed_used.clear();
+        self.no_fixed_used.resize(scn.stations.len(), 0);
     }
 
-    /// The best plan of the last run as `(uav index, option index)` swaps, in
-    /// no particular order.
-    pub fn best(&self) -> Option<&[(u16, u32)]> {
-        self.best_energy.is_finite().then_some(&self.best[..])
+    /// The best plan of the last run as `(uav index, option index)` swaps of
+    /// its active UAVs, in no particular order (valid when `found`).
+    pub fn best(&self) -> &[(u16, u32)] {
+        &self.best
     }
 
     /// Bytes reserved by [`Search::prepare`].
@@ -260,14 +283,40 @@ impl Search {
             + self.heap.capacity() * std::mem::size_of::<Cursor>()
     }
 
-    /// Run the search. Allocates nothing: every buffer was reserved by
-    /// [`Search::prepare`], which must have been called with the same inputs.
+    /// Run the search on the whole problem. Allocates nothing: every buffer
+    /// was reserved by [`Search::prepare`], which must have been called with
+    /// the same inputs.
     pub fn run(&mut self, scn: &Scenario, tables: &[UavTable], limits: &Limits) -> SearchResult {
-        let w = World { scn, tables };
+        let active = std::mem::take(&mut self.all_active);
+        let fixed_used = std::mem::take(&mut self.no_fixed_used);
+        let sub = SubProblem {
+            active: &active,
+            fixed: &[],
+            fixed_used: &fixed_used,
+            incumbent: f64::INFINITY,
+        };
+        let r = self.run_sub(scn, tables, limits, &sub);
+        self.all_active = active;
+        self.no_fixed_used = fixed_used;
+        r
+    }
+
+    /// Run the search on a sub-problem: `found` only when a plan of the
+    /// active UAVs beats `sub.incumbent`; `bound` is a lower bound on the
+    /// sub-problem's optimum (the incumbent itself when `complete` and not
+    /// `found`). Allocates nothing, like [`Search::run`].
+    pub fn run_sub(
+        &mut self,
+        scn: &Scenario,
+        tables: &[UavTable],
+        limits: &Limits,
+        sub: &SubProblem,
+    ) -> SearchResult {
+        let w = World { scn, tables, sub };
         self.nodes.clear();
         self.heap.clear();
         self.best.clear();
-        self.best_energy = f64::INFINITY;
+        self.best_energy = sub.incumbent;
         self.peak_heap = 0;
         self.peak_dive = 0;
         self.sc.lookahead_scan = limits.lookahead_scan.max(1);
@@ -286,7 +335,9 @@ impl Search {
             return result; // some UAV cannot finish even alone
         }
         if root.branch == NO_UAV {
-            self.best_energy = 0.0; // nothing to decide
+            if root.g < self.best_energy - ENERGY_EPS {
+                self.best_energy = 0.0; // nothing to decide
+            }
         } else {
             let exhausted = self.dive_from_root(w, root, limits.dive_steps, &mut result);
             tracing::debug!(
@@ -299,9 +350,10 @@ impl Search {
                 self.astar(w, root, &mut result);
             }
         }
-        if self.best_energy.is_finite() {
+        // The incumbent is only ever replaced by something cheaper.
+        result.found = self.best_energy < sub.incumbent;
+        if result.found {
             result.energy = self.best_energy;
-            result.found = true;
         }
         if result.complete {
             result.bound = self.best_energy;
@@ -512,9 +564,11 @@ impl Scratch {
     fn walk(&mut self, w: World, nodes: &[Node], from: u32) {
         for (ui, s) in self.states.iter_mut().enumerate() {
             *s = UavState::start(&w.tables[ui], w.scn.uavs[ui].max_flight_time_s);
+            s.finished |= !w.sub.active[ui];
         }
         self.windows.clear();
-        self.used.iter_mut().for_each(|u| *u = 0);
+        self.windows.extend_from_slice(w.sub.fixed);
+        self.used.copy_from_slice(w.sub.fixed_used);
         self.refusals = Refusals::default();
         let mut i = from;
         while i != UNSET {

@@ -3,12 +3,13 @@
 //! status and, when there is no plan, the reason.
 
 mod explain;
+pub mod improve;
 pub mod joint;
 pub mod relax;
 
 use std::time::Instant;
 
-pub use joint::{Limits, Search, SearchResult};
+pub use joint::{Limits, Search, SearchResult, SubProblem};
 pub use relax::{SwapOption, UavTable};
 use shared_types::PlanStatus;
 
@@ -73,17 +74,18 @@ impl Planner {
     ///     max_flight_time_s = 100.0
     ///     soc = 1.0
     ///     position = [0.0, 0.0, 0.0]
-    ///     waypoints = [[50.0, 0.0, 0.0], [100.0, 0.0, 0.0], [150.0, 0.0, 0.0]]
+    ///     waypoints = [[30.0, 0.0, 0.0], [60.0, 0.0, 0.0], [90.0, 0.0, 0.0]]
     ///     [[station]]
     ///     id = 201
-    ///     position = [100.0, 5.0, 0.0]
+    ///     position = [60.0, 5.0, 0.0]
     ///     batteries = 1
     ///     swap_time_s = 30.0
     /// "#;
     /// let scn = scenario::from_toml(toml, "doc.toml".as_ref(), ".".as_ref(), "doc").unwrap();
     /// let sol = Planner::new(Limits::default()).solve(&scn);
     /// assert_eq!(sol.status, shared_types::PlanStatus::Optimal);
-    /// // One swap, after P2 at (100, 0): 5 m there and back on a 100 s battery.
+    /// // 90 s of flight on a 100 s battery above 20 %: one swap, after P2 at
+/// // (60, 0), 5 m from the station there and back.
     /// assert_eq!(sol.swaps[0], vec![(2, 0)]);
     /// assert!((sol.energy - 0.1).abs() < 1e-12);
     /// ```
@@ -108,20 +110,19 @@ impl Planner {
             return no_plan(PlanStatus::Infeasible, reason, stats, f64::INFINITY);
         }
         self.search.prepare(scn, &tables, &self.limits);
-        let r = self.search.run(scn, &tables, &self.limits);
-        stats.expanded = r.expanded;
-        stats.generated = r.generated;
-        stats.peak_arena_bytes = r.peak_bytes;
-        let swaps = self.search.best().map(|best| {
-            let mut per_uav = vec![Vec::new(); scn.uavs.len()];
-            for &(u, o) in best {
-                let o = &tables[u as usize].options[o as usize];
-                per_uav[u as usize].push((o.k as usize, o.station as usize));
-            }
-            for list in &mut per_uav {
-                list.sort_unstable();
-            }
-            per_uav
+        let (r, plan) = self.search_phases(scn, &tables, &mut stats);
+        let swaps = plan.map(|plan| {
+            plan.iter()
+                .enumerate()
+                .map(|(u, opts)| {
+                    opts.iter()
+                        .map(|&o| {
+                            let o = &tables[u].options[o as usize];
+                            (o.k as usize, o.station as usize)
+                        })
+                        .collect::<Vec<_>>()
+                })
+                .collect::<Vec<_>>()
         });
         stats.solve_ms = t0.elapsed().as_secs_f64() * 1e3;
         let Some(swaps) = swaps else {
@@ -182,6 +183,108 @@ impl Planner {
         }
     }
 }
+
+impl Planner {
+    /// Dive for a first plan; improve it by re-planning small groups of
+    /// UAVs; then A* from scratch with that plan as the incumbent, which
+    /// either proves it optimal, finds better, or leaves a proven bound.
+    fn search_phases(
+        &mut self,
+        scn: &Scenario,
+        tables: &[UavTable],
+        stats: &mut SolveStats,
+    ) -> (SearchResult, Option<improve::Decisions>) {
+        let collect = |search: &Search| {
+            let mut plan = vec![Vec::new(); scn.uavs.len()];
+            for &(u, o) in search.best() {
+                plan[u as usize].push(o);
+            }
+            plan.iter_mut().for_each(|p| p.sort_unstable());
+            plan
+        };
+        let dive_only = Limits {
+            max_nodes: 1,
+            ..self.limits
+        };
+        let r = self.search.run(scn, tables, &dive_only);
+        stats.expanded += r.expanded;
+        stats.generated += r.generated;
+        stats.peak_arena_bytes = stats.peak_arena_bytes.max(r.peak_bytes);
+        if r.complete || !r.found {
+            // The dive settled it, or found nothing: A* alone decides.
+            let limits = Limits {
+                dive_steps: 0,
+                ..self.limits
+            };
+            if r.complete {
+                let plan = r.found.then(|| collect(&self.search));
+                return (r, plan);
+            }
+            let r = self.search.run(scn, tables, &limits);
+            stats.expanded += r.expanded;
+            stats.generated += r.generated;
+            stats.peak_arena_bytes = stats.peak_arena_bytes.max(r.peak_bytes);
+            let plan = r.found.then(|| collect(&self.search));
+            return (r, plan);
+        }
+        let mut plan = collect(&self.search);
+        let sub_limits = Limits {
+            max_nodes: self.limits.max_nodes.min(IMPROVE_NODES),
+            dive_steps: self.limits.dive_steps.min(IMPROVE_DIVE),
+            ..self.limits
+        };
+        let e = improve::improve(
+            scn,
+            tables,
+            &mut self.search,
+            &sub_limits,
+            &mut plan,
+            improve::Budget {
+                group: IMPROVE_GROUP,
+                passes: IMPROVE_PASSES,
+                expansions: IMPROVE_BUDGET,
+            },
+        );
+        stats.expanded += e.expanded;
+        stats.generated += e.generated;
+        let incumbent: f64 = plan
+            .iter()
+            .enumerate()
+            .map(|(u, p)| improve::uav_energy(&tables[u], p))
+            .sum();
+        let active = vec![true; scn.uavs.len()];
+        let fixed_used = vec![0; scn.stations.len()];
+        let sub = SubProblem {
+            active: &active,
+            fixed: &[],
+            fixed_used: &fixed_used,
+            incumbent,
+        };
+        let limits = Limits {
+            dive_steps: 0,
+            ..self.limits
+        };
+        let r = self.search.run_sub(scn, tables, &limits, &sub);
+        stats.expanded += r.expanded;
+        stats.generated += r.generated;
+        stats.peak_arena_bytes = stats.peak_arena_bytes.max(r.peak_bytes);
+        if r.found {
+            plan = collect(&self.search);
+        }
+        (r, Some(plan))
+    }
+}
+
+/// Nodes per re-planning of a group of UAVs.
+const IMPROVE_NODES: usize = 5_000;
+/// Dive steps per re-planning of a group.
+const IMPROVE_DIVE: usize = 1_000;
+/// UAVs re-planned together.
+const IMPROVE_GROUP: usize = 4;
+/// Passes over the fleet at most.
+const IMPROVE_PASSES: usize = 3;
+/// Expansions all re-plannings of one solve may use together.
+const IMPROVE_BUDGET: u64 = 300_000;
 
 /// Plan with a fresh [`Planner`].
 pub fn solve(scn: &Scenario, limits: Limits) -> Solution {

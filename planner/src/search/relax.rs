@@ -131,7 +131,7 @@ pub fn relax_uav(scn: &Scenario, ui: usize) -> UavTable {
     }
     let lim = scn.min_soc - SOC_EPS;
     let mut options = Vec::new();
-    for k in 0..n {
+    for (k, &c_k) in cum_soc.iter().enumerate().take(n) {
         for (si, st) in scn.stations.iter().enumerate() {
             if st.batteries == 0 {
                 continue;
@@ -151,8 +151,8 @@ pub fn relax_uav(scn: &Scenario, ui: usize) -> UavTable {
                 station: si as u16,
                 to_t,
                 energy: 2.0 * to_soc,
-                need: cum_soc[k] + to_soc,
-                budget: cum_soc[k] + (1.0 - to_soc) - scn.min_soc + SOC_EPS,
+                need: c_k + to_soc,
+                budget: c_k + (1.0 - to_soc) - scn.min_soc + SOC_EPS,
                 h: f64::INFINITY,
                 h_swaps: u32::MAX,
             });
