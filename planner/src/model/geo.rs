@@ -23,6 +23,13 @@ impl EnuFrame {
 
     /// A position whose altitude is metres above the origin's altitude, as
     /// FORMAT.md defines scenario and mission altitudes.
+    ///
+    /// ```
+    /// use planner::model::geo::EnuFrame;
+    /// let park = EnuFrame::new([49.7206839, 13.3680989, 0.0]);
+    /// let p = park.to_local(49.7206839, 13.3680989, 50.0);
+    /// assert!(p.x.abs() < 1e-9 && p.y.abs() < 1e-9 && (p.z - 50.0).abs() < 1e-9);
+    /// ```
     pub fn to_local(&self, lat_deg: f64, lon_deg: f64, alt_m: f64) -> Point {
         let (e, n, u) = map_3d::geodetic2enu(
             lat_deg.to_radians(),

@@ -130,6 +130,12 @@ impl Scenario {
 }
 
 /// Two closed windows overlap unless they at most touch (within [`TIME_EPS`]).
+///
+/// ```
+/// use planner::model::windows_overlap;
+/// assert!(!windows_overlap([0.0, 180.0], [180.0, 360.0])); // touching is fine
+/// assert!(windows_overlap([0.0, 180.0], [179.0, 360.0]));
+/// ```
 pub fn windows_overlap(a: [f64; 2], b: [f64; 2]) -> bool {
     a[0] < b[1] - TIME_EPS && b[0] < a[1] - TIME_EPS
 }

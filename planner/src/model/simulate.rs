@@ -47,6 +47,33 @@ pub struct Trace {
 
 /// Fly UAV `uav` (index) with swaps `(k, station index)` in increasing k.
 ///
+/// ```
+/// # let toml = r#"
+/// # frame = "local"
+/// # [planner]
+/// # min_soc = 0.2
+/// # safety_margin_s = 10.0
+/// # [[uav]]
+/// # id = 1
+/// # speed_mps = 1.0
+/// # max_flight_time_s = 100.0
+/// # soc = 1.0
+/// # position = [0.0, 0.0, 0.0]
+/// # waypoints = [[30.0, 0.0, 0.0], [60.0, 0.0, 0.0], [90.0, 0.0, 0.0]]
+/// # [[station]]
+/// # id = 201
+/// # position = [60.0, 5.0, 0.0]
+/// # batteries = 1
+/// # swap_time_s = 20.0
+/// # "#;
+/// // One UAV at 1 m/s on a 100 s battery; a station 5 m from P2.
+/// let scn = planner::scenario::from_toml(toml, "s.toml".as_ref(), ".".as_ref(), "s").unwrap();
+/// let trace = planner::model::simulate(&scn, 0, &[(2, 0)]);
+/// assert_eq!(trace.swaps[0].arrive_station_s, 65.0);
+/// assert_eq!(trace.swaps[0].resume_s, 90.0); // 5 s there, 20 s swap, 5 s back
+/// assert_eq!(trace.planned_time_s, 120.0);
+/// ```
+///
 /// The caller guarantees the swaps are well formed (strictly increasing k
 /// below the route's last index, known stations); [`validate`] checks that.
 pub fn simulate(scn: &Scenario, uav: usize, swaps: &[(usize, usize)]) -> Trace {
@@ -248,4 +275,119 @@ pub fn validate(
         }
     }
     (v, Some(traces))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{Point, Route, Station, Uav};
+
+    /// One UAV flying east at 1 m/s on a 100 s battery, a station 5 m north
+    /// of P2, margins of 10 s.
+    fn line() -> Scenario {
+        let points = [0.0, 30.0, 60.0, 90.0]
+            .iter()
+            .map(|&x| Point::new(x, 0.0, 0.0))
+            .collect::<Vec<_>>();
+        Scenario {
+            name: "line".into(),
+            origin: None,
+            min_soc: 0.2,
+            safety_margin_s: 10.0,
+            max_leg_to_station_s: None,
+            uavs: vec![Uav {
+                id: 1,
+                speed_mps: 1.0,
+                max_flight_time_s: 100.0,
+                soc: 1.0,
+                route: Route {
+                    seqs: vec![None; points.len()],
+                    points,
+                },
+                mission: None,
+            }],
+            stations: vec![Station {
+                id: 201,
+                position: Point::new(60.0, 5.0, 0.0),
+                batteries: 1,
+                swap_time_s: 20.0,
+            }],
+        }
+    }
+
+    #[test]
+    fn a_swap_takes_the_times_and_charges_of_the_model() {
+        let scn = line();
+        let tr = simulate(&scn, 0, &[(2, 0)]);
+        let s = tr.swaps[0];
+        assert_eq!(
+            (s.depart_s, s.arrive_station_s, s.swap_end_s, s.resume_s),
+            (60.0, 65.0, 85.0, 90.0)
+        );
+        assert!((s.soc_at_station - 0.35).abs() < 1e-12);
+        assert!((s.energy_soc - 0.1).abs() < 1e-12);
+        // Back at P2 with 1 - 0.05, then 30 s to P3.
+        assert!((tr.planned_time_s - 120.0).abs() < 1e-12);
+        assert!((tr.min_soc - 0.35).abs() < 1e-12);
+        assert_eq!(tr.arrivals.len(), 3 + 2);
+        let (v, _) = validate(&scn, &[vec![(2, 0)]]);
+        assert!(v.is_empty(), "{v:?}");
+    }
+
+    #[test]
+    fn validate_names_each_broken_rule() {
+        let mut scn = line();
+        // No swap: P3 reached with SoC 0.1.
+        let (v, _) = validate(&scn, &[vec![]]);
+        assert!(
+            matches!(
+                v[..],
+                [Violation::LowSoc {
+                    arrival: Arrival::Point { k: 3 },
+                    ..
+                }]
+            ),
+            "{v:?}"
+        );
+        // Two swaps on one battery.
+        let (v, _) = validate(&scn, &[vec![(1, 0), (2, 0)]]);
+        assert!(
+            v.iter()
+                .any(|x| matches!(x, Violation::Batteries { swaps: 2, .. })),
+            "{v:?}"
+        );
+        // With two batteries and 100 s margins their windows, arriving at
+        // 60.4 s and 145.8 s, overlap.
+        scn.stations[0].batteries = 2;
+        scn.safety_margin_s = 100.0;
+        let (v, _) = validate(&scn, &[vec![(1, 0), (2, 0)]]);
+        assert!(
+            v.iter().any(|x| matches!(x, Violation::Windows { .. })),
+            "{v:?}"
+        );
+        // Rule 4.
+        scn.safety_margin_s = 10.0;
+        scn.max_leg_to_station_s = Some(4.0);
+        let (v, _) = validate(&scn, &[vec![(2, 0)]]);
+        assert!(
+            v.iter()
+                .any(|x| matches!(x, Violation::LegTooLong { k: 2, .. })),
+            "{v:?}"
+        );
+        // Malformed: k at the last point, and ks not increasing.
+        let (v, t) = validate(&scn, &[vec![(3, 0)]]);
+        assert!(matches!(v[..], [Violation::Malformed(_)]) && t.is_none());
+        let (v, _) = validate(&scn, &[vec![(2, 0), (1, 0)]]);
+        assert!(matches!(v[..], [Violation::Malformed(_)]));
+    }
+
+    #[test]
+    fn touching_windows_do_not_overlap() {
+        assert!(!crate::model::windows_overlap([0.0, 10.0], [10.0, 20.0]));
+        assert!(!crate::model::windows_overlap(
+            [0.0, 10.0],
+            [10.0 - 5e-10, 20.0]
+        ));
+        assert!(crate::model::windows_overlap([0.0, 10.0], [9.99, 20.0]));
+    }
 }

@@ -99,6 +99,10 @@ pub fn plan_file(scn: &Scenario, sol: &Solution) -> PlanFile {
 }
 
 /// `m:ss`, as the paper's schedules print times.
+///
+/// ```
+/// assert_eq!(planner::report::min_sec(731.2), "12:11");
+/// ```
 pub fn min_sec(t: f64) -> String {
     let s = t.max(0.0).round() as u64;
     format!("{}:{:02}", s / 60, s % 60)

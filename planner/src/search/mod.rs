@@ -85,7 +85,7 @@ impl Planner {
     /// let sol = Planner::new(Limits::default()).solve(&scn);
     /// assert_eq!(sol.status, shared_types::PlanStatus::Optimal);
     /// // 90 s of flight on a 100 s battery above 20 %: one swap, after P2 at
-/// // (60, 0), 5 m from the station there and back.
+    /// // (60, 0), 5 m from the station there and back.
     /// assert_eq!(sol.swaps[0], vec![(2, 0)]);
     /// assert!((sol.energy - 0.1).abs() < 1e-12);
     /// ```

@@ -223,3 +223,91 @@ pub fn relax_uav(scn: &Scenario, ui: usize) -> UavTable {
         by_value,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::from_toml;
+
+    fn scn(text: &str) -> Scenario {
+        from_toml(text, "t.toml".as_ref(), ".".as_ref(), "t").expect("valid scenario")
+    }
+
+    const LINE: &str = r#"
+        frame = "local"
+        [planner]
+        min_soc = 0.2
+        safety_margin_s = 0.0
+        [[uav]]
+        id = 1
+        speed_mps = 1.0
+        max_flight_time_s = 100.0
+        soc = 1.0
+        position = [0.0, 0.0, 0.0]
+        waypoints = [[30.0, 0.0, 0.0], [60.0, 0.0, 0.0], [90.0, 0.0, 0.0], [120.0, 0.0, 0.0], [150.0, 0.0, 0.0]]
+        [[station]]
+        id = 201
+        position = [60.0, 5.0, 0.0]
+        batteries = 5
+        swap_time_s = 10.0
+        [[station]]
+        id = 202
+        position = [120.0, 1.0, 0.0]
+        batteries = 5
+        swap_time_s = 10.0
+    "#;
+
+    #[test]
+    fn cost_to_go_is_the_cheapest_way_to_finish_alone() {
+        let t = relax_uav(&scn(LINE), 0);
+        assert_eq!(t.n, 5);
+        // 150 s of flight, 80 s usable per battery: one swap will not do
+        // unless it is at P2 or later... P2 (60 s used) to P5 is 90 s: too
+        // long; P4 at 120 s is beyond the first battery. So two swaps: P2 at
+        // 201 (0.1) and P4 at 202 (0.02).
+        assert!((t.start_h - 0.12).abs() < 1e-12, "{}", t.start_h);
+        assert_eq!(t.start_swaps, 2);
+        // After the swap at (P4, 202) the UAV finishes without another.
+        let o = t
+            .options
+            .iter()
+            .find(|o| o.k == 4 && o.station == 1)
+            .unwrap();
+        assert_eq!(o.h, 0.0);
+        assert_eq!(o.h_swaps, 0);
+        // by_value starts with the cheapest way on.
+        let first = &t.options[t.by_value[0] as usize];
+        assert!(
+            first.value()
+                <= t.options
+                    .iter()
+                    .filter(|o| o.h.is_finite())
+                    .map(|o| o.value())
+                    .fold(f64::INFINITY, f64::min)
+                    + 1e-15
+        );
+    }
+
+    #[test]
+    fn options_respect_batteries_and_the_leg_limit() {
+        let text = LINE.replace(
+            "batteries = 5\n        swap_time_s = 10.0\n        [[station]]",
+            "batteries = 0\n        swap_time_s = 10.0\n        [[station]]",
+        );
+        let t = relax_uav(&scn(&text), 0);
+        assert!(
+            t.options.iter().all(|o| o.station == 1),
+            "station 201 has no batteries"
+        );
+        let text = LINE.replace(
+            "safety_margin_s = 0.0",
+            "safety_margin_s = 0.0\n        max_leg_to_station_s = 2.0",
+        );
+        let t = relax_uav(&scn(&text), 0);
+        assert!(t.options.iter().all(|o| o.to_t <= 2.0));
+        assert!(
+            !t.start_h.is_finite(),
+            "only the 1 m leg at P4 is allowed: not enough"
+        );
+    }
+}
