@@ -1,0 +1,2 @@
+//! Sans-IO MAVLink protocol machines (mission transfer, commands with
+//! acknowledgement and retry).

@@ -1,0 +1,1 @@
+//! A PX4-like vehicle and Droneport station simulator.
