@@ -1,1 +1,12 @@
-//! A PX4-like vehicle and Droneport station simulator.
+//! A PX4-like vehicle and Droneport station simulator: a sans-IO core
+//! ([`vehicle`], [`station`], [`world`]) driven by the `droneport-sim`
+//! binary's UDP shell, so the behaviour is unit-tested without sockets.
+
+pub mod mav;
+pub mod station;
+pub mod vehicle;
+pub mod world;
+
+pub use station::{Station, SwapDone};
+pub use vehicle::{Landed, Mode, SimTime, Vehicle, VehicleConfig};
+pub use world::{Node, World, WorldConfig};

@@ -1,0 +1,102 @@
+//! A third-party subscriber of the Droneport contract: logs every vehicle
+//! state, station state and plan it sees. Run beside a bridge and planner:
+//! `cargo run -p shared_types --example monitor [PREFIX]`; Ctrl-C stops it.
+
+use iceoryx2::prelude::*;
+use shared_types::ipc::*;
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let prefix = std::env::args().nth(1);
+    let names = ServiceNames::new(prefix.as_deref().unwrap_or(DEFAULT_PREFIX))?;
+
+    let node = NodeBuilder::new().create::<ipc::Service>()?;
+    let vehicles = vehicle_state_service(&node, &names)?;
+    let vehicle_sub = subscriber(&vehicles, &VEHICLE_STATE_QOS)?;
+    let stations = station_state_service(&node, &names)?;
+    let station_sub = subscriber(&stations, &STATION_STATE_QOS)?;
+    let plans = plan_service(&node, &names)?;
+    let plan_sub = subscriber(&plans, &PLAN_QOS)?;
+
+    let vehicle_wake = event_service(&node, names.vehicle_state())?
+        .listener_builder()
+        .create()?;
+    let station_wake = event_service(&node, names.station_state())?
+        .listener_builder()
+        .create()?;
+    let plan_wake = event_service(&node, names.plan())?
+        .listener_builder()
+        .create()?;
+
+    let waitset = WaitSetBuilder::new().create::<ipc::Service>()?;
+    let _v = waitset.attach_notification(&vehicle_wake)?;
+    let _s = waitset.attach_notification(&station_wake)?;
+    let _p = waitset.attach_notification(&plan_wake)?;
+    // Wakes on silence too, so history and stray samples are drained.
+    let _tick = waitset.attach_interval(core::time::Duration::from_secs(1))?;
+    tracing::info!("monitoring {names}");
+
+    waitset.wait_and_process(|_| {
+        for l in [&vehicle_wake, &station_wake, &plan_wake] {
+            let _ = l.try_wait(|_| {});
+        }
+        // A refused sample has been logged already; go on with the next.
+        loop {
+            match receive_state(&vehicle_sub) {
+                Ok(Some(v)) => tracing::info!(
+                    sysid = v.sysid,
+                    soc = v.soc,
+                    seq = v.mission_seq,
+                    version = v.state_version,
+                    "vehicle"
+                ),
+                Ok(None) => break,
+                Err(ReceiveMsgError::Receive(e)) => {
+                    tracing::error!("{e}");
+                    break;
+                }
+                Err(_) => {}
+            }
+        }
+        loop {
+            match receive_state(&station_sub) {
+                Ok(Some(s)) => tracing::info!(
+                    sysid = s.sysid,
+                    charged = s.charged,
+                    busy = s.busy,
+                    "station"
+                ),
+                Ok(None) => break,
+                Err(ReceiveMsgError::Receive(e)) => {
+                    tracing::error!("{e}");
+                    break;
+                }
+                Err(_) => {}
+            }
+        }
+        loop {
+            match receive_msg::<_, PlanMsg>(&plan_sub) {
+                Ok(Some(p)) => tracing::info!(
+                    plan = p.plan_id,
+                    based_on = p.based_on_state_version,
+                    status = p.status.as_str(),
+                    swaps = p.swaps.len(),
+                    "plan"
+                ),
+                Ok(None) => break,
+                Err(ReceiveMsgError::Receive(e)) => {
+                    tracing::error!("{e}");
+                    break;
+                }
+                Err(_) => {}
+            }
+        }
+        CallbackProgression::Continue
+    })?;
+    Ok(())
+}

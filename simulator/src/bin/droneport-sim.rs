@@ -1,0 +1,217 @@
+//! `droneport-sim`: the simulator's UDP shell. Each vehicle listens on its
+//! own port like a PX4 SITL instance's API link (base-port + i) and each
+//! station on station-base-port + j; a socket replies to the last sender and
+//! sends nothing until a client has spoken. Simulated time runs at
+//! `--speedup` times wall time; the core steps at a fixed simulated dt.
+
+use anyhow::{Context, Result, bail};
+use clap::Parser;
+use mavlink::dialects::common::MavMessage;
+use simulator::mav;
+use simulator::world::{Node, World, WorldConfig};
+use std::net::{SocketAddr, UdpSocket};
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+#[derive(Parser, Debug)]
+#[command(
+    version,
+    about = "PX4-like vehicle and Droneport station simulator (MAVLink 2 over UDP)"
+)]
+struct Args {
+    /// Scenario TOML (FORMAT.md); default: the built-in survey.
+    #[arg(long)]
+    scenario: Option<PathBuf>,
+    /// Simulated seconds per wall-clock second.
+    #[arg(long, default_value_t = 1.0)]
+    speedup: f64,
+    /// UDP port of vehicle 0; vehicle i listens on base-port + i.
+    #[arg(long, default_value_t = 14540)]
+    base_port: u16,
+    /// UDP port of station 0; station j listens on station-base-port + j.
+    #[arg(long, default_value_t = 14600)]
+    station_base_port: u16,
+    /// Address to bind.
+    #[arg(long, default_value = "127.0.0.1")]
+    bind: String,
+    /// Stop after this many simulated seconds (default: run until killed).
+    #[arg(long)]
+    duration_s: Option<f64>,
+    /// Simulation step, simulated seconds (<= 0.02 keeps 50 Hz positions).
+    #[arg(long, default_value_t = 0.02)]
+    dt: f64,
+    /// A battery swap reboots the flight controller (current item reset).
+    #[arg(long)]
+    power_cycle: bool,
+    /// Time for a station slot to charge from empty to full, simulated
+    /// seconds; 0 disables charging (the planner's battery model).
+    #[arg(long, default_value_t = 0.0)]
+    charge_time_s: f64,
+    /// PX4 SITL start-up timing: first heartbeat at 1.5 s, position and
+    /// arming from 3 s (simulated).
+    #[arg(long)]
+    px4_boot: bool,
+    /// Do not require a GCS heartbeat to arm (and no data-link-loss failsafe).
+    #[arg(long)]
+    no_gcs_required: bool,
+}
+
+/// One UDP endpoint of a simulated system.
+struct Link {
+    sock: UdpSocket,
+    node: Node,
+    peer: Option<SocketAddr>,
+    seq: u8,
+}
+
+impl Link {
+    fn send(&mut self, ids: (u8, u8), msg: &MavMessage) {
+        let Some(peer) = self.peer else {
+            return;
+        };
+        let bytes = match (self.node, msg) {
+            (Node::Station(_), MavMessage::BATTERY_STATUS(_)) => {
+                mav::encode_station_battery(ids.0, ids.1, self.seq, msg)
+            }
+            _ => mav::encode(ids.0, ids.1, self.seq, msg),
+        };
+        self.seq = self.seq.wrapping_add(1);
+        if let Err(e) = self.sock.send_to(&bytes, peer) {
+            tracing::debug!(?peer, "send failed: {e}");
+        }
+    }
+}
+
+fn main() -> Result<()> {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let args = Args::parse();
+    if !(args.speedup > 0.0 && args.speedup.is_finite()) {
+        bail!("--speedup must be a positive number");
+    }
+    if !(args.dt > 0.0 && args.dt <= 1.0) {
+        bail!("--dt must be in (0, 1]");
+    }
+    let scenario = match &args.scenario {
+        Some(p) => {
+            planner::scenario::load(p).with_context(|| format!("loading {}", p.display()))?
+        }
+        None => planner::generate::builtin_survey().context("built-in survey")?,
+    };
+    let config = WorldConfig {
+        charge_rate_per_s: if args.charge_time_s > 0.0 {
+            1.0 / args.charge_time_s
+        } else {
+            0.0
+        },
+        power_cycle_on_swap: args.power_cycle,
+        ..WorldConfig::default()
+    };
+    let mut world = World::from_scenario(&scenario, config);
+    for v in &mut world.vehicles {
+        if args.no_gcs_required {
+            v.config.require_gcs = false;
+        }
+        if args.px4_boot {
+            v.config = v.config.clone().with_px4_boot();
+        }
+    }
+
+    let mut links = Vec::new();
+    let nodes = (0..world.vehicles.len())
+        .map(|i| (Node::Vehicle(i), args.base_port as usize + i))
+        .chain(
+            (0..world.stations.len())
+                .map(|j| (Node::Station(j), args.station_base_port as usize + j)),
+        );
+    for (node, port) in nodes {
+        let port = u16::try_from(port).context("port out of range")?;
+        let addr = format!("{}:{port}", args.bind);
+        let sock = UdpSocket::bind(&addr).with_context(|| format!("binding {addr}"))?;
+        sock.set_nonblocking(true)?;
+        let ids = world.ids(node);
+        tracing::info!(sysid = ids.0, ?node, %addr, "listening");
+        links.push(Link {
+            sock,
+            node,
+            peer: None,
+            seq: 0,
+        });
+    }
+    tracing::info!(
+        scenario = %scenario.name,
+        vehicles = world.vehicles.len(),
+        stations = world.stations.len(),
+        speedup = args.speedup,
+        "simulation running"
+    );
+
+    let start = Instant::now();
+    // Simulated time that wall time 0 maps to; raised when the loop falls behind.
+    let mut sim_offset = 0.0;
+    let mut buf = [0u8; 65536];
+    loop {
+        if args.duration_s.is_some_and(|d| world.now() >= d) {
+            break;
+        }
+        let mut busy = false;
+        for link in &mut links {
+            loop {
+                match link.sock.recv_from(&mut buf) {
+                    Ok((n, from)) => {
+                        busy = true;
+                        link.peer = Some(from);
+                        for (hdr, msg) in mav::decode_all(&buf[..n]) {
+                            let node = link.node;
+                            let replies =
+                                world.handle(node, &msg, (hdr.system_id as u8, hdr.component_id));
+                            let ids = world.ids(node);
+                            for r in &replies {
+                                link.send(ids, r);
+                            }
+                        }
+                    }
+                    Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => break,
+                    Err(e) => {
+                        // ICMP port unreachable from a vanished peer shows up here.
+                        tracing::debug!("recv: {e}");
+                        break;
+                    }
+                }
+            }
+        }
+        let target = sim_offset + start.elapsed().as_secs_f64() * args.speedup;
+        if target - world.now() > 1.0 + 50.0 * args.dt {
+            tracing::warn!(
+                lag_s = target - world.now(),
+                "simulation falling behind; dropping time"
+            );
+            sim_offset -= target - world.now() - args.dt;
+        }
+        let target = sim_offset + start.elapsed().as_secs_f64() * args.speedup;
+        let mut steps = 0;
+        while world.now() + args.dt <= target + 1e-9 && steps < 50 {
+            for (node, msg) in world.step(args.dt) {
+                let ids = world.ids(node);
+                let li = match node {
+                    Node::Vehicle(i) => i,
+                    Node::Station(j) => world.vehicles.len() + j,
+                };
+                links[li].send(ids, &msg);
+            }
+            steps += 1;
+            busy = true;
+        }
+        if !busy {
+            let until_next = (world.now() + args.dt - target) / args.speedup;
+            std::thread::sleep(Duration::from_secs_f64(until_next.clamp(0.0, 0.002)));
+        }
+    }
+    tracing::info!(sim_s = world.now(), "simulation finished");
+    Ok(())
+}

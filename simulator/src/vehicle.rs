@@ -1,0 +1,1376 @@
+//! A PX4-like multicopter, sans IO: [`Vehicle::handle`] answers MAVLink
+//! messages, [`Vehicle::step`] flies, drains the battery and emits telemetry.
+//! Everything runs on simulated seconds ([`SimTime`]) so the shell can
+//! accelerate time consistently.
+//!
+//! Behaviour follows `../shared/notes/px4-mavlink.md`. Choices where PX4 has
+//! parameters (documented so the bridge can rely on them):
+//! - all motion (climb, cruise, descent) is at the vehicle's speed, in
+//!   straight lines, so flight times match the planner's model exactly;
+//! - terrain is flat at the home altitude;
+//! - data-link loss (no HEARTBEAT from another system for
+//!   [`VehicleConfig::dll_timeout_s`]) while flying triggers Return, as SITL
+//!   with `NAV_DLL_ACT = 2`; arming is refused while no such heartbeat is
+//!   fresh (PX4's "no connection to the GCS" preflight check);
+//! - battery failsafe: warning at 15 %, Return at 7 %, Land at 5 %;
+//! - auto-disarm 2 s after touchdown (`COM_DISARM_LAND`) and 10 s after arming
+//!   without taking off (`COM_DISARM_PRFLT`);
+//! - MISSION_ITEM_REACHED is sent for every item, DO_* items included (they
+//!   complete the moment they become current).
+
+// PX4 still sends the deprecated MISSION_REQUEST first, and tools still send
+// MISSION_ITEM and MISSION_SET_CURRENT: the simulator must speak them.
+#![allow(deprecated)]
+
+use crate::mav::{cmd_from_u16, frame_from_u8};
+use mavlink::Message;
+use mavlink::dialects::common::*;
+use planner::model::Point;
+use planner::model::geo::EnuFrame;
+use shared_types::{MavCmd as Cmd, MavFrame as Frame, MissionItem};
+
+/// Simulated seconds since the simulation started.
+pub type SimTime = f64;
+
+/// PX4 custom_mode values (main mode AUTO = 4 in bits 16..24, sub mode in 24..32).
+pub mod custom_mode {
+    pub const AUTO_TAKEOFF: u32 = 0x0204_0000;
+    pub const AUTO_LOITER: u32 = 0x0304_0000;
+    pub const AUTO_MISSION: u32 = 0x0404_0000;
+    pub const AUTO_RTL: u32 = 0x0504_0000;
+    pub const AUTO_LAND: u32 = 0x0604_0000;
+}
+
+/// Flight mode (the AUTO sub modes the bridge uses).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// AUTO.LOITER ("Hold"): hover, or fly to a DO_REPOSITION target.
+    Hold,
+    Mission,
+    Rtl,
+    Land,
+}
+
+impl Mode {
+    pub fn custom_mode(self) -> u32 {
+        match self {
+            Mode::Hold => custom_mode::AUTO_LOITER,
+            Mode::Mission => custom_mode::AUTO_MISSION,
+            Mode::Rtl => custom_mode::AUTO_RTL,
+            Mode::Land => custom_mode::AUTO_LAND,
+        }
+    }
+}
+
+/// EXTENDED_SYS_STATE landed state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Landed {
+    OnGround = 1,
+    InAir = 2,
+    Takeoff = 3,
+    Landing = 4,
+}
+
+/// Tunables; the defaults are PX4's.
+#[derive(Debug, Clone)]
+pub struct VehicleConfig {
+    /// Data-link-loss timeout (`COM_DL_LOSS_T`).
+    pub dll_timeout_s: f64,
+    /// Refuse to arm without a fresh GCS heartbeat.
+    pub require_gcs: bool,
+    pub battery_failsafe: bool,
+    /// Mission protocol: re-request an item after this long.
+    pub item_timeout_s: f64,
+    /// Mission protocol: give up after this many re-requests.
+    pub max_retries: u32,
+    /// Mission protocol: give up after this long without progress.
+    pub protocol_timeout_s: f64,
+    /// Auto-disarm after touchdown.
+    pub disarm_land_s: f64,
+    /// Auto-disarm when armed on the ground without taking off.
+    pub disarm_preflight_s: f64,
+    /// Start-up: silent (and deaf) until this sim time, as PX4 booting
+    /// (about 1.5 s on SITL; 0 in the core so tests start at once).
+    pub boot_heartbeat_s: f64,
+    /// Start-up: position, battery and home only from this sim time, and no
+    /// arming before it (about 3 s on SITL).
+    pub boot_position_s: f64,
+}
+
+impl VehicleConfig {
+    /// PX4 SITL's start-up timing (`../shared/notes/px4-mavlink.md`).
+    pub fn with_px4_boot(mut self) -> Self {
+        self.boot_heartbeat_s = 1.5;
+        self.boot_position_s = 3.0;
+        self
+    }
+}
+
+impl Default for VehicleConfig {
+    fn default() -> Self {
+        VehicleConfig {
+            dll_timeout_s: 10.0,
+            require_gcs: true,
+            battery_failsafe: true,
+            item_timeout_s: 0.25,
+            max_retries: 5,
+            protocol_timeout_s: 1.5,
+            disarm_land_s: 2.0,
+            disarm_preflight_s: 10.0,
+            boot_heartbeat_s: 0.0,
+            boot_position_s: 0.0,
+        }
+    }
+}
+
+/// Battery failsafe thresholds (SoC).
+pub const BAT_LOW: f64 = 0.15;
+pub const BAT_CRITICAL: f64 = 0.07;
+pub const BAT_EMERGENCY: f64 = 0.05;
+
+/// A mission upload in progress (the vehicle pulls items).
+#[derive(Debug, Clone)]
+struct Upload {
+    peer: (u8, u8),
+    count: u16,
+    items: Vec<MissionItem>,
+    last_request: SimTime,
+    last_progress: SimTime,
+    retries: u32,
+}
+
+/// What the current mission item still needs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Step {
+    Goto(Point),
+    Wait(f64),
+    Descend,
+    Stay,
+}
+
+/// One simulated PX4 vehicle.
+#[derive(Debug, Clone)]
+pub struct Vehicle {
+    pub sysid: u8,
+    pub compid: u8,
+    pub config: VehicleConfig,
+    frame: EnuFrame,
+    /// Altitude of the frame origin (AMSL altitudes are relative to it).
+    origin_alt: f64,
+    pub pos: Point,
+    pub vel: Point,
+    pub home: Point,
+    pub speed_mps: f64,
+    pub max_flight_time_s: f64,
+    /// State of charge 0..=1.
+    pub soc: f64,
+    pub armed: bool,
+    pub mode: Mode,
+    pub landed: Landed,
+    mission: Vec<MissionItem>,
+    mission_id: u32,
+    current: u16,
+    /// Remaining work of the current item (`None`: not started yet).
+    item_step: Option<Step>,
+    mission_done: bool,
+    hold_target: Option<Point>,
+    /// Mode-level descent (Land, RTL after arriving home).
+    descending: bool,
+    upload: Option<Upload>,
+    /// PX4 asks for the first item with the legacy MISSION_REQUEST until it
+    /// has seen a MISSION_ITEM_INT on the link.
+    link_uses_int: bool,
+    last_gcs_heartbeat: Option<SimTime>,
+    dll_triggered: bool,
+    bat_level: u8,
+    touchdown_at: Option<SimTime>,
+    armed_at: SimTime,
+    heading_cdeg: u16,
+    next_hb: SimTime,
+    next_pos: SimTime,
+    next_slow: SimTime,
+    last_sent_current: Option<u16>,
+}
+
+fn deg_e7(d: f64) -> i32 {
+    (d * 1e7).round() as i32
+}
+
+fn is_global(frame: u8) -> bool {
+    Frame::ROUTE.contains(&frame)
+}
+
+/// FNV-1a over the items: PX4's opaque id is a CRC of the mission; equal
+/// missions get equal ids, and 0 means "no mission".
+fn mission_hash(items: &[MissionItem]) -> u32 {
+    if items.is_empty() {
+        return 0;
+    }
+    let mut h: u32 = 0x811c_9dc5;
+    let mut eat = |b: &[u8]| {
+        for x in b {
+            h ^= *x as u32;
+            h = h.wrapping_mul(0x0100_0193);
+        }
+    };
+    for it in items {
+        eat(&it.command.to_le_bytes());
+        eat(&[it.frame, it.autocontinue as u8]);
+        for p in it.params {
+            eat(&p.to_bits().to_le_bytes());
+        }
+    }
+    h.max(1)
+}
+
+/// A MISSION_ITEM_INT in the form the vehicle stores it.
+pub fn item_from_int(d: &MISSION_ITEM_INT_DATA) -> MissionItem {
+    let frame = d.frame as u8;
+    let (p5, p6) = if is_global(frame) {
+        (d.x as f64 / 1e7, d.y as f64 / 1e7)
+    } else {
+        (d.x as f64, d.y as f64)
+    };
+    MissionItem {
+        seq: d.seq,
+        current: d.current != 0,
+        frame,
+        command: d.command as u16,
+        params: [
+            d.param1 as f64,
+            d.param2 as f64,
+            d.param3 as f64,
+            d.param4 as f64,
+            p5,
+            p6,
+            d.z as f64,
+        ],
+        autocontinue: d.autocontinue != 0,
+    }
+}
+
+/// The MISSION_ITEM_INT for a stored item (unknown command or frame: `None`).
+pub fn item_to_int(it: &MissionItem, target: (u8, u8)) -> Option<MISSION_ITEM_INT_DATA> {
+    let (x, y) = if is_global(it.frame) {
+        (deg_e7(it.params[4]), deg_e7(it.params[5]))
+    } else {
+        (it.params[4] as i32, it.params[5] as i32)
+    };
+    Some(MISSION_ITEM_INT_DATA {
+        param1: it.params[0] as f32,
+        param2: it.params[1] as f32,
+        param3: it.params[2] as f32,
+        param4: it.params[3] as f32,
+        x,
+        y,
+        z: it.params[6] as f32,
+        seq: it.seq,
+        command: cmd_from_u16(it.command)?,
+        target_system: target.0,
+        target_component: target.1,
+        frame: frame_from_u8(it.frame)?,
+        current: it.current as u8,
+        autocontinue: it.autocontinue as u8,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+    })
+}
+
+/// A command's fields, whether it came as COMMAND_LONG or COMMAND_INT.
+struct Command {
+    command: MavCmd,
+    p: [f32; 4],
+    /// Latitude and longitude in degrees (NaN: keep current), altitude.
+    lat: f64,
+    lon: f64,
+    alt: f64,
+}
+
+impl Vehicle {
+    /// A disarmed vehicle on the ground at `home` (local ENU point of `frame`).
+    pub fn new(
+        sysid: u8,
+        frame: EnuFrame,
+        origin_alt: f64,
+        home: Point,
+        speed_mps: f64,
+        max_flight_time_s: f64,
+        soc: f64,
+    ) -> Self {
+        Vehicle {
+            sysid,
+            compid: 1,
+            config: VehicleConfig::default(),
+            frame,
+            origin_alt,
+            pos: home,
+            vel: Point::zeros(),
+            home,
+            speed_mps,
+            max_flight_time_s,
+            soc,
+            armed: false,
+            mode: Mode::Hold,
+            landed: Landed::OnGround,
+            mission: Vec::new(),
+            mission_id: 0,
+            current: 0,
+            item_step: None,
+            mission_done: false,
+            hold_target: None,
+            descending: false,
+            upload: None,
+            link_uses_int: false,
+            last_gcs_heartbeat: None,
+            dll_triggered: false,
+            bat_level: 0,
+            touchdown_at: None,
+            armed_at: 0.0,
+            heading_cdeg: 0,
+            next_hb: 0.0,
+            next_pos: 0.0,
+            next_slow: 0.0,
+            last_sent_current: None,
+        }
+    }
+
+    /// Stores a mission as if it had been uploaded (scenario start-up).
+    pub fn set_mission(&mut self, items: Vec<MissionItem>) {
+        self.mission = items
+            .into_iter()
+            .enumerate()
+            .map(|(i, mut it)| {
+                it.seq = i as u16;
+                it
+            })
+            .collect();
+        self.mission_id = mission_hash(&self.mission);
+        self.current = 0;
+        self.item_step = None;
+        self.mission_done = false;
+    }
+
+    pub fn mission(&self) -> &[MissionItem] {
+        &self.mission
+    }
+
+    pub fn mission_id(&self) -> u32 {
+        self.mission_id
+    }
+
+    pub fn current(&self) -> u16 {
+        self.current
+    }
+
+    /// Geodetic position `[lat_deg, lon_deg, alt_m above the origin]`.
+    pub fn geodetic(&self) -> [f64; 3] {
+        self.frame.to_geodetic(&self.pos)
+    }
+
+    fn ground_z(&self) -> f64 {
+        self.home.z
+    }
+
+    fn on_ground(&self) -> bool {
+        self.landed == Landed::OnGround
+    }
+
+    /// A battery swap: the new pack's charge. With `power_cycle` the flight
+    /// controller reboots: the mission is kept, the current item reset, the
+    /// mode back to Hold (as a real Droneport swap may do).
+    pub fn swap_battery(&mut self, soc: f64, power_cycle: bool) {
+        self.soc = soc;
+        self.bat_level = 0;
+        if power_cycle {
+            self.armed = false;
+            self.mode = Mode::Hold;
+            self.current = 0;
+            self.item_step = None;
+            self.mission_done = false;
+            self.upload = None;
+            self.link_uses_int = false;
+        }
+    }
+
+    // ---------------------------------------------------------------- handle
+
+    /// Reacts to one message from `from` = (sysid, compid); returns replies.
+    pub fn handle(&mut self, msg: &MavMessage, from: (u8, u8), now: SimTime) -> Vec<MavMessage> {
+        if from.0 == self.sysid || now < self.config.boot_heartbeat_s {
+            return Vec::new();
+        }
+        if let Some(t) = msg.target_system_id()
+            && t != 0
+            && t != self.sysid
+        {
+            return Vec::new();
+        }
+        let mut out = Vec::new();
+        match msg {
+            MavMessage::HEARTBEAT(_) => {
+                self.last_gcs_heartbeat = Some(now);
+                self.dll_triggered = false;
+            }
+            MavMessage::COMMAND_LONG(c) => {
+                let cmd = Command {
+                    command: c.command,
+                    p: [c.param1, c.param2, c.param3, c.param4],
+                    lat: c.param5 as f64,
+                    lon: c.param6 as f64,
+                    alt: c.param7 as f64,
+                };
+                let r = self.command(&cmd, now, &mut out);
+                out.push(self.ack(c.command, r, from));
+            }
+            MavMessage::COMMAND_INT(c) => {
+                let ll = |v: i32| if v == 0 { f64::NAN } else { v as f64 / 1e7 };
+                let cmd = Command {
+                    command: c.command,
+                    p: [c.param1, c.param2, c.param3, c.param4],
+                    lat: ll(c.x),
+                    lon: ll(c.y),
+                    alt: c.z as f64,
+                };
+                let r = self.command(&cmd, now, &mut out);
+                out.push(self.ack(c.command, r, from));
+            }
+            MavMessage::MISSION_COUNT(c) => self.on_count(c, from, now, &mut out),
+            MavMessage::MISSION_ITEM_INT(d)
+                if d.mission_type == MavMissionType::MAV_MISSION_TYPE_MISSION =>
+            {
+                self.link_uses_int = true;
+                self.on_item(item_from_int(d), from, now, &mut out);
+            }
+            MavMessage::MISSION_ITEM(d)
+                if d.mission_type == MavMissionType::MAV_MISSION_TYPE_MISSION =>
+            {
+                let it = MissionItem {
+                    seq: d.seq,
+                    current: d.current != 0,
+                    frame: d.frame as u8,
+                    command: d.command as u16,
+                    params: [
+                        d.param1 as f64,
+                        d.param2 as f64,
+                        d.param3 as f64,
+                        d.param4 as f64,
+                        d.x as f64,
+                        d.y as f64,
+                        d.z as f64,
+                    ],
+                    autocontinue: d.autocontinue != 0,
+                };
+                self.on_item(it, from, now, &mut out);
+            }
+            MavMessage::MISSION_REQUEST_LIST(d) => {
+                let count = if d.mission_type == MavMissionType::MAV_MISSION_TYPE_MISSION {
+                    self.mission.len() as u16
+                } else {
+                    0
+                };
+                out.push(MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+                    count,
+                    target_system: from.0,
+                    target_component: from.1,
+                    mission_type: d.mission_type,
+                    opaque_id: if count > 0 { self.mission_id } else { 0 },
+                }));
+            }
+            MavMessage::MISSION_REQUEST_INT(d) => {
+                self.serve_item(d.seq, d.mission_type, from, &mut out)
+            }
+            MavMessage::MISSION_REQUEST(d) => {
+                self.serve_item(d.seq, d.mission_type, from, &mut out)
+            }
+            MavMessage::MISSION_ACK(_) => {} // end of a download: nothing to keep
+            MavMessage::MISSION_CLEAR_ALL(d) => {
+                if d.mission_type == MavMissionType::MAV_MISSION_TYPE_MISSION
+                    || d.mission_type == MavMissionType::MAV_MISSION_TYPE_ALL
+                {
+                    self.set_mission(Vec::new());
+                }
+                out.push(self.mission_ack(
+                    MavMissionResult::MAV_MISSION_ACCEPTED,
+                    from,
+                    d.mission_type,
+                ));
+                out.push(self.mission_current_msg());
+            }
+            MavMessage::MISSION_SET_CURRENT(d) => {
+                if (d.seq as usize) < self.mission.len() {
+                    self.set_current(d.seq);
+                }
+                out.push(self.mission_current_msg());
+            }
+            _ => {}
+        }
+        if out
+            .iter()
+            .any(|m| matches!(m, MavMessage::MISSION_CURRENT(_)))
+        {
+            self.last_sent_current = Some(self.current);
+        }
+        out
+    }
+
+    fn ack(&self, command: MavCmd, result: MavResult, to: (u8, u8)) -> MavMessage {
+        MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+            command,
+            result,
+            progress: 0,
+            result_param2: 0,
+            target_system: to.0,
+            target_component: to.1,
+        })
+    }
+
+    fn gcs_ok(&self, now: SimTime) -> bool {
+        !self.config.require_gcs
+            || self
+                .last_gcs_heartbeat
+                .is_some_and(|t| now - t <= self.config.dll_timeout_s)
+    }
+
+    fn arm(&mut self, now: SimTime) -> Result<(), MavResult> {
+        if self.armed {
+            return Ok(());
+        }
+        if now < self.config.boot_position_s {
+            return Err(MavResult::MAV_RESULT_TEMPORARILY_REJECTED);
+        }
+        if !self.gcs_ok(now) {
+            tracing::info!(sysid = self.sysid, "arming denied: no GCS heartbeat");
+            return Err(MavResult::MAV_RESULT_DENIED);
+        }
+        if self.soc <= BAT_CRITICAL {
+            return Err(MavResult::MAV_RESULT_DENIED);
+        }
+        self.armed = true;
+        self.armed_at = now;
+        self.touchdown_at = None;
+        self.dll_triggered = false;
+        tracing::info!(sysid = self.sysid, "armed");
+        Ok(())
+    }
+
+    fn disarm(&mut self, out: &mut Vec<MavMessage>) {
+        if !self.armed {
+            return;
+        }
+        self.armed = false;
+        self.vel = Point::zeros();
+        self.hold_target = None;
+        self.descending = false;
+        self.touchdown_at = None;
+        // PX4 resets the current mission item to 0 on disarm.
+        self.current = 0;
+        self.item_step = None;
+        self.mission_done = false;
+        if self.mode != Mode::Mission {
+            self.mode = Mode::Hold;
+        }
+        tracing::info!(sysid = self.sysid, "disarmed");
+        out.push(self.mission_current_msg());
+        self.last_sent_current = Some(self.current);
+    }
+
+    fn set_current(&mut self, seq: u16) {
+        self.current = seq;
+        self.item_step = None;
+        self.mission_done = false;
+    }
+
+    fn set_mode(&mut self, mode: Mode) {
+        if mode != self.mode {
+            tracing::info!(sysid = self.sysid, ?mode, "mode");
+        }
+        self.mode = mode;
+        self.descending = false;
+        self.hold_target = None;
+        if mode == Mode::Mission {
+            self.item_step = None;
+        }
+    }
+
+    fn command(&mut self, c: &Command, now: SimTime, out: &mut Vec<MavMessage>) -> MavResult {
+        use MavResult::*;
+        match c.command {
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => {
+                if c.p[0] >= 0.5 {
+                    if let Err(r) = self.arm(now) {
+                        return r;
+                    }
+                    if self.mode == Mode::Mission {
+                        self.item_step = None;
+                    }
+                    MAV_RESULT_ACCEPTED
+                } else if self.on_ground() || c.p[1] as i32 == 21196 {
+                    self.disarm(out);
+                    self.landed = Landed::OnGround;
+                    MAV_RESULT_ACCEPTED
+                } else {
+                    MAV_RESULT_DENIED
+                }
+            }
+            MavCmd::MAV_CMD_DO_SET_MODE => {
+                let custom = c.p[0] as u32 & 1 != 0;
+                if !custom || c.p[1] as u32 != 4 {
+                    return MAV_RESULT_UNSUPPORTED;
+                }
+                let mode = match c.p[2] as u32 {
+                    3 => Mode::Hold,
+                    4 => Mode::Mission,
+                    5 => Mode::Rtl,
+                    6 => Mode::Land,
+                    _ => return MAV_RESULT_UNSUPPORTED,
+                };
+                if mode == Mode::Mission && self.mission.is_empty() {
+                    return MAV_RESULT_DENIED;
+                }
+                if matches!(mode, Mode::Rtl | Mode::Land) && !self.armed {
+                    return MAV_RESULT_DENIED;
+                }
+                self.set_mode(mode);
+                MAV_RESULT_ACCEPTED
+            }
+            MavCmd::MAV_CMD_MISSION_START => {
+                let first = if c.p[0].is_finite() {
+                    c.p[0].max(0.0) as usize
+                } else {
+                    0
+                };
+                if self.mission.is_empty() || first >= self.mission.len() {
+                    return MAV_RESULT_DENIED;
+                }
+                if let Err(r) = self.arm(now) {
+                    return r;
+                }
+                self.set_mode(Mode::Mission);
+                self.set_current(first as u16);
+                out.push(self.mission_current_msg());
+                MAV_RESULT_ACCEPTED
+            }
+            MavCmd::MAV_CMD_DO_SET_MISSION_CURRENT => {
+                let seq = c.p[0];
+                if !seq.is_finite() || seq < 0.0 || seq as usize >= self.mission.len() {
+                    return MAV_RESULT_DENIED;
+                }
+                self.set_current(seq as u16);
+                out.push(self.mission_current_msg());
+                MAV_RESULT_ACCEPTED
+            }
+            MavCmd::MAV_CMD_DO_REPOSITION => {
+                if !self.armed {
+                    return MAV_RESULT_DENIED;
+                }
+                if c.p[1] as u32 & 1 == 0 && self.mode != Mode::Hold {
+                    return MAV_RESULT_DENIED;
+                }
+                let g = self.geodetic();
+                let lat = if c.lat.is_finite() { c.lat } else { g[0] };
+                let lon = if c.lon.is_finite() { c.lon } else { g[1] };
+                // PX4 takes the altitude as AMSL whatever the frame.
+                let alt = if c.alt.is_finite() {
+                    c.alt - self.origin_alt
+                } else {
+                    g[2]
+                };
+                let target = self.frame.to_local(lat, lon, alt);
+                self.set_mode(Mode::Hold);
+                self.hold_target = Some(target);
+                if self.on_ground() {
+                    self.landed = Landed::Takeoff;
+                }
+                MAV_RESULT_ACCEPTED
+            }
+            MavCmd::MAV_CMD_NAV_LAND => {
+                if !self.armed || self.on_ground() {
+                    return MAV_RESULT_DENIED;
+                }
+                self.set_mode(Mode::Land);
+                MAV_RESULT_ACCEPTED
+            }
+            MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH => {
+                if !self.armed {
+                    return MAV_RESULT_DENIED;
+                }
+                self.set_mode(Mode::Rtl);
+                MAV_RESULT_ACCEPTED
+            }
+            MavCmd::MAV_CMD_REQUEST_MESSAGE => {
+                match c.p[0] as u32 {
+                    242 => out.push(self.home_msg(now)),
+                    42 => out.push(self.mission_current_msg()),
+                    0 => out.push(self.heartbeat_msg()),
+                    _ => return MAV_RESULT_UNSUPPORTED,
+                }
+                MAV_RESULT_ACCEPTED
+            }
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => MAV_RESULT_ACCEPTED,
+            _ => MAV_RESULT_UNSUPPORTED,
+        }
+    }
+
+    // ------------------------------------------------------ mission protocol
+
+    fn mission_ack(&self, r: MavMissionResult, to: (u8, u8), t: MavMissionType) -> MavMessage {
+        MavMessage::MISSION_ACK(MISSION_ACK_DATA {
+            target_system: to.0,
+            target_component: to.1,
+            mavtype: r,
+            mission_type: t,
+            opaque_id: if r == MavMissionResult::MAV_MISSION_ACCEPTED {
+                self.mission_id
+            } else {
+                0
+            },
+        })
+    }
+
+    fn request(&self, seq: u16, to: (u8, u8)) -> MavMessage {
+        if self.link_uses_int {
+            MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
+                seq,
+                target_system: to.0,
+                target_component: to.1,
+                mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+            })
+        } else {
+            MavMessage::MISSION_REQUEST(MISSION_REQUEST_DATA {
+                seq,
+                target_system: to.0,
+                target_component: to.1,
+                mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+            })
+        }
+    }
+
+    fn on_count(
+        &mut self,
+        c: &MISSION_COUNT_DATA,
+        from: (u8, u8),
+        now: SimTime,
+        out: &mut Vec<MavMessage>,
+    ) {
+        use MavMissionResult::*;
+        if c.mission_type != MavMissionType::MAV_MISSION_TYPE_MISSION {
+            // No geofence or rally support: an empty one is fine.
+            let r = if c.count == 0 {
+                MAV_MISSION_ACCEPTED
+            } else {
+                MAV_MISSION_UNSUPPORTED
+            };
+            out.push(self.mission_ack(r, from, c.mission_type));
+            return;
+        }
+        if c.count == 0 {
+            self.set_mission(Vec::new());
+            out.push(self.mission_ack(MAV_MISSION_ACCEPTED, from, c.mission_type));
+            out.push(self.mission_current_msg());
+            return;
+        }
+        self.upload = Some(Upload {
+            peer: from,
+            count: c.count,
+            items: Vec::with_capacity(c.count as usize),
+            last_request: now,
+            last_progress: now,
+            retries: 0,
+        });
+        out.push(self.request(0, from));
+    }
+
+    fn on_item(
+        &mut self,
+        it: MissionItem,
+        from: (u8, u8),
+        now: SimTime,
+        out: &mut Vec<MavMessage>,
+    ) {
+        let Some(mut up) = self.upload.take() else {
+            return;
+        };
+        if up.peer != from {
+            self.upload = Some(up);
+            return;
+        }
+        let expected = up.items.len() as u16;
+        if it.seq != expected {
+            // Out of order: ask again for the one we need.
+            out.push(self.request(expected, from));
+            up.last_request = now;
+            self.upload = Some(up);
+            return;
+        }
+        up.items.push(it);
+        up.last_request = now;
+        up.last_progress = now;
+        up.retries = 0;
+        if up.items.len() < up.count as usize {
+            out.push(self.request(up.items.len() as u16, from));
+            self.upload = Some(up);
+            return;
+        }
+        let bad_rtl = up
+            .items
+            .iter()
+            .any(|i| i.command == Cmd::NAV_RETURN_TO_LAUNCH && is_global(i.frame));
+        let unknown = up
+            .items
+            .iter()
+            .any(|i| cmd_from_u16(i.command).is_none() || frame_from_u8(i.frame).is_none());
+        if bad_rtl || unknown {
+            tracing::info!(sysid = self.sysid, "mission rejected: unsupported item");
+            out.push(self.mission_ack(
+                MavMissionResult::MAV_MISSION_UNSUPPORTED,
+                from,
+                MavMissionType::MAV_MISSION_TYPE_MISSION,
+            ));
+            return;
+        }
+        let flying_mission = self.armed && self.mode == Mode::Mission;
+        let keep = self.current;
+        self.set_mission(up.items);
+        if flying_mission && (keep as usize) < self.mission.len() {
+            self.set_current(keep);
+        }
+        tracing::info!(
+            sysid = self.sysid,
+            items = self.mission.len(),
+            "mission accepted"
+        );
+        out.push(self.mission_ack(
+            MavMissionResult::MAV_MISSION_ACCEPTED,
+            from,
+            MavMissionType::MAV_MISSION_TYPE_MISSION,
+        ));
+        out.push(self.mission_current_msg());
+    }
+
+    fn serve_item(&self, seq: u16, t: MavMissionType, from: (u8, u8), out: &mut Vec<MavMessage>) {
+        if t != MavMissionType::MAV_MISSION_TYPE_MISSION {
+            return;
+        }
+        match self
+            .mission
+            .get(seq as usize)
+            .and_then(|it| item_to_int(it, from))
+        {
+            Some(mut d) => {
+                d.current = (seq == self.current) as u8;
+                out.push(MavMessage::MISSION_ITEM_INT(d));
+            }
+            None => {
+                out.push(self.mission_ack(MavMissionResult::MAV_MISSION_INVALID_SEQUENCE, from, t))
+            }
+        }
+    }
+
+    fn upload_timeouts(&mut self, now: SimTime, out: &mut Vec<MavMessage>) {
+        let Some(mut up) = self.upload.take() else {
+            return;
+        };
+        if now - up.last_request < self.config.item_timeout_s {
+            self.upload = Some(up);
+            return;
+        }
+        if up.retries >= self.config.max_retries
+            || now - up.last_progress >= self.config.protocol_timeout_s
+        {
+            tracing::info!(
+                sysid = self.sysid,
+                "mission upload timed out; old mission kept"
+            );
+            out.push(self.mission_ack(
+                MavMissionResult::MAV_MISSION_OPERATION_CANCELLED,
+                up.peer,
+                MavMissionType::MAV_MISSION_TYPE_MISSION,
+            ));
+            return;
+        }
+        up.retries += 1;
+        up.last_request = now;
+        out.push(self.request(up.items.len() as u16, up.peer));
+        self.upload = Some(up);
+    }
+
+    // ------------------------------------------------------------------ step
+
+    /// Advances `dt_s` simulated seconds ending at `now`; returns telemetry and
+    /// events (MISSION_ITEM_REACHED, MISSION_CURRENT, acks of timeouts).
+    pub fn step(&mut self, dt_s: f64, now: SimTime) -> Vec<MavMessage> {
+        let mut out = Vec::new();
+        self.upload_timeouts(now, &mut out);
+        self.failsafes(now);
+        let airborne_before = self.armed && !self.on_ground();
+        let start = self.pos;
+        let mut flown = 0.0;
+        if self.armed {
+            flown = self.fly(dt_s, now, &mut out);
+        }
+        // SoC falls by flight time / max flight time (the planner's model).
+        if airborne_before || (self.armed && !self.on_ground()) {
+            self.soc = (self.soc - flown / self.max_flight_time_s).max(0.0);
+        }
+        self.vel = if dt_s > 0.0 {
+            (self.pos - start) / dt_s
+        } else {
+            Point::zeros()
+        };
+        if self.vel.xy().norm() > 0.1 {
+            let h = self.vel.x.atan2(self.vel.y).to_degrees().rem_euclid(360.0);
+            self.heading_cdeg = (h * 100.0).round() as u16 % 36000;
+        }
+        let climbing_takeoff = self.mode == Mode::Mission
+            && self
+                .mission
+                .get(self.current as usize)
+                .is_some_and(|it| matches!(it.command, Cmd::NAV_TAKEOFF | Cmd::NAV_VTOL_TAKEOFF));
+        if self.landed == Landed::Takeoff && !climbing_takeoff && self.pos.z - self.ground_z() > 1.0
+        {
+            self.landed = Landed::InAir;
+        }
+        self.auto_disarm(now, &mut out);
+        if self.last_sent_current != Some(self.current) {
+            out.push(self.mission_current_msg());
+            self.last_sent_current = Some(self.current);
+        }
+        self.telemetry(now, &mut out);
+        out
+    }
+
+    fn failsafes(&mut self, now: SimTime) {
+        let flying = self.armed && !self.on_ground();
+        if flying
+            && self.config.require_gcs
+            && !self.dll_triggered
+            && self
+                .last_gcs_heartbeat
+                .is_none_or(|t| now - t > self.config.dll_timeout_s)
+        {
+            tracing::warn!(sysid = self.sysid, "data link lost: Return");
+            self.dll_triggered = true;
+            if !matches!(self.mode, Mode::Rtl | Mode::Land) {
+                self.set_mode(Mode::Rtl);
+            }
+        }
+        if !self.config.battery_failsafe || !flying {
+            return;
+        }
+        let level = if self.soc <= BAT_EMERGENCY {
+            3
+        } else if self.soc <= BAT_CRITICAL {
+            2
+        } else if self.soc <= BAT_LOW {
+            1
+        } else {
+            0
+        };
+        if level > self.bat_level {
+            self.bat_level = level;
+            match level {
+                1 => tracing::warn!(sysid = self.sysid, "battery low"),
+                2 if self.mode != Mode::Land => {
+                    tracing::warn!(sysid = self.sysid, "battery critical: Return");
+                    self.set_mode(Mode::Rtl);
+                }
+                3 => {
+                    tracing::warn!(sysid = self.sysid, "battery emergency: Land");
+                    self.set_mode(Mode::Land);
+                }
+                _ => {}
+            }
+        }
+    }
+
+    fn auto_disarm(&mut self, now: SimTime, out: &mut Vec<MavMessage>) {
+        if !self.armed || !self.on_ground() {
+            return;
+        }
+        let since = match self.touchdown_at {
+            Some(t) => now - t >= self.config.disarm_land_s,
+            None => now - self.armed_at >= self.config.disarm_preflight_s,
+        };
+        if since {
+            self.disarm(out);
+        }
+    }
+
+    /// Moves toward `target` for at most `*budget` seconds; true on arrival.
+    fn goto(&mut self, target: Point, budget: &mut f64, flown: &mut f64) -> bool {
+        let d = target - self.pos;
+        let dist = d.norm();
+        let t_need = dist / self.speed_mps;
+        if target.z > self.ground_z() + 1e-6 && self.on_ground() {
+            self.landed = Landed::Takeoff;
+        }
+        if t_need <= *budget {
+            self.pos = target;
+            *budget -= t_need;
+            *flown += t_need;
+            true
+        } else {
+            self.pos += d * (*budget / t_need);
+            *flown += *budget;
+            *budget = 0.0;
+            false
+        }
+    }
+
+    /// Descends to the ground; true on touchdown.
+    fn descend(&mut self, budget: &mut f64, flown: &mut f64, now: SimTime) -> bool {
+        self.landed = Landed::Landing;
+        let ground = Point::new(self.pos.x, self.pos.y, self.ground_z());
+        if self.goto(ground, budget, flown) {
+            // Touchdown happens `budget` seconds before the end of the step.
+            self.landed = Landed::OnGround;
+            self.touchdown_at = Some(now - *budget);
+            self.vel = Point::zeros();
+            tracing::info!(sysid = self.sysid, "landed");
+            true
+        } else {
+            false
+        }
+    }
+
+    /// Flies for `dt` seconds in the current mode; returns the airborne time.
+    fn fly(&mut self, dt: f64, now: SimTime, out: &mut Vec<MavMessage>) -> f64 {
+        let mut budget = dt;
+        let mut flown = 0.0;
+        match self.mode {
+            Mode::Hold => {
+                if let Some(t) = self.hold_target
+                    && self.goto(t, &mut budget, &mut flown)
+                {
+                    self.hold_target = None;
+                }
+                if !self.on_ground() {
+                    if self.landed == Landed::Takeoff && self.hold_target.is_none() {
+                        self.landed = Landed::InAir;
+                    }
+                    flown += budget;
+                }
+            }
+            Mode::Land => {
+                if !self.on_ground() {
+                    self.descend(&mut budget, &mut flown, now);
+                }
+            }
+            Mode::Rtl => {
+                if !self.on_ground() {
+                    let over_home = Point::new(self.home.x, self.home.y, self.pos.z);
+                    if self.descending || self.goto(over_home, &mut budget, &mut flown) {
+                        self.descending = true;
+                        self.descend(&mut budget, &mut flown, now);
+                    }
+                }
+            }
+            Mode::Mission => self.fly_mission(&mut budget, &mut flown, now, out),
+        }
+        flown
+    }
+
+    fn item_target(&self, it: &MissionItem) -> Point {
+        let g = self.geodetic();
+        let (lat, lon) = if planner::model::geo::valid_position(it.lat(), it.lon(), 0.0) {
+            (it.lat(), it.lon())
+        } else {
+            (g[0], g[1])
+        };
+        let z = if !it.alt().is_finite() {
+            self.pos.z
+        } else if Frame::AMSL.contains(&it.frame) {
+            it.alt() - self.origin_alt
+        } else {
+            // Relative and terrain frames: above home (flat terrain).
+            self.home.z + it.alt()
+        };
+        let mut p = self.frame.to_local(lat, lon, 0.0);
+        p.z = z;
+        p
+    }
+
+    fn fly_mission(
+        &mut self,
+        budget: &mut f64,
+        flown: &mut f64,
+        now: SimTime,
+        out: &mut Vec<MavMessage>,
+    ) {
+        // Several items may complete in one step (DO_* items take no time).
+        for _ in 0..2 * self.mission.len() + 2 {
+            if self.mission_done || self.current as usize >= self.mission.len() {
+                break;
+            }
+            let it = self.mission[self.current as usize];
+            let step = match self.item_step {
+                Some(s) => s,
+                None => {
+                    let s = self.start_item(&it);
+                    self.item_step = Some(s);
+                    s
+                }
+            };
+            let done = match step {
+                Step::Goto(t) => {
+                    if self.goto(t, budget, flown) {
+                        if self.landed == Landed::Takeoff {
+                            self.landed = Landed::InAir;
+                        }
+                        match it.command {
+                            Cmd::NAV_LOITER_TIME => {
+                                self.item_step = Some(Step::Wait(it.params[0].max(0.0)));
+                                continue;
+                            }
+                            Cmd::NAV_LOITER_UNLIM => {
+                                self.item_step = Some(Step::Stay);
+                                continue;
+                            }
+                            Cmd::NAV_LAND | Cmd::NAV_VTOL_LAND | Cmd::NAV_RETURN_TO_LAUNCH => {
+                                self.item_step = Some(Step::Descend);
+                                continue;
+                            }
+                            _ => true,
+                        }
+                    } else {
+                        false
+                    }
+                }
+                Step::Wait(left) => {
+                    let used = left.min(*budget);
+                    *budget -= used;
+                    *flown += used;
+                    if left - used <= 1e-12 {
+                        true
+                    } else {
+                        self.item_step = Some(Step::Wait(left - used));
+                        false
+                    }
+                }
+                Step::Descend => self.descend(budget, flown, now),
+                Step::Stay => false,
+            };
+            if !done {
+                break;
+            }
+            out.push(MavMessage::MISSION_ITEM_REACHED(
+                MISSION_ITEM_REACHED_DATA { seq: self.current },
+            ));
+            let ends_on_ground = self.on_ground();
+            if self.current as usize + 1 >= self.mission.len() || ends_on_ground {
+                self.mission_done = true;
+                if !ends_on_ground {
+                    // PX4 holds at the last waypoint when the mission ends in the air.
+                    self.set_mode(Mode::Hold);
+                }
+                break;
+            }
+            self.set_current(self.current + 1);
+        }
+        // Waiting, holding or finished in the air still uses the battery.
+        if !self.on_ground() {
+            *flown += *budget;
+            *budget = 0.0;
+        }
+    }
+
+    fn start_item(&mut self, it: &MissionItem) -> Step {
+        match it.command {
+            Cmd::NAV_TAKEOFF | Cmd::NAV_VTOL_TAKEOFF => {
+                let t = self.item_target(it);
+                // Takeoff climbs vertically.
+                Step::Goto(Point::new(self.pos.x, self.pos.y, t.z.max(self.pos.z)))
+            }
+            Cmd::NAV_LAND | Cmd::NAV_VTOL_LAND if is_global(it.frame) => {
+                let t = self.item_target(it);
+                Step::Goto(Point::new(t.x, t.y, self.pos.z))
+            }
+            Cmd::NAV_LAND | Cmd::NAV_VTOL_LAND => Step::Descend,
+            Cmd::NAV_RETURN_TO_LAUNCH => {
+                Step::Goto(Point::new(self.home.x, self.home.y, self.pos.z))
+            }
+            c if Cmd::ROUTE.contains(&c) && is_global(it.frame) => Step::Goto(self.item_target(it)),
+            // DO_* and the like: done the moment they are current.
+            _ => Step::Wait(0.0),
+        }
+    }
+
+    // ------------------------------------------------------------- telemetry
+
+    fn telemetry(&mut self, now: SimTime, out: &mut Vec<MavMessage>) {
+        if now + 1e-9 < self.config.boot_heartbeat_s {
+            return;
+        }
+        if now + 1e-9 >= self.next_hb {
+            out.push(self.heartbeat_msg());
+            self.next_hb = next_tick(self.next_hb, 1.0, now);
+        }
+        if now + 1e-9 < self.config.boot_position_s {
+            return;
+        }
+        if now + 1e-9 >= self.next_pos {
+            out.push(self.position_msg(now));
+            self.next_pos = next_tick(self.next_pos, 0.02, now);
+        }
+        if now + 1e-9 >= self.next_slow {
+            out.push(self.battery_msg());
+            out.push(self.sys_status_msg());
+            out.push(MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
+                vtol_state: MavVtolState::MAV_VTOL_STATE_MC,
+                landed_state: self.landed_state(),
+            }));
+            out.push(self.home_msg(now));
+            out.push(self.mission_current_msg());
+            self.next_slow = next_tick(self.next_slow, 1.0, now);
+        }
+    }
+
+    pub fn landed_state(&self) -> MavLandedState {
+        match self.landed {
+            Landed::OnGround => MavLandedState::MAV_LANDED_STATE_ON_GROUND,
+            Landed::InAir => MavLandedState::MAV_LANDED_STATE_IN_AIR,
+            Landed::Takeoff => MavLandedState::MAV_LANDED_STATE_TAKEOFF,
+            Landed::Landing => MavLandedState::MAV_LANDED_STATE_LANDING,
+        }
+    }
+
+    pub fn heartbeat_msg(&self) -> MavMessage {
+        let mut base = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+            | MavModeFlag::MAV_MODE_FLAG_AUTO_ENABLED
+            | MavModeFlag::MAV_MODE_FLAG_GUIDED_ENABLED
+            | MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED;
+        if self.armed {
+            base |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
+        }
+        MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            custom_mode: self.mode.custom_mode(),
+            mavtype: MavType::MAV_TYPE_QUADROTOR,
+            autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
+            base_mode: base,
+            system_status: if self.armed {
+                MavState::MAV_STATE_ACTIVE
+            } else {
+                MavState::MAV_STATE_STANDBY
+            },
+            mavlink_version: 3,
+        })
+    }
+
+    fn position_msg(&self, now: SimTime) -> MavMessage {
+        let g = self.geodetic();
+        MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
+            time_boot_ms: (now * 1000.0) as u32,
+            lat: deg_e7(g[0]),
+            lon: deg_e7(g[1]),
+            alt: ((self.pos.z + self.origin_alt) * 1000.0).round() as i32,
+            relative_alt: ((self.pos.z - self.home.z) * 1000.0).round() as i32,
+            vx: (self.vel.y * 100.0).round() as i16,
+            vy: (self.vel.x * 100.0).round() as i16,
+            vz: (-self.vel.z * 100.0).round() as i16,
+            hdg: self.heading_cdeg,
+        })
+    }
+
+    fn pct(&self) -> i8 {
+        (self.soc * 100.0).round().clamp(0.0, 100.0) as i8
+    }
+
+    /// 4S LiPo: 3.5 V per cell empty to 4.2 V full, in mV.
+    fn voltage_mv(&self) -> u16 {
+        (4.0 * (3500.0 + 700.0 * self.soc)).round() as u16
+    }
+
+    fn current_ca(&self) -> i16 {
+        if self.armed && !self.on_ground() {
+            1500
+        } else {
+            50
+        }
+    }
+
+    fn battery_msg(&self) -> MavMessage {
+        let mut voltages = [u16::MAX; 10];
+        voltages[0] = self.voltage_mv();
+        let charge_state = if self.soc <= BAT_EMERGENCY {
+            MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_EMERGENCY
+        } else if self.soc <= BAT_CRITICAL {
+            MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_CRITICAL
+        } else if self.soc <= BAT_LOW {
+            MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_LOW
+        } else {
+            MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_OK
+        };
+        MavMessage::BATTERY_STATUS(BATTERY_STATUS_DATA {
+            current_consumed: -1,
+            energy_consumed: -1,
+            temperature: i16::MAX,
+            voltages,
+            current_battery: self.current_ca(),
+            id: 0,
+            battery_function: MavBatteryFunction::MAV_BATTERY_FUNCTION_ALL,
+            mavtype: MavBatteryType::MAV_BATTERY_TYPE_LIPO,
+            battery_remaining: self.pct(),
+            time_remaining: (self.soc * self.max_flight_time_s).round() as i32,
+            charge_state,
+            ..Default::default()
+        })
+    }
+
+    fn sys_status_msg(&self) -> MavMessage {
+        let sensors = MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_GPS
+            | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_BATTERY;
+        MavMessage::SYS_STATUS(SYS_STATUS_DATA {
+            onboard_control_sensors_present: sensors,
+            onboard_control_sensors_enabled: sensors,
+            onboard_control_sensors_health: sensors,
+            voltage_battery: self.voltage_mv(),
+            current_battery: self.current_ca(),
+            battery_remaining: self.pct(),
+            ..Default::default()
+        })
+    }
+
+    fn home_msg(&self, now: SimTime) -> MavMessage {
+        let g = self.frame.to_geodetic(&self.home);
+        MavMessage::HOME_POSITION(HOME_POSITION_DATA {
+            latitude: deg_e7(g[0]),
+            longitude: deg_e7(g[1]),
+            altitude: ((self.home.z + self.origin_alt) * 1000.0).round() as i32,
+            q: [1.0, 0.0, 0.0, 0.0],
+            time_usec: (now * 1e6) as u64,
+            ..Default::default()
+        })
+    }
+
+    pub fn mission_current_msg(&self) -> MavMessage {
+        let state = if self.mission.is_empty() {
+            MissionState::MISSION_STATE_NO_MISSION
+        } else if self.mission_done {
+            MissionState::MISSION_STATE_COMPLETE
+        } else if self.armed && self.mode == Mode::Mission {
+            MissionState::MISSION_STATE_ACTIVE
+        } else if self.current == 0 {
+            MissionState::MISSION_STATE_NOT_STARTED
+        } else {
+            MissionState::MISSION_STATE_PAUSED
+        };
+        MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
+            seq: self.current,
+            total: self.mission.len() as u16,
+            mission_state: state,
+            mission_mode: (self.mode == Mode::Mission) as u8,
+            mission_id: self.mission_id,
+            fence_id: 0,
+            rally_points_id: 0,
+        })
+    }
+}
+
+/// The next emission time of a periodic message: one period on, but never
+/// in the past (a long step emits once, not a burst).
+fn next_tick(prev: SimTime, period: f64, now: SimTime) -> SimTime {
+    let n = prev + period;
+    if n + 1e-9 < now { now + period } else { n }
+}
+
+#[cfg(test)]
+mod tests;

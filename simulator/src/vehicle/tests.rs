@@ -1,0 +1,674 @@
+use super::*;
+
+const GCS: (u8, u8) = (255, 190);
+const ORIGIN: [f64; 3] = [49.7206839, 13.3680989, 300.0];
+
+fn vehicle() -> Vehicle {
+    let frame = EnuFrame::new(ORIGIN);
+    Vehicle::new(1, frame, ORIGIN[2], Point::zeros(), 5.0, 600.0, 1.0)
+}
+
+fn hb() -> MavMessage {
+    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        mavtype: MavType::MAV_TYPE_GCS,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+        ..Default::default()
+    })
+}
+
+fn long(command: MavCmd, p: [f32; 7]) -> MavMessage {
+    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        param1: p[0],
+        param2: p[1],
+        param3: p[2],
+        param4: p[3],
+        param5: p[4],
+        param6: p[5],
+        param7: p[6],
+        command,
+        target_system: 1,
+        target_component: 1,
+        confirmation: 0,
+    })
+}
+
+fn ack_result(out: &[MavMessage]) -> Option<MavResult> {
+    out.iter().find_map(|m| match m {
+        MavMessage::COMMAND_ACK(a) => Some(a.result),
+        _ => None,
+    })
+}
+
+/// A MISSION_ITEM_INT at local point (east, north) with altitude above home.
+fn wp(seq: u16, command: MavCmd, east: f64, north: f64, alt: f32) -> MISSION_ITEM_INT_DATA {
+    let g = EnuFrame::new(ORIGIN).to_geodetic(&Point::new(east, north, 0.0));
+    MISSION_ITEM_INT_DATA {
+        x: deg_e7(g[0]),
+        y: deg_e7(g[1]),
+        z: alt,
+        seq,
+        command,
+        target_system: 1,
+        target_component: 1,
+        frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+        autocontinue: 1,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        ..Default::default()
+    }
+}
+
+fn non_positional(seq: u16, command: MavCmd, p1: f32) -> MISSION_ITEM_INT_DATA {
+    MISSION_ITEM_INT_DATA {
+        param1: p1,
+        seq,
+        command,
+        target_system: 1,
+        target_component: 1,
+        frame: MavFrame::MAV_FRAME_MISSION,
+        autocontinue: 1,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        ..Default::default()
+    }
+}
+
+/// Takeoff to 10 m, east 50 m, set camera distance, north 50 m, RTL.
+fn short_mission() -> Vec<MISSION_ITEM_INT_DATA> {
+    vec![
+        wp(0, MavCmd::MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, 10.0),
+        wp(1, MavCmd::MAV_CMD_NAV_WAYPOINT, 50.0, 0.0, 10.0),
+        non_positional(2, MavCmd::MAV_CMD_DO_SET_CAM_TRIGG_DIST, 25.0),
+        wp(3, MavCmd::MAV_CMD_NAV_WAYPOINT, 50.0, 50.0, 10.0),
+        non_positional(4, MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH, 0.0),
+    ]
+}
+
+/// Uploads like a GCS, answering whatever the vehicle requests; returns the
+/// final MISSION_ACK and the request kinds seen (true = MISSION_REQUEST_INT).
+fn upload(
+    v: &mut Vehicle,
+    items: &[MISSION_ITEM_INT_DATA],
+    now: f64,
+) -> (MISSION_ACK_DATA, Vec<(bool, u16)>) {
+    let mut requests = Vec::new();
+    let mut pending = v.handle(
+        &MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+            count: items.len() as u16,
+            target_system: 1,
+            target_component: 1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+            opaque_id: 0,
+        }),
+        GCS,
+        now,
+    );
+    for _ in 0..1000 {
+        let mut next = Vec::new();
+        for m in pending {
+            match m {
+                MavMessage::MISSION_REQUEST(r) => {
+                    requests.push((false, r.seq));
+                    next.extend(v.handle(
+                        &MavMessage::MISSION_ITEM_INT(items[r.seq as usize].clone()),
+                        GCS,
+                        now,
+                    ));
+                }
+                MavMessage::MISSION_REQUEST_INT(r) => {
+                    requests.push((true, r.seq));
+                    next.extend(v.handle(
+                        &MavMessage::MISSION_ITEM_INT(items[r.seq as usize].clone()),
+                        GCS,
+                        now,
+                    ));
+                }
+                MavMessage::MISSION_ACK(a) => return (a, requests),
+                _ => {}
+            }
+        }
+        pending = next;
+    }
+    panic!("upload did not finish");
+}
+
+/// Steps `secs` at `dt`, a GCS heartbeat every second; returns all output.
+fn run(v: &mut Vehicle, t0: f64, secs: f64, dt: f64) -> (f64, Vec<MavMessage>) {
+    let mut out = Vec::new();
+    let n = (secs / dt).round() as usize;
+    let mut t = t0;
+    for i in 0..n {
+        if i % (1.0 / dt).round() as usize == 0 {
+            v.handle(&hb(), GCS, t);
+        }
+        t = t0 + (i + 1) as f64 * dt;
+        out.extend(v.step(dt, t));
+    }
+    (t, out)
+}
+
+fn reached(out: &[MavMessage]) -> Vec<u16> {
+    out.iter()
+        .filter_map(|m| match m {
+            MavMessage::MISSION_ITEM_REACHED(r) => Some(r.seq),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn upload_starts_with_legacy_request_then_int() {
+    let mut v = vehicle();
+    let items = short_mission();
+    let (ack, reqs) = upload(&mut v, &items, 0.0);
+    assert_eq!(ack.mavtype, MavMissionResult::MAV_MISSION_ACCEPTED);
+    assert_ne!(ack.opaque_id, 0);
+    assert_eq!(
+        reqs[0],
+        (false, 0),
+        "first request is the legacy MISSION_REQUEST"
+    );
+    assert!(
+        reqs[1..].iter().all(|r| r.0),
+        "then MISSION_REQUEST_INT: {reqs:?}"
+    );
+    assert_eq!(
+        reqs.iter().map(|r| r.1).collect::<Vec<_>>(),
+        vec![0, 1, 2, 3, 4]
+    );
+    assert_eq!(v.mission().len(), 5);
+    // The link now knows INT: the next upload asks with MISSION_REQUEST_INT at once.
+    let (_, reqs) = upload(&mut v, &items, 1.0);
+    assert_eq!(reqs[0], (true, 0));
+    // Same mission, same opaque id.
+    assert_eq!(v.mission_id(), ack.opaque_id);
+}
+
+#[test]
+fn download_returns_the_stored_items() {
+    let mut v = vehicle();
+    let items = short_mission();
+    upload(&mut v, &items, 0.0);
+    let out = v.handle(
+        &MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
+            target_system: 1,
+            target_component: 1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        }),
+        GCS,
+        1.0,
+    );
+    let MavMessage::MISSION_COUNT(c) = &out[0] else {
+        panic!("expected MISSION_COUNT, got {out:?}")
+    };
+    assert_eq!(c.count, 5);
+    assert_eq!(c.opaque_id, v.mission_id());
+    for (seq, sent) in items.iter().enumerate() {
+        let out = v.handle(
+            &MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
+                seq: seq as u16,
+                target_system: 1,
+                target_component: 1,
+                mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+            }),
+            GCS,
+            1.0,
+        );
+        let MavMessage::MISSION_ITEM_INT(got) = &out[0] else {
+            panic!("expected an item")
+        };
+        assert_eq!(
+            (got.seq, got.command, got.frame),
+            (sent.seq, sent.command, sent.frame)
+        );
+        assert_eq!((got.x, got.y, got.z), (sent.x, sent.y, sent.z));
+        assert_eq!(got.param1, sent.param1);
+        assert_eq!((got.target_system, got.target_component), GCS);
+    }
+    // Past the end: an error ACK, not an item.
+    let out = v.handle(
+        &MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
+            seq: 9,
+            target_system: 1,
+            target_component: 1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        }),
+        GCS,
+        1.0,
+    );
+    assert!(
+        matches!(&out[0], MavMessage::MISSION_ACK(a) if a.mavtype == MavMissionResult::MAV_MISSION_INVALID_SEQUENCE)
+    );
+}
+
+#[test]
+fn rtl_in_global_frame_rejects_the_whole_upload() {
+    let mut v = vehicle();
+    upload(&mut v, &short_mission(), 0.0);
+    let old = v.mission().to_vec();
+    let old_id = v.mission_id();
+    let mut bad = short_mission();
+    bad[4].frame = MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT;
+    bad[1].z = 20.0;
+    let (ack, _) = upload(&mut v, &bad, 1.0);
+    assert_eq!(ack.mavtype, MavMissionResult::MAV_MISSION_UNSUPPORTED);
+    assert_eq!(v.mission(), &old[..]);
+    assert_eq!(v.mission_id(), old_id);
+}
+
+#[test]
+fn out_of_order_item_is_re_requested_and_timeouts_retry_then_cancel() {
+    let mut v = vehicle();
+    let items = short_mission();
+    let count = MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+        count: 5,
+        target_system: 1,
+        target_component: 1,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        opaque_id: 0,
+    });
+    v.handle(&count, GCS, 0.0);
+    let out = v.handle(&MavMessage::MISSION_ITEM_INT(items[2].clone()), GCS, 0.01);
+    assert!(
+        matches!(&out[0], MavMessage::MISSION_REQUEST_INT(r) if r.seq == 0),
+        "{out:?}"
+    );
+    // Silence: a re-request every 250 ms, then the upload is cancelled.
+    let mut rerequests = 0;
+    let mut cancelled = false;
+    let mut t = 0.01;
+    while t < 3.0 {
+        t += 0.01;
+        for m in v.step(0.01, t) {
+            match m {
+                MavMessage::MISSION_REQUEST(r) if r.seq == 0 => rerequests += 1,
+                MavMessage::MISSION_REQUEST_INT(r) if r.seq == 0 => rerequests += 1,
+                MavMessage::MISSION_ACK(a) => {
+                    assert_eq!(a.mavtype, MavMissionResult::MAV_MISSION_OPERATION_CANCELLED);
+                    cancelled = true;
+                }
+                _ => {}
+            }
+        }
+        if cancelled {
+            break;
+        }
+    }
+    assert!(cancelled);
+    assert!((4..=5).contains(&rerequests), "{rerequests} re-requests");
+    assert!(v.mission().is_empty(), "no partial mission stored");
+}
+
+#[test]
+fn mission_start_arms_and_flies_from_item_k() {
+    let mut v = vehicle();
+    upload(&mut v, &short_mission(), 0.0);
+    v.handle(&hb(), GCS, 0.0);
+    // Start at item 3: the takeoff and first waypoint are skipped.
+    let out = v.handle(
+        &long(
+            MavCmd::MAV_CMD_MISSION_START,
+            [3.0, 4.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        ),
+        GCS,
+        0.0,
+    );
+    assert_eq!(ack_result(&out), Some(MavResult::MAV_RESULT_ACCEPTED));
+    assert!(v.armed);
+    assert_eq!(v.mode, Mode::Mission);
+    assert_eq!(v.current(), 3);
+    let (_, out) = run(&mut v, 0.0, 60.0, 0.02);
+    let r = reached(&out);
+    assert_eq!(r, vec![3, 4], "flew from item 3 on");
+}
+
+#[test]
+fn arming_needs_a_gcs_heartbeat() {
+    let mut v = vehicle();
+    upload(&mut v, &short_mission(), 0.0);
+    let out = v.handle(&long(MavCmd::MAV_CMD_MISSION_START, [0.0; 7]), GCS, 0.0);
+    assert_eq!(ack_result(&out), Some(MavResult::MAV_RESULT_DENIED));
+    assert!(!v.armed);
+}
+
+#[test]
+fn set_mode_then_arm_starts_the_mission_and_set_current_keeps_mode() {
+    let mut v = vehicle();
+    upload(&mut v, &short_mission(), 0.0);
+    v.handle(&hb(), GCS, 0.0);
+    let out = v.handle(
+        &long(
+            MavCmd::MAV_CMD_DO_SET_MISSION_CURRENT,
+            [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        ),
+        GCS,
+        0.0,
+    );
+    assert_eq!(ack_result(&out), Some(MavResult::MAV_RESULT_ACCEPTED));
+    assert_eq!(v.current(), 1);
+    assert_eq!(
+        v.mode,
+        Mode::Hold,
+        "DO_SET_MISSION_CURRENT does not change mode"
+    );
+    let out = v.handle(
+        &long(
+            MavCmd::MAV_CMD_DO_SET_MODE,
+            [1.0, 4.0, 4.0, 0.0, 0.0, 0.0, 0.0],
+        ),
+        GCS,
+        0.0,
+    );
+    assert_eq!(ack_result(&out), Some(MavResult::MAV_RESULT_ACCEPTED));
+    let out = v.handle(
+        &long(
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        ),
+        GCS,
+        0.0,
+    );
+    assert_eq!(ack_result(&out), Some(MavResult::MAV_RESULT_ACCEPTED));
+    let (_, out) = run(&mut v, 0.0, 5.0, 0.02);
+    assert_eq!(v.landed, Landed::InAir);
+    let hb_mode = out.iter().rev().find_map(|m| match m {
+        MavMessage::HEARTBEAT(h) => Some(h.custom_mode),
+        _ => None,
+    });
+    assert_eq!(hb_mode, Some(custom_mode::AUTO_MISSION));
+    assert_eq!(v.current(), 1);
+}
+
+#[test]
+fn full_flight_reaches_every_item_in_order_then_lands_and_disarms() {
+    let mut v = vehicle();
+    upload(&mut v, &short_mission(), 0.0);
+    v.handle(&hb(), GCS, 0.0);
+    v.handle(&long(MavCmd::MAV_CMD_MISSION_START, [0.0; 7]), GCS, 0.0);
+    let (_, out) = run(&mut v, 0.0, 120.0, 0.02);
+    assert_eq!(reached(&out), vec![0, 1, 2, 3, 4]);
+    // Takeoff 10 m + 50 + 50 + back 70.7 + descent 10, at 5 m/s.
+    let flight = (10.0 + 50.0 + 50.0 + 50.0 * 2f64.sqrt() + 10.0) / 5.0;
+    // (degE7 coordinates quantise the waypoints to about a centimetre)
+    assert!((1.0 - v.soc - flight / 600.0).abs() < 1e-5, "soc {}", v.soc);
+    assert!(!v.armed, "auto-disarmed after landing");
+    assert_eq!(v.landed, Landed::OnGround);
+    assert_eq!(v.current(), 0, "PX4 resets the current item on disarm");
+    assert!(v.pos.norm() < 1e-6, "landed at home: {:?}", v.pos);
+    let last_landed = out.iter().rev().find_map(|m| match m {
+        MavMessage::EXTENDED_SYS_STATE(e) => Some(e.landed_state),
+        _ => None,
+    });
+    assert_eq!(
+        last_landed,
+        Some(MavLandedState::MAV_LANDED_STATE_ON_GROUND)
+    );
+    // Landed states seen in order: takeoff, in air, landing, on ground.
+    let mut states: Vec<MavLandedState> = Vec::new();
+    for m in &out {
+        if let MavMessage::EXTENDED_SYS_STATE(e) = m
+            && states.last() != Some(&e.landed_state)
+        {
+            states.push(e.landed_state);
+        }
+    }
+    assert_eq!(
+        states,
+        vec![
+            MavLandedState::MAV_LANDED_STATE_TAKEOFF,
+            MavLandedState::MAV_LANDED_STATE_IN_AIR,
+            MavLandedState::MAV_LANDED_STATE_LANDING,
+            MavLandedState::MAV_LANDED_STATE_ON_GROUND,
+        ]
+    );
+}
+
+#[test]
+fn disarm_resets_current_to_zero() {
+    let mut v = vehicle();
+    upload(&mut v, &short_mission(), 0.0);
+    v.handle(&hb(), GCS, 0.0);
+    v.handle(
+        &long(
+            MavCmd::MAV_CMD_DO_SET_MISSION_CURRENT,
+            [2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        ),
+        GCS,
+        0.0,
+    );
+    v.handle(
+        &long(
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        ),
+        GCS,
+        0.0,
+    );
+    assert!(v.armed);
+    assert_eq!(v.current(), 2);
+    let out = v.handle(
+        &long(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, [0.0; 7]),
+        GCS,
+        0.1,
+    );
+    assert_eq!(ack_result(&out), Some(MavResult::MAV_RESULT_ACCEPTED));
+    assert!(!v.armed);
+    assert_eq!(v.current(), 0);
+    assert!(
+        out.iter()
+            .any(|m| matches!(m, MavMessage::MISSION_CURRENT(c) if c.seq == 0))
+    );
+}
+
+#[test]
+fn reposition_needs_armed_and_change_mode_bit() {
+    let mut v = vehicle();
+    v.handle(&hb(), GCS, 0.0);
+    let g = EnuFrame::new(ORIGIN).to_geodetic(&Point::new(30.0, 40.0, 0.0));
+    let repo = |bit: u32| {
+        MavMessage::COMMAND_INT(COMMAND_INT_DATA {
+            param1: -1.0,
+            param2: bit as f32,
+            x: deg_e7(g[0]),
+            y: deg_e7(g[1]),
+            // AMSL: 20 m above the origin's 300 m.
+            z: 320.0,
+            command: MavCmd::MAV_CMD_DO_REPOSITION,
+            target_system: 1,
+            target_component: 1,
+            frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+            ..Default::default()
+        })
+    };
+    let out = v.handle(&repo(1), GCS, 0.0);
+    assert_eq!(
+        ack_result(&out),
+        Some(MavResult::MAV_RESULT_DENIED),
+        "disarmed"
+    );
+    upload(&mut v, &short_mission(), 0.0);
+    v.handle(&long(MavCmd::MAV_CMD_MISSION_START, [0.0; 7]), GCS, 0.0);
+    let (t, _) = run(&mut v, 0.0, 4.0, 0.02);
+    let out = v.handle(&repo(0), GCS, t);
+    assert_eq!(
+        ack_result(&out),
+        Some(MavResult::MAV_RESULT_DENIED),
+        "no CHANGE_MODE bit"
+    );
+    assert_eq!(v.mode, Mode::Mission);
+    let out = v.handle(&repo(1), GCS, t);
+    assert_eq!(ack_result(&out), Some(MavResult::MAV_RESULT_ACCEPTED));
+    assert_eq!(v.mode, Mode::Hold);
+    run(&mut v, t, 30.0, 0.02);
+    assert!(
+        (v.pos - Point::new(30.0, 40.0, 20.0)).norm() < 1e-2,
+        "at {:?}",
+        v.pos
+    );
+    assert!(v.armed && v.landed == Landed::InAir);
+}
+
+#[test]
+fn nav_land_lands_here_then_auto_disarms() {
+    let mut v = vehicle();
+    upload(&mut v, &short_mission(), 0.0);
+    v.handle(&hb(), GCS, 0.0);
+    v.handle(&long(MavCmd::MAV_CMD_MISSION_START, [0.0; 7]), GCS, 0.0);
+    let (t, _) = run(&mut v, 0.0, 6.0, 0.02); // takeoff 2 s, then 4 s east
+    let here = v.pos;
+    assert!(here.x > 10.0 && (here.z - 10.0).abs() < 1e-9);
+    let out = v.handle(&long(MavCmd::MAV_CMD_NAV_LAND, [0.0; 7]), GCS, t);
+    assert_eq!(ack_result(&out), Some(MavResult::MAV_RESULT_ACCEPTED));
+    let (t, _) = run(&mut v, t, 2.5, 0.02);
+    assert_eq!(v.landed, Landed::OnGround, "10 m at 5 m/s");
+    assert!(v.armed, "disarm waits 2 s after touchdown");
+    assert!((v.pos.xy() - here.xy()).norm() < 1e-9);
+    run(&mut v, t, 2.0, 0.02);
+    assert!(!v.armed);
+    assert_eq!(v.current(), 0);
+    assert_eq!(v.landed_state(), MavLandedState::MAV_LANDED_STATE_ON_GROUND);
+}
+
+#[test]
+fn battery_drains_by_flight_time_over_max_flight_time() {
+    let mut v = vehicle();
+    upload(&mut v, &short_mission(), 0.0);
+    v.handle(&hb(), GCS, 0.0);
+    v.handle(&long(MavCmd::MAV_CMD_MISSION_START, [0.0; 7]), GCS, 0.0);
+    let (t, _) = run(&mut v, 0.0, 3.0, 0.02);
+    let before = v.soc;
+    v.handle(&hb(), GCS, t);
+    v.step(0.37, t + 0.37);
+    assert!((before - v.soc - 0.37 / 600.0).abs() < 1e-12);
+    // On the ground nothing is used.
+    let mut g = vehicle();
+    g.handle(&hb(), GCS, 0.0);
+    for i in 0..100 {
+        g.step(0.1, i as f64 * 0.1);
+    }
+    assert_eq!(g.soc, 1.0);
+}
+
+#[test]
+fn telemetry_rates_over_ten_seconds() {
+    let mut v = vehicle();
+    let (_, out) = run(&mut v, 0.0, 10.0, 0.01);
+    let count = |f: fn(&MavMessage) -> bool| out.iter().filter(|m| f(m)).count();
+    let hbs = count(|m| matches!(m, MavMessage::HEARTBEAT(_)));
+    let pos = count(|m| matches!(m, MavMessage::GLOBAL_POSITION_INT(_)));
+    let bat = count(|m| matches!(m, MavMessage::BATTERY_STATUS(_)));
+    let sys = count(|m| matches!(m, MavMessage::SYS_STATUS(_)));
+    let ext = count(|m| matches!(m, MavMessage::EXTENDED_SYS_STATE(_)));
+    let home = count(|m| matches!(m, MavMessage::HOME_POSITION(_)));
+    assert!((9..=11).contains(&hbs), "{hbs} heartbeats");
+    assert!((495..=505).contains(&pos), "{pos} positions");
+    for n in [bat, sys, ext, home] {
+        assert!((9..=11).contains(&n), "{n} 1 Hz messages");
+    }
+    let MavMessage::HEARTBEAT(h) = out
+        .iter()
+        .find(|m| matches!(m, MavMessage::HEARTBEAT(_)))
+        .unwrap()
+    else {
+        unreachable!()
+    };
+    assert_eq!(h.mavtype, MavType::MAV_TYPE_QUADROTOR);
+    assert_eq!(h.autopilot, MavAutopilot::MAV_AUTOPILOT_PX4);
+    assert_eq!(h.custom_mode, 0x0304_0000);
+    // A coarse step emits once, not a burst.
+    let out = v.step(0.5, 10.5);
+    assert_eq!(
+        out.iter()
+            .filter(|m| matches!(m, MavMessage::GLOBAL_POSITION_INT(_)))
+            .count(),
+        1
+    );
+}
+
+#[test]
+fn data_link_loss_in_flight_returns() {
+    let mut v = vehicle();
+    upload(&mut v, &short_mission(), 0.0);
+    v.handle(&hb(), GCS, 0.0);
+    v.handle(&long(MavCmd::MAV_CMD_MISSION_START, [0.0; 7]), GCS, 0.0);
+    let mut t = 0.0;
+    while t < 10.5 {
+        t += 0.02;
+        v.step(0.02, t);
+    }
+    assert_eq!(v.mode, Mode::Rtl);
+}
+
+#[test]
+fn battery_critical_returns() {
+    let mut v = vehicle();
+    v.soc = 0.08;
+    upload(&mut v, &short_mission(), 0.0);
+    v.handle(&hb(), GCS, 0.0);
+    v.handle(&long(MavCmd::MAV_CMD_MISSION_START, [0.0; 7]), GCS, 0.0);
+    // 0.01 SoC at 600 s per charge is 6 s of flight.
+    run(&mut v, 0.0, 7.0, 0.02);
+    assert_eq!(v.mode, Mode::Rtl);
+}
+
+#[test]
+fn px4_boot_timing() {
+    let mut v = vehicle();
+    v.config = VehicleConfig::default().with_px4_boot();
+    let mut first_hb = None;
+    let mut first_pos = None;
+    let mut t = 0.0;
+    while t < 4.0 {
+        t += 0.02;
+        for m in v.step(0.02, t) {
+            match m {
+                MavMessage::HEARTBEAT(_) if first_hb.is_none() => first_hb = Some(t),
+                MavMessage::GLOBAL_POSITION_INT(_) if first_pos.is_none() => first_pos = Some(t),
+                _ => {}
+            }
+        }
+        if t < 1.4 {
+            assert!(v.handle(&hb(), GCS, t).is_empty());
+        }
+    }
+    assert!((first_hb.unwrap() - 1.5).abs() < 0.03);
+    assert!((first_pos.unwrap() - 3.0).abs() < 0.03);
+}
+
+mod props {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(24))]
+        /// SoC used = flight time / max flight time, for any waypoint route
+        /// (takeoff, legs, RTL, descent), whatever the step size.
+        #[test]
+        fn soc_used_matches_the_planner_model(
+            pts in proptest::collection::vec((-200.0f64..200.0, -200.0f64..200.0, 5.0f32..60.0), 1..5),
+            dt in 0.005f64..0.1,
+        ) {
+            let mut v = vehicle();
+            let mut items = vec![wp(0, MavCmd::MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, 10.0)];
+            for (i, (e, n, a)) in pts.iter().enumerate() {
+                items.push(wp(i as u16 + 1, MavCmd::MAV_CMD_NAV_WAYPOINT, *e, *n, *a));
+            }
+            items.push(non_positional(items.len() as u16, MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH, 0.0));
+            let (ack, _) = upload(&mut v, &items, 0.0);
+            prop_assert_eq!(ack.mavtype, MavMissionResult::MAV_MISSION_ACCEPTED);
+            v.handle(&hb(), GCS, 0.0);
+            v.handle(&long(MavCmd::MAV_CMD_MISSION_START, [0.0; 7]), GCS, 0.0);
+            // The route as the vehicle stores it (degE7), then the model's length.
+            let mut route = vec![Point::zeros(), Point::new(0.0, 0.0, 10.0)];
+            for it in &v.mission()[1..v.mission().len() - 1] {
+                route.push(v.item_target(it));
+            }
+            let last = *route.last().unwrap();
+            route.push(Point::new(0.0, 0.0, last.z));
+            route.push(Point::zeros());
+            let length: f64 = route.windows(2).map(|w| (w[1] - w[0]).norm()).sum();
+            let (_, out) = run(&mut v, 0.0, length / 5.0 + 5.0, dt);
+            prop_assert_eq!(reached(&out).len(), items.len());
+            prop_assert!(!v.armed);
+            prop_assert!((1.0 - v.soc - length / 5.0 / 600.0).abs() < 1e-9, "soc {}", v.soc);
+        }
+    }
+}

@@ -1,0 +1,321 @@
+//! Vehicles and stations of one scenario on a common clock: fixed-dt steps,
+//! and the landing-on-pad detection that connects a vehicle to a station.
+
+use crate::station::Station;
+use crate::vehicle::{Landed, SimTime, Vehicle};
+use mavlink::dialects::common::MavMessage;
+use planner::model::Scenario;
+use planner::model::geo::EnuFrame;
+use shared_types::{MavCmd, MavFrame, MissionItem};
+
+/// The frame origin for local scenarios (Borsky park, as the built-in survey).
+pub const DEFAULT_ORIGIN: [f64; 3] = [49.720_683_9, 13.368_098_9, 0.0];
+
+/// Simulation options beyond the scenario.
+#[derive(Debug, Clone)]
+pub struct WorldConfig {
+    /// A vehicle counts as on a pad within this horizontal distance, metres.
+    pub pad_radius_m: f64,
+    /// A swap reboots the flight controller (mission kept, current item 0).
+    pub power_cycle_on_swap: bool,
+    /// Slot charging, SoC per second.
+    pub charge_rate_per_s: f64,
+}
+
+impl Default for WorldConfig {
+    fn default() -> Self {
+        WorldConfig {
+            pad_radius_m: 3.0,
+            power_cycle_on_swap: false,
+            charge_rate_per_s: 0.0,
+        }
+    }
+}
+
+/// Which simulated system a message belongs to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Node {
+    Vehicle(usize),
+    Station(usize),
+}
+
+/// Everything simulated.
+#[derive(Debug, Clone)]
+pub struct World {
+    pub vehicles: Vec<Vehicle>,
+    pub stations: Vec<Station>,
+    pub config: WorldConfig,
+    pub frame: EnuFrame,
+    now: SimTime,
+}
+
+/// Inline waypoints as a mission: NAV_WAYPOINT items, altitude above home.
+fn waypoint_mission(
+    frame: &EnuFrame,
+    home_z: f64,
+    points: &[planner::model::Point],
+) -> Vec<MissionItem> {
+    points
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let g = frame.to_geodetic(p);
+            MissionItem {
+                seq: i as u16,
+                current: i == 0,
+                frame: MavFrame::GLOBAL_RELATIVE_ALT_INT,
+                command: MavCmd::NAV_WAYPOINT,
+                params: [0.0, 0.0, 0.0, f64::NAN, g[0], g[1], p.z - home_z],
+                autocontinue: true,
+            }
+        })
+        .collect()
+}
+
+impl World {
+    /// Each UAV on the ground at its position (its home) with its mission
+    /// stored; each station with `batteries` full slots.
+    pub fn from_scenario(sc: &Scenario, config: WorldConfig) -> World {
+        let origin = sc.origin.unwrap_or(DEFAULT_ORIGIN);
+        let frame = EnuFrame::new(origin);
+        let vehicles = sc
+            .uavs
+            .iter()
+            .map(|u| {
+                let home = u.route.points.first().copied().unwrap_or_default();
+                let mut v = Vehicle::new(
+                    u.id,
+                    frame,
+                    origin[2],
+                    home,
+                    u.speed_mps,
+                    u.max_flight_time_s,
+                    u.soc,
+                );
+                let mission = match &u.mission {
+                    Some(m) => m.clone(),
+                    None => waypoint_mission(
+                        &frame,
+                        home.z,
+                        &u.route.points[1.min(u.route.points.len())..],
+                    ),
+                };
+                v.set_mission(mission);
+                v
+            })
+            .collect();
+        let stations = sc
+            .stations
+            .iter()
+            .map(|s| {
+                let mut st = Station::new(
+                    s.id,
+                    s.position,
+                    vec![1.0; s.batteries as usize],
+                    s.swap_time_s,
+                );
+                st.charge_rate_per_s = config.charge_rate_per_s;
+                st
+            })
+            .collect();
+        let mut w = World {
+            vehicles,
+            stations,
+            config,
+            frame,
+            now: 0.0,
+        };
+        // A vehicle that starts on a pad is not swapped before it has flown.
+        for j in 0..w.stations.len() {
+            if let Some(v) = w.on_pad(j) {
+                w.stations[j].mark_served(v);
+            }
+        }
+        w
+    }
+
+    pub fn now(&self) -> SimTime {
+        self.now
+    }
+
+    /// Index of the vehicle with this system id.
+    pub fn vehicle_index(&self, sysid: u8) -> Option<usize> {
+        self.vehicles.iter().position(|v| v.sysid == sysid)
+    }
+
+    /// The disarmed, landed vehicle on station `j`'s pad, if any.
+    fn on_pad(&self, j: usize) -> Option<u8> {
+        let s = &self.stations[j];
+        self.vehicles
+            .iter()
+            .find(|v| {
+                !v.armed
+                    && v.landed == Landed::OnGround
+                    && (v.pos.xy() - s.position.xy()).norm() <= self.config.pad_radius_m
+                    && (v.pos.z - s.position.z).abs() <= 2.0
+            })
+            .map(|v| v.sysid)
+    }
+
+    /// Advances every system by `dt_s`; returns what each emitted.
+    pub fn step(&mut self, dt_s: f64) -> Vec<(Node, MavMessage)> {
+        self.now += dt_s;
+        let now = self.now;
+        let mut out = Vec::new();
+        for (i, v) in self.vehicles.iter_mut().enumerate() {
+            out.extend(v.step(dt_s, now).into_iter().map(|m| (Node::Vehicle(i), m)));
+        }
+        for j in 0..self.stations.len() {
+            let pad = self.on_pad(j);
+            self.stations[j].pad(pad, now);
+            let socs: Vec<(u8, f64)> = self.vehicles.iter().map(|v| (v.sysid, v.soc)).collect();
+            let (msgs, done) = self.stations[j].step(dt_s, now, |id| {
+                socs.iter().find(|(s, _)| *s == id).map(|(_, soc)| *soc)
+            });
+            out.extend(msgs.into_iter().map(|m| (Node::Station(j), m)));
+            if let Some(d) = done
+                && let Some(i) = self.vehicle_index(d.vehicle)
+            {
+                self.vehicles[i].swap_battery(d.soc, self.config.power_cycle_on_swap);
+            }
+        }
+        out
+    }
+
+    /// A message for one system, from (sysid, compid); returns its replies.
+    pub fn handle(&mut self, node: Node, msg: &MavMessage, from: (u8, u8)) -> Vec<MavMessage> {
+        match node {
+            Node::Vehicle(i) => self.vehicles[i].handle(msg, from, self.now),
+            Node::Station(j) => self.stations[j].handle(msg),
+        }
+    }
+
+    /// (sysid, compid) of a node, for the frame header.
+    pub fn ids(&self, node: Node) -> (u8, u8) {
+        match node {
+            Node::Vehicle(i) => (self.vehicles[i].sysid, self.vehicles[i].compid),
+            Node::Station(j) => (self.stations[j].sysid, self.stations[j].compid),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mavlink::dialects::common::{COMMAND_LONG_DATA, MavCmd, MavResult};
+    use planner::model::{Point, Route, Station as PStation, Uav};
+
+    const GCS: (u8, u8) = (255, 190);
+
+    fn long(command: MavCmd, p1: f32) -> MavMessage {
+        MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            param1: p1,
+            command,
+            target_system: 1,
+            target_component: 1,
+            ..Default::default()
+        })
+    }
+
+    /// One UAV at the origin with one waypoint 10 m above a station 20 m east.
+    fn pad_scenario() -> Scenario {
+        Scenario {
+            name: "pad".into(),
+            origin: Some([49.72, 13.37, 0.0]),
+            min_soc: 0.2,
+            safety_margin_s: 0.0,
+            max_leg_to_station_s: None,
+            uavs: vec![Uav {
+                id: 1,
+                speed_mps: 5.0,
+                max_flight_time_s: 600.0,
+                soc: 0.5,
+                route: Route {
+                    points: vec![Point::zeros(), Point::new(20.0, 0.0, 10.0)],
+                    seqs: vec![None, None],
+                },
+                mission: None,
+            }],
+            stations: vec![PStation {
+                id: 201,
+                position: Point::new(20.0, 0.0, 0.0),
+                batteries: 2,
+                swap_time_s: 30.0,
+            }],
+        }
+    }
+
+    #[test]
+    fn landing_on_the_pad_swaps_the_battery_after_swap_time() {
+        let mut w = World::from_scenario(&pad_scenario(), WorldConfig::default());
+        let v = Node::Vehicle(0);
+        w.handle(v, &MavMessage::HEARTBEAT(Default::default()), GCS);
+        let out = w.handle(v, &long(MavCmd::MAV_CMD_MISSION_START, 0.0), GCS);
+        assert!(
+            matches!(&out[..], [MavMessage::MISSION_CURRENT(_), MavMessage::COMMAND_ACK(a)] if a.result == MavResult::MAV_RESULT_ACCEPTED),
+            "{out:?}"
+        );
+        let dt = 0.02;
+        let mut landed_at = None;
+        let mut swapped_at = None;
+        let mut soc_on_pad = 0.0;
+        while w.now() < 120.0 && swapped_at.is_none() {
+            if ((w.now() / dt).round() as u64).is_multiple_of(50) {
+                w.handle(v, &MavMessage::HEARTBEAT(Default::default()), GCS);
+            }
+            // Mission done (hovering over the pad): land there.
+            if w.vehicles[0].mode == crate::Mode::Hold && w.vehicles[0].armed && landed_at.is_none()
+            {
+                let out = w.handle(v, &long(MavCmd::MAV_CMD_NAV_LAND, 0.0), GCS);
+                assert!(
+                    matches!(&out[..], [MavMessage::COMMAND_ACK(a)] if a.result == MavResult::MAV_RESULT_ACCEPTED)
+                );
+                landed_at = Some(w.now() + 2.0); // 10 m at 5 m/s
+            }
+            let before = w.vehicles[0].soc;
+            w.step(dt);
+            if w.vehicles[0].soc > before {
+                swapped_at = Some(w.now());
+                soc_on_pad = before;
+            }
+        }
+        let t_land = landed_at.expect("mission flown");
+        let t_swap = swapped_at.expect("swapped");
+        // Auto-disarm 2 s after touchdown, then the 30 s swap.
+        assert!(
+            (t_swap - (t_land + 2.0 + 30.0)).abs() < 3.0 * dt,
+            "land {t_land} swap {t_swap}"
+        );
+        assert_eq!(w.vehicles[0].soc, 1.0);
+        assert_eq!(w.stations[0].slots, vec![soc_on_pad, 1.0]);
+        // 22.36 m diagonal climb plus the 10 m descent from 0.5.
+        let flown = (20f64.hypot(10.0) + 10.0) / 5.0;
+        assert!(
+            (0.5 - soc_on_pad - flown / 600.0).abs() < 1e-4,
+            "{soc_on_pad}"
+        );
+        // Sitting on the pad does not swap again.
+        for _ in 0..3000 {
+            w.step(dt);
+        }
+        assert_eq!(w.stations[0].swaps_done(), 1);
+    }
+
+    #[test]
+    fn builtin_survey_world() {
+        let sc = planner::generate::builtin_survey().expect("builtin");
+        let mut w = World::from_scenario(&sc, WorldConfig::default());
+        assert_eq!(w.vehicles.len(), sc.uavs.len());
+        assert_eq!(w.stations.len(), sc.stations.len());
+        for (v, u) in w.vehicles.iter().zip(&sc.uavs) {
+            assert_eq!(v.sysid, u.id);
+            assert_eq!(v.mission().len(), u.mission.as_ref().map_or(0, |m| m.len()));
+            assert!((v.pos - u.route.points[0]).norm() < 1e-9);
+        }
+        let out = w.step(0.02);
+        assert!(
+            out.iter()
+                .any(|(n, m)| *n == Node::Station(0) && matches!(m, MavMessage::BATTERY_STATUS(_)))
+        );
+    }
+}
