@@ -6,8 +6,10 @@
 //! - [`search`]: the proven-optimal joint A* and its per-UAV relaxation.
 //! - [`report`]: plan JSON and the paper's tables.
 //! - [`generate`]: scenario families (random ellipses, survey lawn-mowers).
+//! - [`live`]: the scenario of now, from a deployment and live IPC samples.
 
 pub mod generate;
+pub mod live;
 pub mod mission;
 pub mod model;
 pub mod report;

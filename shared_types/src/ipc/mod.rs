@@ -31,12 +31,14 @@
 //! # Ok::<_, Box<dyn std::error::Error>>(())
 //! ```
 
+mod domain;
 mod messages;
 mod names;
 mod ports;
 mod station;
 mod vehicle;
 
+pub use domain::{DomainError, domain_config};
 pub use messages::{
     DecodeError, EncodeError, HEADER_LEN, Header, MAGIC, Message, MissionMsg, MsgKind, PlanMsg,
     PlanSwap, decode, encode, encode_to_vec, encoded_len, peek_header,

@@ -6,6 +6,7 @@
 mod bench;
 mod generate_cmd;
 mod plan_cmd;
+mod run_cmd;
 
 use std::process::ExitCode;
 
@@ -28,6 +29,8 @@ enum Command {
     Gen(generate_cmd::GenCommand),
     /// Solve the benchmark suite and print its table.
     Bench(bench::BenchArgs),
+    /// The live planner process: plan from the bridge's iceoryx2 services, publish plans.
+    Run(run_cmd::RunArgs),
 }
 
 /// How a command ended, as the exit code says it.
@@ -51,6 +54,7 @@ fn main() -> ExitCode {
         Command::Plan(a) => plan_cmd::run(a),
         Command::Gen(g) => generate_cmd::run(g),
         Command::Bench(b) => bench::run(b),
+        Command::Run(r) => run_cmd::run(r),
     };
     match result {
         Ok(Outcome::Done) => ExitCode::SUCCESS,

@@ -1,0 +1,172 @@
+//! `planner run`: the live planner process. Subscribes to the bridge's
+//! vehicle, mission and station services, keeps the world model, plans
+//! whenever it changes materially (and at least every `replan_period_s`),
+//! and publishes each plan on the plan service.
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use clap::Args;
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::*;
+use planner::live::{Deployment, ReplanReason, WorldModel};
+use planner::search::{Limits, Planner};
+use shared_types::ipc::{
+    MISSION_QOS, MissionMsg, PLAN_QOS, PlanMsg, PlanSwap, ReceiveMsgError, STATION_STATE_QOS,
+    ServiceNames, VEHICLE_STATE_QOS, domain_config, event_service, message_publisher,
+    mission_service, plan_service, publish_msg, receive_msg, receive_state, station_state_service,
+    subscriber, vehicle_state_service,
+};
+
+use crate::Outcome;
+
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// Deployment file (vehicles, stations, planner limits, IPC prefix).
+    #[arg(long)]
+    config: PathBuf,
+    /// Join an isolated iceoryx2 domain rooted here (tests, side-by-side sites).
+    #[arg(long)]
+    iox_root: Option<String>,
+    /// File prefix of the isolated iceoryx2 domain.
+    #[arg(long)]
+    iox_prefix: Option<String>,
+    /// Stop after this many seconds (default: until SIGINT/SIGTERM).
+    #[arg(long)]
+    duration_s: Option<f64>,
+}
+
+/// How often the loop looks at its inputs when nothing wakes it.
+const TICK: Duration = Duration::from_millis(100);
+/// Changes closer together than this are planned for once.
+const DEBOUNCE: Duration = Duration::from_millis(200);
+
+pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
+    let deployment = Deployment::load(&a.config)?;
+    let names = ServiceNames::new(&deployment.ipc.prefix)?;
+    let cfg = domain_config(a.iox_root.as_deref(), a.iox_prefix.as_deref())?;
+    let node = NodeBuilder::new()
+        .config(&cfg)
+        .create::<ipc::Service>()
+        .context("creating the iceoryx2 node")?;
+    let vehicles = subscriber(&vehicle_state_service(&node, &names)?, &VEHICLE_STATE_QOS)?;
+    let stations = subscriber(&station_state_service(&node, &names)?, &STATION_STATE_QOS)?;
+    let missions = subscriber(&mission_service(&node, &names)?, &MISSION_QOS)?;
+    let plans = message_publisher(&plan_service(&node, &names)?, &PLAN_QOS)?;
+    let plan_notifier = event_service(&node, names.plan())?
+        .notifier_builder()
+        .create()?;
+    tracing::info!(deployment = %deployment.name, services = %names, "planner running");
+
+    let mut limits = Limits::default();
+    if let Some(n) = deployment.planner.max_nodes {
+        limits.max_nodes = n.max(1);
+    }
+    let mut planner = Planner::new(limits);
+    let mut world = WorldModel::default();
+    let mut last: Option<planner::live::Snapshot> = None;
+    let mut last_plan_at: Option<Instant> = None;
+    let mut pending_since: Option<Instant> = None;
+    let mut plan_id = 0u64;
+    let started = Instant::now();
+    let period = Duration::from_secs_f64(deployment.planner.replan_period_s.max(0.1));
+    loop {
+        if node.wait(TICK).is_err() {
+            tracing::info!("termination requested");
+            break;
+        }
+        if a.duration_s
+            .is_some_and(|d| started.elapsed().as_secs_f64() >= d)
+        {
+            break;
+        }
+        drain(&vehicles, |s| world.update_vehicle(&s));
+        drain(&stations, |s| world.update_station(&s));
+        loop {
+            match receive_msg::<_, MissionMsg>(&missions) {
+                Ok(Some(m)) => world.update_mission(m),
+                Ok(None) => break,
+                Err(ReceiveMsgError::Receive(e)) => {
+                    tracing::error!("mission service: {e}");
+                    break;
+                }
+                Err(_) => {} // refused and logged; take the next
+            }
+        }
+        let reason = world.replan_reason(&deployment, last.as_ref()).or_else(|| {
+            last_plan_at
+                .is_some_and(|t| t.elapsed() >= period)
+                .then_some(ReplanReason::Fleet)
+        });
+        let Some(reason) = reason else {
+            pending_since = None;
+            plans.update_connections().ok();
+            continue;
+        };
+        let since = *pending_since.get_or_insert_with(Instant::now);
+        if since.elapsed() < DEBOUNCE && last.is_some() {
+            continue;
+        }
+        pending_since = None;
+        let (scn, mut snap) = match world.scenario(&deployment) {
+            Ok(x) => x,
+            Err(e) => {
+                tracing::debug!("not planning: {e}");
+                continue;
+            }
+        };
+        let sol = planner.solve(&scn);
+        snap.set_predictions(&scn, &sol.swaps);
+        plan_id += 1;
+        let file = planner::report::plan_file(&scn, &sol);
+        let msg = PlanMsg {
+            plan_id,
+            based_on_state_version: snap.state_version,
+            status: sol.status,
+            energy_soc: file.objective.map_or(f64::INFINITY, |o| o.energy_soc),
+            bound: sol.bound,
+            swaps: file.swaps.iter().map(PlanSwap::from).collect(),
+            created_us: started.elapsed().as_micros() as u64,
+        };
+        match publish_msg(&plans, &msg) {
+            Ok(_) => {
+                plan_notifier.notify().ok();
+            }
+            Err(e) => tracing::error!("cannot publish plan {plan_id}: {e}"),
+        }
+        tracing::info!(
+            plan_id,
+            ?reason,
+            status = sol.status.as_str(),
+            swaps = msg.swaps.len(),
+            energy = msg.energy_soc,
+            solve_ms = sol.stats.solve_ms,
+            state_version = snap.state_version,
+            "plan published"
+        );
+        last = Some(snap);
+        last_plan_at = Some(Instant::now());
+    }
+    Ok(Outcome::Done)
+}
+
+/// Take every fixed-size sample waiting; refused ones are logged and skipped.
+fn drain<T>(
+    sub: &iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
+    mut take: impl FnMut(T),
+) where
+    T: shared_types::ipc::Versioned + Copy + std::fmt::Debug + ZeroCopySend,
+{
+    loop {
+        match receive_state(sub) {
+            Ok(Some(s)) => take(s),
+            Ok(None) => break,
+            Err(ReceiveMsgError::Receive(e)) => {
+                tracing::error!("{e}");
+                break;
+            }
+            Err(_) => {}
+        }
+    }
+}

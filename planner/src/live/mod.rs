@@ -1,0 +1,11 @@
+//! Planning from live state: the deployment's fixed facts (vehicle
+//! performance, station pads, planner limits) plus the latest vehicle,
+//! mission and station samples become a [`Scenario`] through the same
+//! validation as a scenario file, so the live planner and the offline CLI
+//! plan on one model.
+
+mod deployment;
+mod world;
+
+pub use deployment::{Deployment, DeploymentError, StationConfig, VehicleConfig};
+pub use world::{ReplanReason, Snapshot, WorldError, WorldModel};

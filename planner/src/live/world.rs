@@ -1,0 +1,374 @@
+//! The latest samples of every vehicle, mission and station, and the
+//! scenario they describe now.
+
+use std::collections::BTreeMap;
+
+use shared_types::ipc::{MissionMsg, StationState, VehicleState};
+
+use super::Deployment;
+use crate::model::{Arrival, Scenario, simulate};
+use crate::scenario::{
+    FrameKind, LoadError, MissionSource, PlannerSection, ScenarioFile, StationEntry, UavEntry,
+    build,
+};
+
+/// What the planner knows now. Keyed by sysid, so the order (and the plan)
+/// does not depend on the order samples arrived in.
+#[derive(Debug, Default, Clone)]
+pub struct WorldModel {
+    vehicles: BTreeMap<u8, VehicleState>,
+    missions: BTreeMap<u8, MissionMsg>,
+    stations: BTreeMap<u8, StationState>,
+}
+
+/// The inputs a plan was made from, to tell when to plan again.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Snapshot {
+    /// Per planned vehicle: (sysid, mission_version, soc).
+    vehicles: Vec<(u8, u32, f64)>,
+    /// Per station: (sysid, charged batteries).
+    stations: Vec<(u8, u8)>,
+    /// Highest state_version of the samples used.
+    pub state_version: u64,
+    /// Per planned vehicle: for each route point's mission seq, the lowest
+    /// SoC the plan predicts before the vehicle reaches it (station
+    /// arrivals on the way included).
+    predicted: Vec<(u8, Vec<(u16, f64)>)>,
+}
+
+impl Snapshot {
+    /// Remember what the plan `swaps` (per UAV of `scn`) predicts, so that a
+    /// vehicle doing worse than planned triggers a new plan.
+    pub fn set_predictions(&mut self, scn: &Scenario, swaps: &[Vec<(usize, usize)>]) {
+        self.predicted.clear();
+        for (ui, u) in scn.uavs.iter().enumerate() {
+            let tr = simulate(scn, ui, &swaps[ui]);
+            let mut per_point = Vec::new();
+            let mut low = f64::INFINITY;
+            for &(arrival, _, soc) in &tr.arrivals {
+                low = low.min(soc);
+                if let Arrival::Point { k } = arrival
+                    && let Some(seq) = u.route.seqs[k]
+                {
+                    per_point.push((seq, low));
+                    low = f64::INFINITY;
+                }
+            }
+            self.predicted.push((u.id, per_point));
+        }
+    }
+
+    /// The lowest SoC planned for `sysid` before it reaches mission item `seq`.
+    fn predicted_low(&self, sysid: u8, seq: u16) -> Option<f64> {
+        let (_, points) = self.predicted.iter().find(|(id, _)| *id == sysid)?;
+        points.iter().find(|(s, _)| *s >= seq).map(|&(_, soc)| soc)
+    }
+}
+
+/// Why the world no longer matches the last plan.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ReplanReason {
+    /// No plan yet.
+    First,
+    /// A vehicle or station appeared or went away.
+    Fleet,
+    /// A vehicle's mission changed.
+    Mission(u8),
+    /// A vehicle's SoC fell below what the plan predicted.
+    Soc(u8),
+    /// A station's charged batteries changed.
+    Batteries(u8),
+}
+
+/// Why no scenario can be built now.
+#[derive(Debug, thiserror::Error)]
+pub enum WorldError {
+    /// No configured vehicle has a position, a SoC and a mission with route left.
+    #[error(
+        "nothing to plan: no configured vehicle has a position, a SoC and a mission with route left"
+    )]
+    NothingToPlan,
+    /// The state describes a scenario the model refuses.
+    #[error("live state does not make a valid scenario: {0}")]
+    Invalid(#[from] Box<LoadError>),
+}
+
+impl WorldModel {
+    pub fn update_vehicle(&mut self, s: &VehicleState) {
+        self.vehicles.insert(s.sysid, *s);
+    }
+
+    pub fn update_mission(&mut self, m: MissionMsg) {
+        self.missions.insert(m.sysid, m);
+    }
+
+    pub fn update_station(&mut self, s: &StationState) {
+        self.stations.insert(s.sysid, *s);
+    }
+
+    /// The scenario of now, with the snapshot it was made from. Vehicles
+    /// without a usable fix, SoC or mission are left out (and logged).
+    pub fn scenario(&self, d: &Deployment) -> Result<(Scenario, Snapshot), WorldError> {
+        let mut snap = Snapshot::default();
+        let mut uavs = Vec::new();
+        let mut missions = Vec::new();
+        for v in &d.vehicles {
+            let (Some(s), Some(m)) = (self.vehicles.get(&v.sysid), self.missions.get(&v.sysid))
+            else {
+                continue;
+            };
+            let Some(soc) = s.soc().filter(|x| x.is_finite()) else {
+                tracing::debug!(sysid = v.sysid, "no SoC yet: not planned");
+                continue;
+            };
+            let pos = [s.lat_deg, s.lon_deg, s.rel_alt_m];
+            if !pos.iter().all(|x| x.is_finite()) || (pos[0] == 0.0 && pos[1] == 0.0) {
+                tracing::debug!(sysid = v.sysid, "no position fix yet: not planned");
+                continue;
+            }
+            let last_seq = m.items.last().map_or(0, |it| it.seq);
+            let has_route = m
+                .items
+                .iter()
+                .any(|it| it.seq >= s.mission_seq && crate::scenario::is_route_point(it));
+            if !has_route || s.mission_seq > last_seq {
+                continue; // nothing left to fly
+            }
+            let name = format!("vehicle-{}", v.sysid);
+            missions.push((name.clone(), m.items.clone()));
+            let soc = f64::from(soc).clamp(0.0, 1.0);
+            uavs.push(UavEntry {
+                id: i64::from(v.sysid),
+                speed_mps: v.speed_mps,
+                max_flight_time_s: v.max_flight_time_s,
+                soc,
+                position: pos.to_vec(),
+                mission: Some(name),
+                mission_current: Some(i64::from(s.mission_seq)),
+                waypoints: None,
+            });
+            snap.vehicles.push((v.sysid, m.mission_version, soc));
+            snap.state_version = snap.state_version.max(s.state_version);
+        }
+        if uavs.is_empty() {
+            return Err(WorldError::NothingToPlan);
+        }
+        let stations = d
+            .stations
+            .iter()
+            .map(|st| {
+                let state = self.stations.get(&st.sysid);
+                let charged = state.map_or(0, |s| s.charged);
+                if let Some(s) = state {
+                    snap.state_version = snap.state_version.max(s.state_version);
+                }
+                snap.stations.push((st.sysid, charged));
+                StationEntry {
+                    id: i64::from(st.sysid),
+                    position: st.position.to_vec(),
+                    batteries: i64::from(charged),
+                    swap_time_s: st.swap_time_s,
+                }
+            })
+            .collect();
+        let file = ScenarioFile {
+            name: Some(d.name.clone()),
+            frame: FrameKind::Geodetic,
+            origin: Some(d.origin.to_vec()),
+            planner: PlannerSection {
+                min_soc: d.planner.min_soc,
+                safety_margin_s: d.planner.safety_margin_s,
+                max_leg_to_station_s: d.planner.max_leg_to_station_s,
+            },
+            uavs,
+            stations,
+        };
+        let scn = build(
+            &file,
+            "live state".as_ref(),
+            MissionSource::Memory(&missions),
+            &d.name,
+        )
+        .map_err(|e| WorldError::Invalid(Box::new(e)))?;
+        Ok((scn, snap))
+    }
+
+    /// Whether the world differs materially from the plan made from `last`.
+    pub fn replan_reason(&self, d: &Deployment, last: Option<&Snapshot>) -> Option<ReplanReason> {
+        let Some(last) = last else {
+            return Some(ReplanReason::First);
+        };
+        let Ok((_, now)) = self.scenario(d) else {
+            return (!last.vehicles.is_empty()).then_some(ReplanReason::Fleet);
+        };
+        if now.vehicles.len() != last.vehicles.len()
+            || now
+                .vehicles
+                .iter()
+                .zip(&last.vehicles)
+                .any(|(a, b)| a.0 != b.0)
+            || now.stations.len() != last.stations.len()
+        {
+            return Some(ReplanReason::Fleet);
+        }
+        for (a, b) in now.vehicles.iter().zip(&last.vehicles) {
+            if a.1 != b.1 {
+                return Some(ReplanReason::Mission(a.0));
+            }
+            let seq = self.vehicles.get(&a.0).map_or(0, |s| s.mission_seq);
+            if let Some(low) = last.predicted_low(a.0, seq)
+                && a.2 < low - d.planner.replan_soc_delta
+            {
+                return Some(ReplanReason::Soc(a.0));
+            }
+        }
+        for (a, b) in now.stations.iter().zip(&last.stations) {
+            if a.1 != b.1 {
+                return Some(ReplanReason::Batteries(a.0));
+            }
+        }
+        None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::generate::{BUILTIN_SURVEY_TOML, SurveyParams, survey};
+    use crate::search::{Limits, solve};
+
+    /// The built-in survey as the bridge would publish it at take-off.
+    fn survey_world() -> (Deployment, WorldModel, Scenario) {
+        let params: SurveyParams = toml::from_str(BUILTIN_SURVEY_TOML).unwrap();
+        let g = survey(&params).unwrap();
+        let offline = build(
+            &g.scenario,
+            "survey".as_ref(),
+            MissionSource::Memory(&g.missions),
+            "survey",
+        )
+        .unwrap();
+        let d = Deployment::for_scenario(&offline, 14540, 14600).unwrap();
+        let mut w = WorldModel::default();
+        for (i, u) in g.scenario.uavs.iter().enumerate() {
+            let mut s = VehicleState::unknown(u.id as u8);
+            s.lat_deg = u.position[0];
+            s.lon_deg = u.position[1];
+            s.rel_alt_m = 0.0;
+            s.soc = 1.0;
+            s.mission_seq = 0;
+            s.mission_version = 1;
+            s.state_version = 10 + i as u64;
+            w.update_vehicle(&s);
+            w.update_mission(MissionMsg {
+                sysid: u.id as u8,
+                mission_version: 1,
+                opaque_id: 0,
+                items: g.missions[i].1.clone(),
+            });
+        }
+        for st in &g.scenario.stations {
+            let mut s = StationState::unknown(st.id as u8);
+            s.charged = st.batteries as u8;
+            s.state_version = 3;
+            w.update_station(&s);
+        }
+        (d, w, offline)
+    }
+
+    #[test]
+    fn live_state_plans_like_the_scenario_file() {
+        let (d, w, offline) = survey_world();
+        let (live, snap) = w.scenario(&d).unwrap();
+        assert_eq!(snap.state_version, 13, "the newest sample used");
+        assert_eq!(live.uavs.len(), offline.uavs.len());
+        for (a, b) in live.uavs.iter().zip(&offline.uavs) {
+            assert_eq!(a.route.points.len(), b.route.points.len());
+            for (p, q) in a.route.points.iter().zip(&b.route.points) {
+                assert!((p - q).norm() < 1e-6, "{p:?} vs {q:?}");
+            }
+        }
+        for (a, b) in live.stations.iter().zip(&offline.stations) {
+            assert!((a.position - b.position).norm() < 1e-6);
+            assert_eq!(a.batteries, b.batteries);
+        }
+        let (x, y) = (
+            solve(&live, Limits::default()),
+            solve(&offline, Limits::default()),
+        );
+        assert_eq!(x.swaps, y.swaps);
+        assert!((x.energy - y.energy).abs() < 1e-9);
+    }
+
+    #[test]
+    fn vehicles_without_fix_soc_or_mission_are_left_out() {
+        let (d, mut w, _) = survey_world();
+        let mut s = w.vehicles[&1];
+        s.soc = f32::NAN;
+        w.update_vehicle(&s);
+        let mut s = w.vehicles[&2];
+        s.lat_deg = f64::NAN;
+        w.update_vehicle(&s);
+        w.missions.remove(&3);
+        let (live, _) = w.scenario(&d).unwrap();
+        let ids: Vec<u8> = live.uavs.iter().map(|u| u.id).collect();
+        assert_eq!(ids, vec![4]);
+        w.vehicles.clear();
+        assert!(matches!(w.scenario(&d), Err(WorldError::NothingToPlan)));
+    }
+
+    #[test]
+    fn mission_progress_shortens_the_route() {
+        let (d, mut w, offline) = survey_world();
+        let mut s = w.vehicles[&1];
+        s.mission_seq = 10;
+        w.update_vehicle(&s);
+        let (live, _) = w.scenario(&d).unwrap();
+        let seqs: Vec<Option<u16>> = live.uavs[0].route.seqs.clone();
+        assert_eq!(seqs[0], None);
+        assert!(seqs[1..].iter().all(|q| q.unwrap() >= 10));
+        assert!(live.uavs[0].route.points.len() < offline.uavs[0].route.points.len());
+    }
+
+    #[test]
+    fn replans_on_material_changes_only() {
+        let (d, mut w, _) = survey_world();
+        assert_eq!(w.replan_reason(&d, None), Some(ReplanReason::First));
+        let (scn, mut snap) = w.scenario(&d).unwrap();
+        let sol = solve(&scn, Limits::default());
+        snap.set_predictions(&scn, &sol.swaps);
+        assert_eq!(w.replan_reason(&d, Some(&snap)), None);
+        // Flying on as planned: progress and the SoC the plan predicted.
+        let predicted = snap.predicted_low(1, 5).unwrap();
+        assert!(predicted < 0.95 && predicted > 0.5, "{predicted}");
+        let mut s = w.vehicles[&1];
+        s.mission_seq = 5;
+        s.soc = (predicted - 0.01) as f32;
+        w.update_vehicle(&s);
+        assert_eq!(w.replan_reason(&d, Some(&snap)), None);
+        // Below the plan's prediction by more than replan_soc_delta.
+        s.soc = (predicted - d.planner.replan_soc_delta - 0.01) as f32;
+        w.update_vehicle(&s);
+        assert_eq!(w.replan_reason(&d, Some(&snap)), Some(ReplanReason::Soc(1)));
+        s.soc = predicted as f32;
+        w.update_vehicle(&s);
+        // A station lost a battery.
+        let mut st = w.stations[&201];
+        st.charged -= 1;
+        w.update_station(&st);
+        assert_eq!(
+            w.replan_reason(&d, Some(&snap)),
+            Some(ReplanReason::Batteries(201))
+        );
+        st.charged += 1;
+        w.update_station(&st);
+        // A new mission.
+        let mut m = w.missions[&2].clone();
+        m.mission_version = 2;
+        w.update_mission(m);
+        assert_eq!(
+            w.replan_reason(&d, Some(&snap)),
+            Some(ReplanReason::Mission(2))
+        );
+    }
+}

@@ -1,0 +1,134 @@
+//! The live planner as a real process on real iceoryx2 shared memory: this
+//! test plays the bridge (publishes vehicle, mission and station state for
+//! the built-in survey fleet at take-off) and expects the plan the offline
+//! planner makes for the same fleet.
+
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use droneport_tests::{Reap, planner_bin};
+use iceoryx2::prelude::*;
+use planner::generate::{BUILTIN_SURVEY_TOML, SurveyParams, survey};
+use planner::live::Deployment;
+use planner::scenario::{MissionSource, build};
+use planner::search::{Limits, solve};
+use shared_types::PlanStatus;
+use shared_types::ipc::*;
+
+#[test]
+fn planner_process_plans_from_published_state() {
+    let params: SurveyParams = toml::from_str(BUILTIN_SURVEY_TOML).unwrap();
+    let g = survey(&params).unwrap();
+    let offline = build(
+        &g.scenario,
+        "survey".as_ref(),
+        MissionSource::Memory(&g.missions),
+        "survey",
+    )
+    .unwrap();
+    let expected = solve(&offline, Limits::default());
+    assert_eq!(expected.status, PlanStatus::Optimal);
+
+    let dir = tempfile::tempdir().unwrap();
+    let deployment = Deployment::for_scenario(&offline, 14540, 14600).unwrap();
+    let config = dir.path().join("deployment.toml");
+    std::fs::write(&config, toml::to_string(&deployment).unwrap()).unwrap();
+    let root = dir.path().join("iox");
+    std::fs::create_dir_all(&root).unwrap();
+    let root = format!("{}/", root.display());
+    let prefix = format!("dpt_live_{}_", std::process::id());
+
+    let child = Command::new(planner_bin())
+        .args(["run", "--config"])
+        .arg(&config)
+        .args([
+            "--iox-root",
+            &root,
+            "--iox-prefix",
+            &prefix,
+            "--duration-s",
+            "60",
+        ])
+        .env("RUST_LOG", "planner=info")
+        .stdout(Stdio::null())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect("start planner run");
+    let reap = Reap(child);
+
+    let cfg = domain_config(Some(&root), Some(&prefix)).unwrap();
+    let plan = publish_until_planned(&cfg, &g);
+    // Stop the planner, then remove the domain's one lasting segment.
+    drop(reap);
+    // SAFETY: the prefix is this test's own and every node of it is gone.
+    let _ = unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(&cfg) };
+
+    assert_eq!(plan.status, PlanStatus::Optimal);
+    let got: Vec<(u8, u8, u32)> = plan
+        .swaps
+        .iter()
+        .map(|s| (s.uav, s.station, s.after_waypoint))
+        .collect();
+    let mut want = Vec::new();
+    for (ui, list) in expected.swaps.iter().enumerate() {
+        for &(k, si) in list {
+            want.push((offline.uavs[ui].id, offline.stations[si].id, k as u32));
+        }
+    }
+    assert_eq!(got, want);
+    assert!((plan.energy_soc - expected.energy).abs() < 1e-9);
+    assert_eq!(
+        plan.based_on_state_version, 103,
+        "the newest sample it used"
+    );
+}
+
+/// Play the bridge at 10 Hz until a plan comes back.
+fn publish_until_planned(
+    cfg: &iceoryx2::config::Config,
+    g: &planner::generate::survey::Generated,
+) -> PlanMsg {
+    let node = NodeBuilder::new()
+        .config(cfg)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .unwrap();
+    let names = ServiceNames::default();
+    let vehicles = state_publisher(&vehicle_state_service(&node, &names).unwrap()).unwrap();
+    let stations = state_publisher(&station_state_service(&node, &names).unwrap()).unwrap();
+    let missions =
+        message_publisher(&mission_service(&node, &names).unwrap(), &MISSION_QOS).unwrap();
+    let plans = subscriber(&plan_service(&node, &names).unwrap(), &PLAN_QOS).unwrap();
+
+    let deadline = Instant::now() + Duration::from_secs(30);
+    loop {
+        assert!(Instant::now() < deadline, "no plan within 30 s");
+        for (i, u) in g.scenario.uavs.iter().enumerate() {
+            let mut s = VehicleState::unknown(u.id as u8);
+            s.lat_deg = u.position[0];
+            s.lon_deg = u.position[1];
+            s.rel_alt_m = 0.0;
+            s.soc = 1.0;
+            s.mission_version = 1;
+            s.state_version = 100 + i as u64;
+            vehicles.send_copy(s).unwrap();
+            let m = MissionMsg {
+                sysid: u.id as u8,
+                mission_version: 1,
+                opaque_id: 0,
+                items: g.missions[i].1.clone(),
+            };
+            publish_msg(&missions, &m).unwrap();
+        }
+        for st in &g.scenario.stations {
+            let mut s = StationState::unknown(st.id as u8);
+            s.charged = st.batteries as u8;
+            s.state_version = 7;
+            stations.send_copy(s).unwrap();
+        }
+        std::thread::sleep(Duration::from_millis(100));
+        if let Some(p) = receive_msg::<_, PlanMsg>(&plans).unwrap() {
+            return p;
+        }
+    }
+}
