@@ -19,6 +19,15 @@ if ! "$PYTHON" -c 'import sys; sys.exit(sys.version_info < (3, 11))' 2>/dev/null
 fi
 export PYTHON
 
+# Third-party peers for the live tests (PyPI), in a venv inside the clone.
+if ! cmp -s tests/requirements.txt .venv/.requirements 2>/dev/null; then
+    echo "== installing the test venv (.venv, tests/requirements.txt)"
+    "$PYTHON" -m venv .venv
+    .venv/bin/pip install --quiet --disable-pip-version-check -r tests/requirements.txt
+    cp tests/requirements.txt .venv/.requirements
+fi
+export DRONEPORT_PYTHON="$PWD/.venv/bin/python"
+
 echo "== cargo fmt --check"
 cargo fmt --all -- --check
 echo "== cargo clippy"

@@ -57,7 +57,7 @@ fn planner_process_plans_from_published_state() {
     let reap = Reap(child);
 
     let cfg = domain_config(Some(&root), Some(&prefix)).unwrap();
-    let plan = publish_until_planned(&cfg, &g);
+    let (plan, watched) = publish_until_planned(&cfg, &g, &root, &prefix);
     // Stop the planner, then remove the domain's one lasting segment.
     drop(reap);
     // SAFETY: the prefix is this test's own and every node of it is gone.
@@ -83,11 +83,14 @@ fn planner_process_plans_from_published_state() {
     );
 }
 
-/// Play the bridge at 10 Hz until a plan comes back.
+/// Play the bridge at 10 Hz until a plan comes back, then on while
+/// `planner watch` runs for 2 s; returns the plan and what watch printed.
 fn publish_until_planned(
     cfg: &iceoryx2::config::Config,
     g: &planner::generate::survey::Generated,
-) -> PlanMsg {
+    root: &str,
+    prefix: &str,
+) -> (PlanMsg, String) {
     let node = NodeBuilder::new()
         .config(cfg)
         .signal_handling_mode(SignalHandlingMode::Disabled)
@@ -101,8 +104,13 @@ fn publish_until_planned(
     let plans = subscriber(&plan_service(&node, &names).unwrap(), &PLAN_QOS).unwrap();
 
     let deadline = Instant::now() + Duration::from_secs(30);
+    let mut plan = None;
+    let mut watch: Option<std::process::Child> = None;
     loop {
-        assert!(Instant::now() < deadline, "no plan within 30 s");
+        assert!(
+            Instant::now() < deadline,
+            "no plan and watch output within 30 s"
+        );
         for (i, u) in g.scenario.uavs.iter().enumerate() {
             let mut s = VehicleState::unknown(u.id as u8);
             s.lat_deg = u.position[0];
@@ -127,8 +135,35 @@ fn publish_until_planned(
             stations.send_copy(s).unwrap();
         }
         std::thread::sleep(Duration::from_millis(100));
-        if let Some(p) = receive_msg::<_, PlanMsg>(&plans).unwrap() {
-            return p;
+        if plan.is_none()
+            && let Some(p) = receive_msg::<_, PlanMsg>(&plans).unwrap()
+        {
+            plan = Some(p);
+            watch = Some(
+                Command::new(planner_bin())
+                    .args([
+                        "watch",
+                        "--iox-root",
+                        root,
+                        "--iox-prefix",
+                        prefix,
+                        "--duration-s",
+                        "2",
+                    ])
+                    .stdout(Stdio::piped())
+                    .spawn()
+                    .expect("start planner watch"),
+            );
+        }
+        if let Some(w) = watch.as_mut()
+            && w.try_wait().unwrap().is_some()
+        {
+            let out = watch.take().unwrap().wait_with_output().unwrap();
+            assert!(out.status.success());
+            return (
+                plan.unwrap(),
+                String::from_utf8_lossy(&out.stdout).into_owned(),
+            );
         }
     }
 }

@@ -5,8 +5,10 @@
 
 mod bench;
 mod generate_cmd;
+mod ipc_util;
 mod plan_cmd;
 mod run_cmd;
+mod watch_cmd;
 
 use std::process::ExitCode;
 
@@ -31,6 +33,8 @@ enum Command {
     Bench(bench::BenchArgs),
     /// The live planner process: plan from the bridge's iceoryx2 services, publish plans.
     Run(run_cmd::RunArgs),
+    /// Subscribe to every service and print what goes by, once a second.
+    Watch(watch_cmd::WatchArgs),
 }
 
 /// How a command ended, as the exit code says it.
@@ -55,6 +59,7 @@ fn main() -> ExitCode {
         Command::Gen(g) => generate_cmd::run(g),
         Command::Bench(b) => bench::run(b),
         Command::Run(r) => run_cmd::run(r),
+        Command::Watch(w) => watch_cmd::run(w),
     };
     match result {
         Ok(Outcome::Done) => ExitCode::SUCCESS,

@@ -13,13 +13,13 @@ use iceoryx2::prelude::*;
 use planner::live::{Deployment, ReplanReason, WorldModel};
 use planner::search::{Limits, Planner};
 use shared_types::ipc::{
-    MISSION_QOS, MissionMsg, PLAN_QOS, PlanMsg, PlanSwap, ReceiveMsgError, STATION_STATE_QOS,
-    ServiceNames, VEHICLE_STATE_QOS, domain_config, event_service, message_publisher,
-    mission_service, plan_service, publish_msg, receive_msg, receive_state, station_state_service,
-    subscriber, vehicle_state_service,
+    MISSION_QOS, MissionMsg, PLAN_QOS, PlanMsg, PlanSwap, STATION_STATE_QOS, ServiceNames,
+    VEHICLE_STATE_QOS, domain_config, event_service, message_publisher, mission_service,
+    plan_service, publish_msg, station_state_service, subscriber, vehicle_state_service,
 };
 
 use crate::Outcome;
+use crate::ipc_util::{drain_state, next_msg};
 
 #[derive(Debug, Args)]
 pub struct RunArgs {
@@ -81,18 +81,10 @@ pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
         {
             break;
         }
-        drain(&vehicles, |s| world.update_vehicle(&s));
-        drain(&stations, |s| world.update_station(&s));
-        loop {
-            match receive_msg::<_, MissionMsg>(&missions) {
-                Ok(Some(m)) => world.update_mission(m),
-                Ok(None) => break,
-                Err(ReceiveMsgError::Receive(e)) => {
-                    tracing::error!("mission service: {e}");
-                    break;
-                }
-                Err(_) => {} // refused and logged; take the next
-            }
+        drain_state(&vehicles, |s| world.update_vehicle(&s));
+        drain_state(&stations, |s| world.update_station(&s));
+        while let Some(m) = next_msg::<MissionMsg>(&missions) {
+            world.update_mission(m);
         }
         let reason = world.replan_reason(&deployment, last.as_ref()).or_else(|| {
             last_plan_at
@@ -149,24 +141,4 @@ pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
         last_plan_at = Some(Instant::now());
     }
     Ok(Outcome::Done)
-}
-
-/// Take every fixed-size sample waiting; refused ones are logged and skipped.
-fn drain<T>(
-    sub: &iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
-    mut take: impl FnMut(T),
-) where
-    T: shared_types::ipc::Versioned + Copy + std::fmt::Debug + ZeroCopySend,
-{
-    loop {
-        match receive_state(sub) {
-            Ok(Some(s)) => take(s),
-            Ok(None) => break,
-            Err(ReceiveMsgError::Receive(e)) => {
-                tracing::error!("{e}");
-                break;
-            }
-            Err(_) => {}
-        }
-    }
 }
