@@ -81,6 +81,24 @@ fn planner_process_plans_from_published_state() {
         plan.based_on_state_version, 103,
         "the newest sample it used"
     );
+
+    // `planner watch`, a third process, saw the fleet, the stations and the plan.
+    assert!(
+        watched.contains("vehicles") && watched.contains("stations"),
+        "{watched}"
+    );
+    assert!(
+        watched.contains(&format!("plan {} (optimal", plan.plan_id)),
+        "{watched}"
+    );
+    assert!(watched.contains("uav 1 -> station"), "{watched}");
+    for st in &offline.stations {
+        assert!(
+            watched.contains(&format!("│ {} ", st.id)),
+            "station {} missing:\n{watched}",
+            st.id
+        );
+    }
 }
 
 /// Play the bridge at 10 Hz until a plan comes back, then on while

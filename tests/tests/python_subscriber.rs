@@ -66,7 +66,7 @@ fn python_subscriber_reads_vehicle_states() {
             );
             // Every other sample has a future schema, which the script must refuse.
             let mut s = VehicleState::unknown(9);
-            s.schema_version = if n % 2 == 0 { 2 } else { 1 };
+            s.schema_version = if n.is_multiple_of(2) { 2 } else { 1 };
             s.soc = 0.5 + 0.01 * n as f32;
             s.lat_deg = 49.72;
             s.lon_deg = 13.36;
