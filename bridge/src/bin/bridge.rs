@@ -1,0 +1,415 @@
+//! `bridge`: the I/O shell around the bridge's sans-IO parts. One UDP
+//! socket per vehicle and station of the deployment, MAVLink 2 framing, a
+//! GCS heartbeat at 1 Hz; vehicle, station and mission state published on
+//! the iceoryx2 services of `shared_types::ipc`; plans received and logged
+//! (executing them is a later step).
+
+use std::collections::{HashMap, HashSet};
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use bridge::link::{Endpoint, Frame, Link, LocalIds};
+use bridge::protocol::{Millis, Outbox, Peer};
+use bridge::{StateCounter, StationTracker, VehicleTracker};
+use clap::Parser;
+use iceoryx2::config::Config;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::*;
+use mavlink::dialects::common::{
+    HEARTBEAT_DATA, MavAutopilot, MavMessage, MavModeFlag, MavState, MavType,
+};
+use planner::live::Deployment;
+use shared_types::ipc::{
+    MISSION_QOS, MissionMsg, PLAN_QOS, PlanMsg, ReceiveMsgError, ServiceNames, StationState,
+    VehicleState, event_service, message_publisher, mission_service, plan_service, publish_msg,
+    receive_msg, state_publisher, station_state_service, subscriber, vehicle_state_service,
+};
+
+#[derive(Parser, Debug)]
+#[command(
+    version,
+    about = "MAVLink 2 bridge: PX4 vehicles and Droneport stations to the iceoryx2 services"
+)]
+struct Args {
+    /// Deployment file (planner::live::Deployment).
+    #[arg(long, default_value = "config/deployment.toml")]
+    config: PathBuf,
+    /// iceoryx2 root path (isolates a deployment or test; with --iox-prefix).
+    #[arg(long)]
+    iox_root: Option<String>,
+    /// iceoryx2 file prefix (isolates a deployment or test).
+    #[arg(long)]
+    iox_prefix: Option<String>,
+    /// Stop after this many seconds (default: until Ctrl-C / SIGTERM).
+    #[arg(long)]
+    duration_s: Option<f64>,
+    /// Our MAVLink system id.
+    #[arg(long, default_value_t = 191)]
+    sysid: u8,
+    /// Our MAVLink component id (191: MAV_COMP_ID_ONBOARD_COMPUTER).
+    #[arg(long, default_value_t = 191)]
+    compid: u8,
+    /// A station battery at this charge (%) or more counts as charged.
+    #[arg(long, default_value_t = bridge::station_tracker::DEFAULT_CHARGED_PCT,
+          value_parser = clap::value_parser!(u8).range(0..=100))]
+    charged_pct: u8,
+}
+
+const HEARTBEAT_PERIOD_MS: Millis = 1000;
+const VEHICLE_PERIOD_MS: Millis = 100;
+const STATION_PERIOD_MS: Millis = 1000;
+const MISSION_PERIOD_MS: Millis = 5000;
+const CONNECTIONS_PERIOD_MS: Millis = 1000;
+const CYCLE: Duration = Duration::from_millis(5);
+
+type Svc = ipc::Service;
+
+/// The iceoryx2 side: publishers with their notifiers, the plan subscriber.
+struct Ipc {
+    vehicle_pub: Publisher<Svc, VehicleState, ()>,
+    vehicle_notify: Notifier<Svc>,
+    station_pub: Publisher<Svc, StationState, ()>,
+    station_notify: Notifier<Svc>,
+    mission_pub: Publisher<Svc, [u8], ()>,
+    mission_notify: Notifier<Svc>,
+    plan_sub: Subscriber<Svc, [u8], ()>,
+}
+
+impl Ipc {
+    fn open(node: &Node<Svc>, names: &ServiceNames) -> Result<Ipc> {
+        let notifier = |name| -> Result<Notifier<Svc>> {
+            event_service(node, name)?
+                .notifier_builder()
+                .create()
+                .context("creating a notifier")
+        };
+        let vehicles = vehicle_state_service(node, names)?;
+        let stations = station_state_service(node, names)?;
+        let missions = mission_service(node, names)?;
+        let plans = plan_service(node, names)?;
+        Ok(Ipc {
+            vehicle_pub: state_publisher(&vehicles)?,
+            vehicle_notify: notifier(names.vehicle_state())?,
+            station_pub: state_publisher(&stations)?,
+            station_notify: notifier(names.station_state())?,
+            mission_pub: message_publisher(&missions, &MISSION_QOS)?,
+            mission_notify: notifier(names.mission())?,
+            plan_sub: subscriber(&plans, &PLAN_QOS)?,
+        })
+    }
+
+    fn vehicle(&self, s: VehicleState) {
+        if let Err(e) = self.vehicle_pub.send_copy(s) {
+            tracing::warn!(sysid = s.sysid, "cannot publish vehicle state: {e}");
+        } else if let Err(e) = self.vehicle_notify.notify() {
+            tracing::debug!("vehicle state notify: {e}");
+        }
+    }
+
+    fn station(&self, s: StationState) {
+        if let Err(e) = self.station_pub.send_copy(s) {
+            tracing::warn!(sysid = s.sysid, "cannot publish station state: {e}");
+        } else if let Err(e) = self.station_notify.notify() {
+            tracing::debug!("station state notify: {e}");
+        }
+    }
+
+    fn mission(&self, m: &MissionMsg) {
+        if let Err(e) = publish_msg(&self.mission_pub, m) {
+            tracing::warn!(sysid = m.sysid, "cannot publish mission: {e}");
+        } else if let Err(e) = self.mission_notify.notify() {
+            tracing::debug!("mission notify: {e}");
+        }
+    }
+
+    /// Delivers history to late subscribers (iceoryx2 does so only on send
+    /// or here).
+    fn update_connections(&self) {
+        for r in [
+            self.vehicle_pub.update_connections(),
+            self.station_pub.update_connections(),
+            self.mission_pub.update_connections(),
+        ] {
+            if let Err(e) = r {
+                tracing::debug!("update_connections: {e}");
+            }
+        }
+    }
+
+    fn log_plans(&self) {
+        loop {
+            match receive_msg::<_, PlanMsg>(&self.plan_sub) {
+                Ok(Some(p)) => {
+                    tracing::info!(
+                        plan_id = p.plan_id,
+                        based_on_state_version = p.based_on_state_version,
+                        status = ?p.status,
+                        swaps = p.swaps.len(),
+                        "plan received (execution not implemented yet)"
+                    );
+                    for s in &p.swaps {
+                        tracing::info!(
+                            plan_id = p.plan_id,
+                            uav = s.uav,
+                            station = s.station,
+                            after_waypoint = s.after_waypoint,
+                            mission_seq = ?s.mission_seq,
+                            depart_s = s.depart_s,
+                            arrive_station_s = s.arrive_station_s,
+                            resume_s = s.resume_s,
+                            "  swap"
+                        );
+                    }
+                }
+                Ok(None) => break,
+                // Already logged by receive_msg; go on with the next one.
+                Err(ReceiveMsgError::Decode(_) | ReceiveMsgError::Schema(_)) => {}
+                Err(e) => {
+                    tracing::warn!("plan subscriber: {e}");
+                    break;
+                }
+            }
+        }
+    }
+}
+
+fn iceoryx_config(args: &Args) -> Result<Option<Config>> {
+    if args.iox_root.is_none() && args.iox_prefix.is_none() {
+        return Ok(None);
+    }
+    let mut cfg = Config::default();
+    if let Some(root) = &args.iox_root {
+        let root = if root.ends_with('/') {
+            root.clone()
+        } else {
+            format!("{root}/")
+        };
+        let path = Path::new(root.as_bytes())
+            .map_err(|e| anyhow::anyhow!("--iox-root {root:?}: not a valid path: {e:?}"))?;
+        cfg.global.set_root_path(&path);
+    }
+    if let Some(prefix) = &args.iox_prefix {
+        cfg.global.prefix = FileName::new(prefix.as_bytes()).map_err(|e| {
+            anyhow::anyhow!("--iox-prefix {prefix:?}: not a valid file name: {e:?}")
+        })?;
+    }
+    Ok(Some(cfg))
+}
+
+fn gcs_heartbeat() -> MavMessage {
+    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        custom_mode: 0,
+        mavtype: MavType::MAV_TYPE_ONBOARD_CONTROLLER,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+        base_mode: MavModeFlag::empty(),
+        system_status: MavState::MAV_STATE_ACTIVE,
+        mavlink_version: 3,
+    })
+}
+
+fn main() -> Result<()> {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_ansi(std::io::stderr().is_terminal())
+        .with_writer(std::io::stderr)
+        .init();
+    let args = Args::parse();
+    if let Some(d) = args.duration_s
+        && !(d.is_finite() && d >= 0.0)
+    {
+        bail!("--duration-s must be a non-negative number of seconds");
+    }
+    let deployment = Deployment::load(&args.config)?;
+    let names = ServiceNames::new(&deployment.ipc.prefix)
+        .with_context(|| format!("{}: ipc.prefix", args.config.display()))?;
+    let ids = LocalIds {
+        sysid: args.sysid,
+        compid: args.compid,
+    };
+    let local = Peer {
+        system_id: ids.sysid,
+        component_id: ids.compid,
+    };
+
+    // Links, and which link reaches which system.
+    let mut links = Vec::new();
+    let mut route: HashMap<u8, usize> = HashMap::new();
+    let mut vehicles: HashMap<u8, VehicleTracker> = HashMap::new();
+    let mut stations: HashMap<u8, StationTracker> = HashMap::new();
+    let endpoints = deployment
+        .vehicles
+        .iter()
+        .map(|v| (format!("vehicle {}", v.sysid), v.sysid, &v.endpoint))
+        .chain(
+            deployment
+                .stations
+                .iter()
+                .map(|s| (format!("station {}", s.sysid), s.sysid, &s.endpoint)),
+        );
+    for (name, sysid, endpoint) in endpoints {
+        let ep: Endpoint = endpoint
+            .parse()
+            .with_context(|| format!("{}: {name}", args.config.display()))?;
+        let link =
+            Link::open(&name, ep, ids).with_context(|| format!("{name}: opening {endpoint}"))?;
+        tracing::info!(%name, endpoint = %endpoint, local = ?link.local_addr().ok(), "link open");
+        route.insert(sysid, links.len());
+        links.push(link);
+    }
+    for v in &deployment.vehicles {
+        vehicles.insert(
+            v.sysid,
+            VehicleTracker::new(v.sysid, deployment.origin, local),
+        );
+    }
+    for s in &deployment.stations {
+        stations.insert(s.sysid, StationTracker::new(s.sysid, args.charged_pct));
+    }
+
+    let cfg = iceoryx_config(&args)?;
+    let mut builder = NodeBuilder::new();
+    if let Some(cfg) = &cfg {
+        builder = builder.config(cfg);
+    }
+    let node = builder
+        .create::<Svc>()
+        .map_err(|e| anyhow::anyhow!("cannot create the iceoryx2 node: {e:?}"))?;
+    let ipc = Ipc::open(&node, &names)?;
+    tracing::info!(
+        services = %names,
+        vehicles = vehicles.len(),
+        stations = stations.len(),
+        sysid = ids.sysid,
+        compid = ids.compid,
+        "bridge running"
+    );
+
+    let start = Instant::now();
+    let now_ms = || u64::try_from(start.elapsed().as_millis()).unwrap_or(u64::MAX);
+    let mut counter = StateCounter::default();
+    let mut out = Outbox::new();
+    let mut frames: Vec<Frame> = Vec::new();
+    let mut unknown: HashSet<u32> = HashSet::new();
+    let mut next_heartbeat: Millis = 0;
+    let mut next_vehicle: Millis = 0;
+    let mut next_station: Millis = 0;
+    let mut next_mission: Millis = MISSION_PERIOD_MS;
+    let mut next_connections: Millis = 0;
+    let heartbeat = gcs_heartbeat();
+    let mut sorted_vehicles: Vec<u8> = vehicles.keys().copied().collect();
+    sorted_vehicles.sort_unstable();
+    let mut sorted_stations: Vec<u8> = stations.keys().copied().collect();
+    sorted_stations.sort_unstable();
+
+    loop {
+        if let Err(e) = node.wait(CYCLE) {
+            tracing::info!("stopping: {e:?}");
+            break;
+        }
+        let now = now_ms();
+        if args
+            .duration_s
+            .is_some_and(|d| start.elapsed().as_secs_f64() >= d)
+        {
+            tracing::info!("stopping: --duration-s reached");
+            break;
+        }
+
+        // Receive.
+        for (li, link) in links.iter_mut().enumerate() {
+            frames.clear();
+            link.poll(&mut frames);
+            for f in &frames {
+                let Ok(sysid) = u8::try_from(f.header.system_id) else {
+                    continue;
+                };
+                if let Some(v) = vehicles.get_mut(&sysid) {
+                    route.insert(sysid, li);
+                    if let Some(m) = v.on_frame(now, f, &mut out) {
+                        ipc.mission(&m);
+                    }
+                } else if let Some(s) = stations.get_mut(&sysid) {
+                    route.insert(sysid, li);
+                    s.on_frame(now, f);
+                } else if unknown.insert(f.header.system_id) {
+                    tracing::info!(
+                        sysid,
+                        link = link.name(),
+                        "frames from a system not in the deployment: ignored"
+                    );
+                }
+            }
+        }
+        for v in vehicles.values_mut() {
+            v.on_tick(now, &mut out);
+        }
+        for s in stations.values_mut() {
+            s.on_tick(now);
+        }
+
+        // Send.
+        for o in out.drain() {
+            match route.get(&o.target_system) {
+                Some(&li) => {
+                    if let Err(e) = links[li].send(&o.msg) {
+                        tracing::debug!(link = links[li].name(), "send: {e}");
+                    }
+                }
+                None => tracing::debug!(target = o.target_system, "no link to the target"),
+            }
+        }
+        if now >= next_heartbeat {
+            next_heartbeat = now + HEARTBEAT_PERIOD_MS;
+            for link in &mut links {
+                if let Err(e) = link.send(&heartbeat) {
+                    tracing::debug!(link = link.name(), "heartbeat: {e}");
+                }
+            }
+        }
+
+        // Publish.
+        let vehicle_due = now >= next_vehicle;
+        if vehicle_due {
+            next_vehicle = now + VEHICLE_PERIOD_MS;
+        }
+        for id in &sorted_vehicles {
+            let v = vehicles.get_mut(id).expect("configured");
+            if v.is_seen() && (vehicle_due || v.has_material_change()) {
+                ipc.vehicle(v.state(now, &mut counter));
+            }
+        }
+        let station_due = now >= next_station;
+        if station_due {
+            next_station = now + STATION_PERIOD_MS;
+        }
+        for id in &sorted_stations {
+            let s = stations.get_mut(id).expect("configured");
+            if s.is_seen() && (station_due || s.has_material_change()) {
+                ipc.station(s.state(now, &mut counter));
+            }
+        }
+        if now >= next_mission {
+            next_mission = now + MISSION_PERIOD_MS;
+            for id in &sorted_vehicles {
+                if let Some(m) = vehicles[id].mission() {
+                    ipc.mission(m);
+                }
+            }
+        }
+        if now >= next_connections {
+            next_connections = now + CONNECTIONS_PERIOD_MS;
+            ipc.update_connections();
+        }
+        ipc.log_plans();
+    }
+    tracing::info!(state_version = counter.current(), "bridge stopped");
+    Ok(())
+}

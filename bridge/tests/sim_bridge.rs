@@ -1,0 +1,301 @@
+//! End to end: the real `droneport-sim` (built-in survey: 4 UAVs, 3
+//! stations) on unique UDP ports, the real `bridge` binary with an
+//! isolated iceoryx2 domain, and this process subscribing to the bridge's
+//! services in the same domain.
+
+use std::collections::BTreeMap;
+use std::path::{Path as FsPath, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use iceoryx2::config::Config;
+use iceoryx2::prelude::*;
+use planner::live::Deployment;
+use shared_types::ipc::*;
+
+/// Kills (SIGTERM, then SIGKILL) a child process when dropped, so that a
+/// failing assertion leaves nothing running.
+struct ChildGuard {
+    name: &'static str,
+    child: Option<Child>,
+}
+
+impl ChildGuard {
+    fn spawn(name: &'static str, cmd: &mut Command) -> Self {
+        let child = cmd
+            .spawn()
+            .unwrap_or_else(|e| panic!("cannot start {name}: {e}"));
+        ChildGuard {
+            name,
+            child: Some(child),
+        }
+    }
+
+    fn assert_running(&mut self) {
+        let c = self.child.as_mut().expect("running");
+        if let Some(status) = c.try_wait().unwrap() {
+            panic!("{} exited early: {status}", self.name);
+        }
+    }
+
+    /// SIGTERM and wait up to `timeout`; returns whether it exited cleanly.
+    fn terminate(&mut self, timeout: Duration) -> Option<std::process::ExitStatus> {
+        let mut c = self.child.take()?;
+        let _ = Command::new("kill")
+            .arg("-TERM")
+            .arg(c.id().to_string())
+            .status();
+        let t0 = Instant::now();
+        while t0.elapsed() < timeout {
+            if let Ok(Some(status)) = c.try_wait() {
+                return Some(status);
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let _ = c.kill();
+        let _ = c.wait();
+        None
+    }
+}
+
+impl Drop for ChildGuard {
+    fn drop(&mut self) {
+        self.terminate(Duration::from_secs(3));
+    }
+}
+
+/// The simulator binary, built (a no-op when up to date) into the target
+/// dir of our own binary, beside it.
+fn simulator_binary() -> PathBuf {
+    let bridge = PathBuf::from(env!("CARGO_BIN_EXE_bridge"));
+    let dir = bridge.parent().expect("profile dir");
+    let sim = dir.join(format!("droneport-sim{}", std::env::consts::EXE_SUFFIX));
+    let mut cmd = Command::new(env!("CARGO"));
+    cmd.args([
+        "build",
+        "--quiet",
+        "-p",
+        "simulator",
+        "--bin",
+        "droneport-sim",
+    ]);
+    if let Some(target_dir) = dir.parent() {
+        cmd.arg("--target-dir").arg(target_dir);
+    }
+    if !cfg!(debug_assertions) {
+        cmd.arg("--release");
+    }
+    let status = cmd
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .status()
+        .expect("cargo build");
+    assert!(status.success(), "building droneport-sim failed");
+    assert!(sim.exists(), "{} missing", sim.display());
+    sim
+}
+
+fn iox_config(root: &FsPath, prefix: &str) -> Config {
+    let mut cfg = Config::default();
+    let root = format!("{}/", root.display());
+    cfg.global
+        .set_root_path(&Path::new(root.as_bytes()).unwrap());
+    cfg.global.prefix = FileName::new(prefix.as_bytes()).unwrap();
+    cfg
+}
+
+#[test]
+fn bridge_publishes_simulated_fleet() {
+    let scenario = planner::generate::builtin_survey().expect("built-in survey");
+    let pid = std::process::id();
+    let vehicle_port = 20000 + (pid % 2000) as u16 * 10;
+    let station_port = vehicle_port + 5;
+    let deployment =
+        Deployment::for_scenario(&scenario, vehicle_port, station_port).expect("geodetic survey");
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("deployment.toml");
+    std::fs::write(&config, toml::to_string(&deployment).unwrap()).unwrap();
+    let iox_root = dir.path().join("iox");
+    std::fs::create_dir_all(&iox_root).unwrap();
+    let iox_prefix = format!("dpbr_{pid}_");
+    let bridge_log = dir.path().join("bridge.log");
+
+    let mut sim = ChildGuard::spawn(
+        "droneport-sim",
+        Command::new(simulator_binary())
+            .args(["--speedup", "10"])
+            .args(["--base-port", &vehicle_port.to_string()])
+            .args(["--station-base-port", &station_port.to_string()])
+            .env("RUST_LOG", "warn")
+            .stdout(Stdio::null())
+            .stderr(Stdio::null()),
+    );
+    let mut bridge = ChildGuard::spawn(
+        "bridge",
+        Command::new(env!("CARGO_BIN_EXE_bridge"))
+            .arg("--config")
+            .arg(&config)
+            .arg("--iox-root")
+            .arg(&iox_root)
+            .args(["--iox-prefix", &iox_prefix])
+            .args(["--duration-s", "120"])
+            .env("RUST_LOG", "bridge=info,warn")
+            .env("NO_COLOR", "1")
+            .stdout(Stdio::null())
+            .stderr(std::fs::File::create(&bridge_log).unwrap()),
+    );
+
+    let cfg = iox_config(&iox_root, &iox_prefix);
+    let result = {
+        let node = NodeBuilder::new()
+            .config(&cfg)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .unwrap();
+        let names = ServiceNames::new(&deployment.ipc.prefix).unwrap();
+        let vehicle_sub = subscriber(
+            &vehicle_state_service(&node, &names).unwrap(),
+            &VEHICLE_STATE_QOS,
+        )
+        .unwrap();
+        let station_sub = subscriber(
+            &station_state_service(&node, &names).unwrap(),
+            &STATION_STATE_QOS,
+        )
+        .unwrap();
+        let mission_sub =
+            subscriber(&mission_service(&node, &names).unwrap(), &MISSION_QOS).unwrap();
+
+        let expected_items: BTreeMap<u8, usize> = scenario
+            .uavs
+            .iter()
+            .map(|u| (u.id, u.mission.as_ref().map_or(0, Vec::len)))
+            .collect();
+        assert!(expected_items.values().all(|&n| n > 0), "survey missions");
+        let station_ids: Vec<u8> = scenario.stations.iter().map(|s| s.id).collect();
+
+        let mut vehicles: BTreeMap<u8, VehicleState> = BTreeMap::new();
+        let mut missions: BTreeMap<u8, MissionMsg> = BTreeMap::new();
+        let mut stations: BTreeMap<u8, StationState> = BTreeMap::new();
+        let complete = |v: &BTreeMap<u8, VehicleState>,
+                        m: &BTreeMap<u8, MissionMsg>,
+                        s: &BTreeMap<u8, StationState>| {
+            expected_items.iter().all(|(id, &n)| {
+                v.get(id).is_some_and(|v| {
+                    v.lat_deg.is_finite()
+                        && v.lon_deg.is_finite()
+                        && (v.soc - 1.0).abs() < 0.02
+                        && v.link_ok == 1
+                        && usize::from(v.mission_count) == n
+                }) && m.get(id).is_some_and(|m| m.items.len() == n)
+            }) && station_ids
+                .iter()
+                .all(|id| s.get(id).is_some_and(|s| s.slots > 0))
+        };
+        let t0 = Instant::now();
+        let mut ok = false;
+        while t0.elapsed() < Duration::from_secs(60) {
+            sim.assert_running();
+            bridge.assert_running();
+            while let Some(v) = receive_state(&vehicle_sub).unwrap() {
+                vehicles.insert(v.sysid, v);
+            }
+            while let Some(s) = receive_state(&station_sub).unwrap() {
+                stations.insert(s.sysid, s);
+            }
+            while let Some(m) = receive_msg::<_, MissionMsg>(&mission_sub).unwrap() {
+                missions.insert(m.sysid, m);
+            }
+            if complete(&vehicles, &missions, &stations) {
+                ok = true;
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        if ok {
+            // A plan is received and logged (execution comes later).
+            let plans = plan_service(&node, &names).unwrap();
+            let plan_pub = message_publisher(&plans, &PLAN_QOS).unwrap();
+            let plan = PlanMsg {
+                plan_id: 4242,
+                based_on_state_version: 17,
+                status: shared_types::PlanStatus::Optimal,
+                energy_soc: 0.5,
+                bound: 0.5,
+                swaps: vec![],
+                created_us: 0,
+            };
+            let log = std::fs::read_to_string(&bridge_log).unwrap_or_default();
+            let t1 = Instant::now();
+            let mut logged = false;
+            while t1.elapsed() < Duration::from_secs(10) && !logged {
+                publish_msg(&plan_pub, &plan).unwrap();
+                std::thread::sleep(Duration::from_millis(100));
+                let now = std::fs::read_to_string(&bridge_log).unwrap_or_default();
+                logged = now.len() > log.len() && now.contains("plan_id=4242");
+            }
+            assert!(logged, "the bridge did not log the plan");
+        }
+        (ok, vehicles, missions, stations, expected_items)
+    };
+    let (ok, vehicles, missions, stations, expected_items) = result;
+    let summary = format!(
+        "vehicles {:?}\nmissions {:?}\nstations {:?}\nexpected items {expected_items:?}",
+        vehicles
+            .values()
+            .map(|v| (
+                v.sysid,
+                v.lat_deg,
+                v.lon_deg,
+                v.soc,
+                v.link_ok,
+                v.mission_count,
+                v.state_version
+            ))
+            .collect::<Vec<_>>(),
+        missions
+            .values()
+            .map(|m| (m.sysid, m.mission_version, m.items.len()))
+            .collect::<Vec<_>>(),
+        stations
+            .values()
+            .map(|s| (s.sysid, s.slots, s.charged, s.state_version))
+            .collect::<Vec<_>>(),
+    );
+    assert!(
+        ok,
+        "not everything arrived within 60 s:\n{summary}\nbridge log:\n{}",
+        std::fs::read_to_string(&bridge_log).unwrap_or_default()
+    );
+    for (id, v) in &vehicles {
+        let m = &missions[id];
+        assert_eq!(v.mission_version, m.mission_version, "vehicle {id}");
+        assert!(v.state_version > 0);
+        // The survey's vehicles start at their home inside the local frame.
+        assert!(
+            v.local_enu_m
+                .iter()
+                .all(|x| x.is_finite() && x.abs() < 5000.0)
+        );
+    }
+    for s in stations.values() {
+        assert!(s.charged <= s.slots);
+        assert_eq!(s.charged, s.batteries().filter(|&c| c >= 95).count() as u8);
+    }
+
+    // SIGTERM stops the bridge cleanly.
+    let status = bridge.terminate(Duration::from_secs(5));
+    let log = std::fs::read_to_string(&bridge_log).unwrap_or_default();
+    assert!(
+        status.is_some_and(|s| s.success()),
+        "bridge did not stop cleanly on SIGTERM: {status:?}\n{log}"
+    );
+    assert!(log.contains("bridge stopped"), "{log}");
+    assert!(
+        !log.contains("restarting"),
+        "needless download restarts:\n{log}"
+    );
+    drop(sim);
+    // SAFETY: the prefix is unique to this test process and every node of
+    // the domain is gone.
+    let _ = unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(&cfg) };
+}
