@@ -4,8 +4,9 @@
 //! the A* do real work.
 
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::sync::Mutex;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 use planner::generate::{RandomParams, random};
 use planner::scenario::{MissionSource, build};
@@ -14,14 +15,27 @@ use planner::search::{Limits, Search};
 
 struct Counting;
 
-static COUNTING: AtomicBool = AtomicBool::new(false);
 static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+
+thread_local! {
+    /// Counts only the allocations of the thread under test: the test
+    /// harness allocates on its own threads at any time.
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
+}
+
+fn counting() -> bool {
+    COUNTING.try_with(Cell::get).unwrap_or(false)
+}
+
+fn set_counting(on: bool) {
+    COUNTING.with(|c| c.set(on));
+}
 /// Tests run on several threads; only one may count at a time.
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
+        if counting() {
             ALLOCS.fetch_add(1, Ordering::Relaxed);
         }
         unsafe { System.alloc(layout) }
@@ -30,7 +44,7 @@ unsafe impl GlobalAlloc for Counting {
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
+        if counting() {
             ALLOCS.fetch_add(1, Ordering::Relaxed);
         }
         unsafe { System.realloc(ptr, layout, new_size) }
@@ -53,9 +67,9 @@ fn allocations_during_run(seed: u64, uavs: usize, limits: Limits) -> (usize, u64
     let mut search = Search::default();
     search.prepare(&scn, &tables, &limits);
     ALLOCS.store(0, Ordering::SeqCst);
-    COUNTING.store(true, Ordering::SeqCst);
+    set_counting(true);
     let r = search.run(&scn, &tables, &limits);
-    COUNTING.store(false, Ordering::SeqCst);
+    set_counting(false);
     (ALLOCS.load(Ordering::SeqCst), r.expanded)
 }
 
@@ -96,9 +110,9 @@ fn the_counter_counts() {
     // Guard against a test that cannot fail: an allocation is seen.
     let _guard = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     ALLOCS.store(0, Ordering::SeqCst);
-    COUNTING.store(true, Ordering::SeqCst);
+    set_counting(true);
     let v: Vec<u64> = std::hint::black_box(Vec::with_capacity(10));
-    COUNTING.store(false, Ordering::SeqCst);
+    set_counting(false);
     drop(v);
     assert!(ALLOCS.load(Ordering::SeqCst) >= 1);
 }
