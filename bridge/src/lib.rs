@@ -7,10 +7,15 @@
 //! - [`vehicle_tracker`], [`station_tracker`]: sans-IO state of one vehicle
 //!   or station, turned into the IPC contract's `VehicleState` /
 //!   `StationState` with versions from one [`StateCounter`].
+//! - [`swap`]: one planned battery swap on one vehicle (`SwapExecutor`,
+//!   sans IO), and [`execution`]: which swap of the latest plan each
+//!   vehicle executes next.
 
+pub mod execution;
 pub mod link;
 pub mod protocol;
 pub mod station_tracker;
+pub mod swap;
 pub mod vehicle_tracker;
 
 pub use station_tracker::StationTracker;

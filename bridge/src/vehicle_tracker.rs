@@ -107,6 +107,12 @@ impl VehicleTracker {
         self.last_reached
     }
 
+    /// The state as tracked now, without taking a version (for the swap
+    /// executor; publish with [`Self::state`]).
+    pub fn current(&self) -> &VehicleState {
+        &self.state
+    }
+
     /// Whether a mission download is running.
     pub fn is_downloading(&self) -> bool {
         self.download.is_some()

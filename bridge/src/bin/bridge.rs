@@ -1,8 +1,8 @@
 //! `bridge`: the I/O shell around the bridge's sans-IO parts. One UDP
 //! socket per vehicle and station of the deployment, MAVLink 2 framing, a
 //! GCS heartbeat at 1 Hz; vehicle, station and mission state published on
-//! the iceoryx2 services of `shared_types::ipc`; plans received and logged
-//! (executing them is a later step).
+//! the iceoryx2 services of `shared_types::ipc`; plans received and each
+//! vehicle's next swap executed by a `bridge::swap::SwapExecutor`.
 
 use std::collections::{HashMap, HashSet};
 use std::io::IsTerminal;
@@ -10,8 +10,10 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
+use bridge::execution::{ExecContext, VehicleExec, VehicleInput, maybe_start, on_start_outcome};
 use bridge::link::{Endpoint, Frame, Link, LocalIds};
 use bridge::protocol::{Millis, Outbox, Peer};
+use bridge::swap::{SwapTimeouts, VehicleView};
 use bridge::{StateCounter, StationTracker, VehicleTracker};
 use clap::Parser;
 use iceoryx2::config::Config;
@@ -58,6 +60,18 @@ struct Args {
     #[arg(long, default_value_t = bridge::station_tracker::DEFAULT_CHARGED_PCT,
           value_parser = clap::value_parser!(u8).range(0..=100))]
     charged_pct: u8,
+    /// Arm and start every vehicle's mission (MISSION_START 0) once it is
+    /// connected, on the ground, with its mission downloaded (once per
+    /// vehicle).
+    #[arg(long)]
+    start_missions: bool,
+    /// Divide every swap time limit (and the stations' swap time) by this,
+    /// for a simulator running faster than wall time (its --speedup).
+    #[arg(long, default_value_t = 1.0)]
+    time_scale: f64,
+    /// Only log plans, never execute them.
+    #[arg(long)]
+    no_execute: bool,
 }
 
 const HEARTBEAT_PERIOD_MS: Millis = 1000;
@@ -141,7 +155,9 @@ impl Ipc {
         }
     }
 
-    fn log_plans(&self) {
+    /// Logs every new plan and returns the latest.
+    fn receive_plans(&self) -> Option<PlanMsg> {
+        let mut latest = None;
         loop {
             match receive_msg::<_, PlanMsg>(&self.plan_sub) {
                 Ok(Some(p)) => {
@@ -150,7 +166,7 @@ impl Ipc {
                         based_on_state_version = p.based_on_state_version,
                         status = ?p.status,
                         swaps = p.swaps.len(),
-                        "plan received (execution not implemented yet)"
+                        "plan received"
                     );
                     for s in &p.swaps {
                         tracing::info!(
@@ -165,6 +181,7 @@ impl Ipc {
                             "  swap"
                         );
                     }
+                    latest = Some(p);
                 }
                 Ok(None) => break,
                 // Already logged by receive_msg; go on with the next one.
@@ -175,6 +192,7 @@ impl Ipc {
                 }
             }
         }
+        latest
     }
 }
 
@@ -308,6 +326,20 @@ fn main() -> Result<()> {
     sorted_vehicles.sort_unstable();
     let mut sorted_stations: Vec<u8> = stations.keys().copied().collect();
     sorted_stations.sort_unstable();
+    if !(args.time_scale.is_finite() && args.time_scale > 0.0) {
+        bail!("--time-scale must be a positive number");
+    }
+    let ctx = ExecContext {
+        deployment: &deployment,
+        local,
+        timeouts: SwapTimeouts::default().scaled(args.time_scale),
+        time_scale: args.time_scale,
+    };
+    let mut execs: HashMap<u8, VehicleExec> = sorted_vehicles
+        .iter()
+        .map(|&id| (id, VehicleExec::default()))
+        .collect();
+    let mut latest_plan: Option<PlanMsg> = None;
 
     loop {
         if let Err(e) = node.wait(CYCLE) {
@@ -336,6 +368,21 @@ fn main() -> Result<()> {
                     if let Some(m) = v.on_frame(now, f, &mut out) {
                         ipc.mission(&m);
                     }
+                    let ex = execs.get_mut(&sysid).expect("configured");
+                    let Some(from) = Peer::from_header(&f.header) else {
+                        continue;
+                    };
+                    if let Some(c) = &mut ex.start_cmd
+                        && let Some(o) = c.on_message(now, from, &f.msg, &mut out)
+                    {
+                        on_start_outcome(now, sysid, o, ex);
+                    }
+                    if let Some(s) = &mut ex.swap {
+                        let view = VehicleView::new(v.current(), v.home());
+                        if let Some(o) = s.on_message(now, from, &f.msg, &view, &mut out) {
+                            ex.on_outcome(sysid, o, v.current().mission_version);
+                        }
+                    }
                 } else if let Some(s) = stations.get_mut(&sysid) {
                     route.insert(sysid, li);
                     s.on_frame(now, f);
@@ -350,6 +397,22 @@ fn main() -> Result<()> {
         }
         for v in vehicles.values_mut() {
             v.on_tick(now, &mut out);
+            let sysid = v.sysid();
+            let ex = execs.get_mut(&sysid).expect("configured");
+            if let Some(c) = &mut ex.start_cmd
+                && let Some(o) = c.on_tick(now, &mut out)
+            {
+                on_start_outcome(now, sysid, o, ex);
+            }
+            if args.start_missions && v.is_seen() {
+                maybe_start(now, &VehicleInput::of(v), ex, local, &mut out);
+            }
+            if let Some(s) = &mut ex.swap {
+                let view = VehicleView::new(v.current(), v.home());
+                if let Some(o) = s.on_tick(now, &view, &mut out) {
+                    ex.on_outcome(sysid, o, v.current().mission_version);
+                }
+            }
         }
         for s in stations.values_mut() {
             s.on_tick(now);
@@ -383,7 +446,13 @@ fn main() -> Result<()> {
         for id in &sorted_vehicles {
             let v = vehicles.get_mut(id).expect("configured");
             if v.is_seen() && (vehicle_due || v.has_material_change()) {
-                ipc.vehicle(v.state(now, &mut counter));
+                let s = v.state(now, &mut counter);
+                let ex = execs.get_mut(id).expect("configured");
+                if ex.mission_version != Some(s.mission_version) {
+                    ex.mission_version = Some(s.mission_version);
+                    ex.mission_changed_at = s.state_version;
+                }
+                ipc.vehicle(s);
             }
         }
         let station_due = now >= next_station;
@@ -408,7 +477,23 @@ fn main() -> Result<()> {
             next_connections = now + CONNECTIONS_PERIOD_MS;
             ipc.update_connections();
         }
-        ipc.log_plans();
+        if let Some(p) = ipc.receive_plans() {
+            latest_plan = Some(p);
+        }
+        if let Some(plan) = &latest_plan
+            && !args.no_execute
+        {
+            for id in &sorted_vehicles {
+                let v = &vehicles[id];
+                if v.is_seen() {
+                    ctx.pick(
+                        plan,
+                        &VehicleInput::of(v),
+                        execs.get_mut(id).expect("configured"),
+                    );
+                }
+            }
+        }
     }
     tracing::info!(state_version = counter.current(), "bridge stopped");
     Ok(())

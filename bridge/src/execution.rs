@@ -1,0 +1,253 @@
+//! Turning plans into swaps, per vehicle (sans IO): which swap of the
+//! latest plan a vehicle executes next, the stale-plan and SoC guards, a
+//! pending swap replaced by a newer plan, and `--start-missions`. See the
+//! README's "Plan execution".
+
+use planner::live::Deployment;
+use shared_types::PlanStatus;
+use shared_types::ipc::{MissionMsg, PlanMsg, VehicleState};
+
+use crate::protocol::{Command, CommandOutcome, CommandSender, Millis, Outbox, Peer};
+use crate::swap::{
+    FlightModel, SwapExecutor, SwapOrder, SwapOutcome, SwapTimeouts, VehicleView, check_fresh,
+};
+
+/// What the picker reads of one vehicle (from its `VehicleTracker`).
+#[derive(Debug, Clone, Copy)]
+pub struct VehicleInput<'a> {
+    pub state: &'a VehicleState,
+    pub home: Option<[f64; 3]>,
+    pub mission: Option<&'a MissionMsg>,
+    pub downloading: bool,
+}
+
+impl<'a> VehicleInput<'a> {
+    pub fn of(v: &'a crate::VehicleTracker) -> Self {
+        VehicleInput {
+            state: v.current(),
+            home: v.home(),
+            mission: v.mission(),
+            downloading: v.is_downloading(),
+        }
+    }
+}
+
+/// Wait before re-sending a refused MISSION_START of --start-missions.
+pub const START_RETRY_MS: Millis = 2000;
+
+/// Plan execution for one vehicle.
+#[derive(Debug, Default)]
+pub struct VehicleExec {
+    /// The swap being executed, or pending (waiting for Pk).
+    pub swap: Option<SwapExecutor>,
+    /// state_version of the last change of the vehicle's mission.
+    pub mission_changed_at: u64,
+    pub mission_version: Option<u32>,
+    /// Pk of the last swap that ended, with the mission version it was on
+    /// (a plan computed before it ended still lists it).
+    pub finished_pk: Option<(u32, u16)>,
+    /// The plan (id) this vehicle's swap was last picked from.
+    pub picked_from: Option<u64>,
+    /// --start-missions: started, or the command in flight / next try.
+    pub started: bool,
+    pub start_cmd: Option<CommandSender>,
+    pub start_retry_at: Millis,
+}
+
+impl VehicleExec {
+    /// Ends the current swap with outcome `o`.
+    pub fn on_outcome(&mut self, sysid: u8, o: SwapOutcome, mission_version: u32) {
+        let pk = self.swap.as_ref().and_then(|s| s.order().mission_seq);
+        match &o {
+            SwapOutcome::Done => tracing::info!(sysid, ?pk, "swap finished"),
+            SwapOutcome::Failed {
+                phase,
+                reason,
+                action,
+            } => tracing::warn!(sysid, ?pk, ?phase, ?action, "swap failed: {reason}"),
+        }
+        if let Some(pk) = pk {
+            self.finished_pk = Some((mission_version, pk));
+        }
+        self.swap = None;
+        // Pick the next swap from the latest plan.
+        self.picked_from = None;
+    }
+}
+
+/// Everything the bridge needs to turn a plan into swap orders.
+pub struct ExecContext<'a> {
+    pub deployment: &'a Deployment,
+    pub local: Peer,
+    pub timeouts: SwapTimeouts,
+    pub time_scale: f64,
+}
+
+impl ExecContext<'_> {
+    /// Picks (or keeps) the vehicle's next swap from `plan`.
+    pub fn pick(&self, plan: &PlanMsg, v: &VehicleInput, ex: &mut VehicleExec) {
+        let sysid = v.state.sysid;
+        if ex.swap.as_ref().is_some_and(|s| s.phase().is_started()) {
+            // A swap in progress is finished first; the plan is looked at
+            // again when it ends.
+            return;
+        }
+        if ex.picked_from == Some(plan.plan_id) {
+            return;
+        }
+        let Some(mission) = v.mission else {
+            return; // not downloaded yet: try again on the next pass
+        };
+        let state = v.state;
+        if state.mission_version != mission.mission_version
+            || v.downloading
+            || ex.mission_version != Some(state.mission_version)
+            || !state.soc.is_finite()
+            || !state.lat_deg.is_finite()
+            || state.link_ok == 0
+            || v.home.is_none()
+        {
+            // Not fully known yet: try again on the next pass.
+            return;
+        }
+        ex.picked_from = Some(plan.plan_id);
+        if !matches!(plan.status, PlanStatus::Optimal | PlanStatus::Feasible) {
+            return;
+        }
+        if let Err(r) = check_fresh(plan.based_on_state_version, ex.mission_changed_at) {
+            tracing::warn!(sysid, plan_id = plan.plan_id, "plan not executed: {r}");
+            return;
+        }
+        let view = VehicleView::new(state, v.home);
+        let done_pk = ex
+            .finished_pk
+            .filter(|(mv, _)| *mv == state.mission_version)
+            .map(|(_, pk)| pk);
+        let next = plan
+            .swaps
+            .iter()
+            .filter(|s| s.uav == sysid)
+            .find(|s| match s.mission_seq {
+                Some(pk) => pk >= view.mission_seq && done_pk.is_none_or(|d| pk > d),
+                None => done_pk.is_none(),
+            });
+        let Some(next) = next else {
+            if ex.swap.take().is_some() {
+                tracing::info!(
+                    sysid,
+                    plan_id = plan.plan_id,
+                    "pending swap dropped: the new plan has none ahead"
+                );
+            }
+            return;
+        };
+        if let Some(cur) = &ex.swap
+            && cur.order().station == next.station
+            && cur.order().mission_seq == next.mission_seq
+        {
+            return; // the same swap: keep it
+        }
+        let Some(st) = self
+            .deployment
+            .stations
+            .iter()
+            .find(|s| s.sysid == next.station)
+        else {
+            tracing::warn!(
+                sysid,
+                station = next.station,
+                "swap to a station not in the deployment: refused"
+            );
+            return;
+        };
+        let Some(vc) = self.deployment.vehicles.iter().find(|c| c.sysid == sysid) else {
+            return;
+        };
+        let order = SwapOrder {
+            plan_id: plan.plan_id,
+            uav: sysid,
+            station: st.sysid,
+            pad: st.position,
+            swap_time_s: st.swap_time_s / self.time_scale.max(1e-3),
+            mission_seq: next.mission_seq,
+        };
+        let model = FlightModel {
+            speed_mps: vc.speed_mps,
+            max_flight_time_s: vc.max_flight_time_s,
+            min_soc: self.deployment.planner.min_soc,
+        };
+        match SwapExecutor::new(
+            order,
+            self.local,
+            &view,
+            mission.items.clone(),
+            mission.opaque_id,
+            model,
+            self.timeouts,
+        ) {
+            Ok(s) => {
+                tracing::info!(
+                    sysid,
+                    plan_id = plan.plan_id,
+                    station = next.station,
+                    mission_seq = ?next.mission_seq,
+                    resume_seq = s.resume_seq(),
+                    replay = s.replay().len(),
+                    "swap pending: waiting for Pk"
+                );
+                ex.swap = Some(s);
+            }
+            Err(r) => {
+                tracing::warn!(sysid, plan_id = plan.plan_id, station = next.station, mission_seq = ?next.mission_seq, "swap refused: {r}");
+                ex.swap = None;
+            }
+        }
+    }
+}
+
+/// --start-missions: MISSION_START(0) once the vehicle is ready.
+pub fn maybe_start(
+    now: Millis,
+    v: &VehicleInput,
+    ex: &mut VehicleExec,
+    local: Peer,
+    out: &mut Outbox,
+) {
+    if ex.started || ex.start_cmd.is_some() || now < ex.start_retry_at {
+        return;
+    }
+    let s = v.state;
+    let ready = s.link_ok != 0
+        && s.armed == 0
+        && s.landed_state == crate::swap::LANDED_ON_GROUND
+        && s.mission_count > 0
+        && !v.downloading
+        && v.home.is_some();
+    if ready {
+        tracing::info!(sysid = s.sysid, "starting the mission (--start-missions)");
+        ex.start_cmd = Some(
+            CommandSender::new(
+                Peer::autopilot(s.sysid),
+                Command::mission_start(0, 0),
+                now,
+                out,
+            )
+            .with_local(local),
+        );
+    }
+}
+
+/// Records how --start-missions' MISSION_START ended.
+pub fn on_start_outcome(now: Millis, sysid: u8, o: CommandOutcome, ex: &mut VehicleExec) {
+    ex.start_cmd = None;
+    if o == CommandOutcome::Accepted {
+        tracing::info!(sysid, "mission started");
+        ex.started = true;
+    } else {
+        tracing::warn!(sysid, ?o, "MISSION_START not accepted; retrying");
+        ex.start_retry_at = now + START_RETRY_MS;
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,246 @@
+//! The per-vehicle picker: which swap, stale plans, replacement.
+
+use super::*;
+use crate::protocol::testing::{GCS, item};
+use crate::swap::{LANDED_IN_AIR, LANDED_ON_GROUND, SwapPhase};
+use mavlink::dialects::common::{MISSION_ITEM_REACHED_DATA, MavMessage};
+use shared_types::ipc::PlanSwap;
+
+const N: f64 = f64::NAN;
+
+fn deployment() -> Deployment {
+    toml::from_str(
+        r#"
+name = "t"
+origin = [49.72, 13.36, 0.0]
+[planner]
+min_soc = 0.2
+safety_margin_s = 30.0
+[[vehicle]]
+sysid = 1
+endpoint = "udpout:127.0.0.1:1"
+speed_mps = 5.0
+max_flight_time_s = 600.0
+[[station]]
+sysid = 201
+endpoint = "udpout:127.0.0.1:2"
+position = [49.7205, 13.3605, 0.0]
+swap_time_s = 60.0
+[[station]]
+sysid = 202
+endpoint = "udpout:127.0.0.1:3"
+position = [49.7204, 13.3604, 0.0]
+swap_time_s = 60.0
+"#,
+    )
+    .unwrap()
+}
+
+fn mission() -> MissionMsg {
+    let mut items = vec![item(0, 3, 22, [0.0, 0.0, 0.0, N, N, N, 30.0])];
+    for s in 1..8u16 {
+        let d = f64::from(s) * 1e-4;
+        items.push(item(
+            s,
+            3,
+            16,
+            [0.0, 0.0, 0.0, N, 49.72 + d, 13.36 + d, 30.0],
+        ));
+    }
+    MissionMsg {
+        sysid: 1,
+        mission_version: 1,
+        opaque_id: 9,
+        items,
+    }
+}
+
+fn state(seq: u16, version: u64) -> VehicleState {
+    let mut s = VehicleState::unknown(1);
+    s.armed = 1;
+    s.landed_state = LANDED_IN_AIR;
+    s.link_ok = 1;
+    s.custom_mode = 0x0404_0000;
+    s.mission_seq = seq;
+    s.mission_count = 8;
+    s.mission_version = 1;
+    s.lat_deg = 49.7201;
+    s.lon_deg = 13.3601;
+    s.alt_amsl_m = 30.0;
+    s.rel_alt_m = 30.0;
+    s.soc = 0.9;
+    s.state_version = version;
+    s
+}
+
+fn swap(station: u8, seq: u16) -> PlanSwap {
+    PlanSwap {
+        uav: 1,
+        station,
+        after_waypoint: u32::from(seq),
+        mission_seq: Some(seq),
+        depart_s: 0.0,
+        arrive_station_s: 0.0,
+        resume_s: 0.0,
+    }
+}
+
+fn plan(id: u64, based_on: u64, swaps: Vec<PlanSwap>) -> PlanMsg {
+    PlanMsg {
+        plan_id: id,
+        based_on_state_version: based_on,
+        status: PlanStatus::Optimal,
+        energy_soc: 0.1,
+        bound: 0.1,
+        swaps,
+        created_us: 0,
+    }
+}
+
+struct T {
+    d: Deployment,
+    m: MissionMsg,
+    ex: VehicleExec,
+}
+
+impl T {
+    fn new() -> Self {
+        let ex = VehicleExec {
+            mission_version: Some(1),
+            mission_changed_at: 10,
+            ..VehicleExec::default()
+        };
+        T {
+            d: deployment(),
+            m: mission(),
+            ex,
+        }
+    }
+
+    fn pick(&mut self, p: &PlanMsg, s: &VehicleState) {
+        let ctx = ExecContext {
+            deployment: &self.d,
+            local: GCS,
+            timeouts: SwapTimeouts::default(),
+            time_scale: 1.0,
+        };
+        let input = VehicleInput {
+            state: s,
+            home: Some([49.72, 13.36, 0.0]),
+            mission: Some(&self.m),
+            downloading: false,
+        };
+        ctx.pick(p, &input, &mut self.ex);
+    }
+
+    fn pending(&self) -> Option<(u8, Option<u16>)> {
+        self.ex
+            .swap
+            .as_ref()
+            .map(|s| (s.order().station, s.order().mission_seq))
+    }
+}
+
+#[test]
+fn picks_the_first_swap_ahead() {
+    let mut t = T::new();
+    t.pick(
+        &plan(1, 12, vec![swap(201, 2), swap(202, 5)]),
+        &state(3, 12),
+    );
+    assert_eq!(t.pending(), Some((202, Some(5))), "seq 2 is behind");
+}
+
+#[test]
+fn stale_plan_is_not_executed() {
+    let mut t = T::new();
+    t.pick(&plan(1, 9, vec![swap(201, 5)]), &state(3, 12));
+    assert_eq!(t.pending(), None);
+    // The next plan, computed from the new mission, is.
+    t.pick(&plan(2, 10, vec![swap(201, 5)]), &state(3, 12));
+    assert_eq!(t.pending(), Some((201, Some(5))));
+}
+
+#[test]
+fn incomplete_vehicle_waits_without_consuming_the_plan() {
+    let mut t = T::new();
+    let mut s = state(3, 12);
+    s.soc = f32::NAN;
+    let p = plan(1, 12, vec![swap(201, 5)]);
+    t.pick(&p, &s);
+    assert_eq!(t.pending(), None);
+    t.pick(&p, &state(3, 12));
+    assert_eq!(t.pending(), Some((201, Some(5))));
+}
+
+#[test]
+fn new_plan_replaces_a_pending_swap_but_not_one_in_progress() {
+    let mut t = T::new();
+    t.pick(&plan(1, 12, vec![swap(201, 5)]), &state(3, 12));
+    t.pick(&plan(2, 13, vec![swap(202, 6)]), &state(3, 13));
+    assert_eq!(t.pending(), Some((202, Some(6))), "replaced");
+    t.pick(&plan(3, 14, vec![]), &state(3, 14));
+    assert_eq!(t.pending(), None, "dropped: no swap in the new plan");
+
+    t.pick(&plan(4, 15, vec![swap(201, 5)]), &state(3, 15));
+    // Pk reached: the swap starts.
+    let view = VehicleView::new(&state(5, 15), Some([49.72, 13.36, 0.0]));
+    let mut out = Outbox::new();
+    let reached = MavMessage::MISSION_ITEM_REACHED(MISSION_ITEM_REACHED_DATA { seq: 5 });
+    let s = t.ex.swap.as_mut().unwrap();
+    s.on_message(0, Peer::autopilot(1), &reached, &view, &mut out);
+    assert_eq!(s.phase(), SwapPhase::ToStation);
+    t.pick(&plan(5, 16, vec![swap(202, 7)]), &state(6, 16));
+    assert_eq!(t.pending(), Some((201, Some(5))), "in progress: kept");
+}
+
+#[test]
+fn finished_swap_is_not_repeated() {
+    let mut t = T::new();
+    let p = plan(1, 12, vec![swap(201, 4), swap(202, 6)]);
+    t.pick(&p, &state(3, 12));
+    assert_eq!(t.pending(), Some((201, Some(4))));
+    t.ex.on_outcome(1, SwapOutcome::Done, 1);
+    // The vehicle is back at Pk = 4 (its seq not yet past it).
+    t.pick(&p, &state(4, 20));
+    assert_eq!(t.pending(), Some((202, Some(6))));
+}
+
+#[test]
+fn start_missions_once_ready() {
+    let m = mission();
+    let mut s = state(0, 3);
+    s.armed = 0;
+    s.landed_state = LANDED_ON_GROUND;
+    let mut ex = VehicleExec::default();
+    let mut out = Outbox::new();
+    let mut input = VehicleInput {
+        state: &s,
+        home: None,
+        mission: Some(&m),
+        downloading: false,
+    };
+    maybe_start(0, &input, &mut ex, GCS, &mut out);
+    assert!(out.is_empty(), "home unknown");
+    input.home = Some([49.72, 13.36, 0.0]);
+    maybe_start(0, &input, &mut ex, GCS, &mut out);
+    assert_eq!(out.len(), 1);
+    assert!(matches!(&out.as_slice()[0].msg,
+        MavMessage::COMMAND_LONG(d) if d.command == mavlink::dialects::common::MavCmd::MAV_CMD_MISSION_START && d.param1 == 0.0));
+    on_start_outcome(
+        10,
+        1,
+        CommandOutcome::Denied(mavlink::dialects::common::MavResult::MAV_RESULT_DENIED),
+        &mut ex,
+    );
+    out.drain();
+    maybe_start(100, &input, &mut ex, GCS, &mut out);
+    assert!(out.is_empty(), "retry later");
+    maybe_start(10 + START_RETRY_MS, &input, &mut ex, GCS, &mut out);
+    assert_eq!(out.len(), 1);
+    ex.start_cmd = None;
+    on_start_outcome(3000, 1, CommandOutcome::Accepted, &mut ex);
+    out.drain();
+    maybe_start(10_000, &input, &mut ex, GCS, &mut out);
+    assert!(out.is_empty(), "once");
+}

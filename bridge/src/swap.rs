@@ -1,0 +1,852 @@
+//! Executing one planned battery swap on one PX4 vehicle, sans IO.
+//!
+//! A [`SwapExecutor`] is created for one swap (UAV, station, mission seq of
+//! Pk) and driven like the protocol machines (see [`crate::protocol`]): it
+//! is fed every message from its vehicle with the vehicle's tracked state
+//! ([`VehicleView`]) and the current time, acts on timeouts in
+//! [`SwapExecutor::on_tick`], and puts what it sends in an [`Outbox`]. It
+//! owns the [`CommandSender`] / [`MissionUpload`] it needs.
+//!
+//! ```text
+//!  WaitPk --MISSION_ITEM_REACHED(Pk) / current seq > Pk--> ToStation
+//!  ToStation   DO_REPOSITION(pad, cruise AMSL), until within ARRIVE_RADIUS_M
+//!  Landing     NAV_LAND, until landed ON_GROUND and disarmed
+//!  Swapping    until SoC jumps by SOC_JUMP (the station swapped the pack)
+//!  CheckMission  the next MISSION_CURRENT: count / opaque id as before?
+//!     \-- no (power cycle lost it) --> Uploading (MissionUpload of our copy)
+//!  Starting    MISSION_START(resume seq), until armed in AUTO.MISSION
+//!  BackToPk    until MISSION_ITEM_REACHED(resume seq) / seq past it
+//!  Restoring   DO_* state in effect at Pk replayed as commands
+//!  Done
+//!  any timeout or refused command --> Failed: RTL while airborne,
+//!  nothing (hold on the ground) once landed
+//! ```
+//!
+//! **Resume and DO_* state.** The mission on board is never changed (a
+//! re-upload writes back the very same items), so the plan's `mission_seq`
+//! stays valid. MISSION_START(first = Pk) skips the DO_* items before Pk;
+//! the state they set (camera trigger distance or interval, camera mode,
+//! speed, gimbal...) is collected from the bridge's copy of the mission
+//! ([`replay_items`]: the latest item of each kind before Pk) and sent as
+//! commands once the vehicle reports reaching Pk again, i.e. exactly where
+//! the leg Pk -> Pk+1 starts, so nothing is triggered on the transit back.
+
+use mavlink::dialects::common::MavMessage;
+use planner::model::geo::EnuFrame;
+use shared_types::ipc::VehicleState;
+use shared_types::{MavCmd as Cmd, MavFrame, MissionItem};
+use tracing::{info, warn};
+
+use crate::protocol::{
+    Command, CommandOutcome, CommandSender, Millis, MissionUpload, Outbox, Peer, command_from_u16,
+    earliest,
+};
+
+/// Horizontal distance to the pad under which the UAV counts as over it
+/// (the station swaps within 3 m; NAV_LAND drifts a little).
+pub const ARRIVE_RADIUS_M: f64 = 1.0;
+/// A SoC rise that means a fresh pack.
+pub const SOC_JUMP: f32 = 0.15;
+/// Wait before re-sending a refused MISSION_START (a flight controller
+/// that just rebooted refuses to arm for a few seconds).
+pub const START_RETRY_MS: Millis = 2000;
+/// On the ground but still armed this long after landing: disarm (PX4
+/// auto-disarms after COM_DISARM_LAND, 2 s by default, unless disabled).
+pub const DISARM_AFTER_MS: Millis = 5000;
+/// MAV_LANDED_STATE_ON_GROUND.
+pub const LANDED_ON_GROUND: u8 = 1;
+/// MAV_LANDED_STATE_IN_AIR.
+pub const LANDED_IN_AIR: u8 = 2;
+
+/// Per-step time limits.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SwapTimeouts {
+    /// From leaving Pk to being over the pad.
+    pub reposition_ms: Millis,
+    /// From NAV_LAND to landed and disarmed.
+    pub land_ms: Millis,
+    /// Added to the station's swap time for the swap itself.
+    pub swap_extra_ms: Millis,
+    /// From the swap to armed in Mission mode (mission check, re-upload,
+    /// MISSION_START).
+    pub resume_ms: Millis,
+    /// From MISSION_START to reaching Pk again.
+    pub back_ms: Millis,
+}
+
+impl Default for SwapTimeouts {
+    fn default() -> Self {
+        SwapTimeouts {
+            reposition_ms: 5 * 60_000,
+            land_ms: 2 * 60_000,
+            swap_extra_ms: 2 * 60_000,
+            resume_ms: 60_000,
+            back_ms: 5 * 60_000,
+        }
+    }
+}
+
+impl SwapTimeouts {
+    /// Every limit divided by `speedup` (a simulator running faster than
+    /// wall time); at least 1 ms each.
+    pub fn scaled(self, speedup: f64) -> Self {
+        let s = |ms: Millis| ((ms as f64 / speedup.max(1e-3)).round() as Millis).max(1);
+        SwapTimeouts {
+            reposition_ms: s(self.reposition_ms),
+            land_ms: s(self.land_ms),
+            swap_extra_ms: s(self.swap_extra_ms),
+            resume_ms: s(self.resume_ms),
+            back_ms: s(self.back_ms),
+        }
+    }
+}
+
+/// What the executor reads of its vehicle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VehicleView {
+    pub armed: bool,
+    pub landed_state: u8,
+    pub custom_mode: u32,
+    pub mission_seq: u16,
+    pub lat_deg: f64,
+    pub lon_deg: f64,
+    pub alt_amsl_m: f64,
+    pub soc: f32,
+    /// Home altitude AMSL: HOME_POSITION, else GLOBAL_POSITION_INT's
+    /// alt - relative_alt.
+    pub home_amsl_m: Option<f64>,
+}
+
+impl VehicleView {
+    /// From the tracked state and HOME_POSITION (`[lat, lon, alt AMSL]`).
+    pub fn new(s: &VehicleState, home: Option<[f64; 3]>) -> Self {
+        let from_pos = s.alt_amsl_m - s.rel_alt_m;
+        VehicleView {
+            armed: s.armed != 0,
+            landed_state: s.landed_state,
+            custom_mode: s.custom_mode,
+            mission_seq: s.mission_seq,
+            lat_deg: s.lat_deg,
+            lon_deg: s.lon_deg,
+            alt_amsl_m: s.alt_amsl_m,
+            soc: s.soc,
+            home_amsl_m: home
+                .map(|h| h[2])
+                .filter(|a| a.is_finite())
+                .or_else(|| from_pos.is_finite().then_some(from_pos)),
+        }
+    }
+
+    /// PX4 AUTO.MISSION (main mode 4, sub mode 4).
+    pub fn in_mission_mode(&self) -> bool {
+        (self.custom_mode >> 16) & 0xff == 4 && (self.custom_mode >> 24) == 4
+    }
+}
+
+/// One swap to execute.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SwapOrder {
+    pub plan_id: u64,
+    pub uav: u8,
+    pub station: u8,
+    /// Pad `[lat, lon, alt]` (alt: metres above the deployment origin; not
+    /// used for flying, the UAV descends with NAV_LAND).
+    pub pad: [f64; 3],
+    pub swap_time_s: f64,
+    /// Seq of Pk; `None`: leave now (P0), resume at the current item.
+    pub mission_seq: Option<u16>,
+}
+
+/// Where a swap is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SwapPhase {
+    WaitPk,
+    ToStation,
+    Landing,
+    Swapping,
+    CheckMission,
+    Uploading,
+    Starting,
+    BackToPk,
+    Restoring,
+    Done,
+    Failed,
+}
+
+impl SwapPhase {
+    /// Whether the vehicle has left its mission for this swap (a new plan
+    /// no longer replaces it).
+    pub fn is_started(self) -> bool {
+        !matches!(self, SwapPhase::WaitPk)
+    }
+
+    /// Done or failed.
+    pub fn is_final(self) -> bool {
+        matches!(self, SwapPhase::Done | SwapPhase::Failed)
+    }
+}
+
+/// What was done to keep the vehicle safe after a failure.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SafeAction {
+    /// NAV_RETURN_TO_LAUNCH sent (the vehicle was airborne).
+    ReturnToLaunch,
+    /// Landed: nothing sent, it stays on the ground.
+    HoldOnGround,
+    /// The vehicle never left its mission.
+    ContinueMission,
+}
+
+/// How a swap ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SwapOutcome {
+    Done,
+    Failed {
+        phase: SwapPhase,
+        reason: String,
+        action: SafeAction,
+    },
+}
+
+/// Why a swap is not taken on.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Refusal {
+    #[error(
+        "plan based on state version {based_on}, older than the vehicle's mission change at {mission_changed_at}"
+    )]
+    StalePlan {
+        based_on: u64,
+        mission_changed_at: u64,
+    },
+    #[error("Pk (seq {pk}) already passed: vehicle flies to seq {current}")]
+    Passed { pk: u16, current: u16 },
+    #[error("seq {0} is not a positional item of the mission")]
+    NotAWaypoint(u16),
+    #[error("swap from P0 needs the vehicle airborne")]
+    NotAirborne,
+    #[error("home altitude unknown")]
+    NoHome,
+    #[error("SoC {soc:.3} would reach {predicted:.3} at the station, below min {min_soc:.3}")]
+    Soc {
+        soc: f32,
+        predicted: f64,
+        min_soc: f64,
+    },
+}
+
+/// The vehicle's flight model for the SoC guard.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FlightModel {
+    pub speed_mps: f64,
+    pub max_flight_time_s: f64,
+    pub min_soc: f64,
+}
+
+/// Whether a plan may be executed: its state version must not be older than
+/// the vehicle's last mission change.
+pub fn check_fresh(based_on: u64, mission_changed_at: u64) -> Result<(), Refusal> {
+    if based_on < mission_changed_at {
+        Err(Refusal::StalePlan {
+            based_on,
+            mission_changed_at,
+        })
+    } else {
+        Ok(())
+    }
+}
+
+fn is_route_item(it: &MissionItem) -> bool {
+    Cmd::ROUTE.contains(&it.command) && MavFrame::ROUTE.contains(&it.frame)
+}
+
+/// An item's altitude above home.
+fn rel_alt(it: &MissionItem, home_amsl: f64) -> f64 {
+    if MavFrame::AMSL.contains(&it.frame) {
+        it.params[6] - home_amsl
+    } else {
+        it.params[6]
+    }
+}
+
+/// Cruise altitude AMSL at Pk: home AMSL + Pk's altitude above home.
+pub fn cruise_alt_amsl(it: &MissionItem, home_amsl: f64) -> f64 {
+    home_amsl + rel_alt(it, home_amsl)
+}
+
+/// The SoC the vehicle will have on reaching the station when it flies its
+/// route from where it is through every positional item up to Pk, then
+/// straight to the pad; `Err` when below `model.min_soc`.
+pub fn check_soc(
+    view: &VehicleView,
+    mission: &[MissionItem],
+    pk: Option<u16>,
+    pad: [f64; 3],
+    model: FlightModel,
+) -> Result<f64, Refusal> {
+    let home = view.home_amsl_m.ok_or(Refusal::NoHome)?;
+    let frame = EnuFrame::new([view.lat_deg, view.lon_deg, 0.0]);
+    let mut at = frame.to_local(view.lat_deg, view.lon_deg, view.alt_amsl_m - home);
+    let mut dist = 0.0;
+    if let Some(pk) = pk {
+        for it in mission
+            .iter()
+            .filter(|it| it.seq >= view.mission_seq && it.seq <= pk && is_route_item(it))
+        {
+            let (lat, lon) = if planner::model::geo::valid_position(it.lat(), it.lon(), 0.0) {
+                (it.lat(), it.lon())
+            } else {
+                // A take-off without a position climbs where it is.
+                let g = frame.to_geodetic(&at);
+                (g[0], g[1])
+            };
+            let alt = rel_alt(it, home);
+            if !alt.is_finite() {
+                continue;
+            }
+            let p = frame.to_local(lat, lon, alt);
+            dist += (p - at).norm();
+            at = p;
+        }
+    }
+    let station = frame.to_local(pad[0], pad[1], pad[2]);
+    dist += (station - at).norm();
+    let predicted = f64::from(view.soc) - dist / model.speed_mps / model.max_flight_time_s;
+    if predicted.is_finite() && predicted >= model.min_soc - 1e-9 {
+        Ok(predicted)
+    } else {
+        Err(Refusal::Soc {
+            soc: view.soc,
+            predicted,
+            min_soc: model.min_soc,
+        })
+    }
+}
+
+/// Kinds of DO_* state a mission sets for the legs after it, as groups of
+/// commands of which the latest wins.
+pub const STATE_GROUPS: &[&[u16]] = &[
+    &[178],        // DO_CHANGE_SPEED
+    &[206],        // DO_SET_CAM_TRIGG_DIST
+    &[214],        // DO_SET_CAM_TRIGG_INTERVAL
+    &[2003],       // DO_TRIGGER_CONTROL
+    &[530],        // SET_CAMERA_MODE
+    &[531],        // SET_CAMERA_ZOOM
+    &[532],        // SET_CAMERA_FOCUS
+    &[205, 1000],  // DO_MOUNT_CONTROL, DO_GIMBAL_MANAGER_PITCHYAW
+    &[2000, 2001], // IMAGE_START_CAPTURE / IMAGE_STOP_CAPTURE
+    &[2500, 2501], // VIDEO_START_CAPTURE / VIDEO_STOP_CAPTURE
+];
+
+/// The DO_* items whose state is in effect on reaching seq `pk` and that a
+/// start at `pk` skips: the latest item of each [`STATE_GROUPS`] kind with
+/// seq below `pk`, in mission order.
+pub fn replay_items(mission: &[MissionItem], pk: u16) -> Vec<MissionItem> {
+    let mut latest: Vec<&MissionItem> = STATE_GROUPS
+        .iter()
+        .filter_map(|g| {
+            mission
+                .iter()
+                .filter(|it| it.seq < pk && g.contains(&it.command))
+                .max_by_key(|it| it.seq)
+        })
+        .collect();
+    latest.sort_by_key(|it| it.seq);
+    latest.into_iter().cloned().collect()
+}
+
+fn item_command(it: &MissionItem) -> Option<Command> {
+    let cmd = command_from_u16(it.command)?;
+    let p = it.params.map(|v| v as f32);
+    Some(Command::long(cmd, p))
+}
+
+/// One swap on one vehicle. See the module doc.
+#[derive(Debug)]
+pub struct SwapExecutor {
+    order: SwapOrder,
+    vehicle: Peer,
+    local: Peer,
+    timeouts: SwapTimeouts,
+    model: FlightModel,
+    mission: Vec<MissionItem>,
+    opaque_id: u32,
+    phase: SwapPhase,
+    deadline: Option<Millis>,
+    resume_seq: u16,
+    cruise_amsl: f64,
+    cmd: Option<CommandSender>,
+    cmd_accepted: bool,
+    upload: Option<MissionUpload>,
+    soc_landed: f32,
+    start_retry_at: Option<Millis>,
+    on_ground_since: Option<Millis>,
+    disarm_sent: bool,
+    replay: Vec<MissionItem>,
+    outcome: Option<SwapOutcome>,
+}
+
+impl SwapExecutor {
+    /// Takes on `order` for the vehicle in `view`, with the bridge's copy
+    /// of its mission (`mission`, `opaque_id`); refuses when Pk is already
+    /// passed or not a waypoint, or the SoC guard fails. Nothing is sent
+    /// until Pk is reached (or at once for a P0 swap, on the first call).
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        order: SwapOrder,
+        local: Peer,
+        view: &VehicleView,
+        mission: Vec<MissionItem>,
+        opaque_id: u32,
+        model: FlightModel,
+        timeouts: SwapTimeouts,
+    ) -> Result<Self, Refusal> {
+        let home = view.home_amsl_m.ok_or(Refusal::NoHome)?;
+        let (resume_seq, cruise_amsl) = match order.mission_seq {
+            Some(pk) => {
+                let it = mission
+                    .iter()
+                    .find(|it| it.seq == pk && is_route_item(it))
+                    .ok_or(Refusal::NotAWaypoint(pk))?;
+                if view.mission_seq > pk {
+                    return Err(Refusal::Passed {
+                        pk,
+                        current: view.mission_seq,
+                    });
+                }
+                (pk, cruise_alt_amsl(it, home))
+            }
+            None => {
+                if view.landed_state != LANDED_IN_AIR || !view.armed {
+                    return Err(Refusal::NotAirborne);
+                }
+                (view.mission_seq, view.alt_amsl_m)
+            }
+        };
+        check_soc(view, &mission, order.mission_seq, order.pad, model)?;
+        let replay = replay_items(&mission, resume_seq);
+        Ok(SwapExecutor {
+            vehicle: Peer::autopilot(order.uav),
+            order,
+            local,
+            timeouts,
+            model,
+            mission,
+            opaque_id,
+            phase: SwapPhase::WaitPk,
+            deadline: None,
+            resume_seq,
+            cruise_amsl,
+            cmd: None,
+            cmd_accepted: false,
+            upload: None,
+            soc_landed: f32::NAN,
+            start_retry_at: None,
+            on_ground_since: None,
+            disarm_sent: false,
+            replay,
+            outcome: None,
+        })
+    }
+
+    pub fn order(&self) -> &SwapOrder {
+        &self.order
+    }
+
+    pub fn phase(&self) -> SwapPhase {
+        self.phase
+    }
+
+    /// The mission item the vehicle resumes at.
+    pub fn resume_seq(&self) -> u16 {
+        self.resume_seq
+    }
+
+    /// The cruise altitude AMSL of the detour.
+    pub fn cruise_amsl(&self) -> f64 {
+        self.cruise_amsl
+    }
+
+    /// The DO_* items replayed on reaching Pk again.
+    pub fn replay(&self) -> &[MissionItem] {
+        &self.replay
+    }
+
+    /// The outcome, once final.
+    pub fn outcome(&self) -> Option<&SwapOutcome> {
+        self.outcome.as_ref()
+    }
+
+    /// When [`Self::on_tick`] next has something to do.
+    pub fn deadline(&self) -> Option<Millis> {
+        let machines = earliest(
+            self.cmd.as_ref().and_then(|c| c.deadline()),
+            self.upload.as_ref().and_then(|u| u.deadline()),
+        );
+        earliest(earliest(machines, self.deadline), self.start_retry_at)
+    }
+
+    /// Feeds one message from anyone (others' are ignored) with the
+    /// vehicle's state after it. Returns the outcome once, when final.
+    pub fn on_message(
+        &mut self,
+        now: Millis,
+        from: Peer,
+        msg: &MavMessage,
+        view: &VehicleView,
+        out: &mut Outbox,
+    ) -> Option<SwapOutcome> {
+        if from.system_id != self.vehicle.system_id {
+            return None;
+        }
+        let was_final = self.phase.is_final();
+        if let Some(c) = &mut self.cmd
+            && let Some(o) = c.on_message(now, from, msg, out)
+        {
+            let id = c.command().id();
+            self.cmd = None;
+            self.on_command(now, id, o, view, out);
+        }
+        if let Some(u) = &mut self.upload
+            && let Some(r) = u.on_message(now, from, msg, out)
+        {
+            self.upload = None;
+            match r {
+                Ok(_) => {
+                    info!(uav = self.order.uav, "mission re-uploaded");
+                    self.start_mission(now, out);
+                }
+                Err(e) => self.fail(now, format!("re-upload failed: {e}"), view, out),
+            }
+        }
+        match msg {
+            MavMessage::MISSION_ITEM_REACHED(d) => self.on_reached(now, d.seq, view, out),
+            MavMessage::MISSION_CURRENT(d) if self.phase == SwapPhase::CheckMission => {
+                let count = u16::try_from(self.mission.len()).unwrap_or(u16::MAX);
+                let lost = d.total != count
+                    || (self.opaque_id != 0 && d.mission_id != 0 && d.mission_id != self.opaque_id);
+                if lost {
+                    warn!(
+                        uav = self.order.uav,
+                        total = d.total,
+                        opaque_id = d.mission_id,
+                        "mission lost or changed on board (power cycle?): re-uploading"
+                    );
+                    self.upload_mission(now, view, out);
+                } else {
+                    self.start_mission(now, out);
+                }
+            }
+            _ => {}
+        }
+        self.on_view(now, view, out);
+        self.report(was_final)
+    }
+
+    /// Acts on timeouts and state changes; call it regularly (and at
+    /// [`Self::deadline`]). Returns the outcome once, when final.
+    pub fn on_tick(
+        &mut self,
+        now: Millis,
+        view: &VehicleView,
+        out: &mut Outbox,
+    ) -> Option<SwapOutcome> {
+        let was_final = self.phase.is_final();
+        if let Some(c) = &mut self.cmd
+            && let Some(o) = c.on_tick(now, out)
+        {
+            let id = c.command().id();
+            self.cmd = None;
+            self.on_command(now, id, o, view, out);
+        }
+        if let Some(u) = &mut self.upload
+            && let Some(Err(e)) = u.on_tick(now, out)
+        {
+            self.upload = None;
+            self.fail(now, format!("re-upload failed: {e}"), view, out);
+        }
+        if self.phase == SwapPhase::Starting
+            && self.cmd.is_none()
+            && self.start_retry_at.is_some_and(|t| now >= t)
+        {
+            self.start_mission(now, out);
+        }
+        self.on_view(now, view, out);
+        if !self.phase.is_final() && self.deadline.is_some_and(|d| now >= d) {
+            self.fail(now, format!("timed out in {:?}", self.phase), view, out);
+        }
+        self.report(was_final)
+    }
+
+    fn report(&self, was_final: bool) -> Option<SwapOutcome> {
+        if !was_final && self.phase.is_final() {
+            self.outcome.clone()
+        } else {
+            None
+        }
+    }
+
+    fn enter(&mut self, phase: SwapPhase, now: Millis, limit: Option<Millis>) {
+        info!(uav = self.order.uav, station = self.order.station, from = ?self.phase, to = ?phase, "swap phase");
+        self.phase = phase;
+        self.deadline = limit.map(|l| now.saturating_add(l));
+    }
+
+    fn send(&mut self, now: Millis, c: Command, out: &mut Outbox) {
+        self.cmd_accepted = false;
+        self.cmd = Some(CommandSender::new(self.vehicle, c, now, out).with_local(self.local));
+    }
+
+    fn on_reached(&mut self, now: Millis, seq: u16, view: &VehicleView, out: &mut Outbox) {
+        match self.phase {
+            SwapPhase::WaitPk if Some(seq) == self.order.mission_seq => self.leave(now, view, out),
+            SwapPhase::BackToPk if seq == self.resume_seq => self.restore(now, out),
+            _ => {}
+        }
+    }
+
+    fn on_view(&mut self, now: Millis, view: &VehicleView, out: &mut Outbox) {
+        match self.phase {
+            SwapPhase::WaitPk => {
+                let passed = match self.order.mission_seq {
+                    Some(pk) => view.armed && view.in_mission_mode() && view.mission_seq > pk,
+                    None => true,
+                };
+                if passed {
+                    self.leave(now, view, out);
+                }
+            }
+            SwapPhase::ToStation if self.cmd_accepted => {
+                let frame = EnuFrame::new([self.order.pad[0], self.order.pad[1], 0.0]);
+                let p = frame.to_local(view.lat_deg, view.lon_deg, 0.0);
+                if p.x.hypot(p.y) <= ARRIVE_RADIUS_M {
+                    info!(
+                        uav = self.order.uav,
+                        station = self.order.station,
+                        "over the pad: landing"
+                    );
+                    self.enter(SwapPhase::Landing, now, Some(self.timeouts.land_ms));
+                    self.send(now, Command::land(), out);
+                }
+            }
+            SwapPhase::Landing if view.landed_state == LANDED_ON_GROUND && view.armed => {
+                let since = *self.on_ground_since.get_or_insert(now);
+                if !self.disarm_sent
+                    && self.cmd.is_none()
+                    && now.saturating_sub(since) >= DISARM_AFTER_MS
+                {
+                    info!(uav = self.order.uav, "landed but still armed: disarming");
+                    self.disarm_sent = true;
+                    self.send(now, Command::arm_disarm(false, false), out);
+                }
+            }
+            SwapPhase::Landing if view.landed_state == LANDED_ON_GROUND && !view.armed => {
+                self.soc_landed = view.soc;
+                let limit = (self.order.swap_time_s.max(0.0) * 1000.0) as Millis
+                    + self.timeouts.swap_extra_ms;
+                self.cmd = None;
+                self.enter(SwapPhase::Swapping, now, Some(limit));
+            }
+            SwapPhase::Swapping
+                if view.soc.is_finite()
+                    && (self.soc_landed.is_nan() || view.soc >= self.soc_landed + SOC_JUMP) =>
+            {
+                info!(
+                    uav = self.order.uav,
+                    soc = view.soc,
+                    was = self.soc_landed,
+                    "battery swapped"
+                );
+                self.enter(SwapPhase::CheckMission, now, Some(self.timeouts.resume_ms));
+            }
+            SwapPhase::Starting if self.cmd_accepted && view.armed && view.in_mission_mode() => {
+                self.enter(SwapPhase::BackToPk, now, Some(self.timeouts.back_ms));
+            }
+            SwapPhase::BackToPk
+                if view.armed && view.in_mission_mode() && view.mission_seq > self.resume_seq =>
+            {
+                self.restore(now, out)
+            }
+            _ => {}
+        }
+    }
+
+    fn leave(&mut self, now: Millis, view: &VehicleView, out: &mut Outbox) {
+        // Own last check, from here straight to the pad.
+        if let Err(r) = check_soc(view, &[], None, self.order.pad, self.model) {
+            warn!(uav = self.order.uav, "swap refused at Pk: {r}");
+            self.outcome = Some(SwapOutcome::Failed {
+                phase: SwapPhase::WaitPk,
+                reason: r.to_string(),
+                action: SafeAction::ContinueMission,
+            });
+            self.phase = SwapPhase::Failed;
+            self.deadline = None;
+            return;
+        }
+        match Command::reposition(
+            self.order.pad[0],
+            self.order.pad[1],
+            self.cruise_amsl as f32,
+            None,
+        ) {
+            Ok(c) => {
+                info!(
+                    uav = self.order.uav,
+                    station = self.order.station,
+                    alt_amsl = self.cruise_amsl,
+                    "leaving the mission for the station"
+                );
+                self.enter(SwapPhase::ToStation, now, Some(self.timeouts.reposition_ms));
+                self.send(now, c, out);
+            }
+            Err(e) => {
+                self.phase = SwapPhase::ToStation;
+                self.fail(now, format!("bad pad position: {e}"), view, out);
+            }
+        }
+    }
+
+    fn upload_mission(&mut self, now: Millis, view: &VehicleView, out: &mut Outbox) {
+        match MissionUpload::new(self.vehicle, self.mission.clone(), now, out) {
+            Ok(u) => {
+                self.upload = Some(u.with_local(self.local));
+                self.phase = SwapPhase::Uploading;
+            }
+            Err(e) => self.fail(now, format!("mission copy not uploadable: {e}"), view, out),
+        }
+    }
+
+    fn start_mission(&mut self, now: Millis, out: &mut Outbox) {
+        info!(
+            uav = self.order.uav,
+            first = self.resume_seq,
+            "MISSION_START"
+        );
+        // Keeps the resume_ms deadline started after the swap.
+        self.phase = SwapPhase::Starting;
+        self.start_retry_at = None;
+        self.send(now, Command::mission_start(self.resume_seq, 0), out);
+    }
+
+    fn restore(&mut self, now: Millis, out: &mut Outbox) {
+        self.enter(SwapPhase::Restoring, now, None);
+        self.next_replay(now, out);
+    }
+
+    fn next_replay(&mut self, now: Millis, out: &mut Outbox) {
+        while !self.replay.is_empty() {
+            let it = self.replay.remove(0);
+            if let Some(c) = item_command(&it) {
+                info!(
+                    uav = self.order.uav,
+                    seq = it.seq,
+                    command = it.command,
+                    "replaying DO_* item"
+                );
+                self.send(now, c, out);
+                return;
+            }
+        }
+        info!(
+            uav = self.order.uav,
+            station = self.order.station,
+            "swap done, mission resumed"
+        );
+        self.enter(SwapPhase::Done, now, None);
+        self.outcome = Some(SwapOutcome::Done);
+    }
+
+    fn on_command(
+        &mut self,
+        now: Millis,
+        id: mavlink::dialects::common::MavCmd,
+        o: CommandOutcome,
+        view: &VehicleView,
+        out: &mut Outbox,
+    ) {
+        use mavlink::dialects::common::MavCmd as M;
+        if self.phase == SwapPhase::Restoring {
+            if o != CommandOutcome::Accepted {
+                warn!(uav = self.order.uav, command = ?id, ?o, "DO_* replay not accepted");
+            }
+            self.next_replay(now, out);
+            return;
+        }
+        if self.phase.is_final() {
+            if id == M::MAV_CMD_NAV_RETURN_TO_LAUNCH && o != CommandOutcome::Accepted {
+                warn!(uav = self.order.uav, ?o, "RTL not accepted");
+            }
+            return;
+        }
+        if o == CommandOutcome::Accepted {
+            self.cmd_accepted = true;
+            return;
+        }
+        // A refused disarm on the ground: wait for the auto-disarm (or the
+        // landing time limit).
+        if id == M::MAV_CMD_COMPONENT_ARM_DISARM {
+            warn!(uav = self.order.uav, ?o, "disarm not accepted");
+            return;
+        }
+        // Refused MISSION_START on the ground: try again until resume_ms.
+        if id == M::MAV_CMD_MISSION_START && !view.armed && matches!(o, CommandOutcome::Denied(_)) {
+            warn!(uav = self.order.uav, ?o, "MISSION_START refused; retrying");
+            self.start_retry_at = Some(now.saturating_add(START_RETRY_MS));
+            return;
+        }
+        // Landing refused while already on the ground is no failure.
+        if id == M::MAV_CMD_NAV_LAND && view.landed_state == LANDED_ON_GROUND {
+            self.cmd_accepted = true;
+            return;
+        }
+        self.fail(now, format!("{id:?} not accepted: {o:?}"), view, out);
+    }
+
+    fn fail(&mut self, now: Millis, reason: String, view: &VehicleView, out: &mut Outbox) {
+        let phase = self.phase;
+        let airborne = view.landed_state != LANDED_ON_GROUND || view.armed;
+        let left = phase.is_started();
+        let action = if !left {
+            SafeAction::ContinueMission
+        } else if airborne
+            && matches!(
+                phase,
+                SwapPhase::ToStation
+                    | SwapPhase::Landing
+                    | SwapPhase::Starting
+                    | SwapPhase::BackToPk
+            )
+            && view.landed_state != LANDED_ON_GROUND
+        {
+            SafeAction::ReturnToLaunch
+        } else {
+            SafeAction::HoldOnGround
+        };
+        warn!(
+            uav = self.order.uav,
+            station = self.order.station,
+            ?phase,
+            ?action,
+            "swap failed: {reason}"
+        );
+        self.upload = None;
+        self.cmd = None;
+        self.phase = SwapPhase::Failed;
+        self.deadline = None;
+        if action == SafeAction::ReturnToLaunch {
+            // Kept to drive its retries; its outcome is only logged.
+            self.cmd = Some(
+                CommandSender::new(self.vehicle, Command::return_to_launch(), now, out)
+                    .with_local(self.local),
+            );
+        }
+        self.outcome = Some(SwapOutcome::Failed {
+            phase,
+            reason,
+            action,
+        });
+    }
+}
+
+#[cfg(test)]
+mod tests;

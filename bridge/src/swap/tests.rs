@@ -1,0 +1,464 @@
+//! SwapExecutor against a scripted vehicle: `FakeVehicle` answers the
+//! commands and the mission protocol, the test moves the vehicle's state.
+
+use super::*;
+use crate::protocol::testing::{FakeVehicle, GCS, VEHICLE, item};
+use mavlink::dialects::common::{MISSION_CURRENT_DATA, MISSION_ITEM_REACHED_DATA, MavCmd as M};
+
+const HOME: [f64; 3] = [49.72, 13.36, 400.0];
+const PAD: [f64; 3] = [49.7205, 13.3605, 0.0];
+const MISSION_MODE: u32 = 0x0404_0000;
+const HOLD_MODE: u32 = 0x0304_0000;
+const N: f64 = f64::NAN;
+
+fn mission() -> Vec<MissionItem> {
+    vec![
+        item(0, 3, 22, [0.0, 0.0, 0.0, N, N, N, 30.0]),
+        item(1, 2, 206, [25.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0]),
+        item(2, 3, 16, [0.0, 0.0, 0.0, N, 49.7201, 13.3601, 30.0]),
+        item(3, 3, 16, [0.0, 0.0, 0.0, N, 49.7202, 13.3602, 30.0]),
+        item(4, 3, 16, [0.0, 0.0, 0.0, N, 49.7203, 13.3603, 30.0]),
+        item(5, 2, 20, [0.0; 7]),
+    ]
+}
+
+fn model() -> FlightModel {
+    FlightModel {
+        speed_mps: 5.0,
+        max_flight_time_s: 600.0,
+        min_soc: 0.2,
+    }
+}
+
+fn flying(seq: u16, soc: f32) -> VehicleView {
+    VehicleView {
+        armed: true,
+        landed_state: LANDED_IN_AIR,
+        custom_mode: MISSION_MODE,
+        mission_seq: seq,
+        lat_deg: 49.7201,
+        lon_deg: 13.3601,
+        alt_amsl_m: 430.0,
+        soc,
+        home_amsl_m: Some(HOME[2]),
+    }
+}
+
+fn order(seq: Option<u16>) -> SwapOrder {
+    SwapOrder {
+        plan_id: 1,
+        uav: 1,
+        station: 201,
+        pad: PAD,
+        swap_time_s: 60.0,
+        mission_seq: seq,
+    }
+}
+
+struct Harness {
+    ex: SwapExecutor,
+    fake: FakeVehicle,
+    out: Outbox,
+    now: Millis,
+    view: VehicleView,
+    sent: Vec<MavMessage>,
+    outcome: Option<SwapOutcome>,
+}
+
+impl Harness {
+    fn new(view: VehicleView) -> Self {
+        let ex = SwapExecutor::new(
+            order(Some(3)),
+            GCS,
+            &view,
+            mission(),
+            0x77,
+            model(),
+            SwapTimeouts::default(),
+        )
+        .expect("accepted");
+        let mut fake = FakeVehicle::new();
+        fake.opaque_id = 0x77;
+        Harness {
+            ex,
+            fake,
+            out: Outbox::new(),
+            now: 0,
+            view,
+            sent: Vec::new(),
+            outcome: None,
+        }
+    }
+
+    fn keep(&mut self, o: Option<SwapOutcome>) {
+        if let Some(o) = o {
+            assert!(self.outcome.is_none(), "outcome reported twice");
+            self.outcome = Some(o);
+        }
+    }
+
+    /// Delivers what the executor sent to the fake vehicle and its replies
+    /// back, until quiet.
+    fn pump(&mut self) {
+        for _ in 0..1000 {
+            let batch: Vec<_> = self.out.drain().collect();
+            if batch.is_empty() {
+                return;
+            }
+            for o in batch {
+                assert_eq!(o.target_system, 1);
+                self.sent.push(o.msg.clone());
+                for r in self.fake.handle(self.now, &o.msg) {
+                    self.now += 5;
+                    let v = self.view;
+                    let res = self.ex.on_message(self.now, VEHICLE, &r, &v, &mut self.out);
+                    self.keep(res);
+                }
+            }
+        }
+        panic!("no end");
+    }
+
+    fn feed(&mut self, msg: MavMessage) {
+        self.now += 10;
+        let v = self.view;
+        let r = self
+            .ex
+            .on_message(self.now, VEHICLE, &msg, &v, &mut self.out);
+        self.keep(r);
+        self.pump();
+    }
+
+    fn tick(&mut self, dt: Millis) {
+        self.now += dt;
+        let v = self.view;
+        let r = self.ex.on_tick(self.now, &v, &mut self.out);
+        self.keep(r);
+        self.pump();
+    }
+
+    fn commands(&self) -> Vec<M> {
+        self.sent
+            .iter()
+            .filter_map(|m| match m {
+                MavMessage::COMMAND_LONG(d) => Some(d.command),
+                MavMessage::COMMAND_INT(d) => Some(d.command),
+                _ => None,
+            })
+            .collect()
+    }
+
+    fn fly_to_pad_and_swap(&mut self) {
+        self.feed(reached(3));
+        assert_eq!(self.ex.phase(), SwapPhase::ToStation);
+        let MavMessage::COMMAND_INT(r) = &self.sent[0] else {
+            panic!("{:?}", self.sent)
+        };
+        assert_eq!(r.command, M::MAV_CMD_DO_REPOSITION);
+        assert_eq!((r.x, r.y), (497_205_000, 133_605_000));
+        assert_eq!(r.z, 430.0, "home AMSL + Pk's relative altitude");
+        assert_eq!(r.param2, 1.0, "CHANGE_MODE");
+        // Still on the way: no landing yet.
+        self.view.custom_mode = HOLD_MODE;
+        self.tick(1000);
+        assert_eq!(self.ex.phase(), SwapPhase::ToStation);
+        self.view.lat_deg = PAD[0] + 3e-6;
+        self.view.lon_deg = PAD[1];
+        self.tick(30_000);
+        assert_eq!(self.ex.phase(), SwapPhase::Landing);
+        assert_eq!(self.commands().last(), Some(&M::MAV_CMD_NAV_LAND));
+        self.view.landed_state = LANDED_ON_GROUND;
+        self.tick(10_000);
+        assert_eq!(self.ex.phase(), SwapPhase::Landing, "still armed");
+        self.view.armed = false;
+        self.view.mission_seq = 0; // PX4 resets it on disarm
+        self.tick(2000);
+        assert_eq!(self.ex.phase(), SwapPhase::Swapping);
+        self.tick(30_000);
+        assert_eq!(self.ex.phase(), SwapPhase::Swapping);
+        self.view.soc = 1.0;
+        self.tick(30_000);
+        assert_eq!(self.ex.phase(), SwapPhase::CheckMission);
+    }
+
+    fn resume(&mut self) {
+        assert_eq!(self.ex.phase(), SwapPhase::Starting);
+        let Some(MavMessage::COMMAND_LONG(s)) = self.sent.iter().rev().find(
+            |m| matches!(m, MavMessage::COMMAND_LONG(d) if d.command == M::MAV_CMD_MISSION_START),
+        ) else {
+            panic!("no MISSION_START")
+        };
+        assert_eq!(s.param1, 3.0, "resume at Pk");
+        self.view.armed = true;
+        self.view.custom_mode = MISSION_MODE;
+        self.view.landed_state = LANDED_IN_AIR;
+        self.view.mission_seq = 3;
+        self.tick(500);
+        assert_eq!(self.ex.phase(), SwapPhase::BackToPk);
+        self.feed(reached(3));
+        assert_eq!(self.ex.phase(), SwapPhase::Done);
+        assert_eq!(self.outcome, Some(SwapOutcome::Done));
+        assert_eq!(
+            self.commands().last(),
+            Some(&M::MAV_CMD_DO_SET_CAM_TRIGG_DIST),
+            "camera trigger distance replayed at Pk"
+        );
+    }
+}
+
+fn reached(seq: u16) -> MavMessage {
+    MavMessage::MISSION_ITEM_REACHED(MISSION_ITEM_REACHED_DATA { seq })
+}
+
+fn current(seq: u16, total: u16, id: u32) -> MavMessage {
+    MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
+        seq,
+        total,
+        mission_id: id,
+        ..Default::default()
+    })
+}
+
+#[test]
+fn happy_path() {
+    let mut h = Harness::new(flying(3, 0.6));
+    assert_eq!(h.ex.phase(), SwapPhase::WaitPk);
+    assert_eq!(h.ex.replay().len(), 1);
+    h.tick(100);
+    h.feed(reached(2));
+    assert!(h.sent.is_empty(), "nothing before Pk");
+    h.fly_to_pad_and_swap();
+    h.feed(current(0, 6, 0x77));
+    h.resume();
+    assert_eq!(
+        h.commands(),
+        vec![
+            M::MAV_CMD_DO_REPOSITION,
+            M::MAV_CMD_NAV_LAND,
+            M::MAV_CMD_MISSION_START,
+            M::MAV_CMD_DO_SET_CAM_TRIGG_DIST
+        ]
+    );
+    assert!(
+        !h.sent
+            .iter()
+            .any(|m| matches!(m, MavMessage::MISSION_COUNT(_)))
+    );
+}
+
+#[test]
+fn seq_passing_pk_also_triggers() {
+    let mut h = Harness::new(flying(3, 0.6));
+    h.view.mission_seq = 4;
+    h.tick(100);
+    assert_eq!(h.ex.phase(), SwapPhase::ToStation);
+}
+
+#[test]
+fn reposition_timeout_returns_to_launch() {
+    let mut h = Harness::new(flying(3, 0.6));
+    h.feed(reached(3));
+    h.tick(SwapTimeouts::default().reposition_ms - 100);
+    assert_eq!(h.ex.phase(), SwapPhase::ToStation);
+    h.tick(200);
+    assert_eq!(h.ex.phase(), SwapPhase::Failed);
+    let Some(SwapOutcome::Failed { phase, action, .. }) = &h.outcome else {
+        panic!("{:?}", h.outcome)
+    };
+    assert_eq!(
+        (*phase, *action),
+        (SwapPhase::ToStation, SafeAction::ReturnToLaunch)
+    );
+    assert_eq!(h.commands().last(), Some(&M::MAV_CMD_NAV_RETURN_TO_LAUNCH));
+}
+
+#[test]
+fn swap_timeout_holds_on_ground() {
+    let mut h = Harness::new(flying(3, 0.6));
+    h.feed(reached(3));
+    h.view.lat_deg = PAD[0];
+    h.view.lon_deg = PAD[1];
+    h.tick(100);
+    h.view.landed_state = LANDED_ON_GROUND;
+    h.view.armed = false;
+    h.tick(100);
+    assert_eq!(h.ex.phase(), SwapPhase::Swapping);
+    h.tick(181_000);
+    let Some(SwapOutcome::Failed { action, .. }) = &h.outcome else {
+        panic!("{:?}", h.outcome)
+    };
+    assert_eq!(*action, SafeAction::HoldOnGround);
+    assert_eq!(h.commands().last(), Some(&M::MAV_CMD_NAV_LAND), "no RTL");
+}
+
+#[test]
+fn power_cycle_reuploads_then_starts() {
+    let mut h = Harness::new(flying(3, 0.6));
+    h.fly_to_pad_and_swap();
+    // The flight controller rebooted without its mission.
+    h.feed(current(0, 0, 0));
+    assert!(
+        h.sent
+            .iter()
+            .any(|m| matches!(m, MavMessage::MISSION_COUNT(_)))
+    );
+    assert_eq!(h.fake.mission.len(), 6, "our copy uploaded");
+    h.resume();
+}
+
+#[test]
+fn changed_opaque_id_reuploads() {
+    let mut h = Harness::new(flying(3, 0.6));
+    h.fly_to_pad_and_swap();
+    h.feed(current(0, 6, 0x99));
+    assert_eq!(h.fake.mission.len(), 6);
+    assert_eq!(h.ex.phase(), SwapPhase::Starting);
+}
+
+#[test]
+fn refused_mission_start_is_retried() {
+    let mut h = Harness::new(flying(3, 0.6));
+    h.fly_to_pad_and_swap();
+    h.fake.command_result = Some(mavlink::dialects::common::MavResult::MAV_RESULT_DENIED);
+    h.feed(current(0, 6, 0x77));
+    assert_eq!(h.ex.phase(), SwapPhase::Starting, "retried");
+    h.tick(START_RETRY_MS);
+    let starts = |h: &Harness| {
+        h.commands()
+            .iter()
+            .filter(|c| **c == M::MAV_CMD_MISSION_START)
+            .count()
+    };
+    assert_eq!(starts(&h), 2);
+    // Accepted on a later try.
+    h.fake.command_result = Some(mavlink::dialects::common::MavResult::MAV_RESULT_ACCEPTED);
+    h.tick(START_RETRY_MS);
+    assert_eq!(starts(&h), 3);
+    h.resume();
+}
+
+#[test]
+fn mission_start_refused_until_timeout_holds_on_ground() {
+    let mut h = Harness::new(flying(3, 0.6));
+    h.fly_to_pad_and_swap();
+    h.fake.command_result = Some(mavlink::dialects::common::MavResult::MAV_RESULT_DENIED);
+    h.feed(current(0, 6, 0x77));
+    for _ in 0..40 {
+        h.tick(START_RETRY_MS);
+    }
+    let Some(SwapOutcome::Failed { phase, action, .. }) = &h.outcome else {
+        panic!("{:?}", h.outcome)
+    };
+    assert_eq!(
+        (*phase, *action),
+        (SwapPhase::Starting, SafeAction::HoldOnGround)
+    );
+    assert!(!h.commands().contains(&M::MAV_CMD_NAV_RETURN_TO_LAUNCH));
+}
+
+#[test]
+fn stale_plan_refused() {
+    assert!(matches!(
+        check_fresh(5, 7),
+        Err(Refusal::StalePlan {
+            based_on: 5,
+            mission_changed_at: 7
+        })
+    ));
+    assert!(check_fresh(7, 7).is_ok());
+    assert!(check_fresh(9, 7).is_ok());
+}
+
+#[test]
+fn passed_pk_refused() {
+    let r = SwapExecutor::new(
+        order(Some(3)),
+        GCS,
+        &flying(4, 0.9),
+        mission(),
+        0,
+        model(),
+        SwapTimeouts::default(),
+    );
+    assert_eq!(r.unwrap_err(), Refusal::Passed { pk: 3, current: 4 });
+    let r = SwapExecutor::new(
+        order(Some(1)),
+        GCS,
+        &flying(1, 0.9),
+        mission(),
+        0,
+        model(),
+        SwapTimeouts::default(),
+    );
+    assert_eq!(r.unwrap_err(), Refusal::NotAWaypoint(1));
+}
+
+#[test]
+fn soc_guard_refuses() {
+    let mut far = order(Some(4));
+    // About 1.1 km away: 220 s at 5 m/s, 0.37 SoC of a 600 s battery.
+    far.pad = [49.73, 13.36, 0.0];
+    let v = flying(2, 0.5);
+    let r = SwapExecutor::new(
+        far.clone(),
+        GCS,
+        &v,
+        mission(),
+        0,
+        model(),
+        SwapTimeouts::default(),
+    );
+    assert!(matches!(r, Err(Refusal::Soc { .. })), "{r:?}");
+    let v = flying(2, 0.9);
+    assert!(
+        SwapExecutor::new(far, GCS, &v, mission(), 0, model(), SwapTimeouts::default()).is_ok()
+    );
+    // The route to Pk counts: a detour through P2..P4 is longer than the
+    // straight line.
+    let near = check_soc(&flying(2, 1.0), &mission(), Some(4), PAD, model()).unwrap();
+    let direct = check_soc(&flying(2, 1.0), &[], None, PAD, model()).unwrap();
+    assert!(near < direct);
+}
+
+#[test]
+fn replay_takes_latest_of_each_kind() {
+    let mut m = mission();
+    m.insert(3, item(3, 2, 206, [40.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0]));
+    m.insert(4, item(4, 2, 178, [1.0, 8.0, -1.0, 0.0, 0.0, 0.0, 0.0]));
+    for (i, it) in m.iter_mut().enumerate() {
+        it.seq = i as u16;
+    }
+    let r = replay_items(&m, 6);
+    assert_eq!(r.iter().map(|i| i.seq).collect::<Vec<_>>(), vec![3, 4]);
+    assert_eq!(r[0].params[0], 40.0);
+    assert!(replay_items(&m, 1).is_empty());
+}
+
+#[test]
+fn timeouts_scale() {
+    let t = SwapTimeouts::default().scaled(10.0);
+    assert_eq!(t.reposition_ms, 30_000);
+    assert_eq!(t.resume_ms, 6000);
+}
+
+#[test]
+fn landed_but_armed_is_disarmed() {
+    let mut h = Harness::new(flying(3, 0.6));
+    h.feed(reached(3));
+    h.view.lat_deg = PAD[0];
+    h.view.lon_deg = PAD[1];
+    h.tick(100);
+    h.view.landed_state = LANDED_ON_GROUND;
+    h.tick(100);
+    h.tick(DISARM_AFTER_MS - 200);
+    assert_ne!(h.commands().last(), Some(&M::MAV_CMD_COMPONENT_ARM_DISARM));
+    h.tick(300);
+    h.tick(100);
+    assert_eq!(h.commands().last(), Some(&M::MAV_CMD_COMPONENT_ARM_DISARM));
+    let n = h.commands().len();
+    h.tick(1000);
+    assert_eq!(h.commands().len(), n, "once");
+    h.view.armed = false;
+    h.tick(100);
+    assert_eq!(h.ex.phase(), SwapPhase::Swapping);
+}

@@ -1,0 +1,374 @@
+//! End to end plan execution: `droneport-sim` flying a one-UAV,
+//! one-station scenario whose mission needs a battery swap, the `bridge`
+//! with `--start-missions`, and this process publishing the planner's
+//! optimal plan (`planner::search::solve`) for that scenario. The UAV must
+//! land on the station, get a fresh pack, resume at Pk and finish its
+//! mission without its SoC ever going below min_soc.
+
+use std::path::{Path as FsPath, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use iceoryx2::config::Config;
+use iceoryx2::prelude::*;
+use planner::live::Deployment;
+use planner::model::geo::EnuFrame;
+use shared_types::ipc::*;
+
+const ORIGIN: [f64; 3] = [49.7206839, 13.3680989, 0.0];
+const SPEEDUP: &str = "8";
+
+/// Kills (SIGTERM, then SIGKILL) a child process when dropped, so that a
+/// failing assertion leaves nothing running.
+struct ChildGuard {
+    name: &'static str,
+    child: Option<Child>,
+}
+
+impl ChildGuard {
+    fn spawn(name: &'static str, cmd: &mut Command) -> Self {
+        let child = cmd
+            .spawn()
+            .unwrap_or_else(|e| panic!("cannot start {name}: {e}"));
+        ChildGuard {
+            name,
+            child: Some(child),
+        }
+    }
+
+    fn assert_running(&mut self) {
+        let c = self.child.as_mut().expect("running");
+        if let Some(status) = c.try_wait().unwrap() {
+            panic!("{} exited early: {status}", self.name);
+        }
+    }
+
+    /// SIGTERM and wait up to `timeout`; returns whether it exited cleanly.
+    fn terminate(&mut self, timeout: Duration) -> Option<std::process::ExitStatus> {
+        let mut c = self.child.take()?;
+        let _ = Command::new("kill")
+            .arg("-TERM")
+            .arg(c.id().to_string())
+            .status();
+        let t0 = Instant::now();
+        while t0.elapsed() < timeout {
+            if let Ok(Some(status)) = c.try_wait() {
+                return Some(status);
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let _ = c.kill();
+        let _ = c.wait();
+        None
+    }
+}
+
+impl Drop for ChildGuard {
+    fn drop(&mut self) {
+        self.terminate(Duration::from_secs(3));
+    }
+}
+
+/// The simulator binary, built (a no-op when up to date) into the target
+/// dir of our own binary, beside it.
+fn simulator_binary() -> PathBuf {
+    let bridge = PathBuf::from(env!("CARGO_BIN_EXE_bridge"));
+    let dir = bridge.parent().expect("profile dir");
+    let sim = dir.join(format!("droneport-sim{}", std::env::consts::EXE_SUFFIX));
+    let mut cmd = Command::new(env!("CARGO"));
+    cmd.args([
+        "build",
+        "--quiet",
+        "-p",
+        "simulator",
+        "--bin",
+        "droneport-sim",
+    ]);
+    if let Some(target_dir) = dir.parent() {
+        cmd.arg("--target-dir").arg(target_dir);
+    }
+    if !cfg!(debug_assertions) {
+        cmd.arg("--release");
+    }
+    let status = cmd
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .status()
+        .expect("cargo build");
+    assert!(status.success(), "building droneport-sim failed");
+    assert!(sim.exists(), "{} missing", sim.display());
+    sim
+}
+
+fn iox_config(root: &FsPath, prefix: &str) -> Config {
+    let mut cfg = Config::default();
+    let root = format!("{}/", root.display());
+    cfg.global
+        .set_root_path(&Path::new(root.as_bytes()).unwrap());
+    cfg.global.prefix = FileName::new(prefix.as_bytes()).unwrap();
+    cfg
+}
+
+/// A QGC WPL 110 line.
+fn wpl(seq: u16, frame: u8, cmd: u16, p: [f64; 4], pos: [f64; 3]) -> String {
+    format!(
+        "{seq}\t0\t{frame}\t{cmd}\t{}\t{}\t{}\t{}\t{:.7}\t{:.7}\t{}\t1\n",
+        p[0], p[1], p[2], p[3], pos[0], pos[1], pos[2]
+    )
+}
+
+/// One UAV (5 m/s, 150 s battery) flying a 20 m high lawn-mower of about
+/// 800 m that ends with a landing at home: too long for one battery. One
+/// station 5 m beside W3 (seq 4), so the optimal swap is there.
+fn write_scenario(dir: &FsPath) -> PathBuf {
+    let enu = EnuFrame::new(ORIGIN);
+    let g = |x: f64, y: f64, z: f64| enu.to_geodetic(&planner::model::Point::new(x, y, z));
+    let wp = [0.0; 4];
+    let mut w = String::from("QGC WPL 110\n");
+    w += &wpl(0, 3, 22, wp, g(0.0, 0.0, 20.0));
+    w += &wpl(1, 2, 206, [25.0, 0.0, 1.0, 0.0], [0.0; 3]);
+    w += &wpl(2, 3, 16, wp, g(0.0, 150.0, 20.0));
+    w += &wpl(3, 3, 16, wp, g(60.0, 150.0, 20.0));
+    w += &wpl(4, 3, 16, wp, g(60.0, 0.0, 20.0));
+    w += &wpl(5, 3, 16, wp, g(120.0, 0.0, 20.0));
+    w += &wpl(6, 3, 16, wp, g(120.0, 150.0, 20.0));
+    w += &wpl(7, 2, 206, [0.0, 0.0, 0.0, 0.0], [0.0; 3]);
+    w += &wpl(8, 3, 16, wp, g(0.0, 10.0, 20.0));
+    w += &wpl(9, 3, 21, wp, g(0.0, 10.0, 0.0));
+    std::fs::write(dir.join("uav1.waypoints"), w).unwrap();
+    let s = g(60.0, 5.0, 0.0);
+    let toml = format!(
+        r#"name = "one-swap"
+frame = "geodetic"
+origin = [{}, {}, 0.0]
+
+[planner]
+min_soc = 0.2
+safety_margin_s = 10.0
+
+[[uav]]
+id = 1
+speed_mps = 5.0
+max_flight_time_s = 150.0
+soc = 1.0
+position = [{}, {}, 0.0]
+mission = "uav1.waypoints"
+
+[[station]]
+id = 201
+position = [{:.7}, {:.7}, 0.0]
+batteries = 2
+swap_time_s = 20.0
+"#,
+        ORIGIN[0], ORIGIN[1], ORIGIN[0], ORIGIN[1], s[0], s[1]
+    );
+    let path = dir.join("one-swap.toml");
+    std::fs::write(&path, toml).unwrap();
+    path
+}
+
+#[test]
+fn bridge_executes_a_planned_swap() {
+    run(false, 0);
+}
+
+/// The station's swap reboots the flight controller (`--power-cycle`):
+/// current item 0, link back to PX4's fresh state; the resume must still
+/// start at Pk.
+#[test]
+fn swap_with_power_cycle_resumes_at_pk() {
+    run(true, 5);
+}
+
+fn run(power_cycle: bool, port_offset: u16) {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario_path = write_scenario(dir.path());
+    let scenario = planner::scenario::load(&scenario_path).expect("scenario");
+    let sol = planner::search::solve(&scenario, planner::search::Limits::default());
+    assert_eq!(
+        sol.status,
+        shared_types::PlanStatus::Optimal,
+        "{:?}",
+        sol.reason
+    );
+    assert_eq!(sol.swaps[0].len(), 1, "one swap needed: {:?}", sol.swaps);
+    let uav = &scenario.uavs[0];
+    let (k, j) = sol.swaps[0][0];
+    let pk = uav.route.seqs[k].expect("Pk is a mission item");
+    assert_eq!(pk, 4, "the swap at W3, beside the station");
+    let swaps: Vec<PlanSwap> = sol.swaps[0]
+        .iter()
+        .map(|&(k, j)| PlanSwap {
+            uav: uav.id,
+            station: scenario.stations[j].id,
+            after_waypoint: k as u32,
+            mission_seq: uav.route.seqs[k],
+            depart_s: 0.0,
+            arrive_station_s: 0.0,
+            resume_s: 0.0,
+        })
+        .collect();
+    let station_enu = scenario.stations[j].position;
+    let min_soc = scenario.min_soc;
+
+    let pid = std::process::id();
+    let vehicle_port = 40000 + (pid % 1500) as u16 * 12 + port_offset;
+    let station_port = vehicle_port + 2;
+    let deployment =
+        Deployment::for_scenario(&scenario, vehicle_port, station_port).expect("geodetic");
+    let config = dir.path().join("deployment.toml");
+    std::fs::write(&config, toml::to_string(&deployment).unwrap()).unwrap();
+    let iox_root = dir.path().join("iox");
+    std::fs::create_dir_all(&iox_root).unwrap();
+    let iox_prefix = format!("dpsw_{pid}_{port_offset}_");
+    let bridge_log = dir.path().join("bridge.log");
+
+    let mut sim = ChildGuard::spawn(
+        "droneport-sim",
+        Command::new(simulator_binary())
+            .arg("--scenario")
+            .arg(&scenario_path)
+            .args(["--speedup", SPEEDUP])
+            .args(["--base-port", &vehicle_port.to_string()])
+            .args(["--station-base-port", &station_port.to_string()])
+            .args(power_cycle.then_some("--power-cycle"))
+            .env("RUST_LOG", "warn")
+            .stdout(Stdio::null())
+            .stderr(Stdio::null()),
+    );
+    let mut bridge = ChildGuard::spawn(
+        "bridge",
+        Command::new(env!("CARGO_BIN_EXE_bridge"))
+            .arg("--config")
+            .arg(&config)
+            .arg("--iox-root")
+            .arg(&iox_root)
+            .args(["--iox-prefix", &iox_prefix])
+            .args(["--duration-s", "150"])
+            .arg("--start-missions")
+            .args(["--time-scale", SPEEDUP])
+            .env("RUST_LOG", "bridge=info,warn")
+            .env("NO_COLOR", "1")
+            .stdout(Stdio::null())
+            .stderr(std::fs::File::create(&bridge_log).unwrap()),
+    );
+
+    let cfg = iox_config(&iox_root, &iox_prefix);
+    let log = || std::fs::read_to_string(&bridge_log).unwrap_or_default();
+    #[derive(Debug, Default)]
+    struct Seen {
+        published_at_version: Option<u64>,
+        airborne: bool,
+        min_soc: f32,
+        on_pad: bool,
+        swapped: bool,
+        max_seq_after_swap: u16,
+        finished: bool,
+        last: Option<VehicleState>,
+    }
+    let mut seen = Seen {
+        min_soc: f32::INFINITY,
+        ..Seen::default()
+    };
+    {
+        let node = NodeBuilder::new()
+            .config(&cfg)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .unwrap();
+        let names = ServiceNames::new(&deployment.ipc.prefix).unwrap();
+        let vehicle_sub = subscriber(
+            &vehicle_state_service(&node, &names).unwrap(),
+            &VEHICLE_STATE_QOS,
+        )
+        .unwrap();
+        let plan_pub = message_publisher(&plan_service(&node, &names).unwrap(), &PLAN_QOS).unwrap();
+        let t0 = Instant::now();
+        while t0.elapsed() < Duration::from_secs(120) && !seen.finished {
+            sim.assert_running();
+            bridge.assert_running();
+            while let Some(v) = receive_state(&vehicle_sub).unwrap() {
+                if v.sysid != 1 {
+                    continue;
+                }
+                if seen.published_at_version.is_none() && v.mission_count == 10 {
+                    let plan = PlanMsg {
+                        plan_id: 1,
+                        based_on_state_version: v.state_version,
+                        status: sol.status,
+                        energy_soc: sol.energy,
+                        bound: sol.bound,
+                        swaps: swaps.clone(),
+                        created_us: 0,
+                    };
+                    publish_msg(&plan_pub, &plan).unwrap();
+                    seen.published_at_version = Some(v.state_version);
+                }
+                if v.landed_state == 2 {
+                    seen.airborne = true;
+                }
+                if seen.airborne && v.soc.is_finite() {
+                    seen.min_soc = seen.min_soc.min(v.soc);
+                }
+                let d = ((v.local_enu_m[0] - station_enu.x).powi(2)
+                    + (v.local_enu_m[1] - station_enu.y).powi(2))
+                .sqrt();
+                if seen.airborne && v.landed_state == 1 && v.armed == 0 && d < 3.0 {
+                    seen.on_pad = true;
+                }
+                if seen.on_pad && !seen.swapped && v.soc >= 0.97 {
+                    seen.swapped = true;
+                }
+                if seen.swapped {
+                    seen.max_seq_after_swap = seen.max_seq_after_swap.max(v.mission_seq);
+                    if seen.max_seq_after_swap >= 9
+                        && v.landed_state == 1
+                        && v.armed == 0
+                        && d > 3.0
+                    {
+                        seen.finished = true;
+                    }
+                }
+                seen.last = Some(v);
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+    let summary = format!("{seen:?}\nbridge log:\n{}", log());
+    assert!(
+        seen.published_at_version.is_some(),
+        "no mission seen: {summary}"
+    );
+    assert!(
+        seen.on_pad,
+        "the UAV did not land on the station: {summary}"
+    );
+    assert!(seen.swapped, "no battery swap: {summary}");
+    assert!(
+        seen.finished,
+        "the mission did not finish after the swap: {summary}"
+    );
+    assert!(
+        f64::from(seen.min_soc) >= min_soc - 0.011,
+        "SoC went down to {} (min {min_soc}): {summary}",
+        seen.min_soc
+    );
+    let l = log();
+    // Shown with --nocapture: what the bridge did.
+    for line in l
+        .lines()
+        .filter(|l| l.contains("swap") || l.contains("mission"))
+    {
+        eprintln!("{line}");
+    }
+    eprintln!("min SoC {}", seen.min_soc);
+    assert!(l.contains("swap finished"), "{l}");
+    assert!(!l.contains("swap failed"), "{l}");
+    assert!(!l.contains("swap refused"), "{l}");
+
+    let status = bridge.terminate(Duration::from_secs(5));
+    assert!(status.is_some_and(|s| s.success()), "{status:?}");
+    drop(sim);
+    // SAFETY: the prefix is unique to this test process and every node of
+    // the domain is gone.
+    let _ = unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(&cfg) };
+}
