@@ -4,6 +4,7 @@
 //! 2 bad input or usage.
 
 mod bench;
+mod demo_cmd;
 mod generate_cmd;
 mod ipc_util;
 mod plan_cmd;
@@ -35,6 +36,8 @@ enum Command {
     Run(run_cmd::RunArgs),
     /// Subscribe to every service and print what goes by, once a second.
     Watch(watch_cmd::WatchArgs),
+    /// Fly a survey end to end: simulator, bridge and planner as processes, with live progress.
+    Demo(demo_cmd::DemoArgs),
 }
 
 /// How a command ended, as the exit code says it.
@@ -60,6 +63,7 @@ fn main() -> ExitCode {
         Command::Bench(b) => bench::run(b),
         Command::Run(r) => run_cmd::run(r),
         Command::Watch(w) => watch_cmd::run(w),
+        Command::Demo(d) => demo_cmd::run(d),
     };
     match result {
         Ok(Outcome::Done) => ExitCode::SUCCESS,
