@@ -1155,7 +1155,9 @@ impl Vehicle {
             out.push(MavMessage::MISSION_ITEM_REACHED(
                 MISSION_ITEM_REACHED_DATA { seq: self.current },
             ));
-            let ends_on_ground = self.on_ground();
+            // Only a landing ends a mission on the ground: a DO_* item taken
+            // before take-off does not.
+            let ends_on_ground = self.on_ground() && matches!(step, Step::Descend);
             if self.current as usize + 1 >= self.mission.len() || ends_on_ground {
                 self.mission_done = true;
                 if !ends_on_ground {

@@ -27,23 +27,20 @@ fn demo_runs_and_cleans_up() {
 }
 
 /// The acceptance run: every mission completes with swaps and never
-/// below min SoC. Ignored until the simulator flies missions that start with
-/// a DO_* item (the survey's SET_CAMERA_MODE at seq 0 ends the mission on the
-/// ground) and the lowest SoC stays above min SoC (the final RTL leg is not
-/// budgeted today); run with `-- --ignored`.
+/// below min SoC.
 #[test]
-#[ignore = "needs the simulator fix for a leading DO_* item; see the doc comment"]
 fn demo_flies_a_two_uav_survey() {
     let (s, executes, (code, context)) = run_demo("240");
     let f = |k: &str| s[k].as_f64().unwrap_or_else(|| panic!("{k}: {s}"));
-    if executes {
-        assert_eq!(s["missions_completed"], s["missions_total"], "{context}");
-        assert!(f("swaps_done") >= 1.0, "{context}");
-        assert!(f("min_soc_seen") >= 0.18, "{context}");
-        assert_eq!(code, Some(0), "{context}");
-    } else {
-        eprintln!("bridge without --start-missions: only the summary's structure was checked");
-    }
+    assert!(executes, "the bridge must execute plans (--start-missions)");
+    assert_eq!(s["missions_completed"], s["missions_total"], "{context}");
+    assert!(f("swaps_done") >= 1.0, "{context}");
+    assert!(f("swaps_planned") >= f("swaps_done"), "{context}");
+    assert!(
+        f("min_soc_seen") >= f("min_soc_allowed") - 0.02,
+        "{context}"
+    );
+    assert_eq!(code, Some(0), "{context}");
 }
 
 /// Run `planner demo --uavs 2 --speedup 60 --timeout-s T`, check the summary

@@ -1,7 +1,7 @@
 //! Lawn-mower coverage missions over rectangles, one per UAV, the way
 //! QGroundControl's Survey pattern flies them: take off, set the camera
 //! trigger distance, fly parallel transects at a fixed spacing, stop
-//! triggering, return to launch. Stations stand around the surveyed block.
+//! triggering, fly home and land. Stations stand around the surveyed block.
 
 use serde::{Deserialize, Serialize};
 use shared_types::{MavCmd, MavFrame, MissionItem};
@@ -225,6 +225,18 @@ fn lawn_mower(
         MavFrame::MISSION,
         [0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0],
     );
-    push(MavCmd::NAV_RETURN_TO_LAUNCH, MavFrame::MISSION, [0.0; 7]);
+    // Fly home and land there as explicit positional items, so the return
+    // is part of the route the planner budgets (an RTL item is not).
+    let home = geo(x0, y0);
+    push(
+        MavCmd::NAV_WAYPOINT,
+        MavFrame::GLOBAL_RELATIVE_ALT,
+        [0.0, 0.0, 0.0, nan, home[0], home[1], p.altitude_m],
+    );
+    push(
+        MavCmd::NAV_LAND,
+        MavFrame::GLOBAL_RELATIVE_ALT,
+        [0.0, 0.0, 0.0, nan, home[0], home[1], 0.0],
+    );
     items
 }
