@@ -198,3 +198,39 @@ fn tiny_budget_gives_feasible_or_unsolved_with_a_bound() {
         other => panic!("with 200 nodes expected feasible or unsolved, got {other:?}"),
     }
 }
+
+#[test]
+fn committed_deployment_is_the_generated_one_and_loads() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("deployment.toml");
+    let run = planner(&[os("gen"), os("deployment"), os("-o"), out.as_os_str()]);
+    assert_eq!(
+        run.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let committed =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/deployment.toml");
+    assert_eq!(
+        std::fs::read_to_string(&committed).unwrap(),
+        std::fs::read_to_string(&out).unwrap(),
+        "config/deployment.toml is stale: regenerate it with `planner gen deployment -o config/deployment.toml`"
+    );
+    let d = planner::live::Deployment::load(&committed).unwrap();
+    assert_eq!(d.vehicles.len(), 4);
+    assert_eq!(d.vehicles[0].endpoint, "udpout:127.0.0.1:14540");
+    assert_eq!(d.stations.len(), 3);
+    // A scenario in the local frame has no deployment.
+    let local = droneport_tests::shared_dir().join("scenarios/park-paper/park-paper.toml");
+    let run = planner(&[
+        os("gen"),
+        os("deployment"),
+        os("--scenario"),
+        local.as_os_str(),
+        os("-o"),
+        out.as_os_str(),
+    ]);
+    assert_eq!(run.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&run.stderr).contains("geodetic"));
+}

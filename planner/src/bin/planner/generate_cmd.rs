@@ -16,6 +16,24 @@ pub enum GenCommand {
     Random(RandomArgs),
     /// Lawn-mower survey missions over rectangles (geodetic, .waypoints files beside the scenario).
     Survey(SurveyArgs),
+    /// The deployment file (bridge and live planner) that flies a scenario's fleet.
+    Deployment(DeploymentArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct DeploymentArgs {
+    /// Geodetic scenario (default: the built-in survey).
+    #[arg(long)]
+    scenario: Option<PathBuf>,
+    /// UDP port of the first vehicle (PX4 SITL's API link: 14540 + instance).
+    #[arg(long, default_value_t = 14540)]
+    vehicle_port: u16,
+    /// UDP port of the first station.
+    #[arg(long, default_value_t = 14600)]
+    station_port: u16,
+    /// Deployment file to write.
+    #[arg(short, long)]
+    output: PathBuf,
 }
 
 #[derive(Debug, Args)]
@@ -102,6 +120,22 @@ pub fn run(cmd: GenCommand) -> anyhow::Result<Outcome> {
                     .with_context(|| format!("{}: cannot write", path.display()))?;
             }
             write_scenario(&a.output, &g.scenario)?;
+        }
+        GenCommand::Deployment(a) => {
+            let scn = match &a.scenario {
+                Some(p) => planner::scenario::load(p)?,
+                None => planner::generate::builtin_survey()?,
+            };
+            let d = planner::live::Deployment::for_scenario(&scn, a.vehicle_port, a.station_port)
+                .context("a deployment needs a geodetic scenario (frame = \"geodetic\")")?;
+            let text = format!(
+                "# Deployment of {}: written by `planner gen deployment`; read by the bridge\n\
+                 # and by `planner run`.\n{}",
+                d.name,
+                toml::to_string(&d)?
+            );
+            std::fs::write(&a.output, text)
+                .with_context(|| format!("{}: cannot write", a.output.display()))?;
         }
     }
     Ok(Outcome::Done)
