@@ -26,10 +26,10 @@ fn demo_runs_and_cleans_up() {
     assert!(s["sim_time_s"].as_f64().unwrap() > 60.0, "{s}");
 }
 
-/// The acceptance run: every mission completes with swaps and never
-/// below min SoC.
+/// The acceptance run: 3 UAVs and 2 stations, every mission completes
+/// with its swaps and never below min SoC.
 #[test]
-fn demo_flies_a_two_uav_survey() {
+fn demo_flies_three_uavs_on_two_stations() {
     let (s, executes, (code, context)) = run_demo("240");
     let f = |k: &str| s[k].as_f64().unwrap_or_else(|| panic!("{k}: {s}"));
     assert!(executes, "the bridge must execute plans (--start-missions)");
@@ -43,7 +43,7 @@ fn demo_flies_a_two_uav_survey() {
     assert_eq!(code, Some(0), "{context}");
 }
 
-/// Run `planner demo --uavs 2 --speedup 60 --timeout-s T`, check the summary
+/// Run `planner demo --uavs 3 --stations 2 --speedup 60 --timeout-s T`, check the summary
 /// JSON's structure and the shared memory; returns the summary, whether the
 /// bridge starts missions, and (exit code, output for messages).
 fn run_demo(timeout_s: &str) -> (serde_json::Value, bool, (Option<i32>, String)) {
@@ -65,6 +65,8 @@ fn run_demo(timeout_s: &str) -> (serde_json::Value, bool, (Option<i32>, String))
         .args([
             "demo",
             "--uavs",
+            "3",
+            "--stations",
             "2",
             "--speedup",
             "60",
@@ -100,8 +102,8 @@ fn run_demo(timeout_s: &str) -> (serde_json::Value, bool, (Option<i32>, String))
     }
     assert_eq!(s.as_object().unwrap().len(), KEYS.len(), "{text}");
     let f = |k: &str| s[k].as_f64().unwrap_or_else(|| panic!("{k}: {text}"));
-    assert_eq!(s["missions_total"], 2, "{text}");
-    assert!(f("missions_completed") <= 2.0, "{text}");
+    assert_eq!(s["missions_total"], 3, "{text}");
+    assert!(f("missions_completed") <= f("missions_total"), "{text}");
     assert!((f("min_soc_allowed") - 0.2).abs() < 1e-9, "{text}");
     assert!(f("wall_time_s") > 0.0, "{text}");
     assert!(f("sim_time_s") > 0.0, "{text}");

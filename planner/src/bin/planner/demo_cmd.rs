@@ -34,6 +34,9 @@ pub struct DemoArgs {
     /// Fleet size of the generated survey (default: the built-in survey's 4).
     #[arg(long, conflicts_with = "scenario")]
     uavs: Option<usize>,
+    /// Stations of the generated survey (default: the built-in survey's 3).
+    #[arg(long, conflicts_with = "scenario")]
+    stations: Option<usize>,
     /// Simulated seconds per wall-clock second.
     #[arg(long, default_value_t = 30.0)]
     speedup: f64,
@@ -243,7 +246,10 @@ fn scenario(a: &DemoArgs, run_dir: &Path) -> anyhow::Result<(PathBuf, Scenario)>
     if let Some(n) = a.uavs {
         p.uavs = n;
     }
-    let g = survey(&p).map_err(|e| anyhow::anyhow!("--uavs: {e}"))?;
+    if let Some(n) = a.stations {
+        p.stations = n;
+    }
+    let g = survey(&p).map_err(|e| anyhow::anyhow!("--uavs/--stations: {e}"))?;
     for (name, items) in &g.missions {
         let path = run_dir.join(name);
         std::fs::write(&path, write_wpl(items))
