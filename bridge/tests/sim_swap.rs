@@ -6,107 +6,19 @@
 //! mission without its SoC ever going below min_soc.
 
 use std::path::{Path as FsPath, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use iceoryx2::config::Config;
 use iceoryx2::prelude::*;
 use planner::live::Deployment;
 use planner::model::geo::EnuFrame;
 use shared_types::ipc::*;
 
+mod common;
+use common::{ChildGuard, simulator_binary};
+
 const ORIGIN: [f64; 3] = [49.7206839, 13.3680989, 0.0];
 const SPEEDUP: &str = "8";
-
-/// Kills (SIGTERM, then SIGKILL) a child process when dropped, so that a
-/// failing assertion leaves nothing running.
-struct ChildGuard {
-    name: &'static str,
-    child: Option<Child>,
-}
-
-impl ChildGuard {
-    fn spawn(name: &'static str, cmd: &mut Command) -> Self {
-        let child = cmd
-            .spawn()
-            .unwrap_or_else(|e| panic!("cannot start {name}: {e}"));
-        ChildGuard {
-            name,
-            child: Some(child),
-        }
-    }
-
-    fn assert_running(&mut self) {
-        let c = self.child.as_mut().expect("running");
-        if let Some(status) = c.try_wait().unwrap() {
-            panic!("{} exited early: {status}", self.name);
-        }
-    }
-
-    /// SIGTERM and wait up to `timeout`; returns whether it exited cleanly.
-    fn terminate(&mut self, timeout: Duration) -> Option<std::process::ExitStatus> {
-        let mut c = self.child.take()?;
-        let _ = Command::new("kill")
-            .arg("-TERM")
-            .arg(c.id().to_string())
-            .status();
-        let t0 = Instant::now();
-        while t0.elapsed() < timeout {
-            if let Ok(Some(status)) = c.try_wait() {
-                return Some(status);
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        let _ = c.kill();
-        let _ = c.wait();
-        None
-    }
-}
-
-impl Drop for ChildGuard {
-    fn drop(&mut self) {
-        self.terminate(Duration::from_secs(3));
-    }
-}
-
-/// The simulator binary, built (a no-op when up to date) into the target
-/// dir of our own binary, beside it.
-fn simulator_binary() -> PathBuf {
-    let bridge = PathBuf::from(env!("CARGO_BIN_EXE_bridge"));
-    let dir = bridge.parent().expect("profile dir");
-    let sim = dir.join(format!("droneport-sim{}", std::env::consts::EXE_SUFFIX));
-    let mut cmd = Command::new(env!("CARGO"));
-    cmd.args([
-        "build",
-        "--quiet",
-        "-p",
-        "simulator",
-        "--bin",
-        "droneport-sim",
-    ]);
-    if let Some(target_dir) = dir.parent() {
-        cmd.arg("--target-dir").arg(target_dir);
-    }
-    if !cfg!(debug_assertions) {
-        cmd.arg("--release");
-    }
-    let status = cmd
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .status()
-        .expect("cargo build");
-    assert!(status.success(), "building droneport-sim failed");
-    assert!(sim.exists(), "{} missing", sim.display());
-    sim
-}
-
-fn iox_config(root: &FsPath, prefix: &str) -> Config {
-    let mut cfg = Config::default();
-    let root = format!("{}/", root.display());
-    cfg.global
-        .set_root_path(&Path::new(root.as_bytes()).unwrap());
-    cfg.global.prefix = FileName::new(prefix.as_bytes()).unwrap();
-    cfg
-}
 
 /// A QGC WPL 110 line.
 fn wpl(seq: u16, frame: u8, cmd: u16, p: [f64; 4], pos: [f64; 3]) -> String {
@@ -252,7 +164,7 @@ fn run(power_cycle: bool, port_offset: u16) {
             .stderr(std::fs::File::create(&bridge_log).unwrap()),
     );
 
-    let cfg = iox_config(&iox_root, &iox_prefix);
+    let cfg = domain_config(Some(&format!("{}/", iox_root.display())), Some(&iox_prefix)).unwrap();
     let log = || std::fs::read_to_string(&bridge_log).unwrap_or_default();
     #[derive(Debug, Default)]
     struct Seen {
