@@ -78,6 +78,8 @@ pub enum ReplanReason {
     Soc(u8),
     /// A station's charged batteries changed.
     Batteries(u8),
+    /// Nothing changed, but the last plan is older than `replan_period_s`.
+    Periodic,
 }
 
 /// Why no scenario can be built now.

@@ -89,7 +89,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
         let reason = world.replan_reason(&deployment, last.as_ref()).or_else(|| {
             last_plan_at
                 .is_some_and(|t| t.elapsed() >= period)
-                .then_some(ReplanReason::Fleet)
+                .then_some(ReplanReason::Periodic)
         });
         let Some(reason) = reason else {
             pending_since = None;
