@@ -9,7 +9,8 @@ use shared_types::ipc::{MissionMsg, PlanMsg, VehicleState};
 
 use crate::protocol::{Command, CommandOutcome, CommandSender, Millis, Outbox, Peer};
 use crate::swap::{
-    FlightModel, SwapExecutor, SwapOrder, SwapOutcome, SwapTimeouts, VehicleView, check_fresh,
+    FlightModel, LANDED_ON_GROUND, SwapExecutor, SwapOrder, SwapOutcome, SwapPhase, SwapTimeouts,
+    VehicleView, check_fresh,
 };
 
 /// What the picker reads of one vehicle (from its `VehicleTracker`).
@@ -73,6 +74,40 @@ impl VehicleExec {
         // Pick the next swap from the latest plan.
         self.picked_from = None;
     }
+}
+
+/// Horizontal distance from a pad within which a UAV on the ground
+/// occupies it (the station centres a UAV within 3 m).
+pub const PAD_RADIUS_M: f64 = 3.0;
+
+/// Who occupies a station's pad, `pad_enu` in the deployment's local
+/// frame: a UAV whose swap there is between landing and take-off, else a
+/// UAV on the ground within [`PAD_RADIUS_M`] (one a failed swap left
+/// there, or landed by hand); and whether its battery exchange is under
+/// way. A Droneport station reports only its slots, so this is what the
+/// bridge publishes as the station's `busy` / `swap_in_progress`.
+pub fn pad_use<'a>(
+    station: u8,
+    pad_enu: [f64; 3],
+    vehicles: impl IntoIterator<Item = (&'a VehicleState, &'a VehicleExec)>,
+) -> (Option<u8>, bool) {
+    let mut parked = None;
+    for (v, ex) in vehicles {
+        if let Some(s) = &ex.swap
+            && s.order().station == station
+            && s.phase().on_pad()
+        {
+            return (Some(v.sysid), s.phase() == SwapPhase::Swapping);
+        }
+        let [e, n, _] = v.local_enu_m;
+        if parked.is_none()
+            && v.landed_state == LANDED_ON_GROUND
+            && (e - pad_enu[0]).hypot(n - pad_enu[1]) <= PAD_RADIUS_M
+        {
+            parked = Some(v.sysid);
+        }
+    }
+    (parked, false)
 }
 
 /// Everything the bridge needs to turn a plan into swap orders.
@@ -184,7 +219,9 @@ impl ExecContext<'_> {
             mission.opaque_id,
             model,
             self.timeouts,
-        ) {
+        )
+        .map(|s| s.with_on_failure(self.deployment.bridge.on_failure))
+        {
             Ok(s) => {
                 tracing::info!(
                     sysid,

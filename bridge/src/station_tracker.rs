@@ -11,8 +11,6 @@ use crate::protocol::Millis;
 
 /// A slot without a report for this long holds no battery.
 pub const SLOT_TIMEOUT_MS: Millis = 1500;
-/// Default charge from which a battery counts as charged, %.
-pub const DEFAULT_CHARGED_PCT: u8 = 95;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 struct Slot {
@@ -118,6 +116,27 @@ impl StationTracker {
         }
     }
 
+    /// Who is on the pad, as the bridge's own swap executors know it (a
+    /// Droneport station reports only its slots): `uav` landing, swapping
+    /// or taking off there (`None`: pad free), and whether the battery
+    /// exchange itself is under way.
+    pub fn set_pad_use(&mut self, uav: Option<u8>, swapping: bool) {
+        let busy = u8::from(uav.is_some());
+        let swap = u8::from(uav.is_some() && swapping);
+        let who = uav.unwrap_or(0);
+        if (
+            self.state.busy,
+            self.state.swap_in_progress,
+            self.state.swap_uav,
+        ) != (busy, swap, who)
+        {
+            self.state.busy = busy;
+            self.state.swap_in_progress = swap;
+            self.state.swap_uav = who;
+            self.material = true;
+        }
+    }
+
     /// The state to publish at `now`; takes a new version from `counter`
     /// if it changed materially since the last call.
     pub fn state(&mut self, now: Millis, counter: &mut StateCounter) -> StationState {
@@ -159,6 +178,26 @@ impl StationTracker {
 mod tests {
     use super::*;
 
+    #[test]
+    fn pad_use_is_published_and_material() {
+        let mut st = StationTracker::new(201, 95);
+        let mut counter = StateCounter::default();
+        let v0 = st.state(0, &mut counter).state_version;
+        st.set_pad_use(Some(3), false);
+        assert!(st.has_material_change());
+        let s = st.state(10, &mut counter);
+        assert_eq!((s.busy, s.swap_in_progress, s.swap_uav), (1, 0, 3));
+        assert!(s.state_version > v0);
+        st.set_pad_use(Some(3), false);
+        assert!(!st.has_material_change(), "no change, no new version");
+        st.set_pad_use(Some(3), true);
+        let s = st.state(20, &mut counter);
+        assert_eq!((s.busy, s.swap_in_progress, s.swap_uav), (1, 1, 3));
+        st.set_pad_use(None, true);
+        let s = st.state(30, &mut counter);
+        assert_eq!((s.busy, s.swap_in_progress, s.swap_uav), (0, 0, 0));
+    }
+
     fn report(slot: u8, pct: i8) -> BatteryReport {
         BatteryReport {
             id: slot,
@@ -171,7 +210,7 @@ mod tests {
     #[test]
     fn slots_charge_and_version() {
         let mut counter = StateCounter::default();
-        let mut st = StationTracker::new(201, DEFAULT_CHARGED_PCT);
+        let mut st = StationTracker::new(201, planner::live::BridgeConfig::default().charged_pct);
         let s0 = st.state(0, &mut counter);
         assert_eq!((s0.slots, s0.charged, s0.state_version), (0, 0, 1));
         for (slot, pct) in [(0, 100), (1, 96), (2, 40), (5, 95)] {

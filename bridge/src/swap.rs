@@ -18,8 +18,9 @@
 //!  BackToPk    until MISSION_ITEM_REACHED(resume seq) / seq past it
 //!  Restoring   DO_* state in effect at Pk replayed as commands
 //!  Done
-//!  any timeout or refused command --> Failed: RTL while airborne,
-//!  nothing (hold on the ground) once landed
+//!  any timeout or refused command --> Failed: the deployment's
+//!  `bridge.on_failure` (RTL, land or hold) while airborne, nothing (stay
+//!  on the ground, disarmed) once landed
 //! ```
 //!
 //! **Resume and DO_* state.** The mission on board is never changed (a
@@ -32,6 +33,7 @@
 //! the leg Pk -> Pk+1 starts, so nothing is triggered on the transit back.
 
 use mavlink::dialects::common::MavMessage;
+use planner::live::{OnFailure, SwapTimeoutsConfig};
 use planner::model::geo::EnuFrame;
 use shared_types::ipc::VehicleState;
 use shared_types::{MavCmd as Cmd, MavFrame, MissionItem};
@@ -76,12 +78,19 @@ pub struct SwapTimeouts {
 
 impl Default for SwapTimeouts {
     fn default() -> Self {
+        SwapTimeouts::from(&SwapTimeoutsConfig::default())
+    }
+}
+
+impl From<&SwapTimeoutsConfig> for SwapTimeouts {
+    fn from(c: &SwapTimeoutsConfig) -> Self {
+        let ms = |s: f64| (s * 1000.0).round().max(1.0) as Millis;
         SwapTimeouts {
-            reposition_ms: 5 * 60_000,
-            land_ms: 2 * 60_000,
-            swap_extra_ms: 2 * 60_000,
-            resume_ms: 60_000,
-            back_ms: 5 * 60_000,
+            reposition_ms: ms(c.reposition_s),
+            land_ms: ms(c.land_s),
+            swap_extra_ms: ms(c.swap_extra_s),
+            resume_ms: ms(c.resume_s),
+            back_ms: ms(c.back_s),
         }
     }
 }
@@ -174,6 +183,19 @@ pub enum SwapPhase {
 }
 
 impl SwapPhase {
+    /// Whether the UAV occupies its station's pad in this phase: from the
+    /// landing until it has taken off again.
+    pub fn on_pad(self) -> bool {
+        matches!(
+            self,
+            SwapPhase::Landing
+                | SwapPhase::Swapping
+                | SwapPhase::CheckMission
+                | SwapPhase::Uploading
+                | SwapPhase::Starting
+        )
+    }
+
     /// Whether the vehicle has left its mission for this swap (a new plan
     /// no longer replaces it).
     pub fn is_started(self) -> bool {
@@ -191,6 +213,10 @@ impl SwapPhase {
 pub enum SafeAction {
     /// NAV_RETURN_TO_LAUNCH sent (the vehicle was airborne).
     ReturnToLaunch,
+    /// NAV_LAND sent: it lands where it is.
+    LandInPlace,
+    /// AUTO.LOITER set: it holds position for the operator.
+    HoldInAir,
     /// Landed: nothing sent, it stays on the ground.
     HoldOnGround,
     /// The vehicle never left its mission.
@@ -383,6 +409,7 @@ pub struct SwapExecutor {
     disarm_sent: bool,
     replay: Vec<MissionItem>,
     outcome: Option<SwapOutcome>,
+    on_failure: OnFailure,
 }
 
 impl SwapExecutor {
@@ -445,7 +472,14 @@ impl SwapExecutor {
             disarm_sent: false,
             replay,
             outcome: None,
+            on_failure: OnFailure::default(),
         })
+    }
+
+    /// What to do in the air when a step fails (default: RTL).
+    pub fn with_on_failure(mut self, on_failure: OnFailure) -> Self {
+        self.on_failure = on_failure;
+        self
     }
 
     pub fn order(&self) -> &SwapOrder {
@@ -773,8 +807,8 @@ impl SwapExecutor {
             return;
         }
         if self.phase.is_final() {
-            if id == M::MAV_CMD_NAV_RETURN_TO_LAUNCH && o != CommandOutcome::Accepted {
-                warn!(uav = self.order.uav, ?o, "RTL not accepted");
+            if o != CommandOutcome::Accepted {
+                warn!(uav = self.order.uav, command = ?id, ?o, "safe action not accepted");
             }
             return;
         }
@@ -818,7 +852,11 @@ impl SwapExecutor {
             )
             && view.landed_state != LANDED_ON_GROUND
         {
-            SafeAction::ReturnToLaunch
+            match self.on_failure {
+                OnFailure::Rtl => SafeAction::ReturnToLaunch,
+                OnFailure::Land => SafeAction::LandInPlace,
+                OnFailure::Hold => SafeAction::HoldInAir,
+            }
         } else {
             SafeAction::HoldOnGround
         };
@@ -833,12 +871,15 @@ impl SwapExecutor {
         self.cmd = None;
         self.phase = SwapPhase::Failed;
         self.deadline = None;
-        if action == SafeAction::ReturnToLaunch {
+        let safe = match action {
+            SafeAction::ReturnToLaunch => Some(Command::return_to_launch()),
+            SafeAction::LandInPlace => Some(Command::land()),
+            SafeAction::HoldInAir => Some(Command::set_mode_auto_loiter()),
+            SafeAction::HoldOnGround | SafeAction::ContinueMission => None,
+        };
+        if let Some(c) = safe {
             // Kept to drive its retries; its outcome is only logged.
-            self.cmd = Some(
-                CommandSender::new(self.vehicle, Command::return_to_launch(), now, out)
-                    .with_local(self.local),
-            );
+            self.cmd = Some(CommandSender::new(self.vehicle, c, now, out).with_local(self.local));
         }
         self.outcome = Some(SwapOutcome::Failed {
             phase,

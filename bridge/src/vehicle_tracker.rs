@@ -10,6 +10,7 @@
 
 use mavlink::dialects::common::{MavAutopilot, MavMessage, MavModeFlag};
 use planner::model::geo::EnuFrame;
+use shared_types::MissionItem;
 use shared_types::ipc::{MissionMsg, VehicleState};
 
 use crate::StateCounter;
@@ -362,7 +363,7 @@ impl VehicleTracker {
         self.synced_key = self.download_key.or(Some((opaque_id, count)));
         if let Some(old) = &self.mission
             && old.opaque_id == opaque_id
-            && old.items == m.items
+            && same_items(&old.items, &m.items)
         {
             tracing::debug!(sysid = self.sysid(), "mission unchanged");
             return None;
@@ -402,6 +403,24 @@ impl VehicleTracker {
             self.material = true;
         }
     }
+}
+
+/// Whether two downloads hold the same mission. Not `==`: params are NaN
+/// where unset (a waypoint's yaw, say), and NaN != NaN would make every
+/// re-download of such a mission a "new" one.
+fn same_items(a: &[MissionItem], b: &[MissionItem]) -> bool {
+    let same = |x: &MissionItem, y: &MissionItem| {
+        x.seq == y.seq
+            && x.current == y.current
+            && x.frame == y.frame
+            && x.command == y.command
+            && x.autocontinue == y.autocontinue
+            && x.params
+                .iter()
+                .zip(&y.params)
+                .all(|(p, q)| p == q || (p.is_nan() && q.is_nan()))
+    };
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| same(x, y))
 }
 
 fn frame_voltage(cells: &[u16; 10]) -> f32 {
@@ -703,6 +722,32 @@ mod tests {
         let s = t.state(now, &mut c);
         assert_eq!((s.mission_version, s.mission_count), (2, 7));
         assert_eq!(t.mission().map(|m| m.items.len()), Some(7));
+    }
+
+    #[test]
+    fn redownload_of_a_mission_with_nan_params_is_no_change() {
+        let mut out = Outbox::new();
+        let mut fake = FakeVehicle::new();
+        fake.gcs = ME;
+        fake.mission = fake_mission(4);
+        for it in &mut fake.mission {
+            it.param4 = f32::NAN; // yaw unset, as QGC writes waypoints
+        }
+        let mut t = VehicleTracker::new(1, ORIGIN, ME);
+        let mut now = 1000;
+        t.on_frame(now, &frame(1, heartbeat(false, 0)), &mut out);
+        let done = exchange(&mut t, &mut fake, &mut now, &mut out);
+        assert_eq!(done.len(), 1);
+        assert!(done[0].items[1].params[3].is_nan());
+        // A MISSION_CURRENT with another key (e.g. total 0, "not supported",
+        // from another source) makes the bridge download again: the same
+        // items are no new mission.
+        now += 100;
+        t.on_frame(now, &frame(1, mission_current(0, 0, 0)), &mut out);
+        assert!(t.is_downloading());
+        let done = exchange(&mut t, &mut fake, &mut now, &mut out);
+        assert!(done.is_empty(), "{done:?}");
+        assert_eq!(t.current().mission_version, 1);
     }
 
     #[test]

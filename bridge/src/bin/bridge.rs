@@ -10,13 +10,14 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
-use bridge::execution::{ExecContext, VehicleExec, VehicleInput, maybe_start, on_start_outcome};
+use bridge::execution::{
+    ExecContext, VehicleExec, VehicleInput, maybe_start, on_start_outcome, pad_use,
+};
 use bridge::link::{Endpoint, Frame, Link, LocalIds};
 use bridge::protocol::{Millis, Outbox, Peer};
 use bridge::swap::{SwapTimeouts, VehicleView};
 use bridge::{StateCounter, StationTracker, VehicleTracker};
 use clap::Parser;
-use iceoryx2::config::Config;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
@@ -26,10 +27,12 @@ use mavlink::dialects::common::{
     HEARTBEAT_DATA, MavAutopilot, MavMessage, MavModeFlag, MavState, MavType,
 };
 use planner::live::Deployment;
+use planner::model::geo::EnuFrame;
 use shared_types::ipc::{
     MISSION_QOS, MissionMsg, PLAN_QOS, PlanMsg, ReceiveMsgError, ServiceNames, StationState,
-    VehicleState, event_service, message_publisher, mission_service, plan_service, publish_msg,
-    receive_msg, state_publisher, station_state_service, subscriber, vehicle_state_service,
+    VehicleState, domain_config, event_service, message_publisher, mission_service, plan_service,
+    publish_msg, receive_msg, state_publisher, station_state_service, subscriber,
+    vehicle_state_service,
 };
 
 #[derive(Parser, Debug)]
@@ -50,16 +53,16 @@ struct Args {
     /// Stop after this many seconds (default: until Ctrl-C / SIGTERM).
     #[arg(long)]
     duration_s: Option<f64>,
-    /// Our MAVLink system id.
-    #[arg(long, default_value_t = 191)]
-    sysid: u8,
-    /// Our MAVLink component id (191: MAV_COMP_ID_ONBOARD_COMPUTER).
-    #[arg(long, default_value_t = 191)]
-    compid: u8,
-    /// A station battery at this charge (%) or more counts as charged.
-    #[arg(long, default_value_t = bridge::station_tracker::DEFAULT_CHARGED_PCT,
-          value_parser = clap::value_parser!(u8).range(0..=100))]
-    charged_pct: u8,
+    /// Our MAVLink system id (overrides the config's `bridge.sysid`).
+    #[arg(long)]
+    sysid: Option<u8>,
+    /// Our MAVLink component id (overrides `bridge.compid`).
+    #[arg(long)]
+    compid: Option<u8>,
+    /// A station battery at this charge (%) or more counts as charged
+    /// (overrides `bridge.charged_pct`).
+    #[arg(long, value_parser = clap::value_parser!(u8).range(0..=100))]
+    charged_pct: Option<u8>,
     /// Arm and start every vehicle's mission (MISSION_START 0) once it is
     /// connected, on the ground, with its mission downloaded (once per
     /// vehicle).
@@ -196,29 +199,6 @@ impl Ipc {
     }
 }
 
-fn iceoryx_config(args: &Args) -> Result<Option<Config>> {
-    if args.iox_root.is_none() && args.iox_prefix.is_none() {
-        return Ok(None);
-    }
-    let mut cfg = Config::default();
-    if let Some(root) = &args.iox_root {
-        let root = if root.ends_with('/') {
-            root.clone()
-        } else {
-            format!("{root}/")
-        };
-        let path = Path::new(root.as_bytes())
-            .map_err(|e| anyhow::anyhow!("--iox-root {root:?}: not a valid path: {e:?}"))?;
-        cfg.global.set_root_path(&path);
-    }
-    if let Some(prefix) = &args.iox_prefix {
-        cfg.global.prefix = FileName::new(prefix.as_bytes()).map_err(|e| {
-            anyhow::anyhow!("--iox-prefix {prefix:?}: not a valid file name: {e:?}")
-        })?;
-    }
-    Ok(Some(cfg))
-}
-
 fn gcs_heartbeat() -> MavMessage {
     MavMessage::HEARTBEAT(HEARTBEAT_DATA {
         custom_mode: 0,
@@ -249,9 +229,19 @@ fn main() -> Result<()> {
     let names = ServiceNames::new(&deployment.ipc.prefix)
         .with_context(|| format!("{}: ipc.prefix", args.config.display()))?;
     let ids = LocalIds {
-        sysid: args.sysid,
-        compid: args.compid,
+        sysid: args.sysid.unwrap_or(deployment.bridge.sysid),
+        compid: args.compid.unwrap_or(deployment.bridge.compid),
     };
+    if let Some(clash) = deployment
+        .vehicles
+        .iter()
+        .map(|v| v.sysid)
+        .chain(deployment.stations.iter().map(|s| s.sysid))
+        .find(|&id| id == ids.sysid)
+    {
+        bail!("--sysid {clash}: a vehicle or station of the deployment has that system id");
+    }
+    let charged_pct = args.charged_pct.unwrap_or(deployment.bridge.charged_pct);
     let local = Peer {
         system_id: ids.sysid,
         component_id: ids.compid,
@@ -289,15 +279,12 @@ fn main() -> Result<()> {
         );
     }
     for s in &deployment.stations {
-        stations.insert(s.sysid, StationTracker::new(s.sysid, args.charged_pct));
+        stations.insert(s.sysid, StationTracker::new(s.sysid, charged_pct));
     }
 
-    let cfg = iceoryx_config(&args)?;
-    let mut builder = NodeBuilder::new();
-    if let Some(cfg) = &cfg {
-        builder = builder.config(cfg);
-    }
-    let node = builder
+    let cfg = domain_config(args.iox_root.as_deref(), args.iox_prefix.as_deref())?;
+    let node = NodeBuilder::new()
+        .config(&cfg)
         .create::<Svc>()
         .map_err(|e| anyhow::anyhow!("cannot create the iceoryx2 node: {e:?}"))?;
     let ipc = Ipc::open(&node, &names)?;
@@ -332,7 +319,7 @@ fn main() -> Result<()> {
     let ctx = ExecContext {
         deployment: &deployment,
         local,
-        timeouts: SwapTimeouts::default().scaled(args.time_scale),
+        timeouts: SwapTimeouts::from(&deployment.bridge.timeouts).scaled(args.time_scale),
         time_scale: args.time_scale,
     };
     let mut execs: HashMap<u8, VehicleExec> = sorted_vehicles
@@ -340,6 +327,15 @@ fn main() -> Result<()> {
         .map(|&id| (id, VehicleExec::default()))
         .collect();
     let mut latest_plan: Option<PlanMsg> = None;
+    let enu = EnuFrame::new(deployment.origin);
+    let pads: Vec<(u8, [f64; 3])> = deployment
+        .stations
+        .iter()
+        .map(|s| {
+            let p = enu.to_local(s.position[0], s.position[1], s.position[2]);
+            (s.sysid, [p.x, p.y, p.z])
+        })
+        .collect();
 
     loop {
         if let Err(e) = node.wait(CYCLE) {
@@ -458,6 +454,19 @@ fn main() -> Result<()> {
         let station_due = now >= next_station;
         if station_due {
             next_station = now + STATION_PERIOD_MS;
+        }
+        for (id, pad_enu) in &pads {
+            let (uav, swapping) = pad_use(
+                *id,
+                *pad_enu,
+                sorted_vehicles
+                    .iter()
+                    .map(|v| (vehicles[v].current(), &execs[v])),
+            );
+            stations
+                .get_mut(id)
+                .expect("configured")
+                .set_pad_use(uav, swapping);
         }
         for id in &sorted_stations {
             let s = stations.get_mut(id).expect("configured");

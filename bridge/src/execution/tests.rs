@@ -244,3 +244,80 @@ fn start_missions_once_ready() {
     maybe_start(10_000, &input, &mut ex, GCS, &mut out);
     assert!(out.is_empty(), "once");
 }
+
+#[test]
+fn pad_use_follows_the_swap_and_parked_uavs() {
+    let mut t = T::new();
+    let d = deployment();
+    let enu = planner::model::geo::EnuFrame::new(d.origin);
+    let pad = d.stations[0].position;
+    let p = enu.to_local(pad[0], pad[1], pad[2]);
+    let pad_enu = [p.x, p.y, p.z];
+    let mut s = state(3, 12);
+    s.local_enu_m = [p.x + 50.0, p.y, 30.0];
+    t.pick(&plan(1, 12, vec![swap(201, 5)]), &s);
+    assert_eq!(t.pending(), Some((201, Some(5))));
+    assert_eq!(
+        pad_use(201, pad_enu, [(&s, &t.ex)]),
+        (None, false),
+        "a pending swap does not hold the pad"
+    );
+
+    // Pk reached: to the station; over the pad: landing, which holds it.
+    let mut out = Outbox::new();
+    let swap = t.ex.swap.as_mut().unwrap();
+    let reached = MavMessage::MISSION_ITEM_REACHED(MISSION_ITEM_REACHED_DATA { seq: 5 });
+    let view = VehicleView::new(&s, Some([49.72, 13.36, 0.0]));
+    swap.on_message(
+        100,
+        crate::protocol::testing::VEHICLE,
+        &reached,
+        &view,
+        &mut out,
+    );
+    assert_eq!(swap.phase(), SwapPhase::ToStation);
+    let ack = MavMessage::COMMAND_ACK(mavlink::dialects::common::COMMAND_ACK_DATA {
+        command: mavlink::dialects::common::MavCmd::MAV_CMD_DO_REPOSITION,
+        result: mavlink::dialects::common::MavResult::MAV_RESULT_ACCEPTED,
+        target_system: GCS.system_id,
+        target_component: GCS.component_id,
+        ..Default::default()
+    });
+    swap.on_message(
+        150,
+        crate::protocol::testing::VEHICLE,
+        &ack,
+        &view,
+        &mut out,
+    );
+    assert_eq!(pad_use(201, pad_enu, [(&s, &t.ex)]), (None, false));
+    s.lat_deg = pad[0];
+    s.lon_deg = pad[1];
+    let view = VehicleView::new(&s, Some([49.72, 13.36, 0.0]));
+    let swap = t.ex.swap.as_mut().unwrap();
+    swap.on_tick(200, &view, &mut out);
+    assert_eq!(swap.phase(), SwapPhase::Landing);
+    assert_eq!(pad_use(201, pad_enu, [(&s, &t.ex)]), (Some(1), false));
+    assert_eq!(
+        pad_use(202, pad_enu, [(&s, &t.ex)]),
+        (None, false),
+        "only its own station"
+    );
+
+    // Landed and disarmed: the swap itself.
+    s.landed_state = LANDED_ON_GROUND;
+    s.armed = 0;
+    let view = VehicleView::new(&s, Some([49.72, 13.36, 0.0]));
+    let swap = t.ex.swap.as_mut().unwrap();
+    swap.on_tick(300, &view, &mut out);
+    assert_eq!(swap.phase(), SwapPhase::Swapping);
+    assert_eq!(pad_use(201, pad_enu, [(&s, &t.ex)]), (Some(1), true));
+
+    // Without a swap, a UAV on the ground on the pad still holds it; one
+    // on the ground 10 m away does not.
+    let idle = VehicleExec::default();
+    s.local_enu_m = [p.x + 1.0, p.y - 1.0, 0.0];
+    assert_eq!(pad_use(201, pad_enu, [(&s, &idle)]), (Some(1), false));
+    s.local_enu_m = [p.x + 10.0, p.y, 0.0];
+    assert_eq!(pad_use(201, pad_enu, [(&s, &idle)]), (None, false));
+}

@@ -34,6 +34,8 @@ pub const REPOSITION_CHANGE_MODE: f32 = 1.0;
 pub const PX4_MAIN_MODE_AUTO: u8 = 4;
 /// PX4 AUTO sub mode MISSION.
 pub const PX4_AUTO_SUB_MODE_MISSION: u8 = 4;
+/// PX4 AUTO sub mode LOITER ("Hold").
+pub const PX4_AUTO_SUB_MODE_LOITER: u8 = 3;
 /// MAV_MODE_FLAG_CUSTOM_MODE_ENABLED: the base_mode that says "use custom
 /// main/sub mode".
 pub const MODE_FLAG_CUSTOM: u8 = 1;
@@ -106,6 +108,15 @@ impl Command {
             MODE_FLAG_CUSTOM,
             PX4_MAIN_MODE_AUTO,
             PX4_AUTO_SUB_MODE_MISSION,
+        )
+    }
+
+    /// DO_SET_MODE to PX4 AUTO.LOITER ("Hold": stay where it is).
+    pub fn set_mode_auto_loiter() -> Self {
+        Self::set_mode(
+            MODE_FLAG_CUSTOM,
+            PX4_MAIN_MODE_AUTO,
+            PX4_AUTO_SUB_MODE_LOITER,
         )
     }
 

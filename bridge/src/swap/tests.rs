@@ -273,6 +273,51 @@ fn reposition_timeout_returns_to_launch() {
 }
 
 #[test]
+fn failure_action_follows_the_config() {
+    for (on_failure, action, command) in [
+        (
+            OnFailure::Land,
+            SafeAction::LandInPlace,
+            M::MAV_CMD_NAV_LAND,
+        ),
+        (
+            OnFailure::Hold,
+            SafeAction::HoldInAir,
+            M::MAV_CMD_DO_SET_MODE,
+        ),
+    ] {
+        let mut h = Harness::new(flying(3, 0.6));
+        h.ex = SwapExecutor::new(
+            order(Some(3)),
+            GCS,
+            &h.view,
+            mission(),
+            0x77,
+            model(),
+            SwapTimeouts::default(),
+        )
+        .expect("accepted")
+        .with_on_failure(on_failure);
+        h.feed(reached(3));
+        h.tick(SwapTimeouts::default().reposition_ms + 100);
+        let Some(SwapOutcome::Failed {
+            phase, action: a, ..
+        }) = &h.outcome
+        else {
+            panic!("{:?}", h.outcome)
+        };
+        assert_eq!((*phase, *a), (SwapPhase::ToStation, action));
+        assert_eq!(h.commands().last(), Some(&command), "{on_failure:?}");
+        if on_failure == OnFailure::Hold {
+            let Some(MavMessage::COMMAND_LONG(c)) = h.sent.last() else {
+                panic!("{:?}", h.sent.last())
+            };
+            assert_eq!((c.param2, c.param3), (4.0, 3.0), "PX4 AUTO.LOITER");
+        }
+    }
+}
+
+#[test]
 fn swap_timeout_holds_on_ground() {
     let mut h = Harness::new(flying(3, 0.6));
     h.feed(reached(3));

@@ -18,6 +18,8 @@ pub struct Deployment {
     #[serde(default)]
     pub ipc: IpcConfig,
     pub planner: PlannerConfig,
+    #[serde(default)]
+    pub bridge: BridgeConfig,
     #[serde(rename = "vehicle")]
     pub vehicles: Vec<VehicleConfig>,
     #[serde(rename = "station", default)]
@@ -65,6 +67,92 @@ fn default_soc_delta() -> f64 {
 
 fn default_replan_period() -> f64 {
     30.0
+}
+
+/// `[bridge]`: the bridge's own MAVLink identity and how it carries out swaps.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BridgeConfig {
+    /// Our MAVLink system id; must differ from every vehicle's and station's.
+    #[serde(default = "default_bridge_id")]
+    pub sysid: u8,
+    /// Our MAVLink component id (191: MAV_COMP_ID_ONBOARD_COMPUTER).
+    #[serde(default = "default_bridge_id")]
+    pub compid: u8,
+    /// A station battery at this charge (%) or more counts as charged.
+    #[serde(default = "default_charged_pct")]
+    pub charged_pct: u8,
+    /// What an airborne UAV is told when a step of its swap fails.
+    #[serde(default)]
+    pub on_failure: OnFailure,
+    /// Limits of each swap step, seconds of vehicle time.
+    #[serde(default)]
+    pub timeouts: SwapTimeoutsConfig,
+}
+
+impl Default for BridgeConfig {
+    fn default() -> Self {
+        BridgeConfig {
+            sysid: default_bridge_id(),
+            compid: default_bridge_id(),
+            charged_pct: default_charged_pct(),
+            on_failure: OnFailure::default(),
+            timeouts: SwapTimeoutsConfig::default(),
+        }
+    }
+}
+
+fn default_bridge_id() -> u8 {
+    191
+}
+
+fn default_charged_pct() -> u8 {
+    95
+}
+
+/// The safe action after a failed swap step while the UAV is in the air
+/// (on the ground it always stays there, disarmed).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OnFailure {
+    /// Return to launch (NAV_RETURN_TO_LAUNCH): home is the one place
+    /// known to be clear.
+    #[default]
+    Rtl,
+    /// Land where it is (NAV_LAND): for sites where RTL would cross others.
+    Land,
+    /// Hold position (AUTO.LOITER) for the operator to take over.
+    Hold,
+}
+
+/// `[bridge.timeouts]`: how long each swap step may take before its
+/// failure path runs, seconds of vehicle time (divided by the bridge's
+/// `--time-scale` against a faster-than-real simulator).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SwapTimeoutsConfig {
+    /// From leaving Pk to being over the pad.
+    pub reposition_s: f64,
+    /// From NAV_LAND to landed and disarmed.
+    pub land_s: f64,
+    /// Added to the station's swap time for the swap itself.
+    pub swap_extra_s: f64,
+    /// From the swap to armed in mission mode (mission check, re-upload, start).
+    pub resume_s: f64,
+    /// From MISSION_START to reaching Pk again.
+    pub back_s: f64,
+}
+
+impl Default for SwapTimeoutsConfig {
+    fn default() -> Self {
+        SwapTimeoutsConfig {
+            reposition_s: 300.0,
+            land_s: 120.0,
+            swap_extra_s: 120.0,
+            resume_s: 60.0,
+            back_s: 300.0,
+        }
+    }
 }
 
 /// `[[vehicle]]`: a UAV's MAVLink identity and performance.
@@ -133,7 +221,31 @@ impl Deployment {
         };
         shared_types::ipc::ServiceNames::new(&self.ipc.prefix)
             .map_err(|e| err("ipc.prefix".into(), e.to_string()))?;
-        let mut ids = Vec::new();
+        if self.bridge.charged_pct > 100 {
+            return Err(err(
+                "bridge.charged_pct".into(),
+                format!(
+                    "expected a percentage 0..=100, got {}",
+                    self.bridge.charged_pct
+                ),
+            ));
+        }
+        let t = &self.bridge.timeouts;
+        for (name, v) in [
+            ("reposition_s", t.reposition_s),
+            ("land_s", t.land_s),
+            ("swap_extra_s", t.swap_extra_s),
+            ("resume_s", t.resume_s),
+            ("back_s", t.back_s),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(err(
+                    format!("bridge.timeouts.{name}"),
+                    format!("expected seconds > 0, got {v}"),
+                ));
+            }
+        }
+        let mut ids = vec![("bridge.sysid".to_string(), self.bridge.sysid)];
         for (i, v) in self.vehicles.iter().enumerate() {
             if !(v.speed_mps.is_finite() && v.speed_mps > 0.0) {
                 return Err(err(
@@ -189,6 +301,7 @@ impl Deployment {
             name: scn.name.clone(),
             origin,
             ipc: IpcConfig::default(),
+            bridge: BridgeConfig::default(),
             planner: PlannerConfig {
                 min_soc: scn.min_soc,
                 safety_margin_s: scn.safety_margin_s,
@@ -220,5 +333,114 @@ impl Deployment {
                 })
                 .collect(),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const GOOD: &str = r#"
+name = "t"
+origin = [49.72, 13.36, 0.0]
+[planner]
+min_soc = 0.2
+safety_margin_s = 30.0
+[[vehicle]]
+sysid = 1
+endpoint = "udpout:127.0.0.1:14540"
+speed_mps = 5.0
+max_flight_time_s = 600.0
+[[station]]
+sysid = 201
+endpoint = "udpout:127.0.0.1:14600"
+position = [49.7205, 13.3605, 0.0]
+swap_time_s = 60.0
+"#;
+
+    fn load(text: &str) -> Result<Deployment, DeploymentError> {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("deployment.toml");
+        std::fs::write(&path, text).unwrap();
+        Deployment::load(&path)
+    }
+
+    #[test]
+    fn bridge_section_defaults_and_overrides() {
+        let d = load(GOOD).unwrap();
+        assert_eq!(d.bridge, BridgeConfig::default());
+        assert_eq!((d.bridge.sysid, d.bridge.compid), (191, 191));
+        assert_eq!(d.bridge.on_failure, OnFailure::Rtl);
+        let d = load(&format!(
+            "{GOOD}[bridge]\nsysid = 250\ncompid = 1\ncharged_pct = 90\non_failure = \"hold\"\n\
+             [bridge.timeouts]\nland_s = 30.0\n"
+        ))
+        .unwrap();
+        assert_eq!((d.bridge.sysid, d.bridge.compid), (250, 1));
+        assert_eq!(d.bridge.charged_pct, 90);
+        assert_eq!(d.bridge.on_failure, OnFailure::Hold);
+        assert_eq!(d.bridge.timeouts.land_s, 30.0);
+        assert_eq!(
+            d.bridge.timeouts.reposition_s,
+            SwapTimeoutsConfig::default().reposition_s,
+            "unset limits keep their default"
+        );
+    }
+
+    #[test]
+    fn bad_fields_are_named() {
+        for (extra, expected) in [
+            (
+                "[bridge]\nsysid = 1\n",
+                "vehicle[0].sysid: system id 1 is also bridge.sysid",
+            ),
+            (
+                "[bridge]\ncharged_pct = 120\n",
+                "bridge.charged_pct: expected a percentage 0..=100, got 120",
+            ),
+            (
+                "[bridge.timeouts]\nresume_s = 0.0\n",
+                "bridge.timeouts.resume_s: expected seconds > 0, got 0",
+            ),
+            (
+                "[bridge]\non_failure = \"panic\"\n",
+                "unknown variant `panic`",
+            ),
+            ("[bridge]\nsysidd = 3\n", "unknown field `sysidd`"),
+            ("[ipc]\nprefix = \"a b\"\n", "ipc.prefix"),
+        ] {
+            let e = load(&format!("{GOOD}{extra}")).unwrap_err().to_string();
+            assert!(
+                e.contains("deployment.toml") && e.contains(expected),
+                "{extra:?}: {e}"
+            );
+        }
+        for (from, to, expected) in [
+            (
+                "speed_mps = 5.0",
+                "speed_mps = 0.0",
+                "vehicle[0].speed_mps: expected > 0",
+            ),
+            (
+                "swap_time_s = 60.0",
+                "swap_time_s = -1.0",
+                "station[0].swap_time_s",
+            ),
+            (
+                "sysid = 201",
+                "sysid = 1",
+                "station[0].sysid: system id 1 is also vehicle[0].sysid",
+            ),
+            (
+                "sysid = 201",
+                "sysid = 0",
+                "station[0].sysid: expected a MAVLink system id",
+            ),
+        ] {
+            let e = load(&GOOD.replace(from, to)).unwrap_err().to_string();
+            assert!(e.contains(expected), "{to}: {e}");
+        }
+        let e = load("not toml [").unwrap_err().to_string();
+        assert!(e.contains("deployment.toml"), "{e}");
     }
 }

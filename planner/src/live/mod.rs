@@ -7,5 +7,8 @@
 mod deployment;
 mod world;
 
-pub use deployment::{Deployment, DeploymentError, StationConfig, VehicleConfig};
+pub use deployment::{
+    BridgeConfig, Deployment, DeploymentError, OnFailure, StationConfig, SwapTimeoutsConfig,
+    VehicleConfig,
+};
 pub use world::{ReplanReason, Snapshot, WorldError, WorldModel};
