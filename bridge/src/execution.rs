@@ -3,9 +3,11 @@
 //! pending swap replaced by a newer plan, and `--start-missions`. See the
 //! README's "Plan execution".
 
+use std::collections::VecDeque;
+
 use planner::live::Deployment;
 use shared_types::PlanStatus;
-use shared_types::ipc::{MissionMsg, PlanMsg, VehicleState};
+use shared_types::ipc::{MissionMsg, PlanMsg, SwapStatus, VehicleState};
 
 use crate::protocol::{Command, CommandOutcome, CommandSender, Millis, Outbox, Peer};
 use crate::swap::{
@@ -53,12 +55,32 @@ pub struct VehicleExec {
     pub started: bool,
     pub start_cmd: Option<CommandSender>,
     pub start_retry_at: Millis,
+    /// The swap (plan id, Pk) whose taking-on was queued.
+    reported: Option<(u64, Option<u16>)>,
+    /// Swap status changes not yet taken.
+    backlog: VecDeque<SwapStatus>,
 }
 
 impl VehicleExec {
     /// Ends the current swap with outcome `o`.
     pub fn on_outcome(&mut self, sysid: u8, o: SwapOutcome, mission_version: u32) {
         let pk = self.swap.as_ref().and_then(|s| s.order().mission_seq);
+        self.collect_status();
+        if let Some(s) = &self.swap {
+            self.backlog.push_back(match &o {
+                SwapOutcome::Done => status_of(s, SwapPhase::Done),
+                SwapOutcome::Failed {
+                    phase,
+                    reason,
+                    action,
+                } => {
+                    let mut st = status_of(s, SwapPhase::Failed);
+                    st.safe_action = *action as u8;
+                    st.set_reason(&format!("{phase:?}: {reason}"));
+                    st
+                }
+            });
+        }
         match &o {
             SwapOutcome::Done => tracing::info!(sysid, ?pk, "swap finished"),
             SwapOutcome::Failed {
@@ -71,9 +93,47 @@ impl VehicleExec {
             self.finished_pk = Some((mission_version, pk));
         }
         self.swap = None;
+        self.reported = None;
         // Pick the next swap from the latest plan.
         self.picked_from = None;
     }
+}
+
+impl VehicleExec {
+    /// The next change of this vehicle's swaps not yet taken, oldest
+    /// first: a swap taken on (WaitPk), each phase it entered, its end
+    /// (Done, or Failed with the safe action and reason). The caller
+    /// stamps time and state version. A pending swap that a newer plan
+    /// replaced is not ended: the new one (another plan id) follows.
+    pub fn take_status_change(&mut self) -> Option<SwapStatus> {
+        self.collect_status();
+        self.backlog.pop_front()
+    }
+
+    fn collect_status(&mut self) {
+        let Some(s) = self.swap.as_mut() else {
+            return;
+        };
+        let key = (s.order().plan_id, s.order().mission_seq);
+        if self.reported != Some(key) {
+            self.reported = Some(key);
+            self.backlog.push_back(status_of(s, SwapPhase::WaitPk));
+        }
+        for p in s.take_entered() {
+            // The end is queued by on_outcome, with what it did.
+            if !p.is_final() {
+                self.backlog.push_back(status_of(s, p));
+            }
+        }
+    }
+}
+
+fn status_of(s: &SwapExecutor, phase: SwapPhase) -> SwapStatus {
+    let o = s.order();
+    let mut st = SwapStatus::new(o.uav, o.station, o.plan_id, o.mission_seq);
+    st.phase = phase as u8;
+    st.resume_seq = s.resume_seq();
+    st
 }
 
 /// Horizontal distance from a pad within which a UAV on the ground

@@ -36,6 +36,7 @@ use mavlink::dialects::common::MavMessage;
 use planner::live::{OnFailure, SwapTimeoutsConfig};
 use planner::model::geo::EnuFrame;
 use shared_types::ipc::VehicleState;
+pub use shared_types::ipc::{SafeAction, SwapPhase};
 use shared_types::{MavCmd as Cmd, MavFrame, MissionItem};
 use tracing::{info, warn};
 
@@ -164,63 +165,6 @@ pub struct SwapOrder {
     pub swap_time_s: f64,
     /// Seq of Pk; `None`: leave now (P0), resume at the current item.
     pub mission_seq: Option<u16>,
-}
-
-/// Where a swap is.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum SwapPhase {
-    WaitPk,
-    ToStation,
-    Landing,
-    Swapping,
-    CheckMission,
-    Uploading,
-    Starting,
-    BackToPk,
-    Restoring,
-    Done,
-    Failed,
-}
-
-impl SwapPhase {
-    /// Whether the UAV occupies its station's pad in this phase: from the
-    /// landing until it has taken off again.
-    pub fn on_pad(self) -> bool {
-        matches!(
-            self,
-            SwapPhase::Landing
-                | SwapPhase::Swapping
-                | SwapPhase::CheckMission
-                | SwapPhase::Uploading
-                | SwapPhase::Starting
-        )
-    }
-
-    /// Whether the vehicle has left its mission for this swap (a new plan
-    /// no longer replaces it).
-    pub fn is_started(self) -> bool {
-        !matches!(self, SwapPhase::WaitPk)
-    }
-
-    /// Done or failed.
-    pub fn is_final(self) -> bool {
-        matches!(self, SwapPhase::Done | SwapPhase::Failed)
-    }
-}
-
-/// What was done to keep the vehicle safe after a failure.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum SafeAction {
-    /// NAV_RETURN_TO_LAUNCH sent (the vehicle was airborne).
-    ReturnToLaunch,
-    /// NAV_LAND sent: it lands where it is.
-    LandInPlace,
-    /// AUTO.LOITER set: it holds position for the operator.
-    HoldInAir,
-    /// Landed: nothing sent, it stays on the ground.
-    HoldOnGround,
-    /// The vehicle never left its mission.
-    ContinueMission,
 }
 
 /// How a swap ended.
@@ -410,6 +354,7 @@ pub struct SwapExecutor {
     replay: Vec<MissionItem>,
     outcome: Option<SwapOutcome>,
     on_failure: OnFailure,
+    entered: Vec<SwapPhase>,
 }
 
 impl SwapExecutor {
@@ -473,6 +418,7 @@ impl SwapExecutor {
             replay,
             outcome: None,
             on_failure: OnFailure::default(),
+            entered: Vec::new(),
         })
     }
 
@@ -621,8 +567,19 @@ impl SwapExecutor {
 
     fn enter(&mut self, phase: SwapPhase, now: Millis, limit: Option<Millis>) {
         info!(uav = self.order.uav, station = self.order.station, from = ?self.phase, to = ?phase, "swap phase");
-        self.phase = phase;
+        self.set_phase(phase);
         self.deadline = limit.map(|l| now.saturating_add(l));
+    }
+
+    fn set_phase(&mut self, phase: SwapPhase) {
+        self.phase = phase;
+        self.entered.push(phase);
+    }
+
+    /// The phases entered since the last call, in order: every step is
+    /// published, even two taken on one message.
+    pub fn take_entered(&mut self) -> Vec<SwapPhase> {
+        std::mem::take(&mut self.entered)
     }
 
     fn send(&mut self, now: Millis, c: Command, out: &mut Outbox) {
@@ -713,7 +670,7 @@ impl SwapExecutor {
                 reason: r.to_string(),
                 action: SafeAction::ContinueMission,
             });
-            self.phase = SwapPhase::Failed;
+            self.set_phase(SwapPhase::Failed);
             self.deadline = None;
             return;
         }
@@ -734,7 +691,7 @@ impl SwapExecutor {
                 self.send(now, c, out);
             }
             Err(e) => {
-                self.phase = SwapPhase::ToStation;
+                self.set_phase(SwapPhase::ToStation);
                 self.fail(now, format!("bad pad position: {e}"), view, out);
             }
         }
@@ -744,7 +701,7 @@ impl SwapExecutor {
         match MissionUpload::new(self.vehicle, self.mission.clone(), now, out) {
             Ok(u) => {
                 self.upload = Some(u.with_local(self.local));
-                self.phase = SwapPhase::Uploading;
+                self.set_phase(SwapPhase::Uploading);
             }
             Err(e) => self.fail(now, format!("mission copy not uploadable: {e}"), view, out),
         }
@@ -757,7 +714,7 @@ impl SwapExecutor {
             "MISSION_START"
         );
         // Keeps the resume_ms deadline started after the swap.
-        self.phase = SwapPhase::Starting;
+        self.set_phase(SwapPhase::Starting);
         self.start_retry_at = None;
         self.send(now, Command::mission_start(self.resume_seq, 0), out);
     }
@@ -869,13 +826,13 @@ impl SwapExecutor {
         );
         self.upload = None;
         self.cmd = None;
-        self.phase = SwapPhase::Failed;
+        self.set_phase(SwapPhase::Failed);
         self.deadline = None;
         let safe = match action {
             SafeAction::ReturnToLaunch => Some(Command::return_to_launch()),
             SafeAction::LandInPlace => Some(Command::land()),
             SafeAction::HoldInAir => Some(Command::set_mode_auto_loiter()),
-            SafeAction::HoldOnGround | SafeAction::ContinueMission => None,
+            SafeAction::HoldOnGround | SafeAction::ContinueMission | SafeAction::None => None,
         };
         if let Some(c) = safe {
             // Kept to drive its retries; its outcome is only logged.

@@ -176,6 +176,8 @@ fn run(power_cycle: bool, port_offset: u16) {
         max_seq_after_swap: u16,
         finished: bool,
         last: Option<VehicleState>,
+        phases: Vec<SwapPhase>,
+        station_busy_with: Vec<(u8, u8)>,
     }
     let mut seen = Seen {
         min_soc: f32::INFINITY,
@@ -194,10 +196,34 @@ fn run(power_cycle: bool, port_offset: u16) {
         )
         .unwrap();
         let plan_pub = message_publisher(&plan_service(&node, &names).unwrap(), &PLAN_QOS).unwrap();
+        let swap_sub = subscriber(
+            &swap_status_service(&node, &names).unwrap(),
+            &SWAP_STATUS_QOS,
+        )
+        .unwrap();
+        let station_sub = subscriber(
+            &station_state_service(&node, &names).unwrap(),
+            &STATION_STATE_QOS,
+        )
+        .unwrap();
         let t0 = Instant::now();
         while t0.elapsed() < Duration::from_secs(120) && !seen.finished {
             sim.assert_running();
             bridge.assert_running();
+            while let Some(w) = receive_state(&swap_sub).unwrap() {
+                assert_eq!((w.uav, w.station, w.plan_id), (1, 201, 1), "{w:?}");
+                let p = w.phase().expect("a known phase");
+                if seen.phases.last() != Some(&p) {
+                    seen.phases.push(p);
+                }
+            }
+            while let Some(st) = receive_state(&station_sub).unwrap() {
+                let busy = (st.busy, st.swap_in_progress);
+                if seen.station_busy_with.last() != Some(&busy) {
+                    assert!(st.busy == 0 || st.swap_uav == 1, "{st:?}");
+                    seen.station_busy_with.push(busy);
+                }
+            }
             while let Some(v) = receive_state(&vehicle_sub).unwrap() {
                 if v.sysid != 1 {
                     continue;
@@ -275,6 +301,37 @@ fn run(power_cycle: bool, port_offset: u16) {
     eprintln!("min SoC {}", seen.min_soc);
     assert!(l.contains("swap finished"), "{l}");
     assert!(!l.contains("swap failed"), "{l}");
+    // Every phase was published, in order. No Uploading: a power cycle
+    // keeps the mission (PX4 stores it in dataman), as CheckMission finds.
+    use SwapPhase::*;
+    let expected = [
+        WaitPk,
+        ToStation,
+        Landing,
+        Swapping,
+        CheckMission,
+        Starting,
+        BackToPk,
+    ];
+    let ends = [Restoring, Done];
+    let done = seen
+        .phases
+        .strip_suffix(&ends)
+        .or_else(|| seen.phases.strip_suffix(&[Done]));
+    assert_eq!(done, Some(&expected[..]), "swap status: {:?}", seen.phases);
+    // The station was busy with the UAV on its pad, swapping in between.
+    assert!(
+        seen.station_busy_with
+            .windows(3)
+            .any(|w| w == [(1, 0), (1, 1), (1, 0)]),
+        "station busy/swap_in_progress: {:?}",
+        seen.station_busy_with
+    );
+    assert_eq!(
+        seen.station_busy_with.last(),
+        Some(&(0, 0)),
+        "pad free at the end"
+    );
     assert!(!l.contains("swap refused"), "{l}");
 
     let status = bridge.terminate(Duration::from_secs(5));

@@ -284,6 +284,10 @@ fn fixed_layouts() {
     assert_eq!(std::mem::align_of::<StationState>(), 8);
     assert_eq!(std::mem::offset_of!(VehicleState, schema_version), 0);
     assert_eq!(std::mem::offset_of!(StationState, schema_version), 0);
+    assert_eq!(std::mem::size_of::<SwapStatus>(), 104);
+    assert_eq!(std::mem::align_of::<SwapStatus>(), 8);
+    assert_eq!(std::mem::offset_of!(SwapStatus, schema_version), 0);
+    assert_eq!(std::mem::offset_of!(SwapStatus, reason), 40);
 }
 
 #[test]
@@ -299,6 +303,11 @@ fn type_names_carry_the_schema_version() {
     assert_eq!(
         s,
         format!("droneport::StationState::v{}", StationState::SCHEMA_VERSION)
+    );
+    let w = unsafe { <SwapStatus as ZeroCopySend>::type_name() };
+    assert_eq!(
+        w,
+        format!("droneport::SwapStatus::v{}", SwapStatus::SCHEMA_VERSION)
     );
 }
 
@@ -347,9 +356,10 @@ fn default_names() {
     assert_eq!(n.station_state().as_str(), "droneport/v1/station_state");
     assert_eq!(n.mission().as_str(), "droneport/v1/mission");
     assert_eq!(n.plan().as_str(), "droneport/v1/plan");
+    assert_eq!(n.swap_status().as_str(), "droneport/v1/swap_status");
     assert_eq!(
         n.to_string(),
-        "droneport/v1/{vehicle_state,station_state,mission,plan}"
+        "droneport/v1/{vehicle_state,station_state,mission,plan,swap_status}"
     );
     let custom = ServiceNames::new("site-3/test.a/").unwrap();
     assert_eq!(custom.plan().as_str(), "site-3/test.a/v1/plan");

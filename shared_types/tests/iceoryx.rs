@@ -133,6 +133,42 @@ fn vehicle_state_over_shared_memory() {
 }
 
 #[test]
+fn swap_status_with_history_for_a_late_monitor() {
+    let domain = Domain::new("swap");
+    let node = domain.node();
+    let names = ServiceNames::default();
+    let service = swap_status_service(&node, &names).unwrap();
+    let publisher = state_publisher(&service).unwrap();
+    let mut sent = Vec::new();
+    for (i, phase) in [SwapPhase::WaitPk, SwapPhase::ToStation, SwapPhase::Failed]
+        .into_iter()
+        .enumerate()
+    {
+        let mut s = SwapStatus::new(3, 202, 17, Some(12));
+        s.phase = phase as u8;
+        s.stamp_us = i as u64;
+        if phase == SwapPhase::Failed {
+            s.safe_action = SafeAction::LandInPlace as u8;
+            s.set_reason("ToStation: timed out");
+        }
+        publisher.send_copy(s).unwrap();
+        sent.push(s);
+    }
+    // A monitor that subscribes afterwards still sees the swap's history.
+    let sub = subscriber(&service, &SWAP_STATUS_QOS).unwrap();
+    publisher.update_connections().unwrap();
+    let mut got = Vec::new();
+    while let Some(s) = receive_state(&sub).unwrap() {
+        got.push(s);
+    }
+    assert_eq!(got, sent);
+    let last = got.last().unwrap();
+    assert_eq!(last.phase(), Some(SwapPhase::Failed));
+    assert_eq!(last.safe_action(), Some(SafeAction::LandInPlace));
+    assert_eq!(last.reason(), "ToStation: timed out");
+}
+
+#[test]
 fn wrong_schema_version_is_refused_on_receive() {
     let domain = Domain::new("schema");
     let node = domain.node();

@@ -30,9 +30,9 @@ use planner::live::Deployment;
 use planner::model::geo::EnuFrame;
 use shared_types::ipc::{
     MISSION_QOS, MissionMsg, PLAN_QOS, PlanMsg, ReceiveMsgError, ServiceNames, StationState,
-    VehicleState, domain_config, event_service, message_publisher, mission_service, plan_service,
-    publish_msg, receive_msg, state_publisher, station_state_service, subscriber,
-    vehicle_state_service,
+    SwapStatus, VehicleState, domain_config, event_service, message_publisher, mission_service,
+    plan_service, publish_msg, receive_msg, state_publisher, station_state_service, subscriber,
+    swap_status_service, vehicle_state_service,
 };
 
 #[derive(Parser, Debug)]
@@ -94,6 +94,8 @@ struct Ipc {
     station_notify: Notifier<Svc>,
     mission_pub: Publisher<Svc, [u8], ()>,
     mission_notify: Notifier<Svc>,
+    swap_pub: Publisher<Svc, SwapStatus, ()>,
+    swap_notify: Notifier<Svc>,
     plan_sub: Subscriber<Svc, [u8], ()>,
 }
 
@@ -109,6 +111,7 @@ impl Ipc {
         let stations = station_state_service(node, names)?;
         let missions = mission_service(node, names)?;
         let plans = plan_service(node, names)?;
+        let swaps = swap_status_service(node, names)?;
         Ok(Ipc {
             vehicle_pub: state_publisher(&vehicles)?,
             vehicle_notify: notifier(names.vehicle_state())?,
@@ -116,6 +119,8 @@ impl Ipc {
             station_notify: notifier(names.station_state())?,
             mission_pub: message_publisher(&missions, &MISSION_QOS)?,
             mission_notify: notifier(names.mission())?,
+            swap_pub: state_publisher(&swaps)?,
+            swap_notify: notifier(names.swap_status())?,
             plan_sub: subscriber(&plans, &PLAN_QOS)?,
         })
     }
@@ -136,6 +141,32 @@ impl Ipc {
         }
     }
 
+    fn swap(&self, s: SwapStatus) {
+        if let Err(e) = self.swap_pub.send_copy(s) {
+            tracing::warn!(uav = s.uav, "cannot publish swap status: {e}");
+        } else if let Err(e) = self.swap_notify.notify() {
+            tracing::debug!("swap status notify: {e}");
+        }
+    }
+
+    /// Publishes every change of the vehicle's swap since the last call:
+    /// called after each thing that can move a swap on (a message, a
+    /// tick, a plan), so that no phase is skipped.
+    fn swap_changes(&self, ex: &mut VehicleExec, now: Millis, state_version: u64) {
+        while let Some(mut st) = ex.take_status_change() {
+            st.stamp_us = now.saturating_mul(1000);
+            st.state_version = state_version;
+            tracing::info!(
+                uav = st.uav,
+                station = st.station,
+                plan_id = st.plan_id,
+                phase = ?st.phase(),
+                "swap status"
+            );
+            self.swap(st);
+        }
+    }
+
     fn mission(&self, m: &MissionMsg) {
         if let Err(e) = publish_msg(&self.mission_pub, m) {
             tracing::warn!(sysid = m.sysid, "cannot publish mission: {e}");
@@ -151,6 +182,7 @@ impl Ipc {
             self.vehicle_pub.update_connections(),
             self.station_pub.update_connections(),
             self.mission_pub.update_connections(),
+            self.swap_pub.update_connections(),
         ] {
             if let Err(e) = r {
                 tracing::debug!("update_connections: {e}");
@@ -379,6 +411,7 @@ fn main() -> Result<()> {
                             ex.on_outcome(sysid, o, v.current().mission_version);
                         }
                     }
+                    ipc.swap_changes(ex, now, counter.current());
                 } else if let Some(s) = stations.get_mut(&sysid) {
                     route.insert(sysid, li);
                     s.on_frame(now, f);
@@ -409,6 +442,7 @@ fn main() -> Result<()> {
                     ex.on_outcome(sysid, o, v.current().mission_version);
                 }
             }
+            ipc.swap_changes(ex, now, counter.current());
         }
         for s in stations.values_mut() {
             s.on_tick(now);
@@ -495,11 +529,9 @@ fn main() -> Result<()> {
             for id in &sorted_vehicles {
                 let v = &vehicles[id];
                 if v.is_seen() {
-                    ctx.pick(
-                        plan,
-                        &VehicleInput::of(v),
-                        execs.get_mut(id).expect("configured"),
-                    );
+                    let ex = execs.get_mut(id).expect("configured");
+                    ctx.pick(plan, &VehicleInput::of(v), ex);
+                    ipc.swap_changes(ex, now, counter.current());
                 }
             }
         }

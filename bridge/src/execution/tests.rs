@@ -321,3 +321,53 @@ fn pad_use_follows_the_swap_and_parked_uavs() {
     s.local_enu_m = [p.x + 10.0, p.y, 0.0];
     assert_eq!(pad_use(201, pad_enu, [(&s, &idle)]), (None, false));
 }
+
+#[test]
+fn swap_status_is_reported_once_per_change_and_at_the_end() {
+    use shared_types::ipc::{SafeAction, SwapPhase as P};
+    let mut t = T::new();
+    assert_eq!(t.ex.take_status_change(), None, "no swap, nothing to say");
+    let s = state(3, 12);
+    t.pick(&plan(4, 12, vec![swap(201, 5)]), &s);
+    let st = t.ex.take_status_change().expect("taken on");
+    assert_eq!(
+        (st.uav, st.station, st.plan_id, st.pk(), st.phase()),
+        (1, 201, 4, Some(5), Some(P::WaitPk))
+    );
+    assert_eq!(t.ex.take_status_change(), None, "no change");
+
+    let mut out = Outbox::new();
+    let reached = MavMessage::MISSION_ITEM_REACHED(MISSION_ITEM_REACHED_DATA { seq: 5 });
+    let view = VehicleView::new(&s, Some([49.72, 13.36, 0.0]));
+    let swap = t.ex.swap.as_mut().unwrap();
+    swap.on_message(
+        100,
+        crate::protocol::testing::VEHICLE,
+        &reached,
+        &view,
+        &mut out,
+    );
+    let st = t.ex.take_status_change().expect("left at Pk");
+    assert_eq!((st.phase(), st.resume_seq), (Some(P::ToStation), 5));
+    assert_eq!(t.ex.take_status_change(), None);
+
+    // The reposition times out: the end is reported with its safe action.
+    let swap = t.ex.swap.as_mut().unwrap();
+    let o = swap
+        .on_tick(
+            100 + SwapTimeouts::default().reposition_ms + 1,
+            &view,
+            &mut out,
+        )
+        .expect("timed out");
+    t.ex.on_outcome(1, o, 1);
+    let st = t.ex.take_status_change().expect("ended");
+    assert_eq!(st.phase(), Some(P::Failed));
+    assert_eq!(st.safe_action(), Some(SafeAction::ReturnToLaunch));
+    assert!(
+        st.reason().starts_with("ToStation: timed out"),
+        "{}",
+        st.reason()
+    );
+    assert_eq!(t.ex.take_status_change(), None);
+}

@@ -3,8 +3,8 @@
 //! is the service catalogue; this module is its one implementation.
 //!
 //! Two kinds of payload:
-//! - fixed-size `#[repr(C)]` structs ([`VehicleState`], [`StationState`])
-//!   for high-rate state, readable zero-copy from Rust, C or Python;
+//! - fixed-size `#[repr(C)]` structs ([`VehicleState`], [`StationState`],
+//!   [`SwapStatus`]) for state, readable zero-copy from Rust, C or Python;
 //! - postcard-encoded byte slices ([`MissionMsg`], [`PlanMsg`]) behind a
 //!   header with magic, kind and schema version, for variable-size data.
 //!
@@ -36,6 +36,7 @@ mod messages;
 mod names;
 mod ports;
 mod station;
+mod swap;
 mod vehicle;
 
 pub use domain::{DomainError, domain_config};
@@ -46,16 +47,18 @@ pub use messages::{
 pub use names::{DEFAULT_PREFIX, PrefixError, ServiceNames};
 pub use ports::{
     EVENT_QOS, EventQos, MISSION_QOS, PLAN_QOS, PubSubQos, PublishError, ReceiveMsgError,
-    STATION_STATE_QOS, ServiceError, VEHICLE_STATE_QOS, event_service, message_publisher,
-    mission_service, plan_service, publish_msg, receive_msg, receive_state, state_publisher,
-    station_state_service, subscriber, vehicle_state_service,
+    STATION_STATE_QOS, SWAP_STATUS_QOS, ServiceError, VEHICLE_STATE_QOS, event_service,
+    message_publisher, mission_service, plan_service, publish_msg, receive_msg, receive_state,
+    state_publisher, station_state_service, subscriber, swap_status_service, vehicle_state_service,
 };
 pub use station::StationState;
+pub use swap::{SafeAction, SwapPhase, SwapStatus};
 pub use vehicle::{LandedState, VehicleState};
 
 /// Version of the contract as a whole, the `v1` in every service name.
-/// Bump it when services are added, removed or change pattern or QoS, so
-/// that old and new processes meet on different names instead of failing.
+/// Bump it when services are removed or change pattern or QoS, so that old
+/// and new processes meet on different names instead of failing; a new
+/// service (one old processes never open) needs no bump.
 pub const CONTRACT_VERSION: u16 = 1;
 
 /// A fixed-size payload that carries its own schema version.

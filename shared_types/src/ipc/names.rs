@@ -54,10 +54,17 @@ pub struct ServiceNames {
     station_state: ServiceName,
     mission: ServiceName,
     plan: ServiceName,
+    swap_status: ServiceName,
 }
 
 /// Last path segment of each service, after `<prefix>v1/`.
-const LEAVES: [&str; 4] = ["vehicle_state", "station_state", "mission", "plan"];
+const LEAVES: [&str; 5] = [
+    "vehicle_state",
+    "station_state",
+    "mission",
+    "plan",
+    "swap_status",
+];
 
 impl ServiceNames {
     /// Names under `prefix`, which must be non-empty, end with '/', have
@@ -79,6 +86,7 @@ impl ServiceNames {
             station_state: make(LEAVES[1])?,
             mission: make(LEAVES[2])?,
             plan: make(LEAVES[3])?,
+            swap_status: make(LEAVES[4])?,
         })
     }
 
@@ -106,13 +114,19 @@ impl ServiceNames {
         &self.plan
     }
 
-    /// All four names, in catalogue order.
-    pub fn all(&self) -> [&ServiceName; 4] {
+    /// Pub-sub [`SwapStatus`](super::SwapStatus) and its event service.
+    pub fn swap_status(&self) -> &ServiceName {
+        &self.swap_status
+    }
+
+    /// All names, in catalogue order.
+    pub fn all(&self) -> [&ServiceName; 5] {
         [
             &self.vehicle_state,
             &self.station_state,
             &self.mission,
             &self.plan,
+            &self.swap_status,
         ]
     }
 }

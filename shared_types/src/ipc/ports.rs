@@ -22,7 +22,7 @@ use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
 
 use super::messages::{DecodeError, EncodeError, Message, decode, encode, encoded_len};
 use super::names::ServiceNames;
-use super::{SchemaMismatch, StationState, VehicleState, Versioned, check_schema};
+use super::{SchemaMismatch, StationState, SwapStatus, VehicleState, Versioned, check_schema};
 
 /// QoS of a publish-subscribe service of the contract.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -91,7 +91,18 @@ pub const PLAN_QOS: PubSubQos = PubSubQos {
     initial_max_slice_len: 16 * 1024,
 };
 
-/// Same for all four event services.
+/// Swap status changes a few times per swap; history keeps the latest
+/// phase changes of a fleet for a monitor that starts late.
+pub const SWAP_STATUS_QOS: PubSubQos = PubSubQos {
+    history_size: 64,
+    subscriber_max_buffer_size: 64,
+    max_publishers: 2,
+    max_subscribers: 16,
+    max_nodes: 32,
+    initial_max_slice_len: 0,
+};
+
+/// Same for all the event services.
 pub const EVENT_QOS: EventQos = EventQos {
     max_notifiers: 4,
     max_listeners: 16,
@@ -188,6 +199,14 @@ pub fn station_state_service<S: Service>(
     names: &ServiceNames,
 ) -> Result<PortFactory<S, StationState, ()>, ServiceError> {
     open_pubsub!(node, names.station_state(), StationState, STATION_STATE_QOS)
+}
+
+/// `SwapStatus` pub-sub service (`<prefix>v1/swap_status`).
+pub fn swap_status_service<S: Service>(
+    node: &Node<S>,
+    names: &ServiceNames,
+) -> Result<PortFactory<S, SwapStatus, ()>, ServiceError> {
+    open_pubsub!(node, names.swap_status(), SwapStatus, SWAP_STATUS_QOS)
 }
 
 /// `[u8]` service of postcard [`MissionMsg`](super::MissionMsg)s (`<prefix>v1/mission`).

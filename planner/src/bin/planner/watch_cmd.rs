@@ -11,9 +11,10 @@ use clap::Args;
 use comfy_table::{Table, presets::UTF8_FULL_CONDENSED};
 use iceoryx2::prelude::*;
 use shared_types::ipc::{
-    MISSION_QOS, MissionMsg, PLAN_QOS, PlanMsg, STATION_STATE_QOS, ServiceNames, StationState,
-    VEHICLE_STATE_QOS, VehicleState, domain_config, mission_service, plan_service,
-    station_state_service, subscriber, vehicle_state_service,
+    MISSION_QOS, MissionMsg, PLAN_QOS, PlanMsg, STATION_STATE_QOS, SWAP_STATUS_QOS, ServiceNames,
+    StationState, SwapPhase, SwapStatus, VEHICLE_STATE_QOS, VehicleState, domain_config,
+    mission_service, plan_service, station_state_service, subscriber, swap_status_service,
+    vehicle_state_service,
 };
 
 use crate::Outcome;
@@ -46,6 +47,8 @@ pub fn run(a: WatchArgs) -> anyhow::Result<Outcome> {
     let stations = subscriber(&station_state_service(&node, &names)?, &STATION_STATE_QOS)?;
     let missions = subscriber(&mission_service(&node, &names)?, &MISSION_QOS)?;
     let plans = subscriber(&plan_service(&node, &names)?, &PLAN_QOS)?;
+    let swaps = subscriber(&swap_status_service(&node, &names)?, &SWAP_STATUS_QOS)?;
+    let mut w: BTreeMap<u8, SwapStatus> = BTreeMap::new();
     let mut v: BTreeMap<u8, VehicleState> = BTreeMap::new();
     let mut s: BTreeMap<u8, StationState> = BTreeMap::new();
     let mut m: BTreeMap<u8, (u32, usize)> = BTreeMap::new();
@@ -60,6 +63,9 @@ pub fn run(a: WatchArgs) -> anyhow::Result<Outcome> {
         drain_state(&stations, |x: StationState| {
             s.insert(x.sysid, x);
         });
+        drain_state(&swaps, |x: SwapStatus| {
+            w.insert(x.uav, x);
+        });
         while let Some(x) = next_msg::<MissionMsg>(&missions) {
             m.insert(x.sysid, (x.mission_version, x.items.len()));
         }
@@ -73,7 +79,7 @@ pub fn run(a: WatchArgs) -> anyhow::Result<Outcome> {
             }
             println!(
                 "{}",
-                render(started.elapsed(), &names, &v, &s, &m, plan.as_ref())
+                render(started.elapsed(), &names, &v, &s, &m, &w, plan.as_ref())
             );
         }
         if a.duration_s
@@ -85,19 +91,35 @@ pub fn run(a: WatchArgs) -> anyhow::Result<Outcome> {
     Ok(Outcome::Done)
 }
 
+/// "Swapping at 201 (plan 3)", "Failed at 201: RTL", ...
+fn swap_cell(x: &SwapStatus) -> String {
+    let phase = x
+        .phase()
+        .map_or_else(|| format!("phase {}", x.phase), |p| format!("{p:?}"));
+    let mut cell = format!("{phase} at {} (plan {})", x.station, x.plan_id);
+    if x.phase() == Some(SwapPhase::Failed) {
+        let action = x
+            .safe_action()
+            .map_or_else(|| format!("action {}", x.safe_action), |a| format!("{a:?}"));
+        cell.push_str(&format!(": {action}, {}", x.reason()));
+    }
+    cell
+}
+
 fn render(
     t: Duration,
     names: &ServiceNames,
     v: &BTreeMap<u8, VehicleState>,
     s: &BTreeMap<u8, StationState>,
     m: &BTreeMap<u8, (u32, usize)>,
+    w: &BTreeMap<u8, SwapStatus>,
     plan: Option<&PlanMsg>,
 ) -> String {
     let mut out = format!("watching {names} for {:.0} s\n", t.as_secs_f64());
     let mut vt = Table::new();
     vt.load_preset(UTF8_FULL_CONDENSED).set_header(vec![
         "UAV", "link", "armed", "landed", "mode", "item", "mission", "SoC", "lat", "lon",
-        "rel alt", "version",
+        "rel alt", "version", "swap",
     ]);
     for x in v.values() {
         let mission = m
@@ -121,6 +143,7 @@ fn render(
             format!("{:.6}", x.lon_deg),
             format!("{:.1}", x.rel_alt_m),
             x.state_version.to_string(),
+            w.get(&x.sysid).map_or("-".into(), swap_cell),
         ]);
     }
     out.push_str(&format!("vehicles\n{vt}\n"));
