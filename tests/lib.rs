@@ -32,18 +32,44 @@ pub fn shared_scenarios() -> Vec<PathBuf> {
 /// The workspace's `planner` binary, built by `cargo test --workspace`
 /// beside this test executable.
 pub fn planner_bin() -> PathBuf {
+    workspace_bin("planner")
+}
+
+/// The simulator, `droneport-sim`, built like [`planner_bin`].
+pub fn simulator_bin() -> PathBuf {
+    workspace_bin("droneport-sim")
+}
+
+fn workspace_bin(name: &str) -> PathBuf {
     let exe = std::env::current_exe().expect("test executable path");
     let profile_dir = exe
         .parent()
         .and_then(Path::parent)
         .expect("target/<profile>/deps/<test>");
-    let bin = profile_dir.join(format!("planner{}", std::env::consts::EXE_SUFFIX));
+    let bin = profile_dir.join(format!("{name}{}", std::env::consts::EXE_SUFFIX));
     assert!(
         bin.exists(),
         "{} not built: run the tests with `cargo test --workspace`",
         bin.display()
     );
     bin
+}
+
+/// The venv's Python with the third-party peers of `tests/requirements.txt`
+/// (iceoryx2, pymavlink, mavsdk; scripts/test.sh installs them):
+/// `$DRONEPORT_PYTHON`, else `.venv/bin/python` at the repository root.
+pub fn venv_python() -> PathBuf {
+    if let Some(p) = std::env::var_os("DRONEPORT_PYTHON") {
+        return p.into();
+    }
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../.venv/bin/python");
+    assert!(
+        p.exists(),
+        "{} not found: run the tests with scripts/test.sh, which installs the venv \
+         from tests/requirements.txt",
+        p.display()
+    );
+    p
 }
 
 /// Run `planner ARGS...`.

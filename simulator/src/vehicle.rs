@@ -481,7 +481,7 @@ impl Vehicle {
             MavMessage::MISSION_REQUEST(d) => {
                 self.serve_item(d.seq, d.mission_type, from, &mut out)
             }
-            MavMessage::MISSION_ACK(_) => {} // end of a download: nothing to keep
+            MavMessage::MISSION_ACK(a) => self.on_ack(a, from, now, &mut out),
             MavMessage::MISSION_CLEAR_ALL(d) => {
                 if d.mission_type == MavMissionType::MAV_MISSION_TYPE_MISSION
                     || d.mission_type == MavMissionType::MAV_MISSION_TYPE_ALL
@@ -844,6 +844,44 @@ impl Vehicle {
             MavMissionType::MAV_MISSION_TYPE_MISSION,
         ));
         out.push(self.mission_current_msg());
+    }
+
+    /// A MISSION_ACK. Outside an upload it ends a download: nothing to keep.
+    /// From the peer of an upload in progress it is handled as PX4's
+    /// `MavlinkMissionManager::handle_mission_ack` does in its GETLIST state:
+    /// MAV_MISSION_UNSUPPORTED means the peer does not take the request
+    /// message we sent (MAVSDK answers the legacy MISSION_REQUEST so), so
+    /// switch between MISSION_REQUEST and MISSION_REQUEST_INT and ask again;
+    /// MAV_MISSION_OPERATION_CANCELLED ends the upload (old mission kept).
+    fn on_ack(
+        &mut self,
+        a: &MISSION_ACK_DATA,
+        from: (u8, u8),
+        now: SimTime,
+        out: &mut Vec<MavMessage>,
+    ) {
+        let Some(mut up) = self.upload.take() else {
+            return;
+        };
+        if up.peer != from || a.mission_type != MavMissionType::MAV_MISSION_TYPE_MISSION {
+            self.upload = Some(up);
+            return;
+        }
+        match a.mavtype {
+            MavMissionResult::MAV_MISSION_UNSUPPORTED => {
+                self.link_uses_int = !self.link_uses_int;
+                up.last_request = now;
+                out.push(self.request(up.items.len() as u16, from));
+                self.upload = Some(up);
+            }
+            MavMissionResult::MAV_MISSION_OPERATION_CANCELLED => {
+                tracing::info!(
+                    sysid = self.sysid,
+                    "mission upload cancelled by the sender; old mission kept"
+                );
+            }
+            _ => self.upload = Some(up),
+        }
     }
 
     fn serve_item(&self, seq: u16, t: MavMissionType, from: (u8, u8), out: &mut Vec<MavMessage>) {

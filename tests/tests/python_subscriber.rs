@@ -5,24 +5,9 @@
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use droneport_tests::Reap;
+use droneport_tests::{Reap, venv_python};
 use iceoryx2::prelude::*;
 use shared_types::ipc::*;
-
-/// The venv's Python with `iceoryx2` (scripts/test.sh installs it):
-/// `$DRONEPORT_PYTHON`, else `.venv/bin/python` at the repository root.
-fn venv_python() -> std::path::PathBuf {
-    if let Some(p) = std::env::var_os("DRONEPORT_PYTHON") {
-        return p.into();
-    }
-    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../.venv/bin/python");
-    assert!(
-        p.exists(),
-        "{} not found: run the tests with scripts/test.sh, which installs the venv with PyPI iceoryx2",
-        p.display()
-    );
-    p
-}
 
 #[test]
 fn python_subscriber_reads_vehicle_states() {

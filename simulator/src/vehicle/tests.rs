@@ -182,6 +182,90 @@ fn upload_starts_with_legacy_request_then_int() {
     assert_eq!(v.mission_id(), ack.opaque_id);
 }
 
+/// MAVSDK answers the legacy MISSION_REQUEST with MISSION_ACK
+/// MAV_MISSION_UNSUPPORTED: like PX4, the vehicle then asks again with
+/// MISSION_REQUEST_INT (and a cancelling ACK ends the upload).
+#[test]
+fn unsupported_ack_switches_to_request_int_and_cancel_ends_the_upload() {
+    let mut v = vehicle();
+    let items = short_mission();
+    let count = MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+        count: items.len() as u16,
+        target_system: 1,
+        target_component: 1,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        opaque_id: 0,
+    });
+    let nack = |mavtype| {
+        MavMessage::MISSION_ACK(MISSION_ACK_DATA {
+            target_system: 1,
+            target_component: 1,
+            mavtype,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+            opaque_id: 0,
+        })
+    };
+    let out = v.handle(&count, GCS, 0.0);
+    assert!(
+        matches!(&out[..], [MavMessage::MISSION_REQUEST(r)] if r.seq == 0),
+        "{out:?}"
+    );
+    // Another system's ACK changes nothing.
+    let out = v.handle(
+        &nack(MavMissionResult::MAV_MISSION_UNSUPPORTED),
+        (7, 1),
+        0.01,
+    );
+    assert!(out.is_empty(), "{out:?}");
+    let out = v.handle(&nack(MavMissionResult::MAV_MISSION_UNSUPPORTED), GCS, 0.01);
+    assert!(
+        matches!(&out[..], [MavMessage::MISSION_REQUEST_INT(r)] if r.seq == 0),
+        "{out:?}"
+    );
+    let mut seq = 0;
+    let mut pending = out;
+    while let Some(m) = pending.pop() {
+        match m {
+            MavMessage::MISSION_REQUEST_INT(r) => {
+                assert_eq!(r.seq, seq);
+                seq += 1;
+                pending = v.handle(
+                    &MavMessage::MISSION_ITEM_INT(items[r.seq as usize].clone()),
+                    GCS,
+                    0.02,
+                );
+            }
+            MavMessage::MISSION_ACK(a) => {
+                assert_eq!(a.mavtype, MavMissionResult::MAV_MISSION_ACCEPTED);
+                break;
+            }
+            MavMessage::MISSION_CURRENT(_) => {}
+            other => panic!("unexpected {other:?}"),
+        }
+    }
+    assert_eq!(v.mission().len(), items.len());
+
+    // A sender that cancels: the upload ends, the old mission stays.
+    v.handle(&count, GCS, 1.0);
+    let out = v.handle(
+        &nack(MavMissionResult::MAV_MISSION_OPERATION_CANCELLED),
+        GCS,
+        1.01,
+    );
+    assert!(out.is_empty(), "{out:?}");
+    let (_, later) = run(&mut v, 1.01, 3.0, 0.01);
+    assert!(
+        !later.iter().any(|m| matches!(
+            m,
+            MavMessage::MISSION_REQUEST(_)
+                | MavMessage::MISSION_REQUEST_INT(_)
+                | MavMessage::MISSION_ACK(_)
+        )),
+        "no re-request or timeout after a cancel"
+    );
+    assert_eq!(v.mission().len(), items.len());
+}
+
 #[test]
 fn download_returns_the_stored_items() {
     let mut v = vehicle();
