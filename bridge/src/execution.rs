@@ -35,6 +35,18 @@ impl<'a> VehicleInput<'a> {
     }
 }
 
+/// The last swap a vehicle finished (or gave up).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Finished {
+    /// The vehicle's mission version then.
+    pub mission_version: u32,
+    /// Its Pk; `None` for a swap that left at once (P0).
+    pub pk: Option<u16>,
+    /// The bridge's state counter when it ended: a plan based on a later
+    /// state was computed after it.
+    pub at_state_version: u64,
+}
+
 /// Wait before re-sending a refused MISSION_START of --start-missions.
 pub const START_RETRY_MS: Millis = 2000;
 
@@ -46,9 +58,9 @@ pub struct VehicleExec {
     /// state_version of the last change of the vehicle's mission.
     pub mission_changed_at: u64,
     pub mission_version: Option<u32>,
-    /// Pk of the last swap that ended, with the mission version it was on
-    /// (a plan computed before it ended still lists it).
-    pub finished_pk: Option<(u32, u16)>,
+    /// The last swap that ended (a plan computed before it ended still
+    /// lists it).
+    pub finished: Option<Finished>,
     /// The plan (id) this vehicle's swap was last picked from.
     pub picked_from: Option<u64>,
     /// --start-missions: started, or the command in flight / next try.
@@ -63,7 +75,13 @@ pub struct VehicleExec {
 
 impl VehicleExec {
     /// Ends the current swap with outcome `o`.
-    pub fn on_outcome(&mut self, sysid: u8, o: SwapOutcome, mission_version: u32) {
+    pub fn on_outcome(
+        &mut self,
+        sysid: u8,
+        o: SwapOutcome,
+        mission_version: u32,
+        state_version: u64,
+    ) {
         let pk = self.swap.as_ref().and_then(|s| s.order().mission_seq);
         self.collect_status();
         if let Some(s) = &self.swap {
@@ -89,8 +107,12 @@ impl VehicleExec {
                 action,
             } => tracing::warn!(sysid, ?pk, ?phase, ?action, "swap failed: {reason}"),
         }
-        if let Some(pk) = pk {
-            self.finished_pk = Some((mission_version, pk));
+        if self.swap.is_some() {
+            self.finished = Some(Finished {
+                mission_version,
+                pk,
+                at_state_version: state_version,
+            });
         }
         self.swap = None;
         self.reported = None;
@@ -214,18 +236,22 @@ impl ExecContext<'_> {
             return;
         }
         let view = VehicleView::new(state, v.home);
-        let done_pk = ex
-            .finished_pk
-            .filter(|(mv, _)| *mv == state.mission_version)
-            .map(|(_, pk)| pk);
-        let next = plan
-            .swaps
-            .iter()
-            .filter(|s| s.uav == sysid)
-            .find(|s| match s.mission_seq {
-                Some(pk) => pk >= view.mission_seq && done_pk.is_none_or(|d| pk > d),
-                None => done_pk.is_none(),
-            });
+        // A plan computed before the last swap ended may still list it:
+        // skip it (and anything before it) there. A later plan knows.
+        let done = ex.finished.filter(|f| {
+            f.mission_version == state.mission_version
+                && plan.based_on_state_version <= f.at_state_version
+        });
+        let next =
+            plan.swaps
+                .iter()
+                .filter(|s| s.uav == sysid)
+                .find(|s| match (s.mission_seq, done) {
+                    (Some(pk), None) => pk >= view.mission_seq,
+                    (Some(pk), Some(d)) => pk >= view.mission_seq && d.pk.is_none_or(|d| pk > d),
+                    (None, None) => true,
+                    (None, Some(_)) => false,
+                });
         let Some(next) = next else {
             if ex.swap.take().is_some() {
                 tracing::info!(

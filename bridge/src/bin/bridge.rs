@@ -408,7 +408,7 @@ fn main() -> Result<()> {
                     if let Some(s) = &mut ex.swap {
                         let view = VehicleView::new(v.current(), v.home());
                         if let Some(o) = s.on_message(now, from, &f.msg, &view, &mut out) {
-                            ex.on_outcome(sysid, o, v.current().mission_version);
+                            ex.on_outcome(sysid, o, v.current().mission_version, counter.current());
                         }
                     }
                     ipc.swap_changes(ex, now, counter.current());
@@ -439,7 +439,7 @@ fn main() -> Result<()> {
             if let Some(s) = &mut ex.swap {
                 let view = VehicleView::new(v.current(), v.home());
                 if let Some(o) = s.on_tick(now, &view, &mut out) {
-                    ex.on_outcome(sysid, o, v.current().mission_version);
+                    ex.on_outcome(sysid, o, v.current().mission_version, counter.current());
                 }
             }
             ipc.swap_changes(ex, now, counter.current());

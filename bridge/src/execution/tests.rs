@@ -200,10 +200,30 @@ fn finished_swap_is_not_repeated() {
     let p = plan(1, 12, vec![swap(201, 4), swap(202, 6)]);
     t.pick(&p, &state(3, 12));
     assert_eq!(t.pending(), Some((201, Some(4))));
-    t.ex.on_outcome(1, SwapOutcome::Done, 1);
+    t.ex.on_outcome(1, SwapOutcome::Done, 1, 15);
     // The vehicle is back at Pk = 4 (its seq not yet past it).
     t.pick(&p, &state(4, 20));
     assert_eq!(t.pending(), Some((202, Some(6))));
+}
+
+#[test]
+fn leave_now_after_a_swap_only_from_a_plan_that_knows_it_ended() {
+    let mut t = T::new();
+    let leave_now = PlanSwap {
+        mission_seq: None,
+        after_waypoint: 0,
+        ..swap(201, 0)
+    };
+    t.pick(&plan(1, 12, vec![swap(201, 4)]), &state(3, 12));
+    assert_eq!(t.pending(), Some((201, Some(4))));
+    t.ex.on_outcome(1, SwapOutcome::Done, 1, 30);
+    // Computed before the end (state 25): its "leave now" is the swap
+    // just done.
+    t.pick(&plan(2, 25, vec![leave_now.clone()]), &state(5, 31));
+    assert_eq!(t.pending(), None);
+    // Computed after it: a real new swap, taken on.
+    t.pick(&plan(3, 31, vec![leave_now]), &state(5, 31));
+    assert_eq!(t.pending(), Some((201, None)));
 }
 
 #[test]
@@ -360,7 +380,7 @@ fn swap_status_is_reported_once_per_change_and_at_the_end() {
             &mut out,
         )
         .expect("timed out");
-    t.ex.on_outcome(1, o, 1);
+    t.ex.on_outcome(1, o, 1, 40);
     let st = t.ex.take_status_change().expect("ended");
     assert_eq!(st.phase(), Some(P::Failed));
     assert_eq!(st.safe_action(), Some(SafeAction::ReturnToLaunch));

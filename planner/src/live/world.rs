@@ -3,7 +3,7 @@
 
 use std::collections::BTreeMap;
 
-use shared_types::ipc::{MissionMsg, StationState, VehicleState};
+use shared_types::ipc::{MissionMsg, StationState, SwapPhase, SwapStatus, VehicleState};
 
 use super::Deployment;
 use crate::model::{Arrival, Scenario, simulate};
@@ -19,6 +19,7 @@ pub struct WorldModel {
     vehicles: BTreeMap<u8, VehicleState>,
     missions: BTreeMap<u8, MissionMsg>,
     stations: BTreeMap<u8, StationState>,
+    swaps: BTreeMap<u8, SwapStatus>,
 }
 
 /// The inputs a plan was made from, to tell when to plan again.
@@ -28,6 +29,8 @@ pub struct Snapshot {
     vehicles: Vec<(u8, u32, f64)>,
     /// Per station: (sysid, charged batteries).
     stations: Vec<(u8, u8)>,
+    /// Vehicles planned from a station's pad: (sysid, station).
+    at_station: Vec<(u8, u8)>,
     /// Highest state_version of the samples used.
     pub state_version: u64,
     /// Per planned vehicle: for each route point's mission seq, the lowest
@@ -78,6 +81,8 @@ pub enum ReplanReason {
     Soc(u8),
     /// A station's charged batteries changed.
     Batteries(u8),
+    /// A vehicle left for a station, or got back on its mission.
+    Swap(u8),
     /// Nothing changed, but the last plan is older than `replan_period_s`.
     Periodic,
 }
@@ -108,6 +113,19 @@ impl WorldModel {
         self.stations.insert(s.sysid, *s);
     }
 
+    pub fn update_swap(&mut self, s: &SwapStatus) {
+        self.swaps.insert(s.uav, *s);
+    }
+
+    /// The swap `sysid` is in between leaving its mission and taking off
+    /// from the station again, if any (and its station is configured).
+    fn swap_at_station(&self, d: &Deployment, sysid: u8) -> Option<(&SwapStatus, SwapPhase)> {
+        let w = self.swaps.get(&sysid)?;
+        let phase = w.phase()?;
+        let known = d.stations.iter().any(|st| st.sysid == w.station);
+        (known && (phase == SwapPhase::ToStation || phase.on_pad())).then_some((w, phase))
+    }
+
     /// The scenario of now, with the snapshot it was made from. Vehicles
     /// without a usable fix, SoC or mission are left out (and logged).
     pub fn scenario(&self, d: &Deployment) -> Result<(Scenario, Snapshot), WorldError> {
@@ -123,22 +141,48 @@ impl WorldModel {
                 tracing::debug!(sysid = v.sysid, "no SoC yet: not planned");
                 continue;
             };
-            let pos = [s.lat_deg, s.lon_deg, s.rel_alt_m];
+            let mut pos = [s.lat_deg, s.lon_deg, s.rel_alt_m];
             if !pos.iter().all(|x| x.is_finite()) || (pos[0] == 0.0 && pos[1] == 0.0) {
                 tracing::debug!(sysid = v.sysid, "no position fix yet: not planned");
                 continue;
+            }
+            let mut soc = f64::from(soc).clamp(0.0, 1.0);
+            let mut current = s.mission_seq;
+            // In the middle of a swap the vehicle is where its swap puts
+            // it, not where it is: on the station's pad, resuming at the
+            // resume item (PX4 resets the current item on disarm), with
+            // the station's best pack until the swap is done.
+            if let Some((w, phase)) = self.swap_at_station(d, v.sysid) {
+                let st = d
+                    .stations
+                    .iter()
+                    .find(|st| st.sysid == w.station)
+                    .expect("swap_at_station checks it");
+                pos = st.position;
+                current = w.resume_seq;
+                if matches!(
+                    phase,
+                    SwapPhase::ToStation | SwapPhase::Landing | SwapPhase::Swapping
+                ) {
+                    soc = self
+                        .stations
+                        .get(&w.station)
+                        .and_then(|x| x.batteries().max())
+                        .map_or(1.0, |pct| f64::from(pct) / 100.0)
+                        .max(soc);
+                }
+                snap.at_station.push((v.sysid, w.station));
             }
             let last_seq = m.items.last().map_or(0, |it| it.seq);
             let has_route = m
                 .items
                 .iter()
-                .any(|it| it.seq >= s.mission_seq && crate::scenario::is_route_point(it));
-            if !has_route || s.mission_seq > last_seq {
+                .any(|it| it.seq >= current && crate::scenario::is_route_point(it));
+            if !has_route || current > last_seq {
                 continue; // nothing left to fly
             }
             let name = format!("vehicle-{}", v.sysid);
             missions.push((name.clone(), m.items.clone()));
-            let soc = f64::from(soc).clamp(0.0, 1.0);
             uavs.push(UavEntry {
                 id: i64::from(v.sysid),
                 speed_mps: v.speed_mps,
@@ -146,7 +190,7 @@ impl WorldModel {
                 soc,
                 position: pos.to_vec(),
                 mission: Some(name),
-                mission_current: Some(i64::from(s.mission_seq)),
+                mission_current: Some(i64::from(current)),
                 waypoints: None,
             });
             snap.vehicles.push((v.sysid, m.mission_version, soc));
@@ -160,7 +204,20 @@ impl WorldModel {
             .iter()
             .map(|st| {
                 let state = self.stations.get(&st.sysid);
-                let charged = state.map_or(0, |s| s.charged);
+                // A pack promised to a UAV on its way in is not there for others.
+                let promised = d
+                    .vehicles
+                    .iter()
+                    .filter(|v| {
+                        self.swap_at_station(d, v.sysid).is_some_and(|(w, p)| {
+                            w.station == st.sysid
+                                && matches!(p, SwapPhase::ToStation | SwapPhase::Landing)
+                        })
+                    })
+                    .count();
+                let charged = state
+                    .map_or(0, |s| s.charged)
+                    .saturating_sub(promised as u8);
                 if let Some(s) = state {
                     snap.state_version = snap.state_version.max(s.state_version);
                 }
@@ -223,6 +280,15 @@ impl WorldModel {
             {
                 return Some(ReplanReason::Soc(a.0));
             }
+        }
+        if now.at_station != last.at_station {
+            let moved = now
+                .at_station
+                .iter()
+                .chain(&last.at_station)
+                .find(|x| !now.at_station.contains(x) || !last.at_station.contains(x))
+                .map_or(0, |x| x.0);
+            return Some(ReplanReason::Swap(moved));
         }
         for (a, b) in now.stations.iter().zip(&last.stations) {
             if a.1 != b.1 {
@@ -372,5 +438,68 @@ mod tests {
             w.replan_reason(&d, Some(&snap)),
             Some(ReplanReason::Mission(2))
         );
+    }
+
+    #[test]
+    fn a_vehicle_mid_swap_is_planned_from_the_pad_with_a_fresh_pack() {
+        let (d, mut w, _) = survey_world();
+        let station = d.stations[0].sysid;
+        let mut st = w.stations[&station];
+        st.slots = 3;
+        st.slot_charge_pct[..3].copy_from_slice(&[97, 40, 99]);
+        let charged = st.charged;
+        w.update_station(&st);
+        let (_, snap) = w.scenario(&d).unwrap();
+        // UAV 1 left its mission after seq 12 and is on its way, low.
+        let mut s = w.vehicles[&1];
+        s.mission_seq = 13;
+        s.soc = 0.3;
+        s.lat_deg += 0.001;
+        w.update_vehicle(&s);
+        let mut sw = SwapStatus::new(1, station, 7, Some(12));
+        sw.phase = SwapPhase::ToStation as u8;
+        w.update_swap(&sw);
+        assert_eq!(
+            w.replan_reason(&d, Some(&snap)),
+            Some(ReplanReason::Swap(1))
+        );
+        let (live, snap2) = w.scenario(&d).unwrap();
+        let u = live.uavs.iter().find(|u| u.id == 1).unwrap();
+        assert_eq!(u.soc, 0.99, "the station's best pack");
+        let pad = live.stations.iter().find(|x| x.id == station).unwrap();
+        assert!(
+            (u.route.points[0] - pad.position).norm() < 1e-6,
+            "starts on the pad"
+        );
+        assert_eq!(u.route.seqs[1], Some(12), "resumes at Pk");
+        assert_eq!(pad.batteries, u32::from(charged) - 1, "its pack is taken");
+        // Swapped, on the pad, disarmed: PX4 reset its current item to 0,
+        // but it resumes at Pk, now with its real (fresh) SoC.
+        s.mission_seq = 0;
+        s.soc = 0.98;
+        w.update_vehicle(&s);
+        sw.phase = SwapPhase::Starting as u8;
+        w.update_swap(&sw);
+        st.charged -= 1; // the station counts the pack as gone now
+        st.slot_charge_pct[2] = 30;
+        w.update_station(&st);
+        assert_eq!(w.replan_reason(&d, Some(&snap2)), None, "as planned");
+        let (live, _) = w.scenario(&d).unwrap();
+        let u = live.uavs.iter().find(|u| u.id == 1).unwrap();
+        assert!((u.soc - 0.98).abs() < 1e-6);
+        assert_eq!(u.route.seqs[1], Some(12));
+        // Back on its mission: planned from where it is again.
+        sw.phase = SwapPhase::BackToPk as u8;
+        w.update_swap(&sw);
+        s.mission_seq = 12;
+        w.update_vehicle(&s);
+        assert_eq!(
+            w.replan_reason(&d, Some(&snap2)),
+            Some(ReplanReason::Swap(1))
+        );
+        let (live, snap3) = w.scenario(&d).unwrap();
+        let u = live.uavs.iter().find(|u| u.id == 1).unwrap();
+        assert!((u.route.points[0] - pad.position).norm() > 50.0);
+        assert!(snap3.at_station.is_empty());
     }
 }

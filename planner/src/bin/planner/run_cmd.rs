@@ -13,9 +13,10 @@ use iceoryx2::prelude::*;
 use planner::live::{Deployment, ReplanReason, WorldModel};
 use planner::search::{Limits, Planner};
 use shared_types::ipc::{
-    MISSION_QOS, MissionMsg, PLAN_QOS, PlanMsg, PlanSwap, STATION_STATE_QOS, ServiceNames,
-    VEHICLE_STATE_QOS, domain_config, event_service, message_publisher, mission_service,
-    plan_service, publish_msg, station_state_service, subscriber, vehicle_state_service,
+    MISSION_QOS, MissionMsg, PLAN_QOS, PlanMsg, PlanSwap, STATION_STATE_QOS, SWAP_STATUS_QOS,
+    ServiceNames, VEHICLE_STATE_QOS, domain_config, event_service, message_publisher,
+    mission_service, plan_service, publish_msg, station_state_service, subscriber,
+    swap_status_service, vehicle_state_service,
 };
 
 use crate::Outcome;
@@ -53,6 +54,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
     let vehicles = subscriber(&vehicle_state_service(&node, &names)?, &VEHICLE_STATE_QOS)?;
     let stations = subscriber(&station_state_service(&node, &names)?, &STATION_STATE_QOS)?;
     let missions = subscriber(&mission_service(&node, &names)?, &MISSION_QOS)?;
+    let swaps = subscriber(&swap_status_service(&node, &names)?, &SWAP_STATUS_QOS)?;
     let plans = message_publisher(&plan_service(&node, &names)?, &PLAN_QOS)?;
     let plan_notifier = event_service(&node, names.plan())?
         .notifier_builder()
@@ -83,6 +85,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
         }
         drain_state(&vehicles, |s| world.update_vehicle(&s));
         drain_state(&stations, |s| world.update_station(&s));
+        drain_state(&swaps, |s| world.update_swap(&s));
         while let Some(m) = next_msg::<MissionMsg>(&missions) {
             world.update_mission(m);
         }
