@@ -219,7 +219,7 @@ fn leave_now_after_a_swap_only_from_a_plan_that_knows_it_ended() {
     t.ex.on_outcome(1, SwapOutcome::Done, 1, 30);
     // Computed before the end (state 25): its "leave now" is the swap
     // just done.
-    t.pick(&plan(2, 25, vec![leave_now.clone()]), &state(5, 31));
+    t.pick(&plan(2, 25, vec![leave_now]), &state(5, 31));
     assert_eq!(t.pending(), None);
     // Computed after it: a real new swap, taken on.
     t.pick(&plan(3, 31, vec![leave_now]), &state(5, 31));
