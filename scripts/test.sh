@@ -37,3 +37,4 @@ cargo test --workspace --release --locked
 echo "== planner bench --quick (smoke)"
 cargo run --release --locked -q -p planner -- bench --quick > target/bench-quick.md
 cat target/bench-quick.md
+cargo run --release --locked -q -p planner -- bench-ipc --quick

@@ -4,6 +4,7 @@
 //! 2 bad input or usage.
 
 mod bench;
+mod bench_ipc;
 mod demo_cmd;
 mod generate_cmd;
 mod ipc_util;
@@ -32,6 +33,11 @@ enum Command {
     Gen(generate_cmd::GenCommand),
     /// Solve the benchmark suite and print its table.
     Bench(bench::BenchArgs),
+    /// Benchmark the IPC contract across processes: latency, fan-in, state change to plan.
+    BenchIpc(bench_ipc::BenchIpcArgs),
+    /// A publisher process of `bench-ipc` (started by it).
+    #[command(hide = true)]
+    BenchIpcPeer(bench_ipc::PeerArgs),
     /// The live planner process: plan from the bridge's iceoryx2 services, publish plans.
     Run(run_cmd::RunArgs),
     /// Subscribe to every service and print what goes by, once a second.
@@ -61,6 +67,8 @@ fn main() -> ExitCode {
         Command::Plan(a) => plan_cmd::run(a),
         Command::Gen(g) => generate_cmd::run(g),
         Command::Bench(b) => bench::run(b),
+        Command::BenchIpc(b) => bench_ipc::run(b),
+        Command::BenchIpcPeer(p) => bench_ipc::run_peer(p),
         Command::Run(r) => run_cmd::run(r),
         Command::Watch(w) => watch_cmd::run(w),
         Command::Demo(d) => demo_cmd::run(d),
