@@ -59,7 +59,7 @@ pub use vehicle::{LandedState, VehicleState};
 /// Bump it when services are removed or change pattern or QoS, so that old
 /// and new processes meet on different names instead of failing; a new
 /// service (one old processes never open) needs no bump.
-pub const CONTRACT_VERSION: u16 = 1;
+pub const CONTRACT_VERSION: u16 = 2;
 
 /// A fixed-size payload that carries its own schema version.
 pub trait Versioned {

@@ -48,11 +48,13 @@ pub struct EventQos {
     pub max_nodes: usize,
 }
 
-/// All vehicles share one service: history and buffer cover one sample
-/// per vehicle of a fleet of up to 32, at 10 Hz per vehicle.
+/// All vehicles share one service: history holds one sample per vehicle
+/// of a fleet of up to 64; the buffer holds 1024 samples, 320 ms of such
+/// a fleet at 50 Hz, so a subscriber the machine stalls that long loses
+/// none (BENCHMARKS.md, IPC fan-in). About 2 MiB of shared memory.
 pub const VEHICLE_STATE_QOS: PubSubQos = PubSubQos {
-    history_size: 32,
-    subscriber_max_buffer_size: 64,
+    history_size: 64,
+    subscriber_max_buffer_size: 1024,
     max_publishers: 2,
     max_subscribers: 16,
     max_nodes: 32,
@@ -185,7 +187,7 @@ macro_rules! open_pubsub {
     }};
 }
 
-/// `VehicleState` pub-sub service (`<prefix>v1/vehicle_state`).
+/// `VehicleState` pub-sub service (`<prefix>v2/vehicle_state`).
 pub fn vehicle_state_service<S: Service>(
     node: &Node<S>,
     names: &ServiceNames,
@@ -193,7 +195,7 @@ pub fn vehicle_state_service<S: Service>(
     open_pubsub!(node, names.vehicle_state(), VehicleState, VEHICLE_STATE_QOS)
 }
 
-/// `StationState` pub-sub service (`<prefix>v1/station_state`).
+/// `StationState` pub-sub service (`<prefix>v2/station_state`).
 pub fn station_state_service<S: Service>(
     node: &Node<S>,
     names: &ServiceNames,
@@ -201,7 +203,7 @@ pub fn station_state_service<S: Service>(
     open_pubsub!(node, names.station_state(), StationState, STATION_STATE_QOS)
 }
 
-/// `SwapStatus` pub-sub service (`<prefix>v1/swap_status`).
+/// `SwapStatus` pub-sub service (`<prefix>v2/swap_status`).
 pub fn swap_status_service<S: Service>(
     node: &Node<S>,
     names: &ServiceNames,
@@ -209,7 +211,7 @@ pub fn swap_status_service<S: Service>(
     open_pubsub!(node, names.swap_status(), SwapStatus, SWAP_STATUS_QOS)
 }
 
-/// `[u8]` service of postcard [`MissionMsg`](super::MissionMsg)s (`<prefix>v1/mission`).
+/// `[u8]` service of postcard [`MissionMsg`](super::MissionMsg)s (`<prefix>v2/mission`).
 pub fn mission_service<S: Service>(
     node: &Node<S>,
     names: &ServiceNames,
@@ -217,7 +219,7 @@ pub fn mission_service<S: Service>(
     open_pubsub!(node, names.mission(), [u8], MISSION_QOS)
 }
 
-/// `[u8]` service of postcard [`PlanMsg`](super::PlanMsg)s (`<prefix>v1/plan`).
+/// `[u8]` service of postcard [`PlanMsg`](super::PlanMsg)s (`<prefix>v2/plan`).
 pub fn plan_service<S: Service>(
     node: &Node<S>,
     names: &ServiceNames,

@@ -118,7 +118,8 @@ pub struct PeerArgs {
 const WARMUP: u64 = 0;
 /// `state_version` of the last sample of a publisher.
 const SENTINEL: u64 = u64::MAX;
-/// `planner run`'s loop period (run_cmd.rs `TICK`), for the polling subscriber.
+/// Period of the polling subscriber: a loop that sleeps instead of waiting
+/// for the bridge's notifications (`planner run` up to contract v1).
 const PLANNER_TICK: Duration = Duration::from_millis(100);
 
 /// `CLOCK_MONOTONIC` in nanoseconds: one clock for all processes of the host.
@@ -275,9 +276,9 @@ enum SubKind {
 impl SubKind {
     fn label(self) -> &'static str {
         match self {
-            SubKind::Event => "event-driven (WaitSet on the vehicle_state event)",
+            SubKind::Event => "event-driven (WaitSet, as `planner run`)",
             SubKind::Spin => "busy-polling (receive in a spin loop)",
-            SubKind::Tick => "polling every 100 ms (as `planner run`)",
+            SubKind::Tick => "polling every 100 ms (no wake-ups)",
         }
     }
 }
@@ -718,8 +719,6 @@ fn part_fanin(dom: &Domain, vehicles: u8, rate_hz: f64, seconds: f64) -> anyhow:
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     let half = vehicles.div_ceil(2);
     let contract = vec![(SubKind::Event, None), (SubKind::Tick, None)];
-    // What a 100 ms poll needs: two ticks of samples, rounded up to a power of two.
-    let big = ((total * 0.2).ceil() as usize).next_power_of_two().max(64);
     type Layout<'a> = (&'a str, Vec<(u8, u8)>, bool, Vec<SubSpec>);
     let layouts: Vec<Layout> = vec![
         (
@@ -743,12 +742,6 @@ fn part_fanin(dom: &Domain, vehicles: u8, rate_hz: f64, seconds: f64) -> anyhow:
             },
             false,
             contract.clone(),
-        ),
-        (
-            "1 (as the bridge)",
-            vec![(1, vehicles)],
-            false,
-            vec![(SubKind::Tick, Some(big))],
         ),
     ];
     for (i, (label, publishers, burst, subs)) in layouts.into_iter().enumerate() {
@@ -1044,8 +1037,10 @@ fn part_plan(dom: &Domain, changes: usize) -> anyhow::Result<()> {
     let mut e2e = Vec::new();
     let mut plan_ids = Vec::new();
     for i in 0..changes {
-        // Let the planner settle, at an offset that walks through its 100 ms tick.
-        let settle = Instant::now() + Duration::from_millis(150 + (i as u64 * 37) % 100);
+        // Changes 250-350 ms apart: `planner run` plans at most every
+        // 200 ms (a burst is planned for once), so each one is planned for
+        // as it comes; the offset walks through its 100 ms idle tick.
+        let settle = Instant::now() + Duration::from_millis(250 + (i as u64 * 37) % 100);
         while Instant::now() < settle {
             bridge.tick(&states, &mission_msgs)?;
             while next_msg::<PlanMsg>(&plans).is_some() {}
@@ -1108,7 +1103,7 @@ fn part_plan(dom: &Domain, changes: usize) -> anyhow::Result<()> {
         dist(&mut solve_ns)
     );
     println!(
-        "| the rest (poll tick, debounce, scenario, IPC) | {} | {} |",
+        "| the rest (wake-up, change detection, scenario, IPC) | {} | {} |",
         rest.len(),
         dist(&mut rest)
     );

@@ -10,6 +10,7 @@ use anyhow::Context;
 use clap::Args;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
+use iceoryx2::waitset::WaitSetRunResult;
 use planner::live::{Deployment, ReplanReason, WorldModel};
 use planner::search::{Limits, Planner};
 use shared_types::ipc::{
@@ -38,10 +39,13 @@ pub struct RunArgs {
     duration_s: Option<f64>,
 }
 
-/// How often the loop looks at its inputs when nothing wakes it.
+/// Longest sleep when no sample wakes the loop (the periodic replan and
+/// `--duration-s` are checked at least this often).
 const TICK: Duration = Duration::from_millis(100);
-/// Changes closer together than this are planned for once.
-const DEBOUNCE: Duration = Duration::from_millis(200);
+/// At most one plan per this interval: a burst of changes (a fleet coming
+/// up, every vehicle's state at once) is planned for once, at its end; a
+/// lone change is planned for at once.
+const MIN_PLAN_INTERVAL: Duration = Duration::from_millis(200);
 
 pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
     let deployment = Deployment::load(&a.config)?;
@@ -69,14 +73,48 @@ pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
     let mut world = WorldModel::default();
     let mut last: Option<planner::live::Snapshot> = None;
     let mut last_plan_at: Option<Instant> = None;
-    let mut pending_since: Option<Instant> = None;
     let mut plan_id = 0u64;
     let started = Instant::now();
     let period = Duration::from_secs_f64(deployment.planner.replan_period_s.max(0.1));
+    // Woken by the bridge's notification after each sample, so a change
+    // is seen within microseconds and the subscriber buffers are drained
+    // as they fill (a fixed poll lost samples of a 64-vehicle fleet at
+    // 50 Hz; BENCHMARKS.md).
+    let listeners = [
+        names.vehicle_state(),
+        names.station_state(),
+        names.mission(),
+        names.swap_status(),
+    ]
+    .into_iter()
+    .map(|n| -> anyhow::Result<_> {
+        event_service(&node, n)?
+            .listener_builder()
+            .create()
+            .with_context(|| format!("creating a listener on {}", n.as_str()))
+    })
+    .collect::<anyhow::Result<Vec<_>>>()?;
+    let waitset = WaitSetBuilder::new()
+        .create::<ipc::Service>()
+        .context("creating the waitset")?;
+    let _guards = listeners
+        .iter()
+        .map(|l| waitset.attach_notification(l))
+        .collect::<Result<Vec<_>, _>>()
+        .context("attaching the listeners")?;
+    let mut wait = TICK;
     loop {
-        if node.wait(TICK).is_err() {
-            tracing::info!("termination requested");
-            break;
+        match waitset.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, wait) {
+            Ok(WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) => {
+                tracing::info!("termination requested");
+                break;
+            }
+            Ok(_) => {}
+            Err(e) => anyhow::bail!("waiting for samples: {e:?}"),
+        }
+        wait = TICK;
+        for l in &listeners {
+            l.try_wait(|_| {}).ok();
         }
         if a.duration_s
             .is_some_and(|d| started.elapsed().as_secs_f64() >= d)
@@ -95,15 +133,15 @@ pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
                 .then_some(ReplanReason::Periodic)
         });
         let Some(reason) = reason else {
-            pending_since = None;
             plans.update_connections().ok();
             continue;
         };
-        let since = *pending_since.get_or_insert_with(Instant::now);
-        if since.elapsed() < DEBOUNCE && last.is_some() {
+        if let Some(t) = last_plan_at
+            && t.elapsed() < MIN_PLAN_INTERVAL
+        {
+            wait = MIN_PLAN_INTERVAL - t.elapsed();
             continue;
         }
-        pending_since = None;
         let (scn, mut snap) = match world.scenario(&deployment) {
             Ok(x) => x,
             Err(e) => {
