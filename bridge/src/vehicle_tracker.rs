@@ -10,7 +10,6 @@
 
 use mavlink::dialects::common::{MavAutopilot, MavMessage, MavModeFlag};
 use planner::model::geo::EnuFrame;
-use shared_types::MissionItem;
 use shared_types::ipc::{MissionMsg, VehicleState};
 
 use crate::StateCounter;
@@ -363,7 +362,7 @@ impl VehicleTracker {
         self.synced_key = self.download_key.or(Some((opaque_id, count)));
         if let Some(old) = &self.mission
             && old.opaque_id == opaque_id
-            && same_items(&old.items, &m.items)
+            && shared_types::same_mission(&old.items, &m.items)
         {
             tracing::debug!(sysid = self.sysid(), "mission unchanged");
             return None;
@@ -403,24 +402,6 @@ impl VehicleTracker {
             self.material = true;
         }
     }
-}
-
-/// Whether two downloads hold the same mission. Not `==`: params are NaN
-/// where unset (a waypoint's yaw, say), and NaN != NaN would make every
-/// re-download of such a mission a "new" one.
-fn same_items(a: &[MissionItem], b: &[MissionItem]) -> bool {
-    let same = |x: &MissionItem, y: &MissionItem| {
-        x.seq == y.seq
-            && x.current == y.current
-            && x.frame == y.frame
-            && x.command == y.command
-            && x.autocontinue == y.autocontinue
-            && x.params
-                .iter()
-                .zip(&y.params)
-                .all(|(p, q)| p == q || (p.is_nan() && q.is_nan()))
-    };
-    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| same(x, y))
 }
 
 fn frame_voltage(cells: &[u16; 10]) -> f32 {

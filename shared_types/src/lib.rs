@@ -11,5 +11,5 @@ pub mod ipc;
 pub mod mission;
 pub mod plan;
 
-pub use mission::{MavCmd, MavFrame, MissionItem};
+pub use mission::{MavCmd, MavFrame, MissionItem, same_mission};
 pub use plan::{Objective, PlanFile, PlanStats, PlanStatus, StationRecord, SwapRecord, UavRecord};

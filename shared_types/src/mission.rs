@@ -36,6 +36,36 @@ impl MissionItem {
     pub fn alt(&self) -> f64 {
         self.params[6]
     }
+
+    /// The same item, NaN params equal to NaN. Not `==`: unset params are
+    /// NaN, and NaN != NaN would make every copy of a mission (a
+    /// re-download, a file written and read back) differ from itself.
+    ///
+    /// ```
+    /// use shared_types::MissionItem;
+    /// let wp = MissionItem {
+    ///     seq: 1, current: false, frame: 3, command: 16,
+    ///     params: [0.0, 0.0, 0.0, f64::NAN, 49.72, 13.36, 30.0], autocontinue: true,
+    /// };
+    /// assert!(wp != wp && wp.same_as(&wp));
+    /// ```
+    pub fn same_as(&self, other: &MissionItem) -> bool {
+        self.seq == other.seq
+            && self.current == other.current
+            && self.frame == other.frame
+            && self.command == other.command
+            && self.autocontinue == other.autocontinue
+            && self
+                .params
+                .iter()
+                .zip(&other.params)
+                .all(|(p, q)| p == q || (p.is_nan() && q.is_nan()))
+    }
+}
+
+/// Two missions, item for item [`MissionItem::same_as`].
+pub fn same_mission(a: &[MissionItem], b: &[MissionItem]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.same_as(y))
 }
 
 /// MAV_CMD values the planner and bridge care about.

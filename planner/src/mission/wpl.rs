@@ -183,25 +183,6 @@ mod tests {
         }
     }
 
-    fn same_f64(a: f64, b: f64) -> bool {
-        (a.is_nan() && b.is_nan()) || a.to_bits() == b.to_bits()
-    }
-
-    fn same_items(a: &[MissionItem], b: &[MissionItem]) -> bool {
-        a.len() == b.len()
-            && a.iter().zip(b).all(|(x, y)| {
-                x.seq == y.seq
-                    && x.current == y.current
-                    && x.frame == y.frame
-                    && x.command == y.command
-                    && x.autocontinue == y.autocontinue
-                    && x.params
-                        .iter()
-                        .zip(&y.params)
-                        .all(|(p, q)| same_f64(*p, *q))
-            })
-    }
-
     #[test]
     fn parses_a_line() {
         let items = parse_wpl(&format!("QGC WPL 110\n{GOOD_LINE}\n")).expect("valid");
@@ -466,7 +447,7 @@ mod tests {
         ];
         let text = write_wpl(&items);
         let back = parse_wpl(&text).expect("written text parses");
-        assert!(same_items(&items, &back), "{text}");
+        assert!(shared_types::same_mission(&items, &back), "{text}");
     }
 
     #[test]
@@ -483,7 +464,11 @@ mod tests {
             let items = parse_wpl(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
             assert!(items.iter().any(|i| i.params.iter().any(|p| p.is_nan())));
             let back = parse_wpl(&write_wpl(&items)).expect("written text parses");
-            assert!(same_items(&items, &back), "{}", path.display());
+            assert!(
+                shared_types::same_mission(&items, &back),
+                "{}",
+                path.display()
+            );
         }
     }
 }

@@ -12,8 +12,9 @@
 //!    event or busy-polling;
 //! 2. fan-in: N vehicles at R Hz from one publisher (the bridge's
 //!    architecture) and from two (the QoS maximum), received by an
-//!    event-driven subscriber and by one polling every 100 ms as
-//!    `planner run` does; per-vehicle sequence numbers count lost samples;
+//!    event-driven subscriber (as `planner run` waits) and by one polling
+//!    every 100 ms (a loop without wake-ups); per-vehicle sequence numbers
+//!    count lost samples;
 //! 3. state change -> published plan: a real `planner run` process, this
 //!    process playing the bridge; from the publish of a mission change
 //!    until the plan computed from that state version arrives.
