@@ -21,9 +21,9 @@ use planner::mission::wpl::write_wpl;
 use planner::model::Scenario;
 use planner::scenario::to_toml;
 use shared_types::ipc::{
-    PLAN_QOS, PlanMsg, STATION_STATE_QOS, ServiceNames, StationState, VEHICLE_STATE_QOS,
-    VehicleState, domain_config, plan_service, station_state_service, subscriber,
-    vehicle_state_service,
+    PLAN_QOS, PlanMsg, STATION_STATE_QOS, SWAP_STATUS_QOS, ServiceNames, StationState, SwapPhase,
+    SwapStatus, VEHICLE_STATE_QOS, VehicleState, domain_config, plan_service,
+    station_state_service, subscriber, swap_status_service, vehicle_state_service,
 };
 
 use crate::Outcome;
@@ -448,9 +448,33 @@ struct UavTrack {
     reached_last: bool,
     completed: bool,
     swaps_done: usize,
+    /// The bridge's latest swap status for it.
+    swap: Option<SwapStatus>,
+    /// Swaps the bridge reported failed: (plan id, Pk, what it did and why).
+    failed: Vec<(u64, Option<u16>, String)>,
 }
 
 impl UavTrack {
+    fn update_swap(&mut self, w: SwapStatus) {
+        if w.phase() == Some(SwapPhase::Failed) {
+            let key = (w.plan_id, w.pk());
+            if !self.failed.iter().any(|f| (f.0, f.1) == key) {
+                let what = format!("{:?}: {}", w.safe_action(), w.reason());
+                self.failed.push((key.0, key.1, what));
+            }
+        }
+        self.swap = Some(w);
+    }
+
+    /// The swap under way: "ToStation 201"; "-" when none (waiting for
+    /// Pk counts as none: the UAV is on its mission).
+    fn swap_phase(&self) -> String {
+        match self.swap.as_ref().and_then(|w| w.phase().map(|p| (w, p))) {
+            Some((w, p)) if p.is_started() && !p.is_final() => format!("{p:?} {}", w.station),
+            _ => "-".into(),
+        }
+    }
+
     fn update(&mut self, s: VehicleState) {
         if let (Some(prev), Some(now)) = (self.last.as_ref().and_then(|p| p.soc()), s.soc())
             && now - prev > SWAP_JUMP
@@ -475,6 +499,8 @@ struct Monitored {
     summary: Summary,
     child_failure: Option<String>,
     why: &'static str,
+    /// Swaps the bridge reported failed: (UAV, plan id, Pk, what and why).
+    swaps_failed: Vec<(u8, u64, Option<u16>, String)>,
 }
 
 fn monitor(
@@ -489,6 +515,7 @@ fn monitor(
     let vehicles = subscriber(&vehicle_state_service(node, names)?, &VEHICLE_STATE_QOS)?;
     let stations = subscriber(&station_state_service(node, names)?, &STATION_STATE_QOS)?;
     let plans = subscriber(&plan_service(node, names)?, &PLAN_QOS)?;
+    let swaps = subscriber(&swap_status_service(node, names)?, &SWAP_STATUS_QOS)?;
     let mut uavs: BTreeMap<u8, UavTrack> = scn
         .uavs
         .iter()
@@ -519,6 +546,11 @@ fn monitor(
         });
         drain_state(&stations, |s: StationState| {
             st.insert(s.sysid, s);
+        });
+        drain_state(&swaps, |w: SwapStatus| {
+            if let Some(t) = uavs.get_mut(&w.uav) {
+                t.update_swap(w);
+            }
         });
         while let Some(p) = next_msg::<PlanMsg>(&plans) {
             done_at_plan = uavs.values().map(|t| t.swaps_done).sum();
@@ -560,10 +592,15 @@ fn monitor(
         sim_time_s: sim_started.elapsed().as_secs_f64() * a.speedup,
         wall_time_s: 0.0,
     };
+    let swaps_failed = uavs
+        .iter()
+        .flat_map(|(id, t)| t.failed.iter().map(|(p, k, w)| (*id, *p, *k, w.clone())))
+        .collect();
     Ok(Monitored {
         summary,
         child_failure,
         why,
+        swaps_failed,
     })
 }
 
@@ -616,6 +653,7 @@ fn render_table(
         "item",
         "SoC",
         "swaps",
+        "swapping",
         "next swap",
         "done",
     ]);
@@ -629,6 +667,7 @@ fn render_table(
                 "-".into(),
                 "-".into(),
                 t.swaps_done.to_string(),
+                t.swap_phase(),
                 next_swap(plan, *id),
                 "".into(),
             ],
@@ -640,6 +679,7 @@ fn render_table(
                 format!("{}/{}", s.mission_seq, s.mission_count),
                 pct(s.soc()),
                 t.swaps_done.to_string(),
+                t.swap_phase(),
                 next_swap(plan, *id),
                 if t.completed { "yes" } else { "" }.into(),
             ],
@@ -686,13 +726,14 @@ fn render_line(
         match &t.last {
             None => out.push_str(&format!(" | uav{id} -")),
             Some(s) => out.push_str(&format!(
-                " | uav{id} {} {} {} item {}/{} soc {} next {}{}",
+                " | uav{id} {} {} {} item {}/{} soc {} swap {} next {}{}",
                 if s.is_link_ok() { "ok" } else { "lost" },
                 if s.is_armed() { "armed" } else { "disarmed" },
                 landed_str(s),
                 s.mission_seq,
                 s.mission_count,
                 pct(s.soc()),
+                t.swap_phase(),
                 next_swap(plan, *id),
                 if t.completed { " done" } else { "" }
             )),
@@ -725,7 +766,16 @@ fn print_summary(m: &Monitored, scn: &Scenario) {
         "  missions completed {}/{}",
         s.missions_completed, s.missions_total
     );
-    println!("  swaps planned {}, done {}", s.swaps_planned, s.swaps_done);
+    println!(
+        "  swaps planned {}, done {}, failed {}",
+        s.swaps_planned,
+        s.swaps_done,
+        m.swaps_failed.len()
+    );
+    for (uav, plan_id, pk, what) in &m.swaps_failed {
+        let pk = pk.map_or("P0".into(), |k| format!("seq {k}"));
+        println!("    uav {uav} (plan {plan_id}, {pk}): {what}");
+    }
     match s.min_soc_seen {
         Some(q) => println!(
             "  lowest SoC seen {:.1} % (min SoC {:.1} %){}",
