@@ -23,6 +23,10 @@ pub const SOC_STEP: f32 = 0.01;
 /// Wait before trying a failed mission download again.
 pub const DOWNLOAD_RETRY_MS: Millis = 2000;
 
+/// Re-download period for a vehicle whose MISSION_CURRENT cannot tell a
+/// mission change (its `total` is 0, "not supported").
+pub const MISSION_POLL_MS: Millis = 10_000;
+
 /// (opaque id, count) of a mission, as MISSION_CURRENT reports it.
 type MissionKey = (u32, u16);
 
@@ -47,6 +51,10 @@ pub struct VehicleTracker {
     /// MISSION_CURRENT's key when the mission we hold was downloaded.
     synced_key: Option<MissionKey>,
     current_key: Option<MissionKey>,
+    /// The vehicle sent a MISSION_CURRENT with `total` 0 ("not supported",
+    /// MAVLink; MAVSDK's autopilot server does): its mission is polled.
+    key_unsupported: bool,
+    next_poll: Option<Millis>,
     retry_at: Option<Millis>,
     mission: Option<MissionMsg>,
 }
@@ -73,6 +81,8 @@ impl VehicleTracker {
             download_key: None,
             synced_key: None,
             current_key: None,
+            key_unsupported: false,
+            next_poll: None,
             retry_at: None,
             mission: None,
         }
@@ -236,6 +246,19 @@ impl VehicleTracker {
                     self.state.mission_seq = d.seq;
                     self.material = true;
                 }
+                // total: the item count, u16::MAX without a mission (PX4),
+                // 0 when not supported: then it says nothing of the mission.
+                if d.total == 0 {
+                    if !self.key_unsupported {
+                        tracing::info!(
+                            sysid = self.sysid(),
+                            "MISSION_CURRENT without a mission count: polling the \
+                             mission every {MISSION_POLL_MS} ms"
+                        );
+                        self.key_unsupported = true;
+                    }
+                    return self.after_message(now, from, msg, out);
+                }
                 let key = (d.mission_id, d.total);
                 if self.current_key != Some(key) {
                     tracing::debug!(
@@ -307,7 +330,10 @@ impl VehicleTracker {
             .filter(|_| self.state.link_ok != 0)
             .map(|t| t + LINK_TIMEOUT_MS);
         let dl = self.download.as_ref().and_then(|d| d.deadline());
-        crate::protocol::earliest(crate::protocol::earliest(link, dl), self.retry_at)
+        let poll = self.next_poll.filter(|_| self.key_unsupported);
+        [dl, self.retry_at, poll]
+            .into_iter()
+            .fold(link, crate::protocol::earliest)
     }
 
     fn refresh_link(&mut self, now: Millis) {
@@ -343,12 +369,19 @@ impl VehicleTracker {
         if self.retry_at.is_some_and(|t| now < t) {
             return;
         }
+        let poll = self.key_unsupported && self.next_poll.is_none_or(|t| now >= t);
         let needed = self.mission.is_none()
-            || (self.current_key.is_some() && self.current_key != self.synced_key);
+            || (self.current_key.is_some() && self.current_key != self.synced_key)
+            || poll;
         if !needed {
             return;
         }
-        tracing::info!(sysid = self.sysid(), "downloading mission");
+        if poll && self.mission.is_some() {
+            tracing::debug!(sysid = self.sysid(), "polling the mission");
+        } else {
+            tracing::info!(sysid = self.sysid(), "downloading mission");
+        }
+        self.next_poll = Some(now.saturating_add(MISSION_POLL_MS));
         self.retry_at = None;
         self.download_key = self.current_key;
         self.download = Some(MissionDownload::new(self.peer, now, out).with_local(self.local));
@@ -720,15 +753,52 @@ mod tests {
         let done = exchange(&mut t, &mut fake, &mut now, &mut out);
         assert_eq!(done.len(), 1);
         assert!(done[0].items[1].params[3].is_nan());
-        // A MISSION_CURRENT with another key (e.g. total 0, "not supported",
-        // from another source) makes the bridge download again: the same
-        // items are no new mission.
+        // A MISSION_CURRENT with another key (from another source) makes
+        // the bridge download again: the same items are no new mission.
         now += 100;
-        t.on_frame(now, &frame(1, mission_current(0, 0, 0)), &mut out);
+        t.on_frame(now, &frame(1, mission_current(0, 4, 99)), &mut out);
         assert!(t.is_downloading());
         let done = exchange(&mut t, &mut fake, &mut now, &mut out);
         assert!(done.is_empty(), "{done:?}");
         assert_eq!(t.current().mission_version, 1);
+    }
+
+    #[test]
+    fn a_vehicle_without_mission_count_is_polled() {
+        // MAVSDK's autopilot server: MISSION_CURRENT total 0 ("not
+        // supported"), the same (0, 0) after every upload.
+        let mut out = Outbox::new();
+        let mut fake = FakeVehicle::new();
+        fake.gcs = ME;
+        fake.opaque_id = 0;
+        fake.mission = fake_mission(4);
+        let mut t = VehicleTracker::new(1, ORIGIN, ME);
+        let mut now = 1000;
+        t.on_frame(now, &frame(1, heartbeat(false, 0)), &mut out);
+        t.on_frame(now, &frame(1, mission_current(2, 0, 0)), &mut out);
+        assert_eq!(t.current().mission_seq, 2, "the seq still counts");
+        let done = exchange(&mut t, &mut fake, &mut now, &mut out);
+        assert_eq!(done.len(), 1);
+        assert!(t.deadline().is_some_and(|d| d <= 1000 + MISSION_POLL_MS));
+        // Another mission, announced the same way: found by the next poll,
+        // not before.
+        fake.mission = fake_mission(6);
+        now += 100;
+        t.on_frame(now, &frame(1, mission_current(0, 0, 0)), &mut out);
+        t.on_tick(now, &mut out);
+        assert!(!t.is_downloading());
+        now = 1000 + MISSION_POLL_MS;
+        t.on_tick(now, &mut out);
+        assert!(t.is_downloading());
+        let done = exchange(&mut t, &mut fake, &mut now, &mut out);
+        assert_eq!((done.len(), done[0].items.len()), (1, 6));
+        // The poll goes on; an unchanged mission is no new version.
+        now += MISSION_POLL_MS;
+        t.on_tick(now, &mut out);
+        assert!(t.is_downloading());
+        let done = exchange(&mut t, &mut fake, &mut now, &mut out);
+        assert!(done.is_empty());
+        assert_eq!(t.current().mission_version, 2);
     }
 
     #[test]

@@ -625,7 +625,14 @@ fn bridge_sees_a_mission_change_announced_by_mavsdk_alone() {
     ]);
     site.peer.command(&format!("waypoints {text_b}"), "MISSION");
     site.until_mission("mission B announced by MAVSDK alone", &mission_b, 1);
+    // MAVSDK announces every mission with the same (total 0, id 0): "not
+    // supported". The bridge polls such a vehicle, so it sees a second
+    // change too.
+    let (text_c, mission_c) = waypoints(&[[49.7205, 13.3679, 35.0], [49.7201, 13.3675, 35.0]]);
+    site.peer.command(&format!("waypoints {text_c}"), "MISSION");
+    site.until_mission("mission C, found by polling", &mission_c, 2);
 
     let log = site.stop();
+    assert!(log.contains("polling the mission"), "{log}");
     assert!(!log.contains("mission download failed"), "{log}");
 }

@@ -1395,7 +1395,13 @@ impl Vehicle {
         };
         MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
             seq: self.current,
-            total: self.mission.len() as u16,
+            // PX4: the item count, UINT16_MAX without a mission (0 would
+            // mean "not supported").
+            total: if self.mission.is_empty() {
+                u16::MAX
+            } else {
+                self.mission.len() as u16
+            },
             mission_state: state,
             mission_mode: (self.mode == Mode::Mission) as u8,
             mission_id: self.mission_id,
