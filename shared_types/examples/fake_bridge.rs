@@ -1,6 +1,9 @@
-//! Publishes made-up vehicle and station states (10 Hz) and a plan every
-//! 2 s on the contract's services, to try monitors against without a
-//! vehicle: `cargo run -p shared_types --example fake_bridge [PREFIX] [SECONDS]`.
+//! Publishes made-up vehicle and station states (10 Hz), a plan every 2 s
+//! and a swap going through its phases (one a second) on the contract's
+//! services, to try monitors against without a vehicle:
+//! `cargo run -p shared_types --example fake_bridge [PREFIX] [SECONDS]`.
+//! `DRONEPORT_IOX_ROOT` / `DRONEPORT_IOX_PREFIX` pick an isolated iceoryx2
+//! domain (as the tests do).
 
 use core::time::Duration;
 
@@ -20,7 +23,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let names = ServiceNames::new(&args.next().unwrap_or_else(|| DEFAULT_PREFIX.into()))?;
     let seconds: u64 = args.next().map(|s| s.parse()).transpose()?.unwrap_or(10);
 
-    let node = NodeBuilder::new().create::<ipc::Service>()?;
+    let env = |k: &str| std::env::var(k).ok();
+    let cfg = domain_config(
+        env("DRONEPORT_IOX_ROOT").as_deref(),
+        env("DRONEPORT_IOX_PREFIX").as_deref(),
+    )?;
+    let node = NodeBuilder::new().config(&cfg).create::<ipc::Service>()?;
     let vehicles = vehicle_state_service(&node, &names)?;
     let vehicle_pub = state_publisher(&vehicles)?;
     let vehicle_note = event_service(&node, names.vehicle_state())?
@@ -34,6 +42,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let plans = plan_service(&node, &names)?;
     let plan_pub = message_publisher(&plans, &PLAN_QOS)?;
     let plan_note = event_service(&node, names.plan())?
+        .notifier_builder()
+        .create()?;
+    let swaps = swap_status_service(&node, &names)?;
+    let swap_pub = state_publisher(&swaps)?;
+    let swap_note = event_service(&node, names.swap_status())?
         .notifier_builder()
         .create()?;
 
@@ -79,6 +92,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         } else {
             // Late joiners get the last plan only on the next update.
             plan_pub.update_connections()?;
+        }
+        if tick.is_multiple_of(10) {
+            // UAV 1's swap at station 201, one phase a second, round again.
+            let mut w = SwapStatus::new(1, 201, 1, Some(5));
+            w.phase = ((tick / 10) % 10) as u8; // WaitPk .. Done
+            w.stamp_us = now_us;
+            w.state_version = version;
+            swap_pub.send_copy(w)?;
+            swap_note.notify()?;
         }
         tick += 1;
         if node.wait(Duration::from_millis(100)).is_err() {

@@ -1,6 +1,8 @@
 //! A third-party subscriber of the Droneport contract: logs every vehicle
-//! state, station state and plan it sees. Run beside a bridge and planner:
-//! `cargo run -p shared_types --example monitor [PREFIX]`; Ctrl-C stops it.
+//! state, station state, swap status and plan it sees. Run beside a bridge
+//! and planner: `cargo run -p shared_types --example monitor [PREFIX]`;
+//! Ctrl-C stops it. `DRONEPORT_IOX_ROOT` / `DRONEPORT_IOX_PREFIX` pick an
+//! isolated iceoryx2 domain (as the tests do).
 
 use iceoryx2::prelude::*;
 use shared_types::ipc::*;
@@ -15,13 +17,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let prefix = std::env::args().nth(1);
     let names = ServiceNames::new(prefix.as_deref().unwrap_or(DEFAULT_PREFIX))?;
 
-    let node = NodeBuilder::new().create::<ipc::Service>()?;
+    let env = |k: &str| std::env::var(k).ok();
+    let cfg = domain_config(
+        env("DRONEPORT_IOX_ROOT").as_deref(),
+        env("DRONEPORT_IOX_PREFIX").as_deref(),
+    )?;
+    let node = NodeBuilder::new().config(&cfg).create::<ipc::Service>()?;
     let vehicles = vehicle_state_service(&node, &names)?;
     let vehicle_sub = subscriber(&vehicles, &VEHICLE_STATE_QOS)?;
     let stations = station_state_service(&node, &names)?;
     let station_sub = subscriber(&stations, &STATION_STATE_QOS)?;
     let plans = plan_service(&node, &names)?;
     let plan_sub = subscriber(&plans, &PLAN_QOS)?;
+    let swaps = swap_status_service(&node, &names)?;
+    let swap_sub = subscriber(&swaps, &SWAP_STATUS_QOS)?;
 
     let vehicle_wake = event_service(&node, names.vehicle_state())?
         .listener_builder()
@@ -32,17 +41,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let plan_wake = event_service(&node, names.plan())?
         .listener_builder()
         .create()?;
+    let swap_wake = event_service(&node, names.swap_status())?
+        .listener_builder()
+        .create()?;
 
     let waitset = WaitSetBuilder::new().create::<ipc::Service>()?;
     let _v = waitset.attach_notification(&vehicle_wake)?;
     let _s = waitset.attach_notification(&station_wake)?;
     let _p = waitset.attach_notification(&plan_wake)?;
+    let _w = waitset.attach_notification(&swap_wake)?;
     // Wakes on silence too, so history and stray samples are drained.
     let _tick = waitset.attach_interval(core::time::Duration::from_secs(1))?;
     tracing::info!("monitoring {names}");
 
     waitset.wait_and_process(|_| {
-        for l in [&vehicle_wake, &station_wake, &plan_wake] {
+        for l in [&vehicle_wake, &station_wake, &plan_wake, &swap_wake] {
             let _ = l.try_wait(|_| {});
         }
         // A refused sample has been logged already; go on with the next.
@@ -70,6 +83,25 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     charged = s.charged,
                     busy = s.busy,
                     "station"
+                ),
+                Ok(None) => break,
+                Err(ReceiveMsgError::Receive(e)) => {
+                    tracing::error!("{e}");
+                    break;
+                }
+                Err(_) => {}
+            }
+        }
+        loop {
+            match receive_state(&swap_sub) {
+                Ok(Some(w)) => tracing::info!(
+                    uav = w.uav,
+                    station = w.station,
+                    plan = w.plan_id,
+                    phase = ?w.phase(),
+                    action = ?w.safe_action(),
+                    reason = w.reason(),
+                    "swap"
                 ),
                 Ok(None) => break,
                 Err(ReceiveMsgError::Receive(e)) => {
