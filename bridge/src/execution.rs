@@ -67,6 +67,8 @@ pub struct VehicleExec {
     pub started: bool,
     pub start_cmd: Option<CommandSender>,
     pub start_retry_at: Millis,
+    /// The reserve guard looks at this vehicle again from then on.
+    pub guard_at: Millis,
     /// The swap (plan id, Pk) whose taking-on was queued.
     reported: Option<(u64, Option<u16>)>,
     /// Swap status changes not yet taken.
@@ -156,6 +158,39 @@ fn status_of(s: &SwapExecutor, phase: SwapPhase) -> SwapStatus {
     st.phase = phase as u8;
     st.resume_seq = s.resume_seq();
     st
+}
+
+/// Plan id of the reserve guard's swaps (planner plan ids start at 1).
+pub const GUARD_PLAN_ID: u64 = 0;
+
+/// How close to the reserve a UAV without a swap may come before
+/// [`reserve_guard`] sends it to a station: SoC above min_soc at the pad.
+pub const RESERVE_MARGIN: f64 = 0.03;
+
+/// The safety net under the plans: a UAV on its mission with no swap
+/// taken on (the plan is infeasible, stale, or gave it none) that can
+/// neither finish its mission above `min_soc` nor fly much longer and
+/// still reach a station above it is sent to the station it reaches with
+/// the most charge left, among those with a charged battery and a free
+/// pad (`free`), at once (a leave-now swap). Judged with the planning
+/// model on the live scenario (`planner::live::WorldModel::scenario`).
+/// Returns that station's id.
+pub fn reserve_guard(
+    scn: &planner::model::Scenario,
+    uav: u8,
+    free: impl Fn(u8) -> bool,
+) -> Option<u8> {
+    let u = &scn.uavs[scn.uav_index(uav)?];
+    if u.soc - u.soc_use(u.original_time()) >= scn.min_soc {
+        return None; // it finishes its mission without a swap
+    }
+    let (station, left) = scn
+        .stations
+        .iter()
+        .filter(|st| st.batteries > 0 && free(st.id))
+        .map(|st| (st.id, u.soc - u.soc_use(u.time_to_station(0, st))))
+        .max_by(|a, b| a.1.total_cmp(&b.1))?;
+    (left <= scn.min_soc + RESERVE_MARGIN).then_some(station)
 }
 
 /// Horizontal distance from a pad within which a UAV on the ground
@@ -268,15 +303,49 @@ impl ExecContext<'_> {
         {
             return; // the same swap: keep it
         }
-        let Some(st) = self
-            .deployment
-            .stations
-            .iter()
-            .find(|s| s.sysid == next.station)
-        else {
+        self.take_on(
+            plan.plan_id,
+            next.station,
+            next.mission_seq,
+            v,
+            &view,
+            mission,
+            ex,
+        );
+    }
+
+    /// The reserve guard's swap ([`reserve_guard`]): leave now for
+    /// `station`, under plan id [`GUARD_PLAN_ID`].
+    pub fn guard(&self, station: u8, v: &VehicleInput, ex: &mut VehicleExec) {
+        let Some(mission) = v.mission else {
+            return;
+        };
+        tracing::warn!(
+            sysid = v.state.sysid,
+            station,
+            soc = v.state.soc,
+            "reserve guard: no swap taken on and the reserve is near: leaving for the station now"
+        );
+        let view = VehicleView::new(v.state, v.home);
+        self.take_on(GUARD_PLAN_ID, station, None, v, &view, mission, ex);
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn take_on(
+        &self,
+        plan_id: u64,
+        station: u8,
+        mission_seq: Option<u16>,
+        v: &VehicleInput,
+        view: &VehicleView,
+        mission: &MissionMsg,
+        ex: &mut VehicleExec,
+    ) {
+        let sysid = v.state.sysid;
+        let Some(st) = self.deployment.stations.iter().find(|s| s.sysid == station) else {
             tracing::warn!(
                 sysid,
-                station = next.station,
+                station,
                 "swap to a station not in the deployment: refused"
             );
             return;
@@ -285,12 +354,12 @@ impl ExecContext<'_> {
             return;
         };
         let order = SwapOrder {
-            plan_id: plan.plan_id,
+            plan_id,
             uav: sysid,
             station: st.sysid,
             pad: st.position,
             swap_time_s: st.swap_time_s / self.time_scale.max(1e-3),
-            mission_seq: next.mission_seq,
+            mission_seq,
         };
         let model = FlightModel {
             speed_mps: vc.speed_mps,
@@ -300,7 +369,7 @@ impl ExecContext<'_> {
         match SwapExecutor::new(
             order,
             self.local,
-            &view,
+            view,
             mission.items.clone(),
             mission.opaque_id,
             model,
@@ -311,9 +380,9 @@ impl ExecContext<'_> {
             Ok(s) => {
                 tracing::info!(
                     sysid,
-                    plan_id = plan.plan_id,
-                    station = next.station,
-                    mission_seq = ?next.mission_seq,
+                    plan_id,
+                    station,
+                    ?mission_seq,
                     resume_seq = s.resume_seq(),
                     replay = s.replay().len(),
                     "swap pending: waiting for Pk"
@@ -321,7 +390,7 @@ impl ExecContext<'_> {
                 ex.swap = Some(s);
             }
             Err(r) => {
-                tracing::warn!(sysid, plan_id = plan.plan_id, station = next.station, mission_seq = ?next.mission_seq, "swap refused: {r}");
+                tracing::warn!(sysid, plan_id, station, ?mission_seq, "swap refused: {r}");
                 ex.swap = None;
             }
         }

@@ -137,6 +137,11 @@ impl StationTracker {
         }
     }
 
+    /// The state as last assembled (no new version taken).
+    pub fn current(&self) -> &StationState {
+        &self.state
+    }
+
     /// The state to publish at `now`; takes a new version from `counter`
     /// if it changed materially since the last call.
     pub fn state(&mut self, now: Millis, counter: &mut StateCounter) -> StationState {

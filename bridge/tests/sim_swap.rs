@@ -15,6 +15,7 @@ use planner::model::geo::EnuFrame;
 use shared_types::ipc::*;
 
 mod common;
+use bridge::execution::GUARD_PLAN_ID;
 use common::{ChildGuard, simulator_binary};
 
 const ORIGIN: [f64; 3] = [49.7206839, 13.3680989, 0.0];
@@ -80,7 +81,14 @@ swap_time_s = 20.0
 
 #[test]
 fn bridge_executes_a_planned_swap() {
-    run(false, 0);
+    run(false, 0, true);
+}
+
+/// No planner at all: the bridge's reserve guard sends the UAV to the
+/// station when its reserve is near, and it completes its mission.
+#[test]
+fn reserve_guard_swaps_without_a_plan() {
+    run(false, 9, false);
 }
 
 /// The station's swap reboots the flight controller (`--power-cycle`):
@@ -88,10 +96,10 @@ fn bridge_executes_a_planned_swap() {
 /// start at Pk.
 #[test]
 fn swap_with_power_cycle_resumes_at_pk() {
-    run(true, 5);
+    run(true, 5, true);
 }
 
-fn run(power_cycle: bool, port_offset: u16) {
+fn run(power_cycle: bool, port_offset: u16, with_plan: bool) {
     let dir = tempfile::tempdir().unwrap();
     let scenario_path = write_scenario(dir.path());
     let scenario = planner::scenario::load(&scenario_path).expect("scenario");
@@ -211,7 +219,8 @@ fn run(power_cycle: bool, port_offset: u16) {
             sim.assert_running();
             bridge.assert_running();
             while let Some(w) = receive_state(&swap_sub).unwrap() {
-                assert_eq!((w.uav, w.station, w.plan_id), (1, 201, 1), "{w:?}");
+                let plan_id = if with_plan { 1 } else { GUARD_PLAN_ID };
+                assert_eq!((w.uav, w.station, w.plan_id), (1, 201, plan_id), "{w:?}");
                 let p = w.phase().expect("a known phase");
                 if seen.phases.last() != Some(&p) {
                     seen.phases.push(p);
@@ -228,7 +237,7 @@ fn run(power_cycle: bool, port_offset: u16) {
                 if v.sysid != 1 {
                     continue;
                 }
-                if seen.published_at_version.is_none() && v.mission_count == 10 {
+                if with_plan && seen.published_at_version.is_none() && v.mission_count == 10 {
                     let plan = PlanMsg {
                         plan_id: 1,
                         based_on_state_version: v.state_version,
@@ -273,7 +282,7 @@ fn run(power_cycle: bool, port_offset: u16) {
     }
     let summary = format!("{seen:?}\nbridge log:\n{}", log());
     assert!(
-        seen.published_at_version.is_some(),
+        seen.published_at_version.is_some() || !with_plan,
         "no mission seen: {summary}"
     );
     assert!(
@@ -300,6 +309,7 @@ fn run(power_cycle: bool, port_offset: u16) {
     }
     eprintln!("min SoC {}", seen.min_soc);
     assert!(l.contains("swap finished"), "{l}");
+    assert_eq!(l.contains("reserve guard"), !with_plan, "{l}");
     assert!(!l.contains("swap failed"), "{l}");
     // Every phase was published, in order. No Uploading: a power cycle
     // keeps the mission (PX4 stores it in dataman), as CheckMission finds.

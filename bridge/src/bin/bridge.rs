@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use bridge::execution::{
-    ExecContext, VehicleExec, VehicleInput, maybe_start, on_start_outcome, pad_use,
+    ExecContext, VehicleExec, VehicleInput, maybe_start, on_start_outcome, pad_use, reserve_guard,
 };
 use bridge::link::{Endpoint, Frame, Link, LocalIds};
 use bridge::protocol::{Millis, Outbox, Peer};
@@ -26,7 +26,7 @@ use iceoryx2::prelude::*;
 use mavlink::dialects::common::{
     HEARTBEAT_DATA, MavAutopilot, MavMessage, MavModeFlag, MavState, MavType,
 };
-use planner::live::Deployment;
+use planner::live::{Deployment, WorldModel};
 use planner::model::geo::EnuFrame;
 use shared_types::ipc::{
     MISSION_QOS, MissionMsg, PLAN_QOS, PlanMsg, ReceiveMsgError, ServiceNames, StationState,
@@ -228,6 +228,59 @@ impl Ipc {
             }
         }
         latest
+    }
+}
+
+/// Wait between two looks of the reserve guard at one vehicle after it acted.
+const GUARD_RETRY_MS: Millis = 5000;
+
+/// The reserve guard (`bridge::execution::reserve_guard`) over the fleet:
+/// the live scenario from what the bridge holds, judged with the planning
+/// model, for every vehicle flying its mission without a swap taken on.
+fn reserve_guard_pass(
+    now: Millis,
+    ctx: &ExecContext<'_>,
+    vehicles: &HashMap<u8, VehicleTracker>,
+    stations: &HashMap<u8, StationTracker>,
+    execs: &mut HashMap<u8, VehicleExec>,
+    order: &[u8],
+) {
+    let candidates: Vec<u8> = order
+        .iter()
+        .copied()
+        .filter(|id| {
+            let v = vehicles[id].current();
+            let ex = &execs[id];
+            ex.swap.is_none()
+                && now >= ex.guard_at
+                && v.armed != 0
+                && v.landed_state == bridge::swap::LANDED_IN_AIR
+                && VehicleView::new(v, None).in_mission_mode()
+        })
+        .collect();
+    if candidates.is_empty() {
+        return;
+    }
+    let mut world = WorldModel::default();
+    for v in vehicles.values() {
+        world.update_vehicle(v.current());
+        if let Some(m) = v.mission() {
+            world.update_mission(m.clone());
+        }
+    }
+    for s in stations.values() {
+        world.update_station(s.current());
+    }
+    let Ok((scn, _)) = world.scenario(ctx.deployment) else {
+        return;
+    };
+    let free = |id: u8| stations.get(&id).is_some_and(|s| s.current().busy == 0);
+    for id in candidates {
+        if let Some(station) = reserve_guard(&scn, id, free) {
+            let ex = execs.get_mut(&id).expect("configured");
+            ex.guard_at = now.saturating_add(GUARD_RETRY_MS);
+            ctx.guard(station, &VehicleInput::of(&vehicles[&id]), ex);
+        }
     }
 }
 
@@ -522,6 +575,23 @@ fn main() -> Result<()> {
         }
         if let Some(p) = ipc.receive_plans() {
             latest_plan = Some(p);
+        }
+        if vehicle_due && !args.no_execute {
+            reserve_guard_pass(
+                now,
+                &ctx,
+                &vehicles,
+                &stations,
+                &mut execs,
+                &sorted_vehicles,
+            );
+            for id in &sorted_vehicles {
+                ipc.swap_changes(
+                    execs.get_mut(id).expect("configured"),
+                    now,
+                    counter.current(),
+                );
+            }
         }
         if let Some(plan) = &latest_plan
             && !args.no_execute

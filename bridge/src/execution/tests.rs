@@ -391,3 +391,61 @@ fn swap_status_is_reported_once_per_change_and_at_the_end() {
     );
     assert_eq!(t.ex.take_status_change(), None);
 }
+
+#[test]
+fn reserve_guard_acts_only_when_the_mission_cannot_finish_and_the_reserve_is_near() {
+    use planner::model::{Point, Route, Scenario, Station, Uav};
+    // 5 m/s, 600 s a pack: 0.1 SoC per 300 m. A 1500 m mission left
+    // (0.5 SoC); stations 150 m (0.05) and 600 m (0.2) away.
+    let scn = |soc: f64, batteries: u32| Scenario {
+        name: "guard".into(),
+        origin: None,
+        min_soc: 0.2,
+        safety_margin_s: 30.0,
+        max_leg_to_station_s: None,
+        uavs: vec![Uav {
+            id: 1,
+            speed_mps: 5.0,
+            max_flight_time_s: 600.0,
+            soc,
+            route: Route {
+                points: vec![Point::new(0.0, 0.0, 30.0), Point::new(1500.0, 0.0, 30.0)],
+                seqs: vec![None, Some(1)],
+            },
+            mission: None,
+        }],
+        stations: vec![
+            Station {
+                id: 201,
+                position: Point::new(0.0, 150.0, 0.0),
+                batteries,
+                swap_time_s: 60.0,
+            },
+            Station {
+                id: 202,
+                position: Point::new(0.0, -600.0, 0.0),
+                batteries: 1,
+                swap_time_s: 60.0,
+            },
+        ],
+    };
+    let all_free = |_| true;
+    assert_eq!(reserve_guard(&scn(0.75, 1), 1, all_free), None, "finishes");
+    assert_eq!(
+        reserve_guard(&scn(0.6, 1), 1, all_free),
+        None,
+        "far from the reserve"
+    );
+    // 0.27 - 0.05 = 0.22 at station 201: within the margin.
+    assert_eq!(reserve_guard(&scn(0.27, 1), 1, all_free), Some(201));
+    // No charged battery there: the other one, the best it can do.
+    assert_eq!(reserve_guard(&scn(0.27, 0), 1, all_free), Some(202));
+    // A busy pad is no option either.
+    assert_eq!(reserve_guard(&scn(0.27, 1), 1, |id| id != 201), Some(202));
+    assert_eq!(reserve_guard(&scn(0.27, 1), 1, |_| false), None);
+    assert_eq!(
+        reserve_guard(&scn(0.27, 1), 9, all_free),
+        None,
+        "unknown UAV"
+    );
+}
