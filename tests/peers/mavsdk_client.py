@@ -28,7 +28,6 @@ import argparse
 import json
 import math
 import os
-import struct
 import sys
 import threading
 import time
@@ -40,41 +39,13 @@ from mavsdk.plugins.mavlink_direct import MavlinkDirect, MavlinkMessage
 from mavsdk.plugins.mission_raw import MissionItem, MissionRaw, MissionRawResult
 from mavsdk.plugins.telemetry import FlightMode, LandedState, Telemetry
 from mavsdk.vehicle import Vehicle
+from peer_common import MODE_HOLD, MODE_MISSION, Failure, f32, ground_m, offset, same_float
 
-EARTH_R = 6378137.0
-MODE_HOLD = 0x03040000
-MODE_MISSION = 0x04040000
 ARMED = 128  # MAV_MODE_FLAG_SAFETY_ARMED
 FRAME_MISSION = 2
 FRAME_GLOBAL_RELATIVE_ALT_INT = 6
 CMD_WAYPOINT, CMD_RTL, CMD_TAKEOFF = 16, 20, 22
 MISSION_STATE_COMPLETE = 5
-
-
-class Failure(Exception):
-    """A check that failed or a wait that timed out; the message says which."""
-
-
-def offset(lat, lon, north_m, east_m):
-    dlat = math.degrees(north_m / EARTH_R)
-    dlon = math.degrees(east_m / (EARTH_R * math.cos(math.radians(lat))))
-    return lat + dlat, lon + dlon
-
-
-def ground_m(lat1, lon1, lat2, lon2):
-    n = math.radians(lat2 - lat1) * EARTH_R
-    e = math.radians(lon2 - lon1) * EARTH_R * math.cos(math.radians(lat1))
-    return math.hypot(n, e)
-
-
-def f32(x):
-    return struct.unpack("<f", struct.pack("<f", x))[0]
-
-
-def same_float(a, b):
-    if math.isnan(a) or math.isnan(b):
-        return math.isnan(a) and math.isnan(b)
-    return a == b
 
 
 class Observed:

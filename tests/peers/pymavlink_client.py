@@ -24,49 +24,21 @@ import json
 import math
 import os
 import socket
-import struct
 import sys
 import time
 
 os.environ["MAVLINK20"] = "1"  # before the dialect is loaded: speak MAVLink 2
 
 from pymavlink import mavutil  # noqa: E402
+from peer_common import MODE_HOLD, MODE_MISSION, Failure, f32, ground_m, offset, same_float
 
 mavutil.set_dialect("common")
 mavlink = mavutil.mavlink
 
-EARTH_R = 6378137.0
-MODE_HOLD = 0x03040000
-MODE_MISSION = 0x04040000
 ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
 # What the protocols below wait for; other messages are only observed.
 INBOX = {"COMMAND_ACK", "MISSION_ACK", "MISSION_COUNT", "MISSION_ITEM_INT",
          "MISSION_REQUEST", "MISSION_REQUEST_INT"}
-
-
-class Failure(Exception):
-    """A check that failed or a wait that timed out; the message says which."""
-
-
-def offset(lat, lon, north_m, east_m):
-    """The point north_m / east_m from (lat, lon), degrees (local flat earth)."""
-    dlat = math.degrees(north_m / EARTH_R)
-    dlon = math.degrees(east_m / (EARTH_R * math.cos(math.radians(lat))))
-    return lat + dlat, lon + dlon
-
-
-def ground_m(lat1, lon1, lat2, lon2):
-    """Horizontal distance in metres between two nearby points."""
-    n = math.radians(lat2 - lat1) * EARTH_R
-    e = math.radians(lon2 - lon1) * EARTH_R * math.cos(math.radians(lat1))
-    return math.hypot(n, e)
-
-
-def same_float(a, b):
-    """Equal as the float32 of the wire, NaN equal to NaN."""
-    if math.isnan(a) or math.isnan(b):
-        return math.isnan(a) and math.isnan(b)
-    return a == b
 
 
 class Link:
@@ -396,7 +368,7 @@ def compare(sent, got):
             if s[k] != getattr(g, k):
                 diffs.append(f"item {s['seq']} {k}: sent {s[k]}, got {getattr(g, k)}")
         for k in ("param1", "param2", "param3", "param4", "z"):
-            a = struct.unpack("<f", struct.pack("<f", s[k]))[0]
+            a = f32(s[k])
             if not same_float(a, getattr(g, k)):
                 diffs.append(f"item {s['seq']} {k}: sent {s[k]}, got {getattr(g, k)}")
         if g.mission_type != mavlink.MAV_MISSION_TYPE_MISSION:
