@@ -58,75 +58,43 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         for l in [&vehicle_wake, &station_wake, &plan_wake, &swap_wake] {
             let _ = l.try_wait(|_| {});
         }
-        // A refused sample has been logged already; go on with the next.
-        loop {
-            match receive_state(&vehicle_sub) {
-                Ok(Some(v)) => tracing::info!(
-                    sysid = v.sysid,
-                    soc = v.soc,
-                    seq = v.mission_seq,
-                    version = v.state_version,
-                    "vehicle"
-                ),
-                Ok(None) => break,
-                Err(ReceiveMsgError::Receive(e)) => {
-                    tracing::error!("{e}");
-                    break;
-                }
-                Err(_) => {}
-            }
-        }
-        loop {
-            match receive_state(&station_sub) {
-                Ok(Some(s)) => tracing::info!(
-                    sysid = s.sysid,
-                    charged = s.charged,
-                    busy = s.busy,
-                    "station"
-                ),
-                Ok(None) => break,
-                Err(ReceiveMsgError::Receive(e)) => {
-                    tracing::error!("{e}");
-                    break;
-                }
-                Err(_) => {}
-            }
-        }
-        loop {
-            match receive_state(&swap_sub) {
-                Ok(Some(w)) => tracing::info!(
-                    uav = w.uav,
-                    station = w.station,
-                    plan = w.plan_id,
-                    phase = ?w.phase(),
-                    action = ?w.safe_action(),
-                    reason = w.reason(),
-                    "swap"
-                ),
-                Ok(None) => break,
-                Err(ReceiveMsgError::Receive(e)) => {
-                    tracing::error!("{e}");
-                    break;
-                }
-                Err(_) => {}
-            }
-        }
-        loop {
-            match receive_msg::<_, PlanMsg>(&plan_sub) {
-                Ok(Some(p)) => tracing::info!(
-                    plan = p.plan_id,
-                    based_on = p.based_on_state_version,
-                    status = p.status.as_str(),
-                    swaps = p.swaps.len(),
-                    "plan"
-                ),
-                Ok(None) => break,
-                Err(ReceiveMsgError::Receive(e)) => {
-                    tracing::error!("{e}");
-                    break;
-                }
-                Err(_) => {}
-            }
+        // A refused sample has been logged already; the drain goes on past it.
+        drain_state(&vehicle_sub, |v: VehicleState| {
+            tracing::info!(
+                sysid = v.sysid,
+                soc = v.soc,
+                seq = v.mission_seq,
+                version = v.state_version,
+                "vehicle"
+            )
+        });
+        drain_state(&station_sub, |s: StationState| {
+            tracing::info!(
+                sysid = s.sysid,
+                charged = s.charged,
+                busy = s.busy,
+                "station"
+            )
+        });
+        drain_state(&swap_sub, |w: SwapStatus| {
+            tracing::info!(
+                uav = w.uav,
+                station = w.station,
+                plan = w.plan_id,
+                phase = ?w.phase(),
+                action = ?w.safe_action(),
+                reason = w.reason(),
+                "swap"
+            )
+        });
+        while let Some(p) = next_msg::<PlanMsg>(&plan_sub) {
+            tracing::info!(
+                plan = p.plan_id,
+                based_on = p.based_on_state_version,
+                status = p.status.as_str(),
+                swaps = p.swaps.len(),
+                "plan"
+            );
         }
         CallbackProgression::Continue
     })?;

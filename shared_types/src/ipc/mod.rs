@@ -47,9 +47,10 @@ pub use messages::{
 pub use names::{DEFAULT_PREFIX, PrefixError, ServiceNames};
 pub use ports::{
     EVENT_QOS, EventQos, MISSION_QOS, PLAN_QOS, PubSubQos, PublishError, ReceiveMsgError,
-    STATION_STATE_QOS, SWAP_STATUS_QOS, ServiceError, VEHICLE_STATE_QOS, event_service,
-    message_publisher, mission_service, plan_service, publish_msg, receive_msg, receive_state,
-    state_publisher, station_state_service, subscriber, swap_status_service, vehicle_state_service,
+    STATION_STATE_QOS, SWAP_STATUS_QOS, ServiceError, VEHICLE_STATE_QOS, drain_state,
+    event_service, message_publisher, mission_service, next_msg, plan_service, publish_msg,
+    receive_msg, receive_state, state_publisher, station_state_service, subscriber,
+    swap_status_service, vehicle_state_service,
 };
 pub use station::StationState;
 pub use swap::{SafeAction, SwapPhase, SwapStatus};

@@ -357,6 +357,64 @@ pub fn receive_msg<S: Service, M: Message>(
     }
 }
 
+/// Takes every fixed-size sample waiting, in order. Refused samples
+/// (another schema version) are logged by [`receive_state`] and skipped; a
+/// receive error is logged and ends the drain. The loop every subscriber
+/// of the contract's state services wants.
+///
+/// ```
+/// use iceoryx2::prelude::*;
+/// use shared_types::ipc::*;
+///
+/// let node = NodeBuilder::new().create::<ipc::Service>()?;
+/// let names = ServiceNames::new(&format!("doc-drain-{}/", std::process::id()))?;
+/// let service = vehicle_state_service(&node, &names)?;
+/// let publisher = state_publisher(&service)?;
+/// let sub = subscriber(&service, &VEHICLE_STATE_QOS)?;
+/// let mut wrong = VehicleState::unknown(2);
+/// wrong.schema_version = 99; // refused, never misread
+/// for s in [VehicleState::unknown(1), wrong, VehicleState::unknown(3)] {
+///     publisher.send_copy(s)?;
+/// }
+/// let mut seen = Vec::new();
+/// drain_state(&sub, |v: VehicleState| seen.push(v.sysid));
+/// assert_eq!(seen, [1, 3]);
+/// # Ok::<_, Box<dyn std::error::Error>>(())
+/// ```
+pub fn drain_state<S: Service, T>(subscriber: &Subscriber<S, T, ()>, mut take: impl FnMut(T))
+where
+    T: Versioned + Copy + Debug + ZeroCopySend,
+{
+    loop {
+        match receive_state(subscriber) {
+            Ok(Some(x)) => take(x),
+            Ok(None) => break,
+            Err(ReceiveMsgError::Receive(e)) => {
+                tracing::error!("{e}");
+                break;
+            }
+            Err(_) => {} // refused and logged
+        }
+    }
+}
+
+/// The next message that decodes, if any: refused ones are logged by
+/// [`receive_msg`] and skipped; a receive error is logged and reads as none.
+pub fn next_msg<M: Message>(
+    subscriber: &Subscriber<iceoryx2::service::ipc::Service, [u8], ()>,
+) -> Option<M> {
+    loop {
+        match receive_msg::<_, M>(subscriber) {
+            Ok(x) => return x,
+            Err(ReceiveMsgError::Receive(e)) => {
+                tracing::error!("{e}");
+                return None;
+            }
+            Err(_) => {} // refused and logged
+        }
+    }
+}
+
 /// Receives the next fixed-size state, if any, refusing (and logging) one
 /// of another schema version.
 pub fn receive_state<S: Service, T>(

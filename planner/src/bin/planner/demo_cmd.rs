@@ -27,7 +27,7 @@ use shared_types::ipc::{
 };
 
 use crate::Outcome;
-use crate::ipc_util::{drain_state, next_msg};
+use shared_types::ipc::{drain_state, next_msg};
 
 #[derive(Debug, Args)]
 pub struct DemoArgs {

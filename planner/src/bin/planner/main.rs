@@ -7,7 +7,6 @@ mod bench;
 mod bench_ipc;
 mod demo_cmd;
 mod generate_cmd;
-mod ipc_util;
 mod plan_cmd;
 mod run_cmd;
 mod watch_cmd;
