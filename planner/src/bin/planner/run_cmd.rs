@@ -103,6 +103,8 @@ pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
         .collect::<Result<Vec<_>, _>>()
         .context("attaching the listeners")?;
     let mut wait = TICK;
+    let mut dirty = true;
+    let mut versions: std::collections::HashMap<(u8, u8), u64> = Default::default();
     loop {
         match waitset.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, wait) {
             Ok(WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) => {
@@ -121,18 +123,35 @@ pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
         {
             break;
         }
-        drain_state(&vehicles, |s| world.update_vehicle(&s));
-        drain_state(&stations, |s| world.update_station(&s));
-        drain_state(&swaps, |s| world.update_swap(&s));
+        // Positions alone keep the bridge's state_version: only a new
+        // version, a mission or a swap status can make a new plan due, so
+        // the world is judged (a scenario build) only then, not on every
+        // 10 Hz sample of a large fleet.
+        // (Per sample source, and on any difference: a restarted bridge
+        // counts from 0 again.)
+        drain_state(&vehicles, |s| {
+            dirty |= versions.insert((0, s.sysid), s.state_version) != Some(s.state_version);
+            world.update_vehicle(&s);
+        });
+        drain_state(&stations, |s| {
+            dirty |= versions.insert((1, s.sysid), s.state_version) != Some(s.state_version);
+            world.update_station(&s);
+        });
+        drain_state(&swaps, |s| {
+            dirty = true;
+            world.update_swap(&s);
+        });
         while let Some(m) = next_msg::<MissionMsg>(&missions) {
+            dirty = true;
             world.update_mission(m);
         }
-        let reason = world.replan_reason(&deployment, last.as_ref()).or_else(|| {
-            last_plan_at
-                .is_some_and(|t| t.elapsed() >= period)
-                .then_some(ReplanReason::Periodic)
-        });
+        let periodic = last_plan_at.is_some_and(|t| t.elapsed() >= period);
+        let reason = dirty
+            .then(|| world.replan_reason(&deployment, last.as_ref()))
+            .flatten()
+            .or_else(|| periodic.then_some(ReplanReason::Periodic));
         let Some(reason) = reason else {
+            dirty = false;
             plans.update_connections().ok();
             continue;
         };
@@ -142,6 +161,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
             wait = MIN_PLAN_INTERVAL - t.elapsed();
             continue;
         }
+        dirty = false;
         let (scn, mut snap) = match world.scenario(&deployment) {
             Ok(x) => x,
             Err(e) => {
