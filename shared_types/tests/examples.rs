@@ -96,4 +96,12 @@ fn monitor_logs_what_fake_bridge_publishes() {
         assert!(log.contains(what), "monitor never logged {what:?}:\n{log}");
     }
     assert!(!log.contains("ERROR"), "{log}");
+    // Both processes are gone: remove the domain's management segment, as
+    // the other iceoryx2 tests do, so no shared memory is left behind.
+    let cfg = shared_types::ipc::domain_config(Some(&root), Some(&iox_prefix)).unwrap();
+    // SAFETY: the prefix is unique to this test process, and every node of
+    // the domain belonged to the two children, which have exited.
+    let _ = unsafe {
+        iceoryx2::testing::remove_global_mgmt_segment::<iceoryx2::service::ipc::Service>(&cfg)
+    };
 }
