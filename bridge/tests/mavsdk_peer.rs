@@ -24,7 +24,7 @@ use shared_types::ipc::*;
 
 #[allow(dead_code)] // simulator_binary is for the simulator tests
 mod common;
-use common::ChildGuard;
+use common::{ChildGuard, test_domain, test_node};
 
 const ORIGIN: [f64; 3] = [49.7206839, 13.3680989, 350.0];
 const SYSID: u8 = 1;
@@ -381,13 +381,8 @@ impl Site {
                 .stdout(Stdio::null())
                 .stderr(std::fs::File::create(&bridge_log).unwrap()),
         );
-        let cfg =
-            domain_config(Some(&format!("{}/", iox_root.display())), Some(&iox_prefix)).unwrap();
-        let node = NodeBuilder::new()
-            .config(&cfg)
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<ipc::Service>()
-            .unwrap();
+        let cfg = test_domain(&iox_root, &iox_prefix);
+        let node = test_node(&cfg);
         let names = ServiceNames::new(&deployment.ipc.prefix).unwrap();
         let vehicle_sub = subscriber(
             &vehicle_state_service(&node, &names).unwrap(),

@@ -12,7 +12,7 @@ use planner::live::Deployment;
 use shared_types::ipc::*;
 
 mod common;
-use common::{ChildGuard, simulator_binary};
+use common::{ChildGuard, simulator_binary, test_domain, test_node};
 
 #[test]
 fn bridge_publishes_simulated_fleet() {
@@ -55,13 +55,9 @@ fn bridge_publishes_simulated_fleet() {
             .stderr(std::fs::File::create(&bridge_log).unwrap()),
     );
 
-    let cfg = domain_config(Some(&format!("{}/", iox_root.display())), Some(&iox_prefix)).unwrap();
+    let cfg = test_domain(&iox_root, &iox_prefix);
     let result = {
-        let node = NodeBuilder::new()
-            .config(&cfg)
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<ipc::Service>()
-            .unwrap();
+        let node = test_node(&cfg);
         let names = ServiceNames::new(&deployment.ipc.prefix).unwrap();
         let vehicle_sub = subscriber(
             &vehicle_state_service(&node, &names).unwrap(),

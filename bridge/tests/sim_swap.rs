@@ -16,7 +16,7 @@ use shared_types::ipc::*;
 
 mod common;
 use bridge::execution::GUARD_PLAN_ID;
-use common::{ChildGuard, simulator_binary};
+use common::{ChildGuard, simulator_binary, test_domain, test_node};
 
 const ORIGIN: [f64; 3] = [49.7206839, 13.3680989, 0.0];
 const SPEEDUP: &str = "8";
@@ -172,7 +172,7 @@ fn run(power_cycle: bool, port_offset: u16, with_plan: bool) {
             .stderr(std::fs::File::create(&bridge_log).unwrap()),
     );
 
-    let cfg = domain_config(Some(&format!("{}/", iox_root.display())), Some(&iox_prefix)).unwrap();
+    let cfg = test_domain(&iox_root, &iox_prefix);
     let log = || std::fs::read_to_string(&bridge_log).unwrap_or_default();
     #[derive(Debug, Default)]
     struct Seen {
@@ -192,11 +192,7 @@ fn run(power_cycle: bool, port_offset: u16, with_plan: bool) {
         ..Seen::default()
     };
     {
-        let node = NodeBuilder::new()
-            .config(&cfg)
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<ipc::Service>()
-            .unwrap();
+        let node = test_node(&cfg);
         let names = ServiceNames::new(&deployment.ipc.prefix).unwrap();
         let vehicle_sub = subscriber(
             &vehicle_state_service(&node, &names).unwrap(),

@@ -1,7 +1,7 @@
 //! What the bridge's end-to-end tests share: child processes that are
 //! stopped however a test ends, and the simulator binary to fly against.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command};
 use std::time::{Duration, Instant};
 
@@ -84,4 +84,23 @@ pub fn simulator_binary() -> PathBuf {
     assert!(status.success(), "building droneport-sim failed");
     assert!(sim.exists(), "{} missing", sim.display());
     sim
+}
+
+/// The isolated iceoryx2 domain at `iox_root` with `iox_prefix`, the one
+/// the bridge under test is started in.
+pub fn test_domain(iox_root: &Path, iox_prefix: &str) -> iceoryx2::config::Config {
+    shared_types::ipc::domain_config(Some(&format!("{}/", iox_root.display())), Some(iox_prefix))
+        .unwrap()
+}
+
+/// The test's own node in that domain; signals stay with the harness.
+pub fn test_node(
+    cfg: &iceoryx2::config::Config,
+) -> iceoryx2::prelude::Node<iceoryx2::prelude::ipc::Service> {
+    use iceoryx2::prelude::*;
+    NodeBuilder::new()
+        .config(cfg)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .unwrap()
 }
