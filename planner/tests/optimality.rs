@@ -9,7 +9,7 @@
 //! leg limits met exactly, windows that exactly touch), so the tolerances of
 //! FORMAT.md are exercised, not just the typical case.
 
-use planner::model::{Point, Route, Scenario, Station, Uav};
+use planner::model::{Point, Scenario, Speeds, Station, Uav, VerticalRates};
 use planner::search::{Limits, Planner, Solution};
 use proptest::prelude::*;
 use proptest::test_runner::Config as ProptestConfig;
@@ -33,6 +33,45 @@ type Swaps = Vec<(usize, usize)>;
 fn dist(a: &Point, b: &Point) -> f64 {
     let (dx, dy, dz) = (a.x - b.x, a.y - b.y, a.z - b.z);
     (dx * dx + dy * dy + dz * dz).sqrt()
+}
+
+/// Flight time from `a` to `b` at speeds `v` (FORMAT.md, "The model"):
+/// without vertical rates the 3-D distance over the speed; with them a
+/// mission leg caps each axis (the slower one decides) and a leg to or from
+/// a station (`station`) flies its level and vertical parts one after the
+/// other.
+fn flight_s(a: &Point, b: &Point, v: &Speeds, station: bool) -> f64 {
+    let Some(r) = v.vertical else {
+        return dist(a, b) / v.horizontal_mps;
+    };
+    let level = (a.x - b.x).hypot(a.y - b.y) / v.horizontal_mps;
+    let dz = b.z - a.z;
+    let up_down = if dz > 0.0 {
+        dz / r.climb_mps
+    } else {
+        -dz / r.descent_mps
+    };
+    if station {
+        level + up_down
+    } else {
+        level.max(up_down)
+    }
+}
+
+/// Time from leaving P(k-1) to leaving Pk: the leg at its speeds, then the hold.
+fn leg_s(u: &Uav, k: usize) -> f64 {
+    let r = &u.route;
+    flight_s(&r.points[k - 1], &r.points[k], &r.speeds[k], false) + r.holds[k]
+}
+
+/// Flight times Pk -> station and back, at the speeds of the leg Pk -> Pk+1.
+fn station_legs_s(u: &Uav, k: usize, st: &Station) -> (f64, f64) {
+    let r = &u.route;
+    let v = &r.speeds[k + 1];
+    (
+        flight_s(&r.points[k], &st.position, v, true),
+        flight_s(&st.position, &r.points[k], v, true),
+    )
 }
 
 /// What one UAV's flight with its swaps does at the stations.
@@ -77,7 +116,7 @@ fn check_uav(scn: &Scenario, ui: usize, swaps: &[(usize, usize)]) -> Result<UavF
     let mut next = 0;
     for k in 0..=n {
         if k > 0 {
-            let leg_s = dist(&p[k - 1], &p[k]) / u.speed_mps;
+            let leg_s = leg_s(u, k);
             t += leg_s;
             soc -= leg_s / u.max_flight_time_s;
             lowest_soc = lowest_soc.min(soc);
@@ -91,9 +130,9 @@ fn check_uav(scn: &Scenario, ui: usize, swaps: &[(usize, usize)]) -> Result<UavF
             let si = swaps[next].1;
             next += 1;
             let st = &scn.stations[si];
-            let d = dist(&p[k], &st.position);
-            let to_s = d / u.speed_mps;
+            let (to_s, back_s) = station_legs_s(u, k, st);
             let to_soc = to_s / u.max_flight_time_s;
+            let back_soc = back_s / u.max_flight_time_s;
             if let Some(max) = scn.max_leg_to_station_s
                 && to_s > max + EPS
             {
@@ -110,15 +149,15 @@ fn check_uav(scn: &Scenario, ui: usize, swaps: &[(usize, usize)]) -> Result<UavF
                 ));
             }
             visits.push((si, arrive, ui, k));
-            t = arrive + st.swap_time_s + to_s;
-            soc = 1.0 - to_soc;
+            t = arrive + st.swap_time_s + back_s;
+            soc = 1.0 - back_soc;
             lowest_soc = lowest_soc.min(soc);
             if soc < lim {
                 return Err(format!(
                     "rule 1: uav index {ui} is back at P{k} from station index {si} with SoC {soc}"
                 ));
             }
-            energy += 2.0 * d / u.speed_mps / u.max_flight_time_s;
+            energy += to_soc + back_soc;
         }
     }
     Ok(UavFlight {
@@ -276,18 +315,7 @@ fn oracle(scn: &Scenario) -> Option<(f64, Vec<Swaps>)> {
 
 fn uav(id: u8, speed: f64, tmax: f64, soc: f64, pts: &[[f64; 2]]) -> Uav {
     let points: Vec<Point> = pts.iter().map(|p| Point::new(p[0], p[1], 0.0)).collect();
-    let len = points.len();
-    Uav {
-        id,
-        speed_mps: speed,
-        max_flight_time_s: tmax,
-        soc,
-        route: Route {
-            points,
-            seqs: vec![None; len],
-        },
-        mission: None,
-    }
+    Uav::on_points(id, speed, tmax, soc, points)
 }
 
 fn station(id: u8, pos: [f64; 2], batteries: u32, swap_time_s: f64) -> Station {
@@ -684,15 +712,110 @@ fn build(mut raw: Raw) -> Scenario {
     });
 
     let mut scn = scenario(min_soc, margin_s, max_leg, uavs, stations);
-    while total_combinations(&scn) > MAX_COMBINATIONS {
+    trim(&mut scn);
+    scn
+}
+
+/// Cut routes from the end until the oracle has at most
+/// [`MAX_COMBINATIONS`] combinations.
+fn trim(scn: &mut Scenario) {
+    while total_combinations(scn) > MAX_COMBINATIONS {
         let longest = (0..scn.uavs.len())
             .max_by_key(|&ui| (scn.uavs[ui].route.points.len(), ui))
             .unwrap();
         let r = &mut scn.uavs[longest].route;
         r.points.pop();
         r.seqs.pop();
+        r.speeds.pop();
+        r.holds.pop();
     }
-    scn
+}
+
+/// What PX4 adds to a flat route: vertical rates (m/s), altitudes (tens of
+/// metres) and holds (multiples of 5 s) per route point, per-leg speeds (a
+/// DO_CHANGE_SPEED), and the three points of a RETURN_TO_LAUNCH to P0 (a
+/// climb to 30 m, the return at that altitude, the landing). Lists are
+/// used cyclically over the route points.
+#[derive(Debug, Clone)]
+struct Px4 {
+    rates: Option<(u32, u32)>,
+    alts: Vec<u32>,
+    holds: Vec<u32>,
+    speeds: Vec<Option<u32>>,
+    rtl: bool,
+}
+
+fn px4() -> impl Strategy<Value = Px4> {
+    (
+        prop::option::weighted(0.7, (1..=3u32, 1..=2u32)),
+        prop::collection::vec(0..=3u32, 1..=4),
+        prop::collection::vec(prop_oneof![3 => Just(0u32), 1 => 1..=2u32], 1..=4),
+        prop::collection::vec(
+            prop_oneof![3 => Just(None), 1 => (1..=6u32).prop_map(Some)],
+            1..=4,
+        ),
+        any::<bool>(),
+    )
+        .prop_map(|(rates, alts, holds, speeds, rtl)| Px4 {
+            rates,
+            alts,
+            holds,
+            speeds,
+            rtl,
+        })
+}
+
+/// Give a built scenario PX4's flight: every UAV's route gets the
+/// altitudes, holds, speeds and RTL of `x`, and its battery grows with the
+/// time these add, so that swaps stay needed but possible.
+fn fly_as_px4(scn: &mut Scenario, x: &Px4) {
+    for u in &mut scn.uavs {
+        let flat_s: f64 = (1..u.route.points.len()).map(|k| leg_s(u, k)).sum();
+        u.vertical = x.rates.map(|(c, d)| VerticalRates {
+            climb_mps: f64::from(c),
+            descent_mps: f64::from(d),
+        });
+        let own = Speeds {
+            horizontal_mps: u.speed_mps,
+            vertical: u.vertical,
+        };
+        let cyc = |v: &[u32], k: usize| f64::from(v[k % v.len()]);
+        let r = &mut u.route;
+        r.speeds[0] = own;
+        for k in 1..r.points.len() {
+            r.points[k].z = 10.0 * cyc(&x.alts, k);
+            r.holds[k] = 5.0 * cyc(&x.holds, k);
+            r.speeds[k] = match x.speeds[k % x.speeds.len()] {
+                Some(v) => Speeds {
+                    horizontal_mps: f64::from(v),
+                    ..own
+                },
+                None => own,
+            };
+        }
+        if x.rtl {
+            let (home, last) = (r.points[0], *r.points.last().unwrap());
+            let v = *r.speeds.last().unwrap();
+            let z = last.z.max(home.z + 30.0);
+            for q in [
+                Point::new(last.x, last.y, z),
+                Point::new(home.x, home.y, z),
+                home,
+            ] {
+                if (q - r.points.last().unwrap()).norm() > 0.0 {
+                    r.points.push(q);
+                    r.seqs.push(None);
+                    r.speeds.push(v);
+                    r.holds.push(0.0);
+                }
+            }
+        }
+        let px4_s: f64 = (1..u.route.points.len()).map(|k| leg_s(u, k)).sum();
+        if flat_s > 0.0 {
+            u.max_flight_time_s = (u.max_flight_time_s * px4_s / flat_s).round().max(1.0);
+        }
+    }
+    trim(scn);
 }
 
 /// A tiny random scenario in the local frame: 1..=3 UAVs with 1..=6 route
@@ -700,7 +823,13 @@ fn build(mut raw: Raw) -> Scenario {
 /// 0..=200 m (z = 0), with exact ties in SoC, leg limits and windows
 /// planted often (see [`Soc`], [`MaxLeg`], [`Follow`], [`build`]).
 fn tiny_scenario() -> impl Strategy<Value = Scenario> {
-    raw().prop_map(build)
+    (raw(), prop::option::weighted(0.5, px4())).prop_map(|(raw, px4)| {
+        let mut scn = build(raw);
+        if let Some(x) = px4 {
+            fly_as_px4(&mut scn, &x);
+        }
+        scn
+    })
 }
 
 fn config() -> ProptestConfig {
@@ -725,9 +854,10 @@ fn describe(scn: &Scenario) -> String {
     );
     for u in &scn.uavs {
         let pts: Vec<(f64, f64, f64)> = u.route.points.iter().map(|p| (p.x, p.y, p.z)).collect();
+        let speeds: Vec<f64> = u.route.speeds.iter().map(|v| v.horizontal_mps).collect();
         s.push_str(&format!(
-            "  uav {}: speed {:?} tmax {:?} soc {:?} route {:?}\n",
-            u.id, u.speed_mps, u.max_flight_time_s, u.soc, pts
+            "  uav {}: speed {:?} vertical {:?} tmax {:?} soc {:?} route {:?} holds {:?} speeds {:?}\n",
+            u.id, u.speed_mps, u.vertical, u.max_flight_time_s, u.soc, pts, u.route.holds, speeds
         ));
     }
     for st in &scn.stations {
@@ -1161,6 +1291,9 @@ fn generator_covers_interesting_cases() {
     let samples = 2000;
     let (mut swaps, mut several, mut joint_infeasible, mut contended) = (0, 0, 0, 0);
     let (mut touching, mut soc_tie) = (0, 0);
+    // Optima with swaps whose UAVs climb and descend at their own rates,
+    // hold, change speed mid-route.
+    let (mut vertical, mut holds, mut speed_changes) = (0, 0, 0);
     for _ in 0..samples {
         let scn = strategy.new_tree(&mut runner).unwrap().current();
         // Each UAV's least energy with every station to itself.
@@ -1177,6 +1310,16 @@ fn generator_covers_interesting_cases() {
             None => joint_infeasible += usize::from(alone.iter().all(Option::is_some)),
             Some((e, plan)) => {
                 swaps += usize::from(e > 0.0);
+                let with_swaps = || scn.uavs.iter().zip(&plan).filter(|(_, p)| !p.is_empty());
+                vertical += usize::from(with_swaps().any(|(u, _)| u.vertical.is_some()));
+                holds +=
+                    usize::from(with_swaps().any(|(u, _)| u.route.holds.iter().any(|&h| h > 0.0)));
+                speed_changes += usize::from(with_swaps().any(|(u, _)| {
+                    u.route
+                        .speeds
+                        .iter()
+                        .any(|v| v.horizontal_mps != u.speed_mps)
+                }));
                 several += usize::from(plan.iter().filter(|p| !p.is_empty()).count() > 1);
                 let sum: f64 = alone.iter().flatten().sum();
                 contended += usize::from(e > sum + EPS);
@@ -1192,8 +1335,12 @@ fn generator_covers_interesting_cases() {
         "{samples} scenarios: {swaps} need swaps, {several} of several UAVs, \
          {joint_infeasible} infeasible only jointly, {contended} contended, \
          {touching} with touching windows and {soc_tie} with a UAV at exactly min_soc \
-         in the optimum"
+         in the optimum; optima with swaps of UAVs with vertical rates {vertical}, \
+         holds {holds}, speed changes {speed_changes}"
     );
+    assert!(vertical * 40 >= samples, "{vertical}");
+    assert!(holds * 40 >= samples, "{holds}");
+    assert!(speed_changes * 40 >= samples, "{speed_changes}");
     assert!(swaps * 10 >= samples, "{swaps}");
     assert!(several * 100 >= samples, "{several}");
     assert!(joint_infeasible * 50 >= samples, "{joint_infeasible}");

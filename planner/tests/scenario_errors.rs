@@ -806,22 +806,29 @@ fn mission_current_defaults_to_zero() {
             .seqs
             .clone()
     };
+    // Row 0 is QGroundControl's home row, never a route point; the RTL
+    // after the landing climbs there and lands at home (two points, seq 9).
     let all = vec![
         None,
-        Some(0),
         Some(1),
         Some(2),
         Some(4),
         Some(5),
         Some(7),
         Some(8),
+        Some(9),
+        Some(9),
     ];
     assert_eq!(seqs(&without(GEO, "mission_current = 1")), all);
     assert_eq!(
         seqs(&with(GEO, "mission_current = 1", "mission_current = 0")),
         all
     );
-    assert_eq!(seqs(GEO), [&[None], &all[2..]].concat());
+    assert_eq!(seqs(GEO), all);
+    assert_eq!(
+        seqs(&with(GEO, "mission_current = 1", "mission_current = 2")),
+        [&[None], &all[2..]].concat()
+    );
 }
 
 #[test]

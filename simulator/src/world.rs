@@ -203,7 +203,7 @@ impl World {
 mod tests {
     use super::*;
     use mavlink::dialects::common::{COMMAND_LONG_DATA, MavCmd, MavResult};
-    use planner::model::{Point, Route, Station as PStation, Uav};
+    use planner::model::{Point, Station as PStation, Uav};
 
     const GCS: (u8, u8) = (255, 190);
 
@@ -225,17 +225,13 @@ mod tests {
             min_soc: 0.2,
             safety_margin_s: 0.0,
             max_leg_to_station_s: None,
-            uavs: vec![Uav {
-                id: 1,
-                speed_mps: 5.0,
-                max_flight_time_s: 600.0,
-                soc: 0.5,
-                route: Route {
-                    points: vec![Point::zeros(), Point::new(20.0, 0.0, 10.0)],
-                    seqs: vec![None, None],
-                },
-                mission: None,
-            }],
+            uavs: vec![Uav::on_points(
+                1,
+                5.0,
+                600.0,
+                0.5,
+                vec![Point::zeros(), Point::new(20.0, 0.0, 10.0)],
+            )],
             stations: vec![PStation {
                 id: 201,
                 position: Point::new(20.0, 0.0, 0.0),

@@ -12,13 +12,13 @@ use shared_types::PlanStatus;
 fn scenario_with(
     dir: &Path,
     plan_file: &Path,
-    home: [f64; 2],
+    home: [f64; 3],
     flight_time_s: f64,
 ) -> std::path::PathBuf {
     let text = format!(
         r#"
 frame = "geodetic"
-origin = [{lat}, {lon}, 0.0]
+origin = [{lat}, {lon}, {alt}]
 [planner]
 min_soc = 0.2
 safety_margin_s = 30.0
@@ -37,6 +37,7 @@ swap_time_s = 60.0
 "#,
         lat = home[0],
         lon = home[1],
+        alt = home[2],
         mission = plan_file.display()
     );
     let path = dir.join("qgc.toml");
@@ -48,16 +49,26 @@ swap_time_s = 60.0
 fn survey_plan_file_is_flown_and_planned() {
     let dir = tempfile::tempdir().unwrap();
     let plan = shared_dir().join("fixtures/qgc/survey_ntis.plan");
-    // A 3-minute battery cannot fly the whole survey: swaps are needed.
-    let path = scenario_with(dir.path(), &plan, [49.7264679, 13.3508748], 180.0);
+    // A 3-minute battery cannot fly the whole survey: swaps are needed. The
+    // origin is the plan's home, at its AMSL altitude (345 m).
+    let path = scenario_with(dir.path(), &plan, [49.7264679, 13.3508748, 345.0], 180.0);
     let scn = planner::scenario::load(&path).unwrap();
     let route = &scn.uavs[0].route;
     // Take-off (seq 1) and the survey's 28 waypoints; its 9 camera-trigger
     // items (DO_SET_CAM_TRIGG_DIST at seqs 3, 5, 10, .., 38), the camera mode
-    // item and the RTL are not route points.
-    assert_eq!(route.points.len(), 1 + 1 + 28);
+    // item are not route points. The RTL (seq 39) is flown: up to 60 m above
+    // home, over home, the landing at plannedHomePosition.
+    assert_eq!(route.points.len(), 1 + 1 + 28 + 3);
     assert_eq!(route.seqs[1], Some(1));
     assert_eq!(route.seqs[29], Some(37));
+    assert_eq!(route.seqs[30..], [Some(39); 3]);
+    let home = scn.uavs[0].home;
+    assert!(
+        home.norm() < 1e-6,
+        "plannedHomePosition is the origin: {home:?}"
+    );
+    assert!((route.points[31] - planner::model::Point::new(0.0, 0.0, 60.0)).norm() < 1e-6);
+    assert_eq!(route.points[32], home);
     for trigger in [3, 5, 10, 15, 20, 25, 30, 35, 38] {
         assert!(
             !route.seqs.contains(&Some(trigger)),
@@ -81,7 +92,7 @@ fn survey_plan_file_is_flown_and_planned() {
 fn route_rule_on_qgroundcontrols_sample() {
     let dir = tempfile::tempdir().unwrap();
     let plan = shared_dir().join("fixtures/qgc/qgroundcontrol_sample.plan");
-    let path = scenario_with(dir.path(), &plan, [47.3977424, 8.545599], 1200.0);
+    let path = scenario_with(dir.path(), &plan, [47.3977424, 8.545599, 488.103], 1200.0);
     let scn = planner::scenario::load(&path).unwrap();
     let seqs: Vec<u16> = scn.uavs[0].route.seqs.iter().flatten().copied().collect();
     // Items 2, 4, 6, 8, 12, 14, 15 are DO_* / camera / ROI commands in the
@@ -100,7 +111,7 @@ fn route_rule_on_qgroundcontrols_sample() {
 fn structure_scan_is_refused_with_the_reason() {
     let dir = tempfile::tempdir().unwrap();
     let plan = shared_dir().join("fixtures/qgc/scan_ntis.plan");
-    let path = scenario_with(dir.path(), &plan, [49.7264679, 13.3508748], 600.0);
+    let path = scenario_with(dir.path(), &plan, [49.7264679, 13.3508748, 345.0], 600.0);
     let err = planner::scenario::load(&path).unwrap_err().to_string();
     assert!(
         err.contains("uav[0] (id 1).mission") && err.contains("StructureScan"),

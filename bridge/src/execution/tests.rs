@@ -394,7 +394,7 @@ fn swap_status_is_reported_once_per_change_and_at_the_end() {
 
 #[test]
 fn reserve_guard_acts_only_when_the_mission_cannot_finish_and_the_reserve_is_near() {
-    use planner::model::{Point, Route, Scenario, Station, Uav};
+    use planner::model::{Point, Scenario, Station, Uav};
     // 5 m/s, 600 s a pack: 0.1 SoC per 300 m. A 1500 m mission left
     // (0.5 SoC); stations 150 m (0.05) and 600 m (0.2) away.
     let scn = |soc: f64, batteries: u32| Scenario {
@@ -403,16 +403,16 @@ fn reserve_guard_acts_only_when_the_mission_cannot_finish_and_the_reserve_is_nea
         min_soc: 0.2,
         safety_margin_s: 30.0,
         max_leg_to_station_s: None,
-        uavs: vec![Uav {
-            id: 1,
-            speed_mps: 5.0,
-            max_flight_time_s: 600.0,
-            soc,
-            route: Route {
-                points: vec![Point::new(0.0, 0.0, 30.0), Point::new(1500.0, 0.0, 30.0)],
-                seqs: vec![None, Some(1)],
-            },
-            mission: None,
+        uavs: vec![{
+            let mut u = Uav::on_points(
+                1,
+                5.0,
+                600.0,
+                soc,
+                vec![Point::new(0.0, 0.0, 30.0), Point::new(1500.0, 0.0, 30.0)],
+            );
+            u.route.seqs = vec![None, Some(1)];
+            u
         }],
         stations: vec![
             Station {

@@ -181,6 +181,7 @@ fn draw_uav(rng: &mut ChaCha8Rng, i: usize, p: &RandomParams) -> UavEntry {
         mission: None,
         mission_current: None,
         waypoints: Some(waypoints),
+        ..UavEntry::default()
     }
 }
 

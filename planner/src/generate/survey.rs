@@ -114,6 +114,7 @@ pub fn survey(p: &SurveyParams) -> Result<Generated, String> {
             mission: Some(file_name.clone()),
             mission_current: Some(0),
             waypoints: None,
+            ..UavEntry::default()
         });
         missions.push((file_name, items));
     }

@@ -177,7 +177,7 @@ impl WorldModel {
             let has_route = m
                 .items
                 .iter()
-                .any(|it| it.seq >= current && crate::scenario::is_route_point(it));
+                .any(|it| it.seq >= current && crate::model::route::is_route_point(it));
             if !has_route || current > last_seq {
                 continue; // nothing left to fly
             }
@@ -192,6 +192,7 @@ impl WorldModel {
                 mission: Some(name),
                 mission_current: Some(i64::from(current)),
                 waypoints: None,
+                ..UavEntry::default()
             });
             snap.vehicles.push((v.sysid, m.mission_version, soc));
             snap.state_version = snap.state_version.max(s.state_version);

@@ -3,6 +3,7 @@
 //! [`Scenario`] and asks it the same questions, so their numbers agree.
 
 pub mod geo;
+pub mod route;
 mod simulate;
 
 pub use simulate::{Arrival, SwapTiming, Trace, Violation, simulate, validate};
@@ -40,29 +41,116 @@ pub struct Scenario {
 pub struct Uav {
     /// MAVLink system id.
     pub id: u8,
+    /// Horizontal speed (PX4's MPC_XY_CRUISE), until a DO_CHANGE_SPEED.
     pub speed_mps: f64,
+    /// Climb and descent rates; `None`: legs take their 3-D distance / speed.
+    pub vertical: Option<VerticalRates>,
     /// Flight time on one full battery.
     pub max_flight_time_s: f64,
     /// State of charge now, 0..=1.
     pub soc: f64,
     pub route: Route,
+    /// Where RETURN_TO_LAUNCH flies (the route already holds its points).
+    pub home: Point,
     /// The whole mission as loaded (route points and DO_* items alike), kept
     /// because executing a plan must resume with the mission's own items.
     pub mission: Option<Vec<MissionItem>>,
 }
 
-/// P0 (where the UAV is now) followed by the route points still to reach.
+/// Vertical rates of a multicopter: PX4 climbs and descends at its own
+/// rates, whatever the horizontal speed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VerticalRates {
+    pub climb_mps: f64,
+    pub descent_mps: f64,
+}
+
+/// The speeds in force on one leg: DO_CHANGE_SPEED changes them mid-mission.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Speeds {
+    pub horizontal_mps: f64,
+    pub vertical: Option<VerticalRates>,
+}
+
+/// Which way a leg is flown (FORMAT.md, "The model").
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LegShape {
+    /// A mission leg: one straight line, each axis at most its own speed.
+    Straight,
+    /// To a station: level first, then down onto the pad (PX4 lands vertically).
+    LevelThenVertical,
+    /// From a station: up first (PX4 takes off vertically), then level.
+    VerticalThenLevel,
+}
+
+impl Speeds {
+    /// Flight time from `a` to `b` flown as `shape`.
+    ///
+    /// ```
+    /// use planner::model::{LegShape, Point, Speeds, VerticalRates};
+    /// let v = Speeds { horizontal_mps: 5.0, vertical: Some(VerticalRates { climb_mps: 1.5, descent_mps: 1.0 }) };
+    /// let (pad, over) = (Point::new(0.0, 0.0, 0.0), Point::new(100.0, 0.0, 50.0));
+    /// assert_eq!(v.leg_time(&over, &pad, LegShape::LevelThenVertical), 20.0 + 50.0);
+    /// assert_eq!(v.leg_time(&pad, &over, LegShape::Straight), 50.0 / 1.5);
+    /// let flat = Speeds { vertical: None, ..v };
+    /// assert_eq!(flat.leg_time(&pad, &Point::new(30.0, 40.0, 0.0), LegShape::Straight), 10.0);
+    /// ```
+    pub fn leg_time(&self, a: &Point, b: &Point, shape: LegShape) -> f64 {
+        let Some(r) = self.vertical else {
+            return (b - a).norm() / self.horizontal_mps;
+        };
+        let horizontal = (b.xy() - a.xy()).norm() / self.horizontal_mps;
+        let dz = b.z - a.z;
+        let vertical = if dz > 0.0 {
+            dz / r.climb_mps
+        } else {
+            -dz / r.descent_mps
+        };
+        match shape {
+            LegShape::Straight => horizontal.max(vertical),
+            LegShape::LevelThenVertical | LegShape::VerticalThenLevel => horizontal + vertical,
+        }
+    }
+}
+
+/// P0 (where the UAV is now) followed by the route points still to reach,
+/// with the speeds and holds PX4 flies them with.
 #[derive(Debug, Clone, Default)]
 pub struct Route {
     pub points: Vec<Point>,
     /// Mission seq of each point; `None` for P0 and inline waypoints.
     pub seqs: Vec<Option<u16>>,
+    /// `speeds[k]`: in force on the leg P(k-1) -> Pk (`speeds[0]`: the UAV's own).
+    pub speeds: Vec<Speeds>,
+    /// `holds[k]`: seconds spent at Pk before it is left (0 at P0).
+    pub holds: Vec<f64>,
+    /// What of the mission the route does not budget (see [`route::mission_route`]).
+    pub notes: Vec<route::RouteNote>,
 }
 
 impl Route {
+    /// Points flown one after another at constant speeds, with no holds
+    /// (inline waypoints, generated and test routes).
+    pub fn straight(points: Vec<Point>, speeds: Speeds) -> Route {
+        let n = points.len();
+        Route {
+            points,
+            seqs: vec![None; n],
+            speeds: vec![speeds; n],
+            holds: vec![0.0; n],
+            notes: Vec::new(),
+        }
+    }
+
     /// Index of the last route point Pn (0 when nothing is left to fly).
     pub fn last(&self) -> usize {
         self.points.len().saturating_sub(1)
+    }
+
+    /// Speeds in force on leaving Pk: those of the leg Pk -> Pk+1, which a
+    /// swap from Pk flies to the station and back.
+    pub fn departure_speeds(&self, k: usize) -> Speeds {
+        self.speeds[(k + 1).min(self.last())]
     }
 }
 
@@ -79,28 +167,75 @@ pub struct Station {
 }
 
 impl Uav {
-    /// Flight time of a distance, seconds.
-    pub fn flight_time(&self, distance_m: f64) -> f64 {
-        distance_m / self.speed_mps
+    /// A UAV flying `points` (P0 first) at one speed, no vertical rates,
+    /// holds or mission: generated and test scenarios.
+    ///
+    /// ```
+    /// use planner::model::{Point, Uav};
+    /// let u = Uav::on_points(1, 5.0, 600.0, 1.0, vec![Point::zeros(), Point::new(50.0, 0.0, 0.0)]);
+    /// assert_eq!(u.leg_time(1), 10.0);
+    /// ```
+    pub fn on_points(
+        id: u8,
+        speed_mps: f64,
+        max_flight_time_s: f64,
+        soc: f64,
+        points: Vec<Point>,
+    ) -> Uav {
+        let home = points.first().copied().unwrap_or_else(Point::zeros);
+        Uav {
+            id,
+            speed_mps,
+            vertical: None,
+            max_flight_time_s,
+            soc,
+            route: Route::straight(
+                points,
+                Speeds {
+                    horizontal_mps: speed_mps,
+                    vertical: None,
+                },
+            ),
+            home,
+            mission: None,
+        }
     }
 
-    /// SoC used by a flight of that many seconds.
+    /// The UAV's own speeds, before any DO_CHANGE_SPEED.
+    pub fn own_speeds(&self) -> Speeds {
+        Speeds {
+            horizontal_mps: self.speed_mps,
+            vertical: self.vertical,
+        }
+    }
+
+    /// SoC used by that many seconds in the air (flying or holding).
     pub fn soc_use(&self, seconds: f64) -> f64 {
         seconds / self.max_flight_time_s
     }
 
-    /// Flight time of leg P(k-1) -> Pk; 0 for k = 0.
+    /// Time from leaving P(k-1) to leaving Pk: the leg and the hold at Pk;
+    /// 0 for k = 0.
     pub fn leg_time(&self, k: usize) -> f64 {
         if k == 0 {
             return 0.0;
         }
-        let p = &self.route.points;
-        self.flight_time((p[k] - p[k - 1]).norm())
+        let r = &self.route;
+        r.speeds[k].leg_time(&r.points[k - 1], &r.points[k], LegShape::Straight) + r.holds[k]
     }
 
-    /// One-way flight time from Pk to a station.
+    /// One-way flight time from Pk (after its hold) to a station.
     pub fn time_to_station(&self, k: usize, station: &Station) -> f64 {
-        self.flight_time((self.route.points[k] - station.position).norm())
+        let r = &self.route;
+        r.departure_speeds(k)
+            .leg_time(&r.points[k], &station.position, LegShape::LevelThenVertical)
+    }
+
+    /// Flight time back from a station to Pk after the swap.
+    pub fn time_from_station(&self, k: usize, station: &Station) -> f64 {
+        let r = &self.route;
+        r.departure_speeds(k)
+            .leg_time(&station.position, &r.points[k], LegShape::VerticalThenLevel)
     }
 
     /// Arrival time at Pn without swaps.

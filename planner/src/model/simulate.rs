@@ -96,11 +96,13 @@ pub fn simulate(scn: &Scenario, uav: usize, swaps: &[(usize, usize)]) -> Trace {
             let st = &scn.stations[si];
             let to_t = u.time_to_station(k, st);
             let to_soc = u.soc_use(to_t);
+            let back_t = u.time_from_station(k, st);
+            let back_soc = u.soc_use(back_t);
             let arrive = t + to_t;
             let soc_st = soc - to_soc;
             arrivals.push((Arrival::Station { k, station: si }, arrive, soc_st));
             let end = arrive + st.swap_time_s;
-            let resume = end + to_t;
+            let resume = end + back_t;
             out.push(SwapTiming {
                 k,
                 station: si,
@@ -109,11 +111,11 @@ pub fn simulate(scn: &Scenario, uav: usize, swaps: &[(usize, usize)]) -> Trace {
                 swap_end_s: end,
                 resume_s: resume,
                 soc_at_station: soc_st,
-                energy_soc: 2.0 * to_soc,
+                energy_soc: to_soc + back_soc,
                 to_station_s: to_t,
             });
             t = resume;
-            soc = 1.0 - to_soc;
+            soc = 1.0 - back_soc;
             arrivals.push((Arrival::Back { k, station: si }, t, soc));
         }
     }
@@ -280,7 +282,7 @@ pub fn validate(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::{Point, Route, Station, Uav};
+    use crate::model::{Point, Station, Uav};
 
     /// One UAV flying east at 1 m/s on a 100 s battery, a station 5 m north
     /// of P2, margins of 10 s.
@@ -295,17 +297,7 @@ mod tests {
             min_soc: 0.2,
             safety_margin_s: 10.0,
             max_leg_to_station_s: None,
-            uavs: vec![Uav {
-                id: 1,
-                speed_mps: 1.0,
-                max_flight_time_s: 100.0,
-                soc: 1.0,
-                route: Route {
-                    seqs: vec![None; points.len()],
-                    points,
-                },
-                mission: None,
-            }],
+            uavs: vec![Uav::on_points(1, 1.0, 100.0, 1.0, points)],
             stations: vec![Station {
                 id: 201,
                 position: Point::new(60.0, 5.0, 0.0),

@@ -6,11 +6,14 @@
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
-use shared_types::{MavCmd, MavFrame, MissionItem};
+use shared_types::MissionItem;
 
-use crate::mission::{MissionFileError, load_mission};
+use crate::mission::{Mission, MissionFileError, MissionFormat, load_mission};
 use crate::model::geo::{EnuFrame, valid_position};
-use crate::model::{Point, Route, Scenario, Station, Uav};
+use crate::model::route::{
+    RTL_RETURN_ALT_M, RouteRules, is_home_row, is_route_point, item_position, mission_route,
+};
+use crate::model::{Point, Route, Scenario, Speeds, Station, Uav, VerticalRates};
 
 /// Coordinates of every position in a scenario file.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -49,7 +52,7 @@ pub struct PlannerSection {
 }
 
 /// One `[[uav]]`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct UavEntry {
     pub id: i64,
@@ -63,6 +66,18 @@ pub struct UavEntry {
     pub mission_current: Option<i64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub waypoints: Option<Vec<Vec<f64>>>,
+    /// Vertical rates (both or neither): PX4's MPC_TKO_SPEED / MPC_Z_V_AUTO_UP
+    /// and MPC_Z_V_AUTO_DN / MPC_LAND_SPEED.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub climb_mps: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub descent_mps: Option<f64>,
+    /// Where RETURN_TO_LAUNCH flies; default: the mission's home, else `position`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub home: Option<Vec<f64>>,
+    /// RTL_RETURN_ALT above home; default 60 m, PX4's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rtl_return_alt_m: Option<f64>,
 }
 
 /// One `[[station]]`.
@@ -114,13 +129,17 @@ pub enum MissionSource<'a> {
 }
 
 impl MissionSource<'_> {
-    fn get(&self, name: &str) -> Result<Vec<MissionItem>, MissionFileError> {
+    fn get(&self, name: &str) -> Result<Mission, MissionFileError> {
         match self {
-            MissionSource::Dir(dir) => load_mission(&dir.join(name)).map(|m| m.items),
+            MissionSource::Dir(dir) => load_mission(&dir.join(name)),
             MissionSource::Memory(list) => list
                 .iter()
                 .find(|(n, _)| n == name)
-                .map(|(_, items)| items.clone())
+                .map(|(_, items)| Mission {
+                    items: items.clone(),
+                    home: None,
+                    format: MissionFormat::Wpl,
+                })
                 .ok_or_else(|| MissionFileError::Read {
                     path: PathBuf::from(name),
                     source: std::io::Error::new(
@@ -370,7 +389,30 @@ pub fn build(
             cx.positive(&format!("{what}.max_flight_time_s"), u.max_flight_time_s)?;
         let soc = cx.fraction(&format!("{what}.soc"), u.soc)?;
         let p0 = frame.point(&cx, &format!("{what}.position"), &u.position)?;
-        let (route, mission) = match (&u.mission, &u.waypoints) {
+        let vertical = match (u.climb_mps, u.descent_mps) {
+            (None, None) => None,
+            (Some(climb), Some(descent)) => Some(VerticalRates {
+                climb_mps: cx.positive(&format!("{what}.climb_mps"), climb)?,
+                descent_mps: cx.positive(&format!("{what}.descent_mps"), descent)?,
+            }),
+            (Some(_), None) | (None, Some(_)) => {
+                return Err(cx.err(what, "give both climb_mps and descent_mps, or neither"));
+            }
+        };
+        let own = Speeds {
+            horizontal_mps: speed_mps,
+            vertical,
+        };
+        let rtl_return_alt_m = cx.non_negative(
+            &format!("{what}.rtl_return_alt_m"),
+            u.rtl_return_alt_m.unwrap_or(RTL_RETURN_ALT_M),
+        )?;
+        let home = u
+            .home
+            .as_ref()
+            .map(|h| frame.point(&cx, &format!("{what}.home"), h))
+            .transpose()?;
+        let (route, mission, home) = match (&u.mission, &u.waypoints) {
             (Some(_), Some(_)) | (None, None) => {
                 return Err(cx.err(
                     what,
@@ -394,8 +436,7 @@ pub fn build(
                 for (j, w) in wps.iter().enumerate() {
                     points.push(frame.point(&cx, &format!("{what}.waypoints[{j}]"), w)?);
                 }
-                let seqs = vec![None; points.len()];
-                (Route { points, seqs }, None)
+                (Route::straight(points, own), None, home.unwrap_or(p0))
             }
             (Some(file_name), None) => {
                 let Frame::Geodetic(enu, origin) = &frame else {
@@ -405,13 +446,14 @@ pub fn build(
                     ));
                 };
                 let field = format!("{what}.mission");
-                let items = missions
+                let mission = missions
                     .get(file_name)
                     .map_err(|source| LoadError::Mission {
                         path: path.to_path_buf(),
                         field: field.clone(),
                         source: Box::new(source),
                     })?;
+                let items = mission.items;
                 if !items.iter().any(is_route_point) {
                     return Err(cx.err(
                         field,
@@ -427,21 +469,38 @@ pub fn build(
                         format!("expected a mission seq in 0..={last}, got {cur}"),
                     ));
                 }
-                let mut points = vec![p0];
-                let mut seqs = vec![None];
-                for (seq, [lat, lon, alt]) in mission_route(&items, cur as u16, origin[2]) {
-                    points.push(enu.to_local(lat, lon, alt));
-                    seqs.push(Some(seq));
-                }
-                (Route { points, seqs }, Some(items))
+                let place = |it: &MissionItem| {
+                    let [lat, lon, alt] = item_position(it, origin[2]);
+                    enu.to_local(lat, lon, alt)
+                };
+                // The mission's own home: QGroundControl's home row in a
+                // .waypoints file, plannedHomePosition (AMSL) in a .plan.
+                let mission_home = if is_home_row(&items) {
+                    Some(place(&items[0]))
+                } else {
+                    mission
+                        .home
+                        .filter(|h| valid_position(h[0], h[1], h[2]))
+                        .map(|[lat, lon, alt]| enu.to_local(lat, lon, alt - origin[2]))
+                };
+                let home = home.or(mission_home).unwrap_or(p0);
+                let rules = RouteRules {
+                    own,
+                    home,
+                    rtl_return_alt_m,
+                };
+                let route = mission_route(&items, cur as u16, p0, &rules, place);
+                (route, Some(items), home)
             }
         };
         uavs.push(Uav {
             id,
             speed_mps,
+            vertical,
             max_flight_time_s,
             soc,
             route,
+            home,
             mission,
         });
     }
@@ -463,33 +522,4 @@ pub fn build(
         uavs,
         stations,
     })
-}
-
-/// FORMAT.md's route rule, apart from `seq >= mission_current`.
-pub fn is_route_point(it: &MissionItem) -> bool {
-    MavCmd::ROUTE.contains(&it.command)
-        && MavFrame::ROUTE.contains(&it.frame)
-        && valid_position(it.lat(), it.lon(), it.alt())
-}
-
-/// Route points P1..Pn of a mission as `(seq, [lat, lon, alt above origin])`.
-/// AMSL frames subtract the origin's altitude; relative and terrain frames
-/// are taken as they are (there is no terrain model).
-pub fn mission_route(
-    items: &[MissionItem],
-    mission_current: u16,
-    origin_alt: f64,
-) -> Vec<(u16, [f64; 3])> {
-    items
-        .iter()
-        .filter(|it| it.seq >= mission_current && is_route_point(it))
-        .map(|it| {
-            let alt = if MavFrame::AMSL.contains(&it.frame) {
-                it.alt() - origin_alt
-            } else {
-                it.alt()
-            };
-            (it.seq, [it.lat(), it.lon(), alt])
-        })
-        .collect()
 }

@@ -111,6 +111,7 @@ fn station_reasons(scn: &Scenario, ui: usize, k: usize, soc: f64) -> String {
     for st in &scn.stations {
         let to_t = u.time_to_station(k, st);
         let to_soc = u.soc_use(to_t);
+        let back_soc = u.soc_use(u.time_from_station(k, st));
         let why = if st.batteries == 0 {
             "no charged batteries".to_string()
         } else if scn
@@ -121,8 +122,8 @@ fn station_reasons(scn: &Scenario, ui: usize, k: usize, soc: f64) -> String {
                 "{to_t:.1} s away, over max_leg_to_station_s {}",
                 scn.max_leg_to_station_s.unwrap_or_default()
             )
-        } else if 1.0 - to_soc < scn.min_soc - SOC_EPS {
-            format!("{to_soc:.4} SoC away, too far to fly back even on a full battery")
+        } else if 1.0 - back_soc < scn.min_soc - SOC_EPS {
+            format!("{back_soc:.4} SoC away, too far to fly back even on a full battery")
         } else {
             format!(
                 "needs {to_soc:.4} SoC, {:.4} above min_soc left",

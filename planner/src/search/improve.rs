@@ -32,7 +32,7 @@ pub fn uav_windows(scn: &Scenario, t: &UavTable, opts: &[u32], out: &mut Vec<(u1
         let st = &scn.stations[o.station as usize];
         let arrive = t.cum_t[o.k as usize] + delay + o.to_t;
         out.push((o.station, scn.window(st, arrive)));
-        delay += 2.0 * o.to_t + st.swap_time_s;
+        delay += o.to_t + o.back_t + st.swap_time_s;
     }
 }
 

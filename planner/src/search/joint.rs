@@ -649,7 +649,7 @@ impl Scratch {
                 value: o.value(),
                 energy: o.energy,
                 arrive,
-                delay: st.delay + 2.0 * o.to_t + station.swap_time_s,
+                delay: st.delay + o.to_t + o.back_t + station.swap_time_s,
             };
             return Scan::Found(pos, c);
         }

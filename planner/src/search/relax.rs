@@ -24,11 +24,14 @@ pub struct SwapOption {
     pub station: u16,
     /// One-way flight time Pk -> station.
     pub to_t: f64,
+    /// Flight time back, station -> Pk (longer than `to_t` where PX4 takes
+    /// off slower than it lands).
+    pub back_t: f64,
     /// Round-trip SoC: the objective's share of this swap.
     pub energy: f64,
     /// C[k] + one-way SoC: reachable from a state whose budget is at least this.
     pub need: f64,
-    /// Budget of the state after the swap: C[k] + (1 - to_soc) - min_soc + eps.
+    /// Budget of the state after the swap: C[k] + (1 - back_soc) - min_soc + eps.
     pub budget: f64,
     /// Least energy for the UAV alone to finish after this swap (inf: cannot).
     pub h: f64,
@@ -143,16 +146,19 @@ pub fn relax_uav(scn: &Scenario, ui: usize) -> UavTable {
                 continue;
             }
             let to_soc = u.soc_use(to_t);
-            if 1.0 - to_soc < lim {
+            let back_t = u.time_from_station(k, st);
+            let back_soc = u.soc_use(back_t);
+            if 1.0 - back_soc < lim {
                 continue; // could not even fly back to Pk on a fresh battery
             }
             options.push(SwapOption {
                 k: k as u32,
                 station: si as u16,
                 to_t,
-                energy: 2.0 * to_soc,
+                back_t,
+                energy: to_soc + back_soc,
                 need: c_k + to_soc,
-                budget: c_k + (1.0 - to_soc) - scn.min_soc + SOC_EPS,
+                budget: c_k + (1.0 - back_soc) - scn.min_soc + SOC_EPS,
                 h: f64::INFINITY,
                 h_swaps: u32::MAX,
             });
