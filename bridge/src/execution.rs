@@ -5,7 +5,7 @@
 
 use std::collections::VecDeque;
 
-use planner::live::Deployment;
+use droneport_model::deployment::Deployment;
 use shared_types::PlanStatus;
 use shared_types::ipc::{MissionMsg, PlanMsg, SwapStatus, VehicleState};
 
@@ -173,10 +173,10 @@ pub const RESERVE_MARGIN: f64 = 0.03;
 /// still reach a station above it is sent to the station it reaches with
 /// the most charge left, among those with a charged battery and a free
 /// pad (`free`), at once (a leave-now swap). Judged with the planning
-/// model on the live scenario (`planner::live::WorldModel::scenario`).
+/// model on the live scenario (`droneport_model::live::WorldModel::scenario`).
 /// Returns that station's id.
 pub fn reserve_guard(
-    scn: &planner::model::Scenario,
+    scn: &droneport_model::Scenario,
     uav: u8,
     free: impl Fn(u8) -> bool,
 ) -> Option<u8> {

@@ -215,7 +215,10 @@ mod tests {
     #[test]
     fn slots_charge_and_version() {
         let mut counter = StateCounter::default();
-        let mut st = StationTracker::new(201, planner::live::BridgeConfig::default().charged_pct);
+        let mut st = StationTracker::new(
+            201,
+            droneport_model::deployment::BridgeConfig::default().charged_pct,
+        );
         let s0 = st.state(0, &mut counter);
         assert_eq!((s0.slots, s0.charged, s0.state_version), (0, 0, 1));
         for (slot, pct) in [(0, 100), (1, 96), (2, 40), (5, 95)] {

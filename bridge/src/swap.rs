@@ -32,9 +32,9 @@
 //! commands once the vehicle reports reaching Pk again, i.e. exactly where
 //! the leg Pk -> Pk+1 starts, so nothing is triggered on the transit back.
 
+use droneport_model::deployment::{OnFailure, SwapTimeoutsConfig};
+use droneport_model::geo::EnuFrame;
 use mavlink::dialects::common::MavMessage;
-use planner::live::{OnFailure, SwapTimeoutsConfig};
-use planner::model::geo::EnuFrame;
 use shared_types::ipc::VehicleState;
 pub use shared_types::ipc::{SafeAction, SwapPhase};
 use shared_types::{MavCmd as Cmd, MavFrame, MissionItem};
@@ -262,7 +262,7 @@ pub fn check_soc(
             .iter()
             .filter(|it| it.seq >= view.mission_seq && it.seq <= pk && is_route_item(it))
         {
-            let (lat, lon) = if planner::model::geo::valid_position(it.lat(), it.lon(), 0.0) {
+            let (lat, lon) = if droneport_model::geo::valid_position(it.lat(), it.lon(), 0.0) {
                 (it.lat(), it.lon())
             } else {
                 // A take-off without a position climbs where it is.

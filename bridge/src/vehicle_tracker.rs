@@ -8,8 +8,8 @@
 //! `state_version` from the bridge-wide [`StateCounter`] the next time the
 //! state is read; position updates alone do not.
 
+use droneport_model::geo::EnuFrame;
 use mavlink::dialects::common::{MavAutopilot, MavMessage, MavModeFlag};
-use planner::model::geo::EnuFrame;
 use shared_types::ipc::{MissionMsg, VehicleState};
 
 use crate::StateCounter;

@@ -15,10 +15,10 @@ use std::process::{Child, ChildStdin, Command, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
+use droneport_model::deployment::Deployment;
+use droneport_model::geo::EnuFrame;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use planner::live::Deployment;
-use planner::model::geo::EnuFrame;
 use shared_types::MissionItem;
 use shared_types::ipc::*;
 

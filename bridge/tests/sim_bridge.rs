@@ -7,8 +7,8 @@ use std::collections::BTreeMap;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use droneport_model::deployment::Deployment;
 use iceoryx2::prelude::*;
-use planner::live::Deployment;
 use shared_types::ipc::*;
 
 mod common;
@@ -16,7 +16,7 @@ use common::{ChildGuard, simulator_binary, test_domain, test_node};
 
 #[test]
 fn bridge_publishes_simulated_fleet() {
-    let scenario = planner::generate::builtin_survey().expect("built-in survey");
+    let scenario = droneport_model::survey::builtin_survey().expect("built-in survey");
     let pid = std::process::id();
     let vehicle_port = 20000 + (pid % 2000) as u16 * 10;
     let station_port = vehicle_port + 5;

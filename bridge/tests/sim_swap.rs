@@ -9,9 +9,9 @@ use std::path::{Path as FsPath, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use droneport_model::deployment::Deployment;
+use droneport_model::geo::EnuFrame;
 use iceoryx2::prelude::*;
-use planner::live::Deployment;
-use planner::model::geo::EnuFrame;
 use shared_types::ipc::*;
 
 mod common;
@@ -34,7 +34,7 @@ fn wpl(seq: u16, frame: u8, cmd: u16, p: [f64; 4], pos: [f64; 3]) -> String {
 /// station 5 m beside W3 (seq 4), so the optimal swap is there.
 fn write_scenario(dir: &FsPath) -> PathBuf {
     let enu = EnuFrame::new(ORIGIN);
-    let g = |x: f64, y: f64, z: f64| enu.to_geodetic(&planner::model::Point::new(x, y, z));
+    let g = |x: f64, y: f64, z: f64| enu.to_geodetic(&droneport_model::Point::new(x, y, z));
     let wp = [0.0; 4];
     let mut w = String::from("QGC WPL 110\n");
     w += &wpl(0, 3, 22, wp, g(0.0, 0.0, 20.0));
@@ -102,7 +102,7 @@ fn swap_with_power_cycle_resumes_at_pk() {
 fn run(power_cycle: bool, port_offset: u16, with_plan: bool) {
     let dir = tempfile::tempdir().unwrap();
     let scenario_path = write_scenario(dir.path());
-    let scenario = planner::scenario::load(&scenario_path).expect("scenario");
+    let scenario = droneport_model::scenario::load(&scenario_path).expect("scenario");
     let sol = planner::search::solve(&scenario, planner::search::Limits::default());
     assert_eq!(
         sol.status,

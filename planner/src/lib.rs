@@ -1,8 +1,7 @@
 //! Battery-swap planning for UAV fleets on Droneport stations.
 //!
-//! - [`scenario`]: scenario files (FORMAT.md) in, a validated [`model::Scenario`] out.
-//! - [`mission`]: QGC WPL 110 and QGroundControl `.plan` mission files.
-//! - [`model`]: the planning model itself, used by everything else.
+//! - [`model`] (the `droneport-model` crate, also as [`scenario`] and
+//!   [`mission`]): the planning model, used by everything else.
 //! - [`search`]: the proven-optimal joint A* and its per-UAV relaxation.
 //! - [`report`]: plan JSON and the paper's tables.
 //! - [`generate`]: scenario families (random ellipses, survey lawn-mowers).
@@ -10,8 +9,10 @@
 
 pub mod generate;
 pub mod live;
-pub mod mission;
-pub mod model;
 pub mod report;
-pub mod scenario;
 pub mod search;
+
+/// The planning model lives in its own crate, shared with the bridge and
+/// the simulator; these are its names as the planner has always used them.
+pub use droneport_model as model;
+pub use droneport_model::{mission, scenario};

@@ -3,8 +3,8 @@
 //! that takes `swap_time_s` once a disarmed UAV sits on the pad.
 
 use crate::vehicle::SimTime;
+use droneport_model::Point;
 use mavlink::dialects::common::*;
-use planner::model::Point;
 
 /// What a finished swap does to the vehicle.
 #[derive(Debug, Clone, Copy, PartialEq)]

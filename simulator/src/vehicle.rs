@@ -23,10 +23,10 @@
 #![allow(deprecated)]
 
 use crate::mav::{cmd_from_u16, frame_from_u8};
+use droneport_model::Point;
+use droneport_model::geo::EnuFrame;
 use mavlink::Message;
 use mavlink::dialects::common::*;
-use planner::model::Point;
-use planner::model::geo::EnuFrame;
 use shared_types::{MavCmd as Cmd, MavFrame as Frame, MissionItem};
 
 /// Simulated seconds since the simulation started.
@@ -1109,7 +1109,7 @@ impl Vehicle {
 
     fn item_target(&self, it: &MissionItem) -> Point {
         let g = self.geodetic();
-        let (lat, lon) = if planner::model::geo::valid_position(it.lat(), it.lon(), 0.0) {
+        let (lat, lon) = if droneport_model::geo::valid_position(it.lat(), it.lon(), 0.0) {
             (it.lat(), it.lon())
         } else {
             (g[0], g[1])

@@ -3,9 +3,9 @@
 
 use crate::station::Station;
 use crate::vehicle::{Landed, SimTime, Vehicle};
+use droneport_model::Scenario;
+use droneport_model::geo::EnuFrame;
 use mavlink::dialects::common::MavMessage;
-use planner::model::Scenario;
-use planner::model::geo::EnuFrame;
 use shared_types::{MavCmd, MavFrame, MissionItem};
 
 /// The frame origin for local scenarios (Borsky park, as the built-in survey).
@@ -53,7 +53,7 @@ pub struct World {
 fn waypoint_mission(
     frame: &EnuFrame,
     home_z: f64,
-    points: &[planner::model::Point],
+    points: &[droneport_model::Point],
 ) -> Vec<MissionItem> {
     points
         .iter()
@@ -202,8 +202,8 @@ impl World {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use droneport_model::{Point, Station as PStation, Uav};
     use mavlink::dialects::common::{COMMAND_LONG_DATA, MavCmd, MavResult};
-    use planner::model::{Point, Station as PStation, Uav};
 
     const GCS: (u8, u8) = (255, 190);
 
@@ -299,7 +299,7 @@ mod tests {
 
     #[test]
     fn builtin_survey_world() {
-        let sc = planner::generate::builtin_survey().expect("builtin");
+        let sc = droneport_model::survey::builtin_survey().expect("builtin");
         let mut w = World::from_scenario(&sc, WorldConfig::default());
         assert_eq!(w.vehicles.len(), sc.uavs.len());
         assert_eq!(w.stations.len(), sc.stations.len());

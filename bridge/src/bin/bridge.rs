@@ -18,6 +18,9 @@ use bridge::protocol::{Millis, Outbox, Peer};
 use bridge::swap::{SwapTimeouts, VehicleView};
 use bridge::{StateCounter, StationTracker, VehicleTracker};
 use clap::Parser;
+use droneport_model::deployment::Deployment;
+use droneport_model::geo::EnuFrame;
+use droneport_model::live::WorldModel;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
@@ -26,8 +29,6 @@ use iceoryx2::prelude::*;
 use mavlink::dialects::common::{
     HEARTBEAT_DATA, MavAutopilot, MavMessage, MavModeFlag, MavState, MavType,
 };
-use planner::live::{Deployment, WorldModel};
-use planner::model::geo::EnuFrame;
 use shared_types::ipc::{
     MISSION_QOS, MissionMsg, PLAN_QOS, PlanMsg, ReceiveMsgError, ServiceNames, StationState,
     SwapStatus, VehicleState, domain_config, event_service, message_publisher, mission_service,
@@ -41,7 +42,7 @@ use shared_types::ipc::{
     about = "MAVLink 2 bridge: PX4 vehicles and Droneport stations to the iceoryx2 services"
 )]
 struct Args {
-    /// Deployment file (planner::live::Deployment).
+    /// Deployment file (droneport_model::deployment::Deployment).
     #[arg(long, default_value = "config/deployment.toml")]
     config: PathBuf,
     /// iceoryx2 root path (isolates a deployment or test; with --iox-prefix).

@@ -269,7 +269,7 @@ fn start_missions_once_ready() {
 fn pad_use_follows_the_swap_and_parked_uavs() {
     let mut t = T::new();
     let d = deployment();
-    let enu = planner::model::geo::EnuFrame::new(d.origin);
+    let enu = droneport_model::geo::EnuFrame::new(d.origin);
     let pad = d.stations[0].position;
     let p = enu.to_local(pad[0], pad[1], pad[2]);
     let pad_enu = [p.x, p.y, p.z];
@@ -394,7 +394,7 @@ fn swap_status_is_reported_once_per_change_and_at_the_end() {
 
 #[test]
 fn reserve_guard_acts_only_when_the_mission_cannot_finish_and_the_reserve_is_near() {
-    use planner::model::{Point, Scenario, Station, Uav};
+    use droneport_model::{Point, Scenario, Station, Uav};
     // 5 m/s, 600 s a pack: 0.1 SoC per 300 m. A 1500 m mission left
     // (0.5 SoC); stations 150 m (0.05) and 600 m (0.2) away.
     let scn = |soc: f64, batteries: u32| Scenario {

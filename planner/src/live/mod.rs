@@ -4,11 +4,8 @@
 //! validation as a scenario file, so the live planner and the offline CLI
 //! plan on one model.
 
-mod deployment;
-mod world;
-
-pub use deployment::{
+pub use droneport_model::deployment::{
     BridgeConfig, Deployment, DeploymentError, OnFailure, StationConfig, SwapTimeoutsConfig,
     VehicleConfig,
 };
-pub use world::{ReplanReason, Snapshot, WorldError, WorldModel};
+pub use droneport_model::live::{ReplanReason, Snapshot, WorldError, WorldModel};

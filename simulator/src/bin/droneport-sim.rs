@@ -98,10 +98,9 @@ fn main() -> Result<()> {
         bail!("--dt must be in (0, 1]");
     }
     let scenario = match &args.scenario {
-        Some(p) => {
-            planner::scenario::load(p).with_context(|| format!("loading {}", p.display()))?
-        }
-        None => planner::generate::builtin_survey().context("built-in survey")?,
+        Some(p) => droneport_model::scenario::load(p)
+            .with_context(|| format!("loading {}", p.display()))?,
+        None => droneport_model::survey::builtin_survey().context("built-in survey")?,
     };
     let config = WorldConfig {
         charge_rate_per_s: if args.charge_time_s > 0.0 {

@@ -8,12 +8,12 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use shared_types::MissionItem;
 
+use crate::geo::{EnuFrame, valid_position};
 use crate::mission::{Mission, MissionFileError, MissionFormat, load_mission};
-use crate::model::geo::{EnuFrame, valid_position};
-use crate::model::route::{
+use crate::route::{
     RTL_RETURN_ALT_M, RouteRules, is_home_row, is_route_point, item_position, mission_route,
 };
-use crate::model::{Point, Route, Scenario, Speeds, Station, Uav, VerticalRates};
+use crate::{Point, Route, Scenario, Speeds, Station, Uav, VerticalRates};
 
 /// Coordinates of every position in a scenario file.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

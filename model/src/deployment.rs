@@ -4,8 +4,8 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::model::Scenario;
-use crate::model::geo::EnuFrame;
+use crate::Scenario;
+use crate::geo::EnuFrame;
 
 /// One site: its vehicles, stations, planner limits and IPC prefix.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -27,7 +27,7 @@ pub fn is_route_point(it: &MissionItem) -> bool {
 /// position. It is no mission item.
 ///
 /// ```
-/// use planner::model::route::is_home_row;
+/// use droneport_model::route::is_home_row;
 /// use shared_types::MissionItem;
 /// let home = MissionItem { seq: 0, current: true, frame: 0, command: 16,
 ///     params: [0.0, 0.0, 0.0, 0.0, 49.72, 13.36, 350.0], autocontinue: true };
@@ -82,8 +82,8 @@ pub struct RouteNote {
 /// cannot budget.
 ///
 /// ```
-/// use planner::model::route::{RouteRules, mission_route};
-/// use planner::model::{Point, Speeds};
+/// use droneport_model::route::{RouteRules, mission_route};
+/// use droneport_model::{Point, Speeds};
 /// use shared_types::MissionItem;
 /// let item = |seq, command, params: [f64; 7]| MissionItem {
 ///     seq, current: false, frame: 3, command, params, autocontinue: true };

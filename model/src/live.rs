@@ -1,16 +1,16 @@
 //! The latest samples of every vehicle, mission and station, and the
-//! scenario they describe now.
+//! scenario they describe now, built directly as model types (no scenario
+//! file in between): the live planner plans on it and the bridge's reserve
+//! guard judges with it.
 
 use std::collections::BTreeMap;
 
 use shared_types::ipc::{MissionMsg, StationState, SwapPhase, SwapStatus, VehicleState};
 
-use super::Deployment;
-use crate::model::{Arrival, Scenario, simulate};
-use crate::scenario::{
-    FrameKind, LoadError, MissionSource, PlannerSection, ScenarioFile, StationEntry, UavEntry,
-    build,
-};
+use crate::deployment::Deployment;
+use crate::geo::{EnuFrame, valid_position};
+use crate::route::{RTL_RETURN_ALT_M, RouteRules, is_route_point, item_position, mission_route};
+use crate::{Arrival, Point, Scenario, Speeds, Station, Uav, simulate};
 
 /// What the planner knows now. Keyed by sysid, so the order (and the plan)
 /// does not depend on the order samples arrived in.
@@ -20,6 +20,9 @@ pub struct WorldModel {
     missions: BTreeMap<u8, MissionMsg>,
     stations: BTreeMap<u8, StationState>,
     swaps: BTreeMap<u8, SwapStatus>,
+    /// Where each vehicle's RETURN_TO_LAUNCH lands: PX4 sets home where it
+    /// arms, so the last position seen on the ground disarmed, or at arming.
+    homes: BTreeMap<u8, [f64; 3]>,
 }
 
 /// The inputs a plan was made from, to tell when to plan again.
@@ -95,14 +98,26 @@ pub enum WorldError {
         "nothing to plan: no configured vehicle has a position, a SoC and a mission with route left"
     )]
     NothingToPlan,
-    /// The state describes a scenario the model refuses.
-    #[error("live state does not make a valid scenario: {0}")]
-    Invalid(#[from] Box<LoadError>),
 }
 
 impl WorldModel {
     pub fn update_vehicle(&mut self, s: &VehicleState) {
+        let pos = [s.lat_deg, s.lon_deg, s.rel_alt_m];
+        let on_ground =
+            s.landed_state == shared_types::ipc::LandedState::ON_GROUND || !s.is_armed();
+        let was_armed = self.vehicles.get(&s.sysid).is_some_and(|p| p.is_armed());
+        if valid_position(pos[0], pos[1], pos[2])
+            && (on_ground && !s.is_armed() || s.is_armed() && !was_armed)
+        {
+            self.homes.insert(s.sysid, pos);
+        }
         self.vehicles.insert(s.sysid, *s);
+    }
+
+    /// Where `sysid`'s RETURN_TO_LAUNCH lands, `[lat, lon, alt above home]`,
+    /// if it has been seen on the ground.
+    pub fn home(&self, sysid: u8) -> Option<[f64; 3]> {
+        self.homes.get(&sysid).copied()
     }
 
     pub fn update_mission(&mut self, m: MissionMsg) {
@@ -129,9 +144,13 @@ impl WorldModel {
     /// The scenario of now, with the snapshot it was made from. Vehicles
     /// without a usable fix, SoC or mission are left out (and logged).
     pub fn scenario(&self, d: &Deployment) -> Result<(Scenario, Snapshot), WorldError> {
+        let enu = EnuFrame::new(d.origin);
+        let place = |it: &shared_types::MissionItem| {
+            let [lat, lon, alt] = item_position(it, d.origin[2]);
+            enu.to_local(lat, lon, alt)
+        };
         let mut snap = Snapshot::default();
         let mut uavs = Vec::new();
-        let mut missions = Vec::new();
         for v in &d.vehicles {
             let (Some(s), Some(m)) = (self.vehicles.get(&v.sysid), self.missions.get(&v.sysid))
             else {
@@ -142,7 +161,7 @@ impl WorldModel {
                 continue;
             };
             let mut pos = [s.lat_deg, s.lon_deg, s.rel_alt_m];
-            if !pos.iter().all(|x| x.is_finite()) || (pos[0] == 0.0 && pos[1] == 0.0) {
+            if !valid_position(pos[0], pos[1], pos[2]) {
                 tracing::debug!(sysid = v.sysid, "no position fix yet: not planned");
                 continue;
             }
@@ -177,22 +196,34 @@ impl WorldModel {
             let has_route = m
                 .items
                 .iter()
-                .any(|it| it.seq >= current && crate::model::route::is_route_point(it));
+                .any(|it| it.seq >= current && is_route_point(it));
             if !has_route || current > last_seq {
                 continue; // nothing left to fly
             }
-            let name = format!("vehicle-{}", v.sysid);
-            missions.push((name.clone(), m.items.clone()));
-            uavs.push(UavEntry {
-                id: i64::from(v.sysid),
+            let p0 = enu.to_local(pos[0], pos[1], pos[2]);
+            // Home as PX4 set it; never seen on the ground: below where it is.
+            let home = self.home(v.sysid).map_or(Point::new(p0.x, p0.y, 0.0), |h| {
+                enu.to_local(h[0], h[1], h[2])
+            });
+            let own = Speeds {
+                horizontal_mps: v.speed_mps,
+                vertical: None,
+            };
+            let rules = RouteRules {
+                own,
+                home,
+                rtl_return_alt_m: RTL_RETURN_ALT_M,
+            };
+            let route = mission_route(&m.items, current, p0, &rules, place);
+            uavs.push(Uav {
+                id: v.sysid,
                 speed_mps: v.speed_mps,
+                vertical: own.vertical,
                 max_flight_time_s: v.max_flight_time_s,
                 soc,
-                position: pos.to_vec(),
-                mission: Some(name),
-                mission_current: Some(i64::from(current)),
-                waypoints: None,
-                ..UavEntry::default()
+                route,
+                home,
+                mission: Some(m.items.clone()),
             });
             snap.vehicles.push((v.sysid, m.mission_version, soc));
             snap.state_version = snap.state_version.max(s.state_version);
@@ -223,33 +254,23 @@ impl WorldModel {
                     snap.state_version = snap.state_version.max(s.state_version);
                 }
                 snap.stations.push((st.sysid, charged));
-                StationEntry {
-                    id: i64::from(st.sysid),
-                    position: st.position.to_vec(),
-                    batteries: i64::from(charged),
+                Station {
+                    id: st.sysid,
+                    position: enu.to_local(st.position[0], st.position[1], st.position[2]),
+                    batteries: u32::from(charged),
                     swap_time_s: st.swap_time_s,
                 }
             })
             .collect();
-        let file = ScenarioFile {
-            name: Some(d.name.clone()),
-            frame: FrameKind::Geodetic,
-            origin: Some(d.origin.to_vec()),
-            planner: PlannerSection {
-                min_soc: d.planner.min_soc,
-                safety_margin_s: d.planner.safety_margin_s,
-                max_leg_to_station_s: d.planner.max_leg_to_station_s,
-            },
+        let scn = Scenario {
+            name: d.name.clone(),
+            origin: Some(d.origin),
+            min_soc: d.planner.min_soc,
+            safety_margin_s: d.planner.safety_margin_s,
+            max_leg_to_station_s: d.planner.max_leg_to_station_s,
             uavs,
             stations,
         };
-        let scn = build(
-            &file,
-            "live state".as_ref(),
-            MissionSource::Memory(&missions),
-            &d.name,
-        )
-        .map_err(|e| WorldError::Invalid(Box::new(e)))?;
         Ok((scn, snap))
     }
 
@@ -303,8 +324,8 @@ impl WorldModel {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::generate::{BUILTIN_SURVEY_TOML, SurveyParams, survey};
-    use crate::search::{Limits, solve};
+    use crate::scenario::{MissionSource, build};
+    use crate::survey::{BUILTIN_SURVEY_TOML, SurveyParams, survey};
 
     /// The built-in survey as the bridge would publish it at take-off.
     fn survey_world() -> (Deployment, WorldModel, Scenario) {
@@ -356,17 +377,16 @@ mod tests {
             for (p, q) in a.route.points.iter().zip(&b.route.points) {
                 assert!((p - q).norm() < 1e-6, "{p:?} vs {q:?}");
             }
+            assert_eq!(a.route.seqs, b.route.seqs);
+            assert_eq!(a.route.holds, b.route.holds);
+            assert_eq!(a.route.speeds, b.route.speeds);
+            assert_eq!((a.soc, a.max_flight_time_s), (b.soc, b.max_flight_time_s));
+            assert!((a.original_time() - b.original_time()).abs() < 1e-6);
         }
         for (a, b) in live.stations.iter().zip(&offline.stations) {
             assert!((a.position - b.position).norm() < 1e-6);
             assert_eq!(a.batteries, b.batteries);
         }
-        let (x, y) = (
-            solve(&live, Limits::default()),
-            solve(&offline, Limits::default()),
-        );
-        assert_eq!(x.swaps, y.swaps);
-        assert!((x.energy - y.energy).abs() < 1e-9);
     }
 
     #[test]
@@ -404,8 +424,8 @@ mod tests {
         let (d, mut w, _) = survey_world();
         assert_eq!(w.replan_reason(&d, None), Some(ReplanReason::First));
         let (scn, mut snap) = w.scenario(&d).unwrap();
-        let sol = solve(&scn, Limits::default());
-        snap.set_predictions(&scn, &sol.swaps);
+        // The predictions of the plan without swaps: up to seq 5 the same.
+        snap.set_predictions(&scn, &vec![Vec::new(); scn.uavs.len()]);
         assert_eq!(w.replan_reason(&d, Some(&snap)), None);
         // Flying on as planned: progress and the SoC the plan predicted.
         let predicted = snap.predicted_low(1, 5).unwrap();

@@ -6,9 +6,12 @@
 use serde::{Deserialize, Serialize};
 use shared_types::{MavCmd, MavFrame, MissionItem};
 
-use crate::model::Point;
-use crate::model::geo::EnuFrame;
-use crate::scenario::{FrameKind, PlannerSection, ScenarioFile, StationEntry, UavEntry};
+use crate::geo::EnuFrame;
+use crate::scenario::{
+    FrameKind, LoadError, MissionSource, PlannerSection, ScenarioFile, StationEntry, UavEntry,
+    build,
+};
+use crate::{Point, Scenario};
 
 /// Parameters of a survey fleet.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -240,4 +243,32 @@ fn lawn_mower(
         [0.0, 0.0, 0.0, nan, home[0], home[1], 0.0],
     );
     items
+}
+
+/// The survey parameters the built-in scenario uses (`config/survey.toml`).
+pub const BUILTIN_SURVEY_TOML: &str = include_str!("../../config/survey.toml");
+
+/// The built-in default scenario: `config/survey.toml`'s survey fleet.
+pub fn builtin_survey() -> Result<Scenario, BuiltinError> {
+    let params: SurveyParams =
+        toml::from_str(BUILTIN_SURVEY_TOML).map_err(|e| BuiltinError::Params(e.to_string()))?;
+    let g = survey(&params).map_err(BuiltinError::Params)?;
+    build(
+        &g.scenario,
+        "config/survey.toml".as_ref(),
+        MissionSource::Memory(&g.missions),
+        "survey",
+    )
+    .map_err(BuiltinError::Load)
+}
+
+/// Why the built-in scenario could not be built (a defect of the build).
+#[derive(Debug, thiserror::Error)]
+pub enum BuiltinError {
+    /// `config/survey.toml` does not hold valid survey parameters.
+    #[error("config/survey.toml: {0}")]
+    Params(String),
+    /// The generated scenario does not validate.
+    #[error(transparent)]
+    Load(#[from] LoadError),
 }

@@ -25,7 +25,7 @@ impl EnuFrame {
     /// FORMAT.md defines scenario and mission altitudes.
     ///
     /// ```
-    /// use planner::model::geo::EnuFrame;
+    /// use droneport_model::geo::EnuFrame;
     /// let park = EnuFrame::new([49.7206839, 13.3680989, 0.0]);
     /// let p = park.to_local(49.7206839, 13.3680989, 50.0);
     /// assert!(p.x.abs() < 1e-9 && p.y.abs() < 1e-9 && (p.z - 50.0).abs() < 1e-9);

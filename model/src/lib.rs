@@ -1,10 +1,25 @@
 //! The planning model of FORMAT.md, in one place: every consumer (the
-//! offline CLI, the live planner process, the simulator, the tests) builds a
-//! [`Scenario`] and asks it the same questions, so their numbers agree.
+//! offline CLI and the search, the live planner, the bridge's guards and
+//! plan checks, the simulator, the tests) builds a [`Scenario`] and asks it
+//! the same questions, so their numbers agree.
+//!
+//! - [`scenario`]: scenario files in, a validated [`Scenario`] out.
+//! - [`mission`]: QGC WPL 110 and QGroundControl `.plan` mission files.
+//! - [`route`]: a mission's items to the route PX4 flies.
+//! - [`geo`]: WGS84 to the local east-north-up frame.
+//! - [`simulate`] / [`validate`]: a plan flown by the rules, and checked.
+//! - [`deployment`]: the deployment file the bridge and the live planner share.
+//! - [`live`]: the scenario of now, from live IPC samples (a typed builder).
+//! - [`survey`]: lawn-mower survey missions, and the built-in fleet.
 
+pub mod deployment;
 pub mod geo;
+pub mod live;
+pub mod mission;
 pub mod route;
+pub mod scenario;
 mod simulate;
+pub mod survey;
 
 pub use simulate::{Arrival, SwapTiming, Trace, Violation, simulate, validate};
 
@@ -87,7 +102,7 @@ impl Speeds {
     /// Flight time from `a` to `b` flown as `shape`.
     ///
     /// ```
-    /// use planner::model::{LegShape, Point, Speeds, VerticalRates};
+    /// use droneport_model::{LegShape, Point, Speeds, VerticalRates};
     /// let v = Speeds { horizontal_mps: 5.0, vertical: Some(VerticalRates { climb_mps: 1.5, descent_mps: 1.0 }) };
     /// let (pad, over) = (Point::new(0.0, 0.0, 0.0), Point::new(100.0, 0.0, 50.0));
     /// assert_eq!(v.leg_time(&over, &pad, LegShape::LevelThenVertical), 20.0 + 50.0);
@@ -171,7 +186,7 @@ impl Uav {
     /// holds or mission: generated and test scenarios.
     ///
     /// ```
-    /// use planner::model::{Point, Uav};
+    /// use droneport_model::{Point, Uav};
     /// let u = Uav::on_points(1, 5.0, 600.0, 1.0, vec![Point::zeros(), Point::new(50.0, 0.0, 0.0)]);
     /// assert_eq!(u.leg_time(1), 10.0);
     /// ```
@@ -267,7 +282,7 @@ impl Scenario {
 /// Two closed windows overlap unless they at most touch (within [`TIME_EPS`]).
 ///
 /// ```
-/// use planner::model::windows_overlap;
+/// use droneport_model::windows_overlap;
 /// assert!(!windows_overlap([0.0, 180.0], [180.0, 360.0])); // touching is fine
 /// assert!(windows_overlap([0.0, 180.0], [179.0, 360.0]));
 /// ```

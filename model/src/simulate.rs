@@ -67,8 +67,8 @@ pub struct Trace {
 /// # swap_time_s = 20.0
 /// # "#;
 /// // One UAV at 1 m/s on a 100 s battery; a station 5 m from P2.
-/// let scn = planner::scenario::from_toml(toml, "s.toml".as_ref(), ".".as_ref(), "s").unwrap();
-/// let trace = planner::model::simulate(&scn, 0, &[(2, 0)]);
+/// let scn = droneport_model::scenario::from_toml(toml, "s.toml".as_ref(), ".".as_ref(), "s").unwrap();
+/// let trace = droneport_model::simulate(&scn, 0, &[(2, 0)]);
 /// assert_eq!(trace.swaps[0].arrive_station_s, 65.0);
 /// assert_eq!(trace.swaps[0].resume_s, 90.0); // 5 s there, 20 s swap, 5 s back
 /// assert_eq!(trace.planned_time_s, 120.0);
@@ -282,7 +282,7 @@ pub fn validate(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::{Point, Station, Uav};
+    use crate::{Point, Station, Uav};
 
     /// One UAV flying east at 1 m/s on a 100 s battery, a station 5 m north
     /// of P2, margins of 10 s.
@@ -375,11 +375,8 @@ mod tests {
 
     #[test]
     fn touching_windows_do_not_overlap() {
-        assert!(!crate::model::windows_overlap([0.0, 10.0], [10.0, 20.0]));
-        assert!(!crate::model::windows_overlap(
-            [0.0, 10.0],
-            [10.0 - 5e-10, 20.0]
-        ));
-        assert!(crate::model::windows_overlap([0.0, 10.0], [9.99, 20.0]));
+        assert!(!crate::windows_overlap([0.0, 10.0], [10.0, 20.0]));
+        assert!(!crate::windows_overlap([0.0, 10.0], [10.0 - 5e-10, 20.0]));
+        assert!(crate::windows_overlap([0.0, 10.0], [9.99, 20.0]));
     }
 }
