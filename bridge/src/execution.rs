@@ -363,6 +363,7 @@ impl ExecContext<'_> {
         };
         let model = FlightModel {
             speed_mps: vc.speed_mps,
+            vertical: None,
             max_flight_time_s: vc.max_flight_time_s,
             min_soc: self.deployment.planner.min_soc,
         };

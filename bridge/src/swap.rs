@@ -35,9 +35,9 @@
 use droneport_model::deployment::{OnFailure, SwapTimeoutsConfig};
 use droneport_model::geo::EnuFrame;
 use mavlink::dialects::common::MavMessage;
+use shared_types::MissionItem;
 use shared_types::ipc::VehicleState;
 pub use shared_types::ipc::{SafeAction, SwapPhase};
-use shared_types::{MavCmd as Cmd, MavFrame, MissionItem};
 use tracing::{info, warn};
 
 use crate::protocol::{
@@ -208,6 +208,8 @@ pub enum Refusal {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FlightModel {
     pub speed_mps: f64,
+    /// Climb and descent rates, when the deployment gives them.
+    pub vertical: Option<droneport_model::VerticalRates>,
     pub max_flight_time_s: f64,
     pub min_soc: f64,
 }
@@ -225,27 +227,17 @@ pub fn check_fresh(based_on: u64, mission_changed_at: u64) -> Result<(), Refusal
     }
 }
 
-fn is_route_item(it: &MissionItem) -> bool {
-    Cmd::ROUTE.contains(&it.command) && MavFrame::ROUTE.contains(&it.frame)
-}
-
-/// An item's altitude above home.
-fn rel_alt(it: &MissionItem, home_amsl: f64) -> f64 {
-    if MavFrame::AMSL.contains(&it.frame) {
-        it.params[6] - home_amsl
-    } else {
-        it.params[6]
-    }
-}
-
 /// Cruise altitude AMSL at Pk: home AMSL + Pk's altitude above home.
 pub fn cruise_alt_amsl(it: &MissionItem, home_amsl: f64) -> f64 {
-    home_amsl + rel_alt(it, home_amsl)
+    home_amsl + droneport_model::route::item_position(it, home_amsl)[2]
 }
 
 /// The SoC the vehicle will have on reaching the station when it flies its
-/// route from where it is through every positional item up to Pk, then
-/// straight to the pad; `Err` when below `model.min_soc`.
+/// route from where it is up to Pk (the route PX4 flies, holds, speed
+/// changes and vertical rates included), then to the pad; `Err` when below
+/// `model.min_soc`. The planning model's own rules
+/// (`droneport_model::route::mission_route`, `Uav::time_to_station`), in a
+/// local frame at the vehicle with altitudes above home.
 pub fn check_soc(
     view: &VehicleView,
     mission: &[MissionItem],
@@ -253,34 +245,49 @@ pub fn check_soc(
     pad: [f64; 3],
     model: FlightModel,
 ) -> Result<f64, Refusal> {
+    use droneport_model::route::{RTL_RETURN_ALT_M, RouteRules, item_position, mission_route};
+    use droneport_model::{Speeds, Station, Uav};
     let home = view.home_amsl_m.ok_or(Refusal::NoHome)?;
-    let frame = EnuFrame::new([view.lat_deg, view.lon_deg, 0.0]);
-    let mut at = frame.to_local(view.lat_deg, view.lon_deg, view.alt_amsl_m - home);
-    let mut dist = 0.0;
-    if let Some(pk) = pk {
-        for it in mission
-            .iter()
-            .filter(|it| it.seq >= view.mission_seq && it.seq <= pk && is_route_item(it))
-        {
-            let (lat, lon) = if droneport_model::geo::valid_position(it.lat(), it.lon(), 0.0) {
-                (it.lat(), it.lon())
-            } else {
-                // A take-off without a position climbs where it is.
-                let g = frame.to_geodetic(&at);
-                (g[0], g[1])
-            };
-            let alt = rel_alt(it, home);
-            if !alt.is_finite() {
-                continue;
-            }
-            let p = frame.to_local(lat, lon, alt);
-            dist += (p - at).norm();
-            at = p;
-        }
-    }
-    let station = frame.to_local(pad[0], pad[1], pad[2]);
-    dist += (station - at).norm();
-    let predicted = f64::from(view.soc) - dist / model.speed_mps / model.max_flight_time_s;
+    let frame = EnuFrame::new([view.lat_deg, view.lon_deg, home]);
+    let p0 = frame.to_local(view.lat_deg, view.lon_deg, view.alt_amsl_m - home);
+    let own = Speeds {
+        horizontal_mps: model.speed_mps,
+        vertical: model.vertical,
+    };
+    let rules = RouteRules {
+        own,
+        // RTL is never part of a leg to a station: Pk comes before it.
+        home: p0,
+        rtl_return_alt_m: RTL_RETURN_ALT_M,
+    };
+    let mut uav = Uav::on_points(
+        1,
+        model.speed_mps,
+        model.max_flight_time_s,
+        f64::from(view.soc),
+        vec![p0],
+    );
+    uav.vertical = model.vertical;
+    let upto: &[MissionItem] = match pk {
+        Some(pk) => mission
+            .get(..mission.iter().take_while(|it| it.seq <= pk).count())
+            .unwrap_or(&[]),
+        None => &[],
+    };
+    uav.route = mission_route(upto, view.mission_seq, p0, &rules, |it| {
+        let [lat, lon, alt] = item_position(it, home);
+        frame.to_local(lat, lon, alt)
+    });
+    let k = uav.route.last();
+    let station = Station {
+        id: 0,
+        position: frame.to_local(pad[0], pad[1], pad[2]),
+        batteries: 1,
+        swap_time_s: 0.0,
+    };
+    let flight: f64 =
+        (1..=k).map(|j| uav.leg_time(j)).sum::<f64>() + uav.time_to_station(k, &station);
+    let predicted = uav.soc - uav.soc_use(flight);
     if predicted.is_finite() && predicted >= model.min_soc - 1e-9 {
         Ok(predicted)
     } else {
@@ -377,7 +384,7 @@ impl SwapExecutor {
             Some(pk) => {
                 let it = mission
                     .iter()
-                    .find(|it| it.seq == pk && is_route_item(it))
+                    .find(|it| it.seq == pk && droneport_model::route::is_route_point(it))
                     .ok_or(Refusal::NotAWaypoint(pk))?;
                 if view.mission_seq > pk {
                     return Err(Refusal::Passed {

@@ -24,7 +24,7 @@ pub mod survey;
 pub use simulate::{Arrival, SwapTiming, Trace, Violation, simulate, validate};
 
 use nalgebra::Vector3;
-use shared_types::MissionItem;
+use shared_types::{MavCmd, MissionItem};
 
 /// Slack on SoC and leg-time limits, and on window overlaps (FORMAT.md).
 pub const SOC_EPS: f64 = 1e-9;
@@ -251,6 +251,45 @@ impl Uav {
         let r = &self.route;
         r.departure_speeds(k)
             .leg_time(&station.position, &r.points[k], LegShape::VerticalThenLevel)
+    }
+
+    /// "P12 (seq 15)", or "P12" for a point with no mission item.
+    pub fn point_label(&self, k: usize) -> String {
+        match self.route.seqs.get(k).copied().flatten() {
+            Some(seq) => format!("P{k} (seq {seq})"),
+            None => format!("P{k}"),
+        }
+    }
+
+    /// Route points where the UAV lands: NAV_LAND / NAV_VTOL_LAND items and
+    /// the landing at home that ends a RETURN_TO_LAUNCH (its last point).
+    ///
+    /// ```
+    /// use droneport_model::{Point, Uav};
+    /// use shared_types::MissionItem;
+    /// let mut u = Uav::on_points(1, 5.0, 600.0, 1.0, vec![Point::zeros(); 4]);
+    /// let rtl = MissionItem { seq: 7, current: false, frame: 2, command: 20,
+    ///     params: [0.0; 7], autocontinue: true };
+    /// u.mission = Some(vec![rtl]);
+    /// u.route.seqs = vec![None, Some(7), Some(7), Some(7)];
+    /// assert_eq!(u.landings(), vec![3]);
+    /// ```
+    pub fn landings(&self) -> Vec<usize> {
+        let Some(items) = &self.mission else {
+            return Vec::new();
+        };
+        let seqs = &self.route.seqs;
+        let command = |seq: u16| items.iter().find(|it| it.seq == seq).map(|it| it.command);
+        (1..seqs.len())
+            .filter(|&k| {
+                let Some(seq) = seqs[k] else { return false };
+                match command(seq) {
+                    Some(MavCmd::NAV_LAND | MavCmd::NAV_VTOL_LAND) => true,
+                    Some(MavCmd::NAV_RETURN_TO_LAUNCH) => seqs.get(k + 1) != Some(&Some(seq)),
+                    _ => false,
+                }
+            })
+            .collect()
     }
 
     /// Arrival time at Pn without swaps.

@@ -1,7 +1,7 @@
 //! Lawn-mower coverage missions over rectangles, one per UAV, the way
 //! QGroundControl's Survey pattern flies them: take off, set the camera
 //! trigger distance, fly parallel transects at a fixed spacing, stop
-//! triggering, fly home and land. Stations stand around the surveyed block.
+//! triggering, return to launch. Stations stand around the surveyed block.
 
 use serde::{Deserialize, Serialize};
 use shared_types::{MavCmd, MavFrame, MissionItem};
@@ -229,19 +229,10 @@ fn lawn_mower(
         MavFrame::MISSION,
         [0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0],
     );
-    // Fly home and land there as explicit positional items, so the return
-    // is part of the route the planner budgets (an RTL item is not).
-    let home = geo(x0, y0);
-    push(
-        MavCmd::NAV_WAYPOINT,
-        MavFrame::GLOBAL_RELATIVE_ALT,
-        [0.0, 0.0, 0.0, nan, home[0], home[1], p.altitude_m],
-    );
-    push(
-        MavCmd::NAV_LAND,
-        MavFrame::GLOBAL_RELATIVE_ALT,
-        [0.0, 0.0, 0.0, nan, home[0], home[1], 0.0],
-    );
+    // Home as QGroundControl's survey missions end: RETURN_TO_LAUNCH, which
+    // the model budgets as PX4 flies it (climb to RTL_RETURN_ALT, return,
+    // land where the UAV armed).
+    push(MavCmd::NAV_RETURN_TO_LAUNCH, MavFrame::MISSION, [0.0; 7]);
     items
 }
 

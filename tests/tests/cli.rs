@@ -3,7 +3,7 @@
 
 use std::ffi::OsStr;
 
-use droneport_tests::{check_plan, planner};
+use droneport_tests::{check_plan, planner, shared_dir};
 use shared_types::{PlanFile, PlanStatus};
 
 fn os(s: &str) -> &OsStr {
@@ -233,4 +233,54 @@ fn committed_deployment_is_the_generated_one_and_loads() {
     ]);
     assert_eq!(run.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&run.stderr).contains("geodetic"));
+}
+
+/// `planner plan` prints the predicted SoC at every landing (station pads and
+/// the mission's own landings, RTL's included) and warns about what the
+/// route cannot budget: here a NAV_LOITER_UNLIM that ends the route, with an
+/// item after it that PX4 never flies.
+#[test]
+fn plan_prints_landing_socs_and_warns_about_what_it_cannot_budget() {
+    let dir = tempfile::tempdir().unwrap();
+    let park = shared_dir().join("scenarios/park/park-px4.toml");
+    let run = planner(&[os("plan"), park.as_os_str()]);
+    assert_eq!(run.status.code(), Some(0));
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    let table = stdout
+        .split("Predicted SoC at every landing")
+        .nth(1)
+        .unwrap_or_else(|| panic!("no landing table in\n{stdout}"));
+    // Every park mission ends with RTL: one landing at home per UAV
+    // (uav1's RTL is seq 79), besides the station pads.
+    assert!(table.contains("P64 (seq 79)"), "{table}");
+    assert!(table.contains("station 20"), "{table}");
+    let rows = table.lines().filter(|l| l.starts_with('│')).count();
+    assert!(rows >= 7 + 7, "{table}");
+
+    let mission = "QGC WPL 110\n\
+        0\t0\t3\t22\t0\t0\t0\t0\t49.72\t13.37\t30\t1\n\
+        1\t0\t3\t16\t0\t0\t0\t0\t49.721\t13.37\t30\t1\n\
+        2\t0\t3\t17\t0\t0\t0\t0\t49.722\t13.37\t30\t1\n\
+        3\t0\t3\t16\t0\t0\t0\t0\t49.723\t13.37\t30\t1\n";
+    std::fs::write(dir.path().join("m.waypoints"), mission).unwrap();
+    let scn = dir.path().join("loiter.toml");
+    std::fs::write(
+        &scn,
+        "frame = \"geodetic\"\n[planner]\nmin_soc = 0.2\nsafety_margin_s = 0.0\n\
+         [[uav]]\nid = 1\nspeed_mps = 5.0\nmax_flight_time_s = 600.0\nsoc = 1.0\n\
+         position = [49.72, 13.37, 0.0]\nmission = \"m.waypoints\"\n\
+         [[station]]\nid = 201\nposition = [49.72, 13.37, 0.0]\nbatteries = 1\nswap_time_s = 60.0\n",
+    )
+    .unwrap();
+    let run = planner(&[os("plan"), scn.as_os_str()]);
+    assert_eq!(run.status.code(), Some(0));
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(
+        stderr.contains("NAV_LOITER_UNLIM") && stderr.contains("seq=2"),
+        "{stderr}"
+    );
+    assert!(
+        stderr.contains("1 items (seq 3..=3) follow the end of the route"),
+        "{stderr}"
+    );
 }

@@ -25,6 +25,7 @@ fn mission() -> Vec<MissionItem> {
 fn model() -> FlightModel {
     FlightModel {
         speed_mps: 5.0,
+        vertical: None,
         max_flight_time_s: 600.0,
         min_soc: 0.2,
     }

@@ -2,6 +2,14 @@
 //! rather than downloaded from a vehicle. Read into a small JSON tree of our
 //! own so that every error can name the JSON path of the offending value and
 //! coordinates come out exactly as written.
+//!
+//! `plannedHomePosition` is kept (the scenario takes it as the UAV's home,
+//! where RETURN_TO_LAUNCH lands). `mission.cruiseSpeed` and
+//! `mission.hoverSpeed` are not: to QGroundControl they are only the speeds
+//! it assumes to estimate mission time and distance in its editor
+//! (fixed-wing and multirotor), never sent to the vehicle, which flies
+//! MPC_XY_CRUISE unless a DO_CHANGE_SPEED item says otherwise. The
+//! scenario's `speed_mps` is that cruise speed.
 
 use std::collections::BTreeMap;
 

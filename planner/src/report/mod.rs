@@ -6,7 +6,7 @@ use shared_types::{
     Objective, PlanFile, PlanStats, PlanStatus, StationRecord, SwapRecord, UavRecord,
 };
 
-use crate::model::{Scenario, simulate};
+use crate::model::{Arrival, Scenario, simulate};
 use crate::search::Solution;
 
 /// The plan file for a solution. Every number is recomputed by
@@ -96,6 +96,36 @@ pub fn plan_file(scn: &Scenario, sol: &Solution) -> PlanFile {
         uavs,
         stats,
     }
+}
+
+/// Per UAV, the SoC the plan predicts at every landing (each station pad
+/// and the mission's own landings, RTL's included): what an operator checks
+/// against the vehicle's battery failsafe.
+pub fn landings(scn: &Scenario, swaps: &[Vec<(usize, usize)>]) -> String {
+    let mut t = Table::new();
+    t.load_preset(UTF8_FULL_CONDENSED)
+        .set_header(vec!["UAV", "lands at", "when", "SoC"]);
+    for (ui, u) in scn.uavs.iter().enumerate() {
+        let landing = u.landings();
+        for (arrival, time, soc) in simulate(scn, ui, &swaps[ui]).arrivals {
+            let at = match arrival {
+                Arrival::Station { k, station } => format!(
+                    "station {} (swap after {})",
+                    scn.stations[station].id,
+                    u.point_label(k)
+                ),
+                Arrival::Point { k } if landing.contains(&k) => u.point_label(k),
+                _ => continue,
+            };
+            t.add_row(vec![
+                u.id.to_string(),
+                at,
+                min_sec(time),
+                format!("{soc:.3}"),
+            ]);
+        }
+    }
+    format!("Predicted SoC at every landing\n{t}\n")
 }
 
 /// `m:ss`, as the paper's schedules print times.

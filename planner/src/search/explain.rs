@@ -137,10 +137,7 @@ fn station_reasons(scn: &Scenario, ui: usize, k: usize, soc: f64) -> String {
 
 /// "P12 (seq 15)" or "P12".
 pub fn point_label(scn: &Scenario, ui: usize, k: usize) -> String {
-    match scn.uavs[ui].route.seqs.get(k).copied().flatten() {
-        Some(seq) => format!("P{k} (seq {seq})"),
-        None => format!("P{k}"),
-    }
+    scn.uavs[ui].point_label(k)
 }
 
 /// Why the joint search found no plan although every UAV could finish alone.

@@ -48,6 +48,11 @@ pub fn run(a: PlanArgs) -> anyhow::Result<Outcome> {
         anyhow::ensure!(n >= 1, "--max-nodes: expected at least 1, got {n}");
         limits.max_nodes = n;
     }
+    for u in &scn.uavs {
+        for n in &u.route.notes {
+            tracing::warn!(uav = u.id, seq = n.seq, "not budgeted: {}", n.what);
+        }
+    }
     let sol = Planner::new(limits).solve(&scn);
     let plan = report::plan_file(&scn, &sol);
     let json = serde_json::to_string_pretty(&plan)?;
@@ -59,6 +64,9 @@ pub fn run(a: PlanArgs) -> anyhow::Result<Outcome> {
         println!("{json}");
     } else {
         print!("{}", report::tables(&plan));
+        if plan.objective.is_some() {
+            print!("{}", report::landings(&scn, &sol.swaps));
+        }
     }
     Ok(match sol.status {
         PlanStatus::Optimal | PlanStatus::Feasible => Outcome::Done,
