@@ -24,6 +24,7 @@ fn scenarios() -> Vec<(String, Scenario)> {
     for f in [
         "park/park.toml",
         "park/park-2min.toml",
+        "park/park-px4.toml",
         "park-paper/park-paper.toml",
         "park-paper/park-paper-2min.toml",
     ] {

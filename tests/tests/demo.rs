@@ -1,10 +1,12 @@
 //! `planner demo` end to end: the simulator, the bridge and the planner as
-//! processes on a two-UAV survey, the summary JSON, and no shared memory
-//! left behind.
+//! processes on a three-UAV survey and on the paper's park missions with
+//! PX4-like vertical rates, the summary JSON, and no shared memory left
+//! behind.
 
+use std::ffi::OsString;
 use std::process::{Command, Stdio};
 
-use droneport_tests::planner_bin;
+use droneport_tests::{planner_bin, shared_dir};
 
 const KEYS: [&str; 8] = [
     "missions_total",
@@ -22,7 +24,7 @@ const KEYS: [&str; 8] = [
 /// complete.
 #[test]
 fn demo_runs_and_cleans_up() {
-    let (s, _, _) = run_demo("20");
+    let (s, _, _) = run_demo(&survey3("20"), 3);
     assert!(s["sim_time_s"].as_f64().unwrap() > 60.0, "{s}");
 }
 
@@ -30,7 +32,7 @@ fn demo_runs_and_cleans_up() {
 /// with its swaps and never below min SoC.
 #[test]
 fn demo_flies_three_uavs_on_two_stations() {
-    let (s, executes, (code, context)) = run_demo("240");
+    let (s, executes, (code, context)) = run_demo(&survey3("240"), 3);
     let f = |k: &str| s[k].as_f64().unwrap_or_else(|| panic!("{k}: {s}"));
     assert!(executes, "the bridge must execute plans (--start-missions)");
     assert_eq!(s["missions_completed"], s["missions_total"], "{context}");
@@ -43,10 +45,40 @@ fn demo_flies_three_uavs_on_two_stations() {
     assert_eq!(code, Some(0), "{context}");
 }
 
-/// Run `planner demo --uavs 3 --stations 2 --speedup 60 --timeout-s T`, check the summary
-/// JSON's structure and the shared memory; returns the summary, whether the
-/// bridge starts missions, and (exit code, output for messages).
-fn run_demo(timeout_s: &str) -> (serde_json::Value, bool, (Option<i32>, String)) {
+/// The park's seven real survey missions, every one ending with RTL, with
+/// PX4-like take-off and landing rates (`park-px4.toml`): every mission
+/// completes and no UAV is ever seen below min SoC, not even by a percent,
+/// because the plan budgets what the vehicles fly.
+#[test]
+fn demo_flies_the_park_with_px4_rates_above_min_soc() {
+    let park = shared_dir().join("scenarios/park/park-px4.toml");
+    let args: Vec<OsString> = vec![
+        "--scenario".into(),
+        park.into(),
+        "--speedup".into(),
+        "60".into(),
+        "--timeout-s".into(),
+        "400".into(),
+    ];
+    let (s, _, (code, context)) = run_demo(&args, 7);
+    let f = |k: &str| s[k].as_f64().unwrap_or_else(|| panic!("{k}: {s}"));
+    assert_eq!(s["missions_completed"], 7, "{context}");
+    assert!(f("swaps_done") >= 5.0, "{context}");
+    assert!(f("min_soc_seen") >= f("min_soc_allowed"), "{context}");
+    assert_eq!(code, Some(0), "{context}");
+}
+
+/// `--uavs 3 --stations 2 --speedup 60 --timeout-s T` of the built-in survey.
+fn survey3(timeout_s: &str) -> Vec<OsString> {
+    ["--uavs", "3", "--stations", "2", "--speedup", "60", "--timeout-s", timeout_s]
+        .map(OsString::from)
+        .to_vec()
+}
+
+/// Run `planner demo ARGS`, check the summary JSON's structure (with `uavs`
+/// missions) and the shared memory; returns the summary, whether the bridge
+/// starts missions, and (exit code, output for messages).
+fn run_demo(args: &[OsString], uavs: u64) -> (serde_json::Value, bool, (Option<i32>, String)) {
     let planner = planner_bin();
     let bridge = planner.with_file_name(format!("bridge{}", std::env::consts::EXE_SUFFIX));
     let sim = planner.with_file_name(format!("droneport-sim{}", std::env::consts::EXE_SUFFIX));
@@ -62,17 +94,8 @@ fn run_demo(timeout_s: &str) -> (serde_json::Value, bool, (Option<i32>, String))
     let dir = tempfile::tempdir().unwrap();
     let json = dir.path().join("summary.json");
     let child = Command::new(&planner)
-        .args([
-            "demo",
-            "--uavs",
-            "3",
-            "--stations",
-            "2",
-            "--speedup",
-            "60",
-            "--timeout-s",
-            timeout_s,
-        ])
+        .arg("demo")
+        .args(args)
         .arg("--summary-json")
         .arg(&json)
         // Never build from inside a test: the binaries are checked above.
@@ -102,7 +125,7 @@ fn run_demo(timeout_s: &str) -> (serde_json::Value, bool, (Option<i32>, String))
     }
     assert_eq!(s.as_object().unwrap().len(), KEYS.len(), "{text}");
     let f = |k: &str| s[k].as_f64().unwrap_or_else(|| panic!("{k}: {text}"));
-    assert_eq!(s["missions_total"], 3, "{text}");
+    assert_eq!(s["missions_total"], uavs, "{text}");
     assert!(f("missions_completed") <= f("missions_total"), "{text}");
     assert!((f("min_soc_allowed") - 0.2).abs() < 1e-9, "{text}");
     assert!(f("wall_time_s") > 0.0, "{text}");

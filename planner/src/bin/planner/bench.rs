@@ -41,6 +41,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<Outcome> {
     for (dir, file) in [
         ("park", "park"),
         ("park", "park-2min"),
+        ("park", "park-px4"),
         ("park-paper", "park-paper"),
         ("park-paper", "park-paper-2min"),
     ] {
