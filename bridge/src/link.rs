@@ -16,15 +16,9 @@ use std::io;
 use std::net::{SocketAddr, ToSocketAddrs, UdpSocket};
 
 use mavlink::dialects::common::MavMessage;
-use mavlink::{MAVLinkV2MessageRaw, MavHeader, MavlinkReader, Message};
+use mavlink::{MavHeader, MavlinkReader, Message};
 
-/// MAVLink message id of BATTERY_STATUS.
-pub const BATTERY_STATUS_ID: u32 = 147;
-/// Payload offset of `battery_function` in BATTERY_STATUS (after the
-/// 4+4+2+20+2+1 bytes of the fields sorted by size).
-const BATTERY_FUNCTION_OFFSET: usize = 33;
-/// Full BATTERY_STATUS payload with the MAVLink 2 extensions.
-const BATTERY_STATUS_LEN: usize = 54;
+pub use droneport_mav::station::{BATTERY_FUNCTION_OFFSET, BATTERY_STATUS_ID, BatteryReport};
 
 /// How an endpoint is reached.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -68,58 +62,6 @@ impl std::str::FromStr for Endpoint {
     }
 }
 
-/// A BATTERY_STATUS read from the payload bytes themselves, so that a
-/// station's `battery_function` = slot + 1 survives even where the
-/// dialect's enum has no such value.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct BatteryReport {
-    /// Battery id.
-    pub id: u8,
-    /// `battery_function` as on the wire (a station writes slot + 1).
-    pub function_raw: u8,
-    /// Remaining charge, %; -1 unknown.
-    pub remaining_pct: i8,
-    /// Cell voltages, mV; `u16::MAX` unused.
-    pub voltages_mv: [u16; 10],
-}
-
-impl BatteryReport {
-    /// Parses a BATTERY_STATUS payload (MAVLink 2 may have cut trailing
-    /// zero bytes; they are restored).
-    pub fn from_payload(payload: &[u8]) -> Self {
-        let mut p = [0u8; BATTERY_STATUS_LEN];
-        let n = payload.len().min(BATTERY_STATUS_LEN);
-        p[..n].copy_from_slice(&payload[..n]);
-        let mut voltages_mv = [0u16; 10];
-        for (i, v) in voltages_mv.iter_mut().enumerate() {
-            *v = u16::from_le_bytes([p[10 + 2 * i], p[11 + 2 * i]]);
-        }
-        BatteryReport {
-            id: p[32],
-            function_raw: p[BATTERY_FUNCTION_OFFSET],
-            remaining_pct: p[35] as i8,
-            voltages_mv,
-        }
-    }
-
-    /// Battery voltage in volts: the sum of the cells reported (PX4 puts
-    /// the total into the first cell when it does not know the cells), NaN
-    /// when none is.
-    pub fn voltage_v(&self) -> f32 {
-        let cells: Vec<u16> = self
-            .voltages_mv
-            .iter()
-            .copied()
-            .filter(|&v| v != u16::MAX)
-            .collect();
-        if cells.is_empty() {
-            f32::NAN
-        } else {
-            cells.iter().map(|&v| f32::from(v)).sum::<f32>() / 1000.0
-        }
-    }
-}
-
 /// One received frame.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Frame {
@@ -129,17 +71,7 @@ pub struct Frame {
     pub battery: Option<BatteryReport>,
 }
 
-/// One MAVLink 2 frame from `(sysid, compid)` with sequence `sequence`.
-pub fn encode(sysid: u8, compid: u8, sequence: u8, msg: &MavMessage) -> Vec<u8> {
-    let header = MavHeader {
-        system_id: u32::from(sysid),
-        component_id: compid,
-        sequence,
-    };
-    let mut raw = MAVLinkV2MessageRaw::new();
-    raw.serialize_message(header, msg);
-    raw.raw_bytes().to_vec()
-}
+pub use droneport_mav::encode;
 
 /// Every CRC-valid frame of a datagram (MAVLink 1 or 2). Garbage between
 /// frames, bad CRCs and unknown messages are skipped with a DEBUG line. A
@@ -333,27 +265,20 @@ impl Link {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use mavlink::MessageData as _;
     use mavlink::dialects::common::{BATTERY_STATUS_DATA, HEARTBEAT_DATA, MavBatteryFunction};
 
     /// A station frame as the simulator writes it: battery_function patched
     /// to `function` and the CRC recomputed.
     pub(crate) fn station_battery_frame(sysid: u8, slot: u8, pct: i8, function: u8) -> Vec<u8> {
         use mavlink::dialects::common::MavBatteryChargeState;
-        let msg = MavMessage::BATTERY_STATUS(BATTERY_STATUS_DATA {
+        let d = BATTERY_STATUS_DATA {
             id: slot,
             battery_remaining: pct,
             voltages: [u16::MAX; 10],
             charge_state: MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_OK,
             ..Default::default()
-        });
-        let mut bytes = encode(sysid, 1, 0, &msg);
-        let len = bytes[1] as usize;
-        assert!(len > BATTERY_FUNCTION_OFFSET);
-        bytes[10 + BATTERY_FUNCTION_OFFSET] = function;
-        let crc = mavlink::calculate_crc(&bytes[1..10 + len], BATTERY_STATUS_DATA::EXTRA_CRC);
-        bytes[10 + len..12 + len].copy_from_slice(&crc.to_le_bytes());
-        bytes
+        };
+        droneport_mav::station::encode_battery_function(sysid, 1, 0, &d, function)
     }
 
     #[test]

@@ -149,7 +149,8 @@ impl VehicleView {
 
     /// PX4 AUTO.MISSION (main mode 4, sub mode 4).
     pub fn in_mission_mode(&self) -> bool {
-        (self.custom_mode >> 16) & 0xff == 4 && (self.custom_mode >> 24) == 4
+        droneport_mav::px4::AutoMode::from_custom_mode(self.custom_mode)
+            == Some(droneport_mav::px4::AutoMode::Mission)
     }
 }
 

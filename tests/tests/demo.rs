@@ -70,9 +70,18 @@ fn demo_flies_the_park_with_px4_rates_above_min_soc() {
 
 /// `--uavs 3 --stations 2 --speedup 60 --timeout-s T` of the built-in survey.
 fn survey3(timeout_s: &str) -> Vec<OsString> {
-    ["--uavs", "3", "--stations", "2", "--speedup", "60", "--timeout-s", timeout_s]
-        .map(OsString::from)
-        .to_vec()
+    [
+        "--uavs",
+        "3",
+        "--stations",
+        "2",
+        "--speedup",
+        "60",
+        "--timeout-s",
+        timeout_s,
+    ]
+    .map(OsString::from)
+    .to_vec()
 }
 
 /// Run `planner demo ARGS`, check the summary JSON's structure (with `uavs`

@@ -10,6 +10,7 @@
 //! would restart it, so the sender stops re-sending and waits up to
 //! [`IN_PROGRESS_TIMEOUT_MS`] after each progress ACK for the final one.
 
+use droneport_mav::px4::{AutoMode, MAIN_MODE_AUTO};
 use mavlink::dialects::common::{
     COMMAND_INT_DATA, COMMAND_LONG_DATA, MavCmd, MavFrame, MavMessage, MavResult,
 };
@@ -30,12 +31,6 @@ pub const FORCE_ARM_MAGIC: f32 = 21196.0;
 /// MAV_DO_REPOSITION_FLAGS_CHANGE_MODE: without it PX4 ignores a reposition.
 pub const REPOSITION_CHANGE_MODE: f32 = 1.0;
 
-/// PX4 custom main mode AUTO (`px4_custom_mode.h`).
-pub const PX4_MAIN_MODE_AUTO: u8 = 4;
-/// PX4 AUTO sub mode MISSION.
-pub const PX4_AUTO_SUB_MODE_MISSION: u8 = 4;
-/// PX4 AUTO sub mode LOITER ("Hold").
-pub const PX4_AUTO_SUB_MODE_LOITER: u8 = 3;
 /// MAV_MODE_FLAG_CUSTOM_MODE_ENABLED: the base_mode that says "use custom
 /// main/sub mode".
 pub const MODE_FLAG_CUSTOM: u8 = 1;
@@ -106,8 +101,8 @@ impl Command {
     pub fn set_mode_auto_mission() -> Self {
         Self::set_mode(
             MODE_FLAG_CUSTOM,
-            PX4_MAIN_MODE_AUTO,
-            PX4_AUTO_SUB_MODE_MISSION,
+            MAIN_MODE_AUTO,
+            AutoMode::Mission.sub_mode(),
         )
     }
 
@@ -115,8 +110,8 @@ impl Command {
     pub fn set_mode_auto_loiter() -> Self {
         Self::set_mode(
             MODE_FLAG_CUSTOM,
-            PX4_MAIN_MODE_AUTO,
-            PX4_AUTO_SUB_MODE_LOITER,
+            MAIN_MODE_AUTO,
+            AutoMode::Loiter.sub_mode(),
         )
     }
 

@@ -37,7 +37,9 @@
 //! ```
 
 pub mod command;
-pub mod convert;
+/// Mission item conversions live with the other wire facts the simulator
+/// shares ([`droneport_mav::convert`]).
+pub use droneport_mav::convert;
 pub mod mission_download;
 pub mod mission_upload;
 

@@ -14,7 +14,6 @@ use mavlink::dialects::common::{
 };
 use shared_types::MissionItem;
 
-use super::convert::is_global_frame;
 use super::mission_upload::is_positional_command;
 use super::{
     CommandOutcome, CommandSender, DownloadError, DownloadedMission, Millis, MissionDownload,
@@ -31,55 +30,8 @@ pub(crate) const GCS: Peer = Peer {
 };
 const MISSION: MavMissionType = MavMissionType::MAV_MISSION_TYPE_MISSION;
 
-pub(crate) fn item(seq: u16, frame: u8, command: u16, params: [f64; 7]) -> MissionItem {
-    MissionItem {
-        seq,
-        current: false,
-        frame,
-        command,
-        params,
-        autocontinue: true,
-    }
-}
-
-/// What MISSION_ITEM_INT can carry of `it`, computed independently of the
-/// converter: float params through f32, x/y rounded to 1e-7 deg (global),
-/// 1e-4 m (local) or integers.
-pub(crate) fn quantised(it: &MissionItem) -> MissionItem {
-    let scale = if is_global_frame(it.frame) {
-        1e7
-    } else if matches!(it.frame, 1 | 4 | 7 | 8 | 9 | 12 | 20 | 21) {
-        1e4
-    } else {
-        1.0
-    };
-    let mut q = *it;
-    for (i, p) in q.params.iter_mut().enumerate() {
-        *p = if i == 4 || i == 5 {
-            if p.is_nan() {
-                f64::NAN
-            } else {
-                (*p * scale).round() / scale
-            }
-        } else {
-            f64::from(*p as f32)
-        };
-    }
-    q
-}
-
-/// Equality with NaN == NaN.
-pub(crate) fn same_item(a: &MissionItem, b: &MissionItem) -> bool {
-    a.seq == b.seq
-        && a.current == b.current
-        && a.frame == b.frame
-        && a.command == b.command
-        && a.autocontinue == b.autocontinue
-        && a.params
-            .iter()
-            .zip(&b.params)
-            .all(|(x, y)| (x.is_nan() && y.is_nan()) || x == y)
-}
+use super::convert::is_global_frame;
+pub(crate) use droneport_mav::testing::{item, quantised, same_item};
 
 pub(crate) fn same_items(a: &[MissionItem], b: &[MissionItem]) -> bool {
     a.len() == b.len() && a.iter().zip(b).all(|(x, y)| same_item(x, y))

@@ -14,6 +14,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, bail};
 use clap::Args;
 use comfy_table::{Table, presets::UTF8_FULL_CONDENSED};
+use droneport_mav::px4::AutoMode;
 use iceoryx2::prelude::*;
 use planner::generate::{BUILTIN_SURVEY_TOML, SurveyParams, survey};
 use planner::live::Deployment;
@@ -77,8 +78,6 @@ const SWAP_JUMP: f32 = 0.05;
 const ON_GROUND: u8 = 1;
 /// Above this speedup the simulator does not require a GCS heartbeat.
 const GCS_SPEEDUP_LIMIT: f64 = 4.0;
-/// PX4 custom_mode of AUTO.LOITER (Hold).
-const PX4_HOLD: u32 = 0x0304_0000;
 
 pub fn run(a: DemoArgs) -> anyhow::Result<Outcome> {
     let started = Instant::now();
@@ -487,7 +486,9 @@ impl UavTrack {
             self.reached_last = true;
         }
         let on_ground = !s.is_armed() && s.landed_state <= ON_GROUND;
-        let holding_at_end = s.is_armed() && at_last && s.custom_mode == PX4_HOLD;
+        let holding_at_end = s.is_armed()
+            && at_last
+            && AutoMode::from_custom_mode(s.custom_mode) == Some(AutoMode::Loiter);
         if self.reached_last && (on_ground || holding_at_end) {
             self.completed = true;
         }

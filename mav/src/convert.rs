@@ -185,7 +185,7 @@ pub fn from_mission_item(d: &MISSION_ITEM_DATA) -> MissionItem {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::protocol::testing::{item, quantised, same_item};
+    use crate::testing::{item, quantised, same_item};
 
     #[test]
     fn enums_from_numbers() {
