@@ -45,15 +45,7 @@ pub fn quantised(it: &MissionItem) -> MissionItem {
     q
 }
 
-/// Equality with NaN == NaN.
+/// Equality with NaN == NaN ([`MissionItem::same_as`]).
 pub fn same_item(a: &MissionItem, b: &MissionItem) -> bool {
-    a.seq == b.seq
-        && a.current == b.current
-        && a.frame == b.frame
-        && a.command == b.command
-        && a.autocontinue == b.autocontinue
-        && a.params
-            .iter()
-            .zip(&b.params)
-            .all(|(x, y)| (x.is_nan() && y.is_nan()) || x == y)
+    a.same_as(b)
 }
