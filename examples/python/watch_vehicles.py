@@ -12,7 +12,7 @@ import time
 
 import iceoryx2 as iox2
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 
 
 class VehicleState(ctypes.Structure):
@@ -40,14 +40,25 @@ class VehicleState(ctypes.Structure):
         ("heartbeat_age_ms", ctypes.c_uint32),
         ("mission_seq", ctypes.c_uint16),
         ("mission_count", ctypes.c_uint16),
+        ("home_lat_deg", ctypes.c_double),
+        ("home_lon_deg", ctypes.c_double),
+        ("home_alt_amsl_m", ctypes.c_double),
+        ("mpc_xy_cruise", ctypes.c_float),
+        ("mpc_tko_speed", ctypes.c_float),
+        ("mpc_z_v_auto_up", ctypes.c_float),
+        ("mpc_z_v_auto_dn", ctypes.c_float),
+        ("mpc_land_speed", ctypes.c_float),
+        ("rtl_return_alt", ctypes.c_float),
+        ("bat_crit_thr", ctypes.c_float),
+        ("bat_emergen_thr", ctypes.c_float),
     ]
 
     @staticmethod
     def type_name() -> str:
-        return "droneport::VehicleState::v1"
+        return "droneport::VehicleState::v2"
 
 
-assert ctypes.sizeof(VehicleState) == 120, "layout differs from the contract"
+assert ctypes.sizeof(VehicleState) == 176, "layout differs from the contract"
 
 
 def main() -> int:

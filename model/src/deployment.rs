@@ -4,8 +4,9 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::Scenario;
 use crate::geo::EnuFrame;
+use crate::route::RTL_RETURN_ALT_M;
+use crate::{Scenario, VerticalRates};
 
 /// One site: its vehicles, stations, planner limits and IPC prefix.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -164,6 +165,32 @@ pub struct VehicleConfig {
     pub endpoint: String,
     pub speed_mps: f64,
     pub max_flight_time_s: f64,
+    /// Climb rate, m/s (FORMAT.md's `climb_mps`); give both rates or
+    /// neither: the planner's fallback when the vehicle does not report
+    /// its PX4 rates.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub climb_mps: Option<f64>,
+    /// Descent rate, m/s; with `climb_mps`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub descent_mps: Option<f64>,
+    /// RTL return altitude above home, metres (PX4's RTL_RETURN_ALT, used
+    /// until the vehicle reports its own).
+    #[serde(default = "default_rtl_return_alt")]
+    pub rtl_return_alt_m: f64,
+}
+
+fn default_rtl_return_alt() -> f64 {
+    RTL_RETURN_ALT_M
+}
+
+impl VehicleConfig {
+    /// The configured vertical rates, if both are given.
+    pub fn vertical(&self) -> Option<VerticalRates> {
+        Some(VerticalRates {
+            climb_mps: self.climb_mps?,
+            descent_mps: self.descent_mps?,
+        })
+    }
 }
 
 /// `[[station]]`: a Droneport station's identity, pad and swap time.
@@ -259,6 +286,37 @@ impl Deployment {
                     format!("expected > 0, got {}", v.max_flight_time_s),
                 ));
             }
+            match (v.climb_mps, v.descent_mps) {
+                (Some(_), None) => {
+                    return Err(err(
+                        format!("vehicle[{i}].descent_mps"),
+                        "missing: give climb_mps and descent_mps together".into(),
+                    ));
+                }
+                (None, Some(_)) => {
+                    return Err(err(
+                        format!("vehicle[{i}].climb_mps"),
+                        "missing: give climb_mps and descent_mps together".into(),
+                    ));
+                }
+                _ => {}
+            }
+            for (name, rate) in [("climb_mps", v.climb_mps), ("descent_mps", v.descent_mps)] {
+                if let Some(r) = rate
+                    && !(r.is_finite() && r > 0.0)
+                {
+                    return Err(err(
+                        format!("vehicle[{i}].{name}"),
+                        format!("expected > 0, got {r}"),
+                    ));
+                }
+            }
+            if !(v.rtl_return_alt_m.is_finite() && v.rtl_return_alt_m >= 0.0) {
+                return Err(err(
+                    format!("vehicle[{i}].rtl_return_alt_m"),
+                    format!("expected metres >= 0, got {}", v.rtl_return_alt_m),
+                ));
+            }
             ids.push((format!("vehicle[{i}].sysid"), v.sysid));
         }
         for (i, s) in self.stations.iter().enumerate() {
@@ -319,6 +377,9 @@ impl Deployment {
                     endpoint: format!("udpout:127.0.0.1:{}", vehicle_port as usize + i),
                     speed_mps: u.speed_mps,
                     max_flight_time_s: u.max_flight_time_s,
+                    climb_mps: u.vertical.map(|r| r.climb_mps),
+                    descent_mps: u.vertical.map(|r| r.descent_mps),
+                    rtl_return_alt_m: u.rtl_return_alt_m,
                 })
                 .collect(),
             stations: scn
@@ -436,11 +497,111 @@ swap_time_s = 60.0
                 "sysid = 0",
                 "station[0].sysid: expected a MAVLink system id",
             ),
+            (
+                "max_flight_time_s = 600.0",
+                "max_flight_time_s = 600.0\nclimb_mps = 2.0",
+                "vehicle[0].descent_mps: missing: give climb_mps and descent_mps together",
+            ),
+            (
+                "max_flight_time_s = 600.0",
+                "max_flight_time_s = 600.0\ndescent_mps = 2.0",
+                "vehicle[0].climb_mps: missing",
+            ),
+            (
+                "max_flight_time_s = 600.0",
+                "max_flight_time_s = 600.0\nclimb_mps = 0.0\ndescent_mps = 1.0",
+                "vehicle[0].climb_mps: expected > 0, got 0",
+            ),
+            (
+                "max_flight_time_s = 600.0",
+                "max_flight_time_s = 600.0\nclimb_mps = 1.0\ndescent_mps = nan",
+                "vehicle[0].descent_mps: expected > 0, got NaN",
+            ),
+            (
+                "max_flight_time_s = 600.0",
+                "max_flight_time_s = 600.0\nclimb_mps = inf\ndescent_mps = 1.0",
+                "vehicle[0].climb_mps: expected > 0, got inf",
+            ),
+            (
+                "max_flight_time_s = 600.0",
+                "max_flight_time_s = 600.0\nrtl_return_alt_m = -1.0",
+                "vehicle[0].rtl_return_alt_m: expected metres >= 0, got -1",
+            ),
         ] {
             let e = load(&GOOD.replace(from, to)).unwrap_err().to_string();
             assert!(e.contains(expected), "{to}: {e}");
         }
         let e = load("not toml [").unwrap_err().to_string();
         assert!(e.contains("deployment.toml"), "{e}");
+    }
+
+    #[test]
+    fn vertical_rates_and_rtl_altitude_default_and_round_trip() {
+        let d = load(GOOD).unwrap();
+        let v = &d.vehicles[0];
+        assert_eq!(
+            (v.climb_mps, v.descent_mps, v.vertical()),
+            (None, None, None)
+        );
+        assert_eq!(v.rtl_return_alt_m, 60.0, "PX4's default");
+        let text = GOOD.replace(
+            "max_flight_time_s = 600.0",
+            "max_flight_time_s = 600.0\nclimb_mps = 3.0\ndescent_mps = 1.5\nrtl_return_alt_m = 0.0",
+        );
+        let d = load(&text).unwrap();
+        let v = &d.vehicles[0];
+        assert_eq!(
+            v.vertical(),
+            Some(VerticalRates {
+                climb_mps: 3.0,
+                descent_mps: 1.5
+            })
+        );
+        assert_eq!(v.rtl_return_alt_m, 0.0);
+        // Written and read again: the same deployment.
+        let again = load(&toml::to_string(&d).unwrap()).unwrap();
+        assert_eq!(again, d);
+        let flat = load(&toml::to_string(&load(GOOD).unwrap()).unwrap()).unwrap();
+        assert_eq!(flat.vehicles[0].vertical(), None);
+    }
+
+    #[test]
+    fn for_scenario_copies_vertical_rates_and_rtl_altitude() {
+        let text = r#"
+frame = "geodetic"
+origin = [49.72, 13.36, 0.0]
+[planner]
+min_soc = 0.2
+safety_margin_s = 30.0
+[[uav]]
+id = 1
+position = [49.72, 13.36, 0.0]
+speed_mps = 5.0
+max_flight_time_s = 600.0
+soc = 1.0
+waypoints = [[49.721, 13.36, 20.0]]
+climb_mps = 2.5
+descent_mps = 1.25
+rtl_return_alt_m = 35.0
+[[uav]]
+id = 2
+position = [49.72, 13.361, 0.0]
+speed_mps = 5.0
+max_flight_time_s = 600.0
+soc = 1.0
+waypoints = [[49.721, 13.361, 20.0]]
+"#;
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("s.toml");
+        std::fs::write(&path, text).unwrap();
+        let scn = crate::scenario::load(&path).unwrap();
+        let d = Deployment::for_scenario(&scn, 14540, 14600).unwrap();
+        let (a, b) = (&d.vehicles[0], &d.vehicles[1]);
+        assert_eq!((a.climb_mps, a.descent_mps), (Some(2.5), Some(1.25)));
+        assert_eq!(a.rtl_return_alt_m, 35.0);
+        assert_eq!((b.vertical(), b.rtl_return_alt_m), (None, 60.0));
+        let out = dir.path().join("deployment.toml");
+        std::fs::write(&out, toml::to_string(&d).unwrap()).unwrap();
+        assert_eq!(Deployment::load(&out).unwrap(), d);
     }
 }

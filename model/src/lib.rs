@@ -67,6 +67,9 @@ pub struct Uav {
     pub route: Route,
     /// Where RETURN_TO_LAUNCH flies (the route already holds its points).
     pub home: Point,
+    /// RTL return altitude above home (PX4's RTL_RETURN_ALT), kept so a
+    /// deployment generated from the scenario flies the same rule.
+    pub rtl_return_alt_m: f64,
     /// The whole mission as loaded (route points and DO_* items alike), kept
     /// because executing a plan must resume with the mission's own items.
     pub mission: Option<Vec<MissionItem>>,
@@ -212,6 +215,7 @@ impl Uav {
                 },
             ),
             home,
+            rtl_return_alt_m: route::RTL_RETURN_ALT_M,
             mission: None,
         }
     }

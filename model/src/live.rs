@@ -7,10 +7,74 @@ use std::collections::BTreeMap;
 
 use shared_types::ipc::{MissionMsg, StationState, SwapPhase, SwapStatus, VehicleState};
 
-use crate::deployment::Deployment;
+use crate::deployment::{Deployment, VehicleConfig};
 use crate::geo::{EnuFrame, valid_position};
-use crate::route::{RTL_RETURN_ALT_M, RouteRules, is_route_point, item_position, mission_route};
-use crate::{Arrival, Point, Scenario, Speeds, Station, Uav, simulate};
+use crate::route::{RouteRules, is_route_point, item_position, mission_route};
+use crate::{Arrival, Point, Scenario, Speeds, Station, Uav, VerticalRates, simulate};
+
+/// PX4 reports `battery_remaining` in whole percent: 41 % may be 40.x %,
+/// so the planner starts from the reported SoC minus one step (never
+/// above the truth, at the cost of one percent of reserve).
+pub const SOC_REPORT_STEP: f64 = 0.01;
+
+/// How a vehicle is flown in the model: its own PX4 parameters where it
+/// reported them (`VehicleState`), the deployment's values otherwise.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VehicleRules {
+    /// MPC_XY_CRUISE, else `speed_mps`.
+    pub speeds: Speeds,
+    /// RTL_RETURN_ALT, else `rtl_return_alt_m`.
+    pub rtl_return_alt_m: f64,
+}
+
+impl VehicleRules {
+    /// The rules for `v` given what its vehicle reported in `s`.
+    ///
+    /// PX4 climbs at MPC_TKO_SPEED on take-off and MPC_Z_V_AUTO_UP on
+    /// mission legs, and descends at MPC_Z_V_AUTO_DN, slowing to
+    /// MPC_LAND_SPEED near the ground; the model has one climb and one
+    /// descent rate for every leg, so it takes the smaller of each pair:
+    /// a slower rate means a longer, costlier leg, so the plan never
+    /// expects the vehicle to arrive sooner or with more charge than it
+    /// will. A rate the vehicle did not report falls back to the other
+    /// one of its pair, then to the deployment's; without both rates the
+    /// model flies 3-D distance / speed.
+    pub fn of(v: &VehicleConfig, s: &VehicleState) -> VehicleRules {
+        let positive = |name: &str| {
+            s.param(name)
+                .map(f64::from)
+                .filter(|x| x.is_finite() && *x > 0.0)
+        };
+        let slower = |a: Option<f64>, b: Option<f64>| match (a, b) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        };
+        let own = v.vertical();
+        let climb = slower(positive("MPC_TKO_SPEED"), positive("MPC_Z_V_AUTO_UP"))
+            .or(own.map(|r| r.climb_mps));
+        let descent = slower(positive("MPC_Z_V_AUTO_DN"), positive("MPC_LAND_SPEED"))
+            .or(own.map(|r| r.descent_mps));
+        let vertical = match (climb, descent) {
+            (Some(climb_mps), Some(descent_mps)) => Some(VerticalRates {
+                climb_mps,
+                descent_mps,
+            }),
+            _ => None,
+        };
+        let rtl_return_alt_m = s
+            .param("RTL_RETURN_ALT")
+            .map(f64::from)
+            .filter(|x| *x >= 0.0)
+            .unwrap_or(v.rtl_return_alt_m);
+        VehicleRules {
+            speeds: Speeds {
+                horizontal_mps: positive("MPC_XY_CRUISE").unwrap_or(v.speed_mps),
+                vertical,
+            },
+            rtl_return_alt_m,
+        }
+    }
+}
 
 /// What the planner knows now. Keyed by sysid, so the order (and the plan)
 /// does not depend on the order samples arrived in.
@@ -120,6 +184,24 @@ impl WorldModel {
         self.homes.get(&sysid).copied()
     }
 
+    /// Where the vehicle of `s`, now at `p0`, lands on RTL, in the local
+    /// frame: its HOME_POSITION when it reported one; else where it was
+    /// last seen on the ground ([`Self::home`]); else below where it is.
+    /// The altitude is 0: vehicle altitudes are taken relative to home
+    /// (`rel_alt_m`) as altitudes above the origin, so home is at 0 in that
+    /// frame whatever its AMSL altitude (which the deployment's origin
+    /// altitude need not match).
+    fn planned_home(&self, s: &VehicleState, enu: &EnuFrame, p0: Point) -> Point {
+        let reported = s
+            .home()
+            .filter(|h| valid_position(h[0], h[1], 0.0))
+            .map(|h| [h[0], h[1], 0.0]);
+        match reported.or_else(|| self.home(s.sysid)) {
+            Some(h) => enu.to_local(h[0], h[1], h[2]),
+            None => Point::new(p0.x, p0.y, 0.0),
+        }
+    }
+
     pub fn update_mission(&mut self, m: MissionMsg) {
         self.missions.insert(m.sysid, m);
     }
@@ -165,7 +247,7 @@ impl WorldModel {
                 tracing::debug!(sysid = v.sysid, "no position fix yet: not planned");
                 continue;
             }
-            let mut soc = f64::from(soc).clamp(0.0, 1.0);
+            let mut soc = (f64::from(soc) - SOC_REPORT_STEP).clamp(0.0, 1.0);
             let mut current = s.mission_seq;
             // In the middle of a swap the vehicle is where its swap puts
             // it, not where it is: on the station's pad, resuming at the
@@ -201,28 +283,23 @@ impl WorldModel {
                 continue; // nothing left to fly
             }
             let p0 = enu.to_local(pos[0], pos[1], pos[2]);
-            // Home as PX4 set it; never seen on the ground: below where it is.
-            let home = self.home(v.sysid).map_or(Point::new(p0.x, p0.y, 0.0), |h| {
-                enu.to_local(h[0], h[1], h[2])
-            });
-            let own = Speeds {
-                horizontal_mps: v.speed_mps,
-                vertical: None,
-            };
+            let home = self.planned_home(s, &enu, p0);
+            let vr = VehicleRules::of(v, s);
             let rules = RouteRules {
-                own,
+                own: vr.speeds,
                 home,
-                rtl_return_alt_m: RTL_RETURN_ALT_M,
+                rtl_return_alt_m: vr.rtl_return_alt_m,
             };
             let route = mission_route(&m.items, current, p0, &rules, place);
             uavs.push(Uav {
                 id: v.sysid,
-                speed_mps: v.speed_mps,
-                vertical: own.vertical,
+                speed_mps: vr.speeds.horizontal_mps,
+                vertical: vr.speeds.vertical,
                 max_flight_time_s: v.max_flight_time_s,
                 soc,
                 route,
                 home,
+                rtl_return_alt_m: vr.rtl_return_alt_m,
                 mission: Some(m.items.clone()),
             });
             snap.vehicles.push((v.sysid, m.mission_version, soc));
@@ -380,7 +457,13 @@ mod tests {
             assert_eq!(a.route.seqs, b.route.seqs);
             assert_eq!(a.route.holds, b.route.holds);
             assert_eq!(a.route.speeds, b.route.speeds);
-            assert_eq!((a.soc, a.max_flight_time_s), (b.soc, b.max_flight_time_s));
+            // The reported 100 % is planned as 99 % (SOC_REPORT_STEP).
+            assert!((a.soc - (b.soc - SOC_REPORT_STEP)).abs() < 1e-12);
+            assert_eq!(a.max_flight_time_s, b.max_flight_time_s);
+            assert_eq!(
+                (a.vertical, a.rtl_return_alt_m),
+                (b.vertical, b.rtl_return_alt_m)
+            );
             assert!((a.original_time() - b.original_time()).abs() < 1e-6);
         }
         for (a, b) in live.stations.iter().zip(&offline.stations) {
@@ -507,7 +590,7 @@ mod tests {
         assert_eq!(w.replan_reason(&d, Some(&snap2)), None, "as planned");
         let (live, _) = w.scenario(&d).unwrap();
         let u = live.uavs.iter().find(|u| u.id == 1).unwrap();
-        assert!((u.soc - 0.98).abs() < 1e-6);
+        assert!((u.soc - (0.98 - SOC_REPORT_STEP)).abs() < 1e-6);
         assert_eq!(u.route.seqs[1], Some(12));
         // Back on its mission: planned from where it is again.
         sw.phase = SwapPhase::BackToPk as u8;
@@ -522,5 +605,153 @@ mod tests {
         let u = live.uavs.iter().find(|u| u.id == 1).unwrap();
         assert!((u.route.points[0] - pad.position).norm() > 50.0);
         assert!(snap3.at_station.is_empty());
+    }
+
+    /// UAV 1's mission with a RETURN_TO_LAUNCH at its end.
+    fn with_rtl(w: &mut WorldModel) {
+        let mut m = w.missions[&1].clone();
+        let seq = m.items.last().unwrap().seq + 1;
+        m.items.push(shared_types::MissionItem {
+            seq,
+            current: false,
+            frame: 2,
+            command: 20,
+            params: [0.0; 7],
+            autocontinue: true,
+        });
+        w.update_mission(m);
+    }
+
+    #[test]
+    fn home_comes_from_home_position_when_reported() {
+        let (d, mut w, _) = survey_world();
+        with_rtl(&mut w);
+        let enu = EnuFrame::new(d.origin);
+        let start = w.vehicles[&1];
+        let seen = enu.to_local(start.lat_deg, start.lon_deg, 0.0);
+        let (live, _) = w.scenario(&d).unwrap();
+        let u = &live.uavs[0];
+        assert!((u.home - seen).norm() < 1e-6, "seen on the ground there");
+        assert!((u.route.points.last().unwrap() - seen).norm() < 1e-6);
+        // The vehicle reports another home (AMSL altitude of no matter).
+        let mut s = start;
+        s.home_lat_deg = start.lat_deg + 0.001;
+        s.home_lon_deg = start.lon_deg;
+        s.home_alt_amsl_m = 512.0;
+        w.update_vehicle(&s);
+        let reported = enu.to_local(s.home_lat_deg, s.home_lon_deg, 0.0);
+        assert!((seen - reported).norm() > 100.0);
+        let (live, _) = w.scenario(&d).unwrap();
+        let u = &live.uavs[0];
+        assert!((u.home - reported).norm() < 1e-6, "{:?}", u.home);
+        assert!((u.route.points.last().unwrap() - reported).norm() < 1e-6);
+        // An invalid or partial report is no home: the fallback again.
+        for (lat, alt) in [(0.0, 512.0), (f64::NAN, 512.0), (s.home_lat_deg, f64::NAN)] {
+            let mut bad = s;
+            bad.home_lat_deg = lat;
+            bad.home_lon_deg = if lat == 0.0 { 0.0 } else { s.home_lon_deg };
+            bad.home_alt_amsl_m = alt;
+            w.update_vehicle(&bad);
+            let (live, _) = w.scenario(&d).unwrap();
+            assert!((live.uavs[0].home - seen).norm() < 1e-6, "{lat} {alt}");
+        }
+    }
+
+    #[test]
+    fn vehicle_params_replace_the_deployments_values() {
+        let (mut d, _, _) = survey_world();
+        d.vehicles[0].climb_mps = Some(2.0);
+        d.vehicles[0].descent_mps = Some(1.0);
+        d.vehicles[0].rtl_return_alt_m = 45.0;
+        let v = &d.vehicles[0];
+        let mut s = VehicleState::unknown(v.sysid);
+        // Nothing reported: the deployment's.
+        let r = VehicleRules::of(v, &s);
+        assert_eq!(r.speeds.horizontal_mps, v.speed_mps);
+        assert_eq!(r.speeds.vertical, v.vertical());
+        assert_eq!(r.rtl_return_alt_m, 45.0);
+        // One of a pair: it, conservatively against nothing else.
+        s.mpc_tko_speed = 1.5;
+        s.mpc_z_v_auto_dn = 3.0;
+        let r = VehicleRules::of(v, &s);
+        let rates = r.speeds.vertical.unwrap();
+        assert_eq!((rates.climb_mps, rates.descent_mps), (1.5, 3.0));
+        // Both of each pair: the slower one of each.
+        s.mpc_xy_cruise = 8.0;
+        s.mpc_z_v_auto_up = 1.0;
+        s.mpc_land_speed = 0.7;
+        s.rtl_return_alt = 80.0;
+        let r = VehicleRules::of(v, &s);
+        let rates = r.speeds.vertical.unwrap();
+        assert_eq!(r.speeds.horizontal_mps, 8.0);
+        assert_eq!(rates.climb_mps, 1.0);
+        assert!((rates.descent_mps - 0.7).abs() < 1e-6);
+        assert_eq!(r.rtl_return_alt_m, 80.0);
+        // Nonsense values are not used.
+        let mut odd = s;
+        odd.mpc_xy_cruise = 0.0;
+        odd.rtl_return_alt = -5.0;
+        let r = VehicleRules::of(v, &odd);
+        assert_eq!(
+            (r.speeds.horizontal_mps, r.rtl_return_alt_m),
+            (v.speed_mps, 45.0)
+        );
+        // A deployment without rates and a vehicle with half of them: none.
+        let flat = &d.vehicles[1];
+        let mut half = VehicleState::unknown(flat.sysid);
+        half.mpc_z_v_auto_up = 3.0;
+        assert_eq!(VehicleRules::of(flat, &half).speeds.vertical, None);
+    }
+
+    #[test]
+    fn the_scenario_flies_the_vehicles_params() {
+        let (d, mut w, _) = survey_world();
+        with_rtl(&mut w);
+        let mut s = w.vehicles[&1];
+        s.mpc_xy_cruise = 8.0;
+        s.mpc_tko_speed = 1.5;
+        s.mpc_z_v_auto_up = 3.0;
+        s.mpc_z_v_auto_dn = 1.5;
+        s.mpc_land_speed = 0.7;
+        s.rtl_return_alt = 90.0;
+        w.update_vehicle(&s);
+        let (live, _) = w.scenario(&d).unwrap();
+        let (u, other) = (&live.uavs[0], &live.uavs[1]);
+        assert_eq!(u.speed_mps, 8.0);
+        let rates = u.vertical.unwrap();
+        assert_eq!(rates.climb_mps, 1.5);
+        assert!((rates.descent_mps - 0.7).abs() < 1e-6);
+        assert_eq!(u.rtl_return_alt_m, 90.0);
+        assert!(u.route.speeds.iter().all(|x| x.horizontal_mps == 8.0));
+        // RTL climbs to home + 90 m before flying home.
+        let n = u.route.points.len();
+        let over_home = u.route.points[n - 2];
+        assert!(
+            (over_home.z - (u.home.z + 90.0)).abs() < 1e-6,
+            "{over_home:?}"
+        );
+        // The others fly the deployment's values still.
+        assert_eq!(
+            (other.speed_mps, other.vertical),
+            (d.vehicles[1].speed_mps, None)
+        );
+        assert_eq!(other.rtl_return_alt_m, 60.0);
+    }
+
+    #[test]
+    fn soc_is_planned_one_report_step_low() {
+        let (d, mut w, _) = survey_world();
+        for (reported, planned) in [(0.41f32, 0.40), (0.005, 0.0), (1.0, 0.99)] {
+            let mut s = w.vehicles[&1];
+            s.soc = reported;
+            w.update_vehicle(&s);
+            let (live, snap) = w.scenario(&d).unwrap();
+            assert!(
+                (live.uavs[0].soc - planned).abs() < 1e-6,
+                "{reported}: {}",
+                live.uavs[0].soc
+            );
+            assert!((snap.vehicles[0].2 - planned).abs() < 1e-6);
+        }
     }
 }

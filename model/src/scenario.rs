@@ -501,6 +501,7 @@ pub fn build(
             soc,
             route,
             home,
+            rtl_return_alt_m,
             mission,
         });
     }

@@ -278,7 +278,12 @@ proptest! {
 
 #[test]
 fn fixed_layouts() {
-    assert_eq!(std::mem::size_of::<VehicleState>(), 120);
+    assert_eq!(std::mem::size_of::<VehicleState>(), 176);
+    assert_eq!(VehicleState::SIZE, 176);
+    assert_eq!(VehicleState::SCHEMA_VERSION, 2);
+    assert_eq!(std::mem::offset_of!(VehicleState, home_lat_deg), 120);
+    assert_eq!(std::mem::offset_of!(VehicleState, mpc_xy_cruise), 144);
+    assert_eq!(std::mem::offset_of!(VehicleState, bat_emergen_thr), 172);
     assert_eq!(std::mem::align_of::<VehicleState>(), 8);
     assert_eq!(std::mem::size_of::<StationState>(), 40);
     assert_eq!(std::mem::align_of::<StationState>(), 8);
@@ -334,7 +339,7 @@ fn check_schema_refuses_other_versions() {
         e,
         SchemaMismatch {
             payload: "VehicleState",
-            expected: 1,
+            expected: 2,
             found: 9
         }
     );
@@ -465,7 +470,7 @@ fn schema_mismatch_logs_one_warning() {
     assert_eq!(warns.len(), 1, "{text}");
     assert!(
         warns[0]
-            .contains("VehicleState sample refused: schema version 77, this process understands 1"),
+            .contains("VehicleState sample refused: schema version 77, this process understands 2"),
         "{text}"
     );
     assert_eq!(

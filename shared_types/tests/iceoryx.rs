@@ -98,6 +98,12 @@ fn sample_vehicle() -> VehicleState {
     v.link_ok = 1;
     v.heartbeat_age_ms = 180;
     v.state_version = 99;
+    v.home_lat_deg = 50.087_0;
+    v.home_lon_deg = 14.420_0;
+    v.home_alt_amsl_m = 280.5;
+    for (i, name) in VEHICLE_PARAMS.iter().enumerate() {
+        *v.param_mut(name).unwrap() = 0.25 * (i + 1) as f32;
+    }
     v
 }
 
@@ -284,18 +290,18 @@ fn mission_over_slice_service_with_history() {
 /// A same-layout struct published under an older type name: what a stale
 /// service from a previous contract looks like.
 #[derive(Debug, Clone, Copy, ZeroCopySend)]
-#[type_name("droneport::VehicleState::v0")]
+#[type_name("droneport::VehicleState::v1")]
 #[repr(C)]
 struct OldVehicleState {
-    bytes: [u64; 15],
+    bytes: [u64; 22],
 }
 
 /// Right name, wrong size: a hand-made struct that forgot a field.
 #[derive(Debug, Clone, Copy, ZeroCopySend)]
-#[type_name("droneport::VehicleState::v1")]
+#[type_name("droneport::VehicleState::v2")]
 #[repr(C)]
 struct ShortVehicleState {
-    bytes: [u64; 14],
+    bytes: [u64; 21],
 }
 
 #[test]

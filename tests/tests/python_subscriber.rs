@@ -51,7 +51,11 @@ fn python_subscriber_reads_vehicle_states() {
             );
             // Every other sample has a future schema, which the script must refuse.
             let mut s = VehicleState::unknown(9);
-            s.schema_version = if n.is_multiple_of(2) { 2 } else { 1 };
+            s.schema_version = if n.is_multiple_of(2) {
+                VehicleState::SCHEMA_VERSION + 1
+            } else {
+                VehicleState::SCHEMA_VERSION
+            };
             s.soc = 0.5 + 0.01 * n as f32;
             s.lat_deg = 49.72;
             s.lon_deg = 13.36;
@@ -97,5 +101,9 @@ fn python_subscriber_reads_vehicle_states() {
             "{line}"
         );
     }
-    assert!(stderr.contains("refused: schema version 2"), "{stderr}");
+    let refused = format!(
+        "refused: schema version {}",
+        VehicleState::SCHEMA_VERSION + 1
+    );
+    assert!(stderr.contains(&refused), "{stderr}");
 }

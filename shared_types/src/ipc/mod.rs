@@ -54,7 +54,7 @@ pub use ports::{
 };
 pub use station::StationState;
 pub use swap::{SafeAction, SwapPhase, SwapStatus};
-pub use vehicle::{LandedState, VehicleState};
+pub use vehicle::{LandedState, VEHICLE_PARAMS, VehicleState};
 
 /// Version of the contract as a whole, the `v1` in every service name.
 /// Bump it when services are removed or change pattern or QoS, so that old

@@ -28,7 +28,7 @@ impl LandedState {
 /// another layout fails to open the service with `IncompatibleTypes`
 /// instead of misreading samples.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("droneport::VehicleState::v1")]
+#[type_name("droneport::VehicleState::v2")]
 #[repr(C)]
 pub struct VehicleState {
     /// Always [`VehicleState::SCHEMA_VERSION`] when written by a current publisher.
@@ -82,11 +82,50 @@ pub struct VehicleState {
     pub mission_seq: u16,
     /// Number of items of the mission on board.
     pub mission_count: u16,
+    /// HOME_POSITION latitude, degrees; NaN until the vehicle reports it.
+    /// PX4 moves home at every arming (after a swap: the station's pad),
+    /// so RTL is planned to where the vehicle will really go.
+    pub home_lat_deg: f64,
+    /// HOME_POSITION longitude, degrees; NaN when unknown.
+    pub home_lon_deg: f64,
+    /// HOME_POSITION altitude above mean sea level, metres; NaN when unknown.
+    pub home_alt_amsl_m: f64,
+    /// PX4 parameters as read from the vehicle (PARAM_VALUE), NaN until
+    /// read: the planner flies its model with the vehicle's own numbers.
+    /// MPC_XY_CRUISE: horizontal mission speed, m/s.
+    pub mpc_xy_cruise: f32,
+    /// MPC_TKO_SPEED: take-off climb rate, m/s.
+    pub mpc_tko_speed: f32,
+    /// MPC_Z_V_AUTO_UP: climb rate in auto modes, m/s.
+    pub mpc_z_v_auto_up: f32,
+    /// MPC_Z_V_AUTO_DN: descent rate in auto modes, m/s.
+    pub mpc_z_v_auto_dn: f32,
+    /// MPC_LAND_SPEED: final landing descent rate, m/s.
+    pub mpc_land_speed: f32,
+    /// RTL_RETURN_ALT: RTL return altitude above home, metres.
+    pub rtl_return_alt: f32,
+    /// BAT_CRIT_THR: critical battery threshold, fraction 0..1 (PX4's
+    /// failsafe acts here, whatever the plan).
+    pub bat_crit_thr: f32,
+    /// BAT_EMERGEN_THR: emergency battery threshold, fraction 0..1.
+    pub bat_emergen_thr: f32,
 }
+
+/// The PX4 parameters [`VehicleState`] carries, by their PX4 name.
+pub const VEHICLE_PARAMS: [&str; 8] = [
+    "MPC_XY_CRUISE",
+    "MPC_TKO_SPEED",
+    "MPC_Z_V_AUTO_UP",
+    "MPC_Z_V_AUTO_DN",
+    "MPC_LAND_SPEED",
+    "RTL_RETURN_ALT",
+    "BAT_CRIT_THR",
+    "BAT_EMERGEN_THR",
+];
 
 impl VehicleState {
     /// Byte size of the layout; changes only with a schema version bump.
-    pub const SIZE: usize = 120;
+    pub const SIZE: usize = 176;
 
     /// A state that says "nothing known yet" about `sysid`: NaN where a
     /// number is unknown, so a reader cannot mistake it for a real fix.
@@ -115,7 +154,45 @@ impl VehicleState {
             heartbeat_age_ms: u32::MAX,
             mission_seq: 0,
             mission_count: 0,
+            home_lat_deg: f64::NAN,
+            home_lon_deg: f64::NAN,
+            home_alt_amsl_m: f64::NAN,
+            mpc_xy_cruise: f32::NAN,
+            mpc_tko_speed: f32::NAN,
+            mpc_z_v_auto_up: f32::NAN,
+            mpc_z_v_auto_dn: f32::NAN,
+            mpc_land_speed: f32::NAN,
+            rtl_return_alt: f32::NAN,
+            bat_crit_thr: f32::NAN,
+            bat_emergen_thr: f32::NAN,
         }
+    }
+
+    /// HOME_POSITION `[lat_deg, lon_deg, alt_amsl_m]`, when all three are known.
+    pub fn home(&self) -> Option<[f64; 3]> {
+        let h = [self.home_lat_deg, self.home_lon_deg, self.home_alt_amsl_m];
+        h.iter().all(|x| x.is_finite()).then_some(h)
+    }
+
+    /// The field of the PX4 parameter `name` (one of [`VEHICLE_PARAMS`]).
+    pub fn param_mut(&mut self, name: &str) -> Option<&mut f32> {
+        Some(match name {
+            "MPC_XY_CRUISE" => &mut self.mpc_xy_cruise,
+            "MPC_TKO_SPEED" => &mut self.mpc_tko_speed,
+            "MPC_Z_V_AUTO_UP" => &mut self.mpc_z_v_auto_up,
+            "MPC_Z_V_AUTO_DN" => &mut self.mpc_z_v_auto_dn,
+            "MPC_LAND_SPEED" => &mut self.mpc_land_speed,
+            "RTL_RETURN_ALT" => &mut self.rtl_return_alt,
+            "BAT_CRIT_THR" => &mut self.bat_crit_thr,
+            "BAT_EMERGEN_THR" => &mut self.bat_emergen_thr,
+            _ => return None,
+        })
+    }
+
+    /// A parameter's value as read from the vehicle; `None` while unknown.
+    pub fn param(&self, name: &str) -> Option<f32> {
+        let mut me = *self;
+        me.param_mut(name).map(|v| *v).filter(|v| v.is_finite())
     }
 
     /// `soc` as an `Option`, since NaN means "unknown".
@@ -133,7 +210,7 @@ impl VehicleState {
 }
 
 impl Versioned for VehicleState {
-    const SCHEMA_VERSION: u16 = 1;
+    const SCHEMA_VERSION: u16 = 2;
     const NAME: &'static str = "VehicleState";
     fn schema_version(&self) -> u16 {
         self.schema_version
@@ -169,4 +246,41 @@ const _: () = {
     assert!(offset_of!(VehicleState, heartbeat_age_ms) == 112);
     assert!(offset_of!(VehicleState, mission_seq) == 116);
     assert!(offset_of!(VehicleState, mission_count) == 118);
+    assert!(offset_of!(VehicleState, home_lat_deg) == 120);
+    assert!(offset_of!(VehicleState, home_lon_deg) == 128);
+    assert!(offset_of!(VehicleState, home_alt_amsl_m) == 136);
+    assert!(offset_of!(VehicleState, mpc_xy_cruise) == 144);
+    assert!(offset_of!(VehicleState, mpc_tko_speed) == 148);
+    assert!(offset_of!(VehicleState, mpc_z_v_auto_up) == 152);
+    assert!(offset_of!(VehicleState, mpc_z_v_auto_dn) == 156);
+    assert!(offset_of!(VehicleState, mpc_land_speed) == 160);
+    assert!(offset_of!(VehicleState, rtl_return_alt) == 164);
+    assert!(offset_of!(VehicleState, bat_crit_thr) == 168);
+    assert!(offset_of!(VehicleState, bat_emergen_thr) == 172);
 };
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_param_has_a_field_and_starts_unknown() {
+        let mut v = VehicleState::unknown(1);
+        assert_eq!(v.home(), None);
+        for (i, name) in VEHICLE_PARAMS.iter().enumerate() {
+            assert_eq!(v.param(name), None, "{name}");
+            *v.param_mut(name).unwrap() = i as f32 + 0.5;
+        }
+        for (i, name) in VEHICLE_PARAMS.iter().enumerate() {
+            assert_eq!(v.param(name), Some(i as f32 + 0.5), "{name}");
+        }
+        assert_eq!(v.mpc_xy_cruise, 0.5);
+        assert_eq!(v.bat_emergen_thr, 7.5);
+        assert!(v.param_mut("NAV_DLL_ACT").is_none());
+        v.home_lat_deg = 49.7;
+        v.home_lon_deg = 13.3;
+        assert_eq!(v.home(), None, "altitude still unknown");
+        v.home_alt_amsl_m = 350.0;
+        assert_eq!(v.home(), Some([49.7, 13.3, 350.0]));
+    }
+}
