@@ -3,18 +3,31 @@
 //! [`VehicleState`] the bridge publishes, runs the mission download, and
 //! says when the state changed materially.
 //!
+//! Once the autopilot's heartbeat is seen it also asks for HOME_POSITION
+//! (MAV_CMD_REQUEST_MESSAGE, repeated until it comes; PX4 then sends it
+//! on every change of home) and reads the PX4 parameters the planner
+//! models the vehicle with ([`VEHICLE_PARAMS`], by PARAM_REQUEST_READ).
+//! A vehicle that never answers keeps NaN there: the planner then uses
+//! the deployment's values.
+//!
 //! Material changes (armed, landed state, mode, mission seq, count or
-//! version, link state, a SoC step of at least 1 %) take a new
+//! version, link state, a SoC step of at least 1 %, home, a parameter
+//! value) take a new
 //! `state_version` from the bridge-wide [`StateCounter`] the next time the
 //! state is read; position updates alone do not.
 
 use droneport_model::geo::EnuFrame;
-use mavlink::dialects::common::{MavAutopilot, MavMessage, MavModeFlag};
-use shared_types::ipc::{MissionMsg, VehicleState};
+use mavlink::dialects::common::{
+    COMMAND_LONG_DATA, MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavParamType,
+    PARAM_VALUE_DATA,
+};
+use shared_types::ipc::{MissionMsg, VEHICLE_PARAMS, VehicleState};
 
 use crate::StateCounter;
 use crate::link::Frame;
-use crate::protocol::{DownloadedMission, Millis, MissionDownload, Outbox, Peer};
+use crate::protocol::{
+    DownloadedMission, Millis, MissionDownload, Outbox, ParamRead, ParamValues, Peer,
+};
 
 /// Heartbeat silence after which the link counts as lost.
 pub const LINK_TIMEOUT_MS: Millis = 3000;
@@ -26,6 +39,14 @@ pub const DOWNLOAD_RETRY_MS: Millis = 2000;
 /// Re-download period for a vehicle whose MISSION_CURRENT cannot tell a
 /// mission change (its `total` is 0, "not supported").
 pub const MISSION_POLL_MS: Millis = 10_000;
+
+/// Interval of HOME_POSITION requests until one arrives (PX4 has none
+/// before its first GPS fix, so this keeps asking, gently).
+pub const HOME_REQUEST_MS: Millis = 2000;
+/// MAVLink message id of HOME_POSITION (MAV_CMD_REQUEST_MESSAGE param1).
+pub const HOME_POSITION_ID: f32 = 242.0;
+/// Wait before reading again the parameters a read could not get.
+pub const PARAM_REREAD_MS: Millis = 30_000;
 
 /// (opaque id, count) of a mission, as MISSION_CURRENT reports it.
 type MissionKey = (u32, u16);
@@ -57,6 +78,13 @@ pub struct VehicleTracker {
     next_poll: Option<Millis>,
     retry_at: Option<Millis>,
     mission: Option<MissionMsg>,
+    /// Next HOME_POSITION request while home is unknown.
+    home_request_at: Millis,
+    home_requests: u32,
+    params: Option<ParamRead>,
+    /// When to read again the parameters still unknown after a read.
+    params_retry_at: Option<Millis>,
+    params_warned: bool,
 }
 
 impl VehicleTracker {
@@ -85,7 +113,17 @@ impl VehicleTracker {
             next_poll: None,
             retry_at: None,
             mission: None,
+            home_request_at: 0,
+            home_requests: 0,
+            params: None,
+            params_retry_at: None,
+            params_warned: false,
         }
+    }
+
+    /// Whether a parameter read is running.
+    pub fn is_reading_params(&self) -> bool {
+        self.params.is_some()
     }
 
     pub fn sysid(&self) -> u8 {
@@ -229,12 +267,27 @@ impl VehicleTracker {
                 self.set_u8(|s| &mut s.landed_state, d.landed_state as u8);
             }
             MavMessage::HOME_POSITION(d) => {
-                self.home = Some([
+                let home = [
                     f64::from(d.latitude) * 1e-7,
                     f64::from(d.longitude) * 1e-7,
                     f64::from(d.altitude) * 1e-3,
-                ]);
+                ];
+                if self.home != Some(home) {
+                    tracing::info!(
+                        sysid = self.sysid(),
+                        lat = home[0],
+                        lon = home[1],
+                        alt_amsl_m = home[2],
+                        "home position"
+                    );
+                    self.home = Some(home);
+                    self.state.home_lat_deg = home[0];
+                    self.state.home_lon_deg = home[1];
+                    self.state.home_alt_amsl_m = home[2];
+                    self.material = true;
+                }
             }
+            MavMessage::PARAM_VALUE(d) => self.on_param_value(d),
             MavMessage::MISSION_ITEM_REACHED(d) => {
                 if self.last_reached != Some(d.seq) {
                     tracing::debug!(sysid = self.sysid(), seq = d.seq, "mission item reached");
@@ -302,7 +355,102 @@ impl VehicleTracker {
             }
         }
         self.maybe_start_download(now, out);
+        if let Some(r) = &mut self.params
+            && let Some(done) = r.on_message(now, from, msg, out)
+        {
+            self.on_params_done(now, done);
+        }
+        self.maybe_request_home_and_params(now, out);
         result
+    }
+
+    /// A parameter the planner models the vehicle with, as PX4 sent it
+    /// (answer to our read, or unsolicited after a change).
+    fn on_param_value(&mut self, d: &PARAM_VALUE_DATA) {
+        let Ok(name) = d.param_id.to_str() else {
+            return;
+        };
+        if d.param_type != MavParamType::MAV_PARAM_TYPE_REAL32 || !d.param_value.is_finite() {
+            return;
+        }
+        let sysid = self.sysid();
+        let Some(field) = self.state.param_mut(name) else {
+            return;
+        };
+        if field.to_bits() != d.param_value.to_bits() {
+            *field = d.param_value;
+            self.material = true;
+            tracing::info!(
+                sysid,
+                param = name,
+                value = d.param_value,
+                "vehicle parameter"
+            );
+        }
+    }
+
+    fn unknown_params(&self) -> Vec<&'static str> {
+        VEHICLE_PARAMS
+            .iter()
+            .copied()
+            .filter(|n| self.state.param(n).is_none())
+            .collect()
+    }
+
+    /// Asks for home until it comes, and reads the parameters still
+    /// unknown, once the autopilot's heartbeat gave its component id.
+    fn maybe_request_home_and_params(&mut self, now: Millis, out: &mut Outbox) {
+        if self.last_heartbeat.is_none() {
+            return;
+        }
+        if self.home.is_none() && now >= self.home_request_at {
+            let confirmation = u8::try_from(self.home_requests).unwrap_or(u8::MAX);
+            out.push(
+                self.peer,
+                MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+                    param1: HOME_POSITION_ID,
+                    command: MavCmd::MAV_CMD_REQUEST_MESSAGE,
+                    target_system: self.peer.system_id,
+                    target_component: self.peer.component_id,
+                    confirmation,
+                    ..Default::default()
+                }),
+            );
+            self.home_requests = self.home_requests.saturating_add(1);
+            self.home_request_at = now.saturating_add(HOME_REQUEST_MS);
+        }
+        if self.params.is_some() || self.params_retry_at.is_some_and(|t| now < t) {
+            return;
+        }
+        let unknown = self.unknown_params();
+        if unknown.is_empty() {
+            return;
+        }
+        tracing::debug!(sysid = self.sysid(), params = ?unknown, "reading parameters");
+        self.params_retry_at = None;
+        self.params = Some(ParamRead::new(self.peer, &unknown, now, out).with_local(self.local));
+    }
+
+    fn on_params_done(&mut self, now: Millis, done: ParamValues) {
+        self.params = None;
+        let failed: Vec<_> = done.failed().collect();
+        if failed.is_empty() {
+            tracing::info!(sysid = self.sysid(), "parameters read");
+            return;
+        }
+        // Unknown ones stay NaN: the planner falls back to the deployment.
+        self.params_retry_at = Some(now.saturating_add(PARAM_REREAD_MS));
+        if self.params_warned {
+            tracing::debug!(sysid = self.sysid(), params = ?failed, "parameters still unread");
+        } else {
+            self.params_warned = true;
+            tracing::warn!(
+                sysid = self.sysid(),
+                params = ?failed,
+                "parameters not read (planning with the deployment's values); \
+                 trying again every {PARAM_REREAD_MS} ms"
+            );
+        }
     }
 
     /// Acts on timeouts: link loss, download retries.
@@ -318,8 +466,14 @@ impl VehicleTracker {
             self.download = None;
             self.retry_at = Some(now.saturating_add(DOWNLOAD_RETRY_MS));
         }
+        if let Some(r) = &mut self.params
+            && let Some(done) = r.on_tick(now, out)
+        {
+            self.on_params_done(now, done);
+        }
         if self.seen {
             self.maybe_start_download(now, out);
+            self.maybe_request_home_and_params(now, out);
         }
     }
 
@@ -331,7 +485,15 @@ impl VehicleTracker {
             .map(|t| t + LINK_TIMEOUT_MS);
         let dl = self.download.as_ref().and_then(|d| d.deadline());
         let poll = self.next_poll.filter(|_| self.key_unsupported);
-        [dl, self.retry_at, poll]
+        let heard = self.last_heartbeat.is_some();
+        let home = (heard && self.home.is_none()).then_some(self.home_request_at);
+        let params = match &self.params {
+            Some(r) => r.deadline(),
+            None => self
+                .params_retry_at
+                .filter(|_| heard && VEHICLE_PARAMS.iter().any(|n| self.state.param(n).is_none())),
+        };
+        [dl, self.retry_at, poll, home, params]
             .into_iter()
             .fold(link, crate::protocol::earliest)
     }
@@ -823,5 +985,242 @@ mod tests {
             out.as_slice()[0].msg,
             MavMessage::MISSION_REQUEST_LIST(_)
         ));
+    }
+
+    fn home_msg(lat: f64, lon: f64, alt_m: f64) -> HOME_POSITION_DATA {
+        HOME_POSITION_DATA {
+            latitude: (lat * 1e7).round() as i32,
+            longitude: (lon * 1e7).round() as i32,
+            altitude: (alt_m * 1000.0).round() as i32,
+            ..Default::default()
+        }
+    }
+
+    /// (MAV_CMD_REQUEST_MESSAGE(242) count, PARAM_REQUEST_READ names) in `out`.
+    fn side_requests(out: &Outbox) -> (usize, Vec<String>) {
+        let mut home = 0;
+        let mut params = Vec::new();
+        for o in out.as_slice() {
+            match &o.msg {
+                MavMessage::COMMAND_LONG(d) if d.command == MavCmd::MAV_CMD_REQUEST_MESSAGE => {
+                    assert_eq!(d.param1, 242.0);
+                    assert_eq!((d.target_system, d.target_component), (1, 1));
+                    home += 1;
+                }
+                MavMessage::PARAM_REQUEST_READ(d) => {
+                    params.push(d.param_id.to_str().unwrap().to_string());
+                }
+                _ => {}
+            }
+        }
+        (home, params)
+    }
+
+    fn px4_params() -> Vec<(&'static str, f32)> {
+        vec![
+            ("MPC_XY_CRUISE", 8.0),
+            ("MPC_TKO_SPEED", 1.5),
+            ("MPC_Z_V_AUTO_UP", 3.0),
+            ("MPC_Z_V_AUTO_DN", 1.5),
+            ("MPC_LAND_SPEED", 0.7),
+            ("RTL_RETURN_ALT", 30.0),
+            ("BAT_CRIT_THR", 0.07),
+            ("BAT_EMERGEN_THR", 0.05),
+        ]
+    }
+
+    #[test]
+    fn home_position_is_requested_until_it_arrives() {
+        let mut c = StateCounter::default();
+        let mut out = Outbox::new();
+        let mut fake = FakeVehicle::new();
+        fake.gcs = ME;
+        let mut t = VehicleTracker::new(1, ORIGIN, ME);
+        // Telemetry before any heartbeat: no component to ask yet.
+        t.on_frame(0, &frame(1, battery(90, 16000)), &mut out);
+        assert_eq!(side_requests(&out).0, 0);
+        t.on_frame(10, &frame(1, heartbeat(false, 0)), &mut out);
+        assert_eq!(side_requests(&out).0, 1, "asked at once");
+        let mut now = 10;
+        exchange(&mut t, &mut fake, &mut now, &mut out);
+        assert!(t.home().is_none(), "no home yet (no GPS fix)");
+        let v = t.state(now, &mut c).state_version;
+        assert!(t.deadline().is_some_and(|d| d <= 10 + HOME_REQUEST_MS));
+        // Asked again every HOME_REQUEST_MS, with a growing confirmation.
+        t.on_tick(10 + HOME_REQUEST_MS - 1, &mut out);
+        assert_eq!(side_requests(&out).0, 0);
+        t.on_tick(10 + HOME_REQUEST_MS, &mut out);
+        assert!(matches!(
+            out.as_slice().last().unwrap().msg,
+            MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+                confirmation: 1,
+                ..
+            })
+        ));
+        out.drain();
+        fake.home = Some(home_msg(ORIGIN[0] + 1e-3, ORIGIN[1], 355.0));
+        now = 20 + 2 * HOME_REQUEST_MS;
+        t.on_tick(now, &mut out);
+        exchange(&mut t, &mut fake, &mut now, &mut out);
+        let h = t.home().expect("home arrived");
+        assert!((h[0] - (ORIGIN[0] + 1e-3)).abs() < 1e-9 && (h[2] - 355.0).abs() < 1e-9);
+        let s = t.state(now, &mut c);
+        assert!(s.state_version > v, "home is a material change");
+        assert_eq!(s.home(), Some(h));
+        // Known: no more requests.
+        t.on_tick(now + 10 * HOME_REQUEST_MS, &mut out);
+        assert_eq!(side_requests(&out).0, 0);
+        // PX4 sends it again when home moves (at arming): updated.
+        let v = s.state_version;
+        t.on_frame(
+            now + 1,
+            &frame(
+                1,
+                MavMessage::HOME_POSITION(home_msg(ORIGIN[0], ORIGIN[1], 351.0)),
+            ),
+            &mut out,
+        );
+        let s = t.state(now + 1, &mut c);
+        assert_eq!((s.home_lat_deg, s.home_alt_amsl_m), (ORIGIN[0], 351.0));
+        assert!(s.state_version > v);
+        // The same home again: no new version.
+        t.on_frame(
+            now + 2,
+            &frame(
+                1,
+                MavMessage::HOME_POSITION(home_msg(ORIGIN[0], ORIGIN[1], 351.0)),
+            ),
+            &mut out,
+        );
+        assert!(!t.has_material_change());
+    }
+
+    #[test]
+    fn params_are_read_once_and_published() {
+        let mut c = StateCounter::default();
+        let mut out = Outbox::new();
+        let mut fake = FakeVehicle::new();
+        fake.gcs = ME;
+        fake.params = px4_params();
+        let mut t = VehicleTracker::new(1, ORIGIN, ME);
+        let mut now = 100;
+        t.on_frame(now, &frame(1, heartbeat(false, 0)), &mut out);
+        assert_eq!(side_requests(&out).1, VEHICLE_PARAMS);
+        assert!(t.is_reading_params());
+        let v = t.state(now, &mut c).state_version;
+        exchange(&mut t, &mut fake, &mut now, &mut out);
+        assert!(!t.is_reading_params());
+        let s = t.state(now, &mut c);
+        assert!(s.state_version > v, "parameters are a material change");
+        for (name, value) in px4_params() {
+            assert_eq!(s.param(name), Some(value), "{name}");
+        }
+        // All known: no more reads, ever.
+        for k in 1..5 {
+            t.on_tick(now + k * PARAM_REREAD_MS, &mut out);
+            t.on_frame(
+                now + k * PARAM_REREAD_MS,
+                &frame(1, heartbeat(false, 0)),
+                &mut out,
+            );
+        }
+        assert!(side_requests(&out).1.is_empty());
+        // PX4 announces a changed parameter unsolicited: taken.
+        let changed = PARAM_VALUE_DATA {
+            param_value: 0.1,
+            param_count: 900,
+            param_index: 3,
+            param_id: "BAT_CRIT_THR".into(),
+            param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+        };
+        t.on_frame(
+            now,
+            &frame(1, MavMessage::PARAM_VALUE(changed.clone())),
+            &mut out,
+        );
+        assert!(t.has_material_change());
+        assert_eq!(t.current().param("BAT_CRIT_THR"), Some(0.1));
+        // ... but not as another type, nor another system's.
+        let int = PARAM_VALUE_DATA {
+            param_type: MavParamType::MAV_PARAM_TYPE_INT32,
+            param_value: 9.0,
+            ..changed.clone()
+        };
+        t.on_frame(now, &frame(1, MavMessage::PARAM_VALUE(int)), &mut out);
+        t.on_frame(
+            now,
+            &frame(
+                2,
+                MavMessage::PARAM_VALUE(PARAM_VALUE_DATA {
+                    param_value: 0.3,
+                    ..changed
+                }),
+            ),
+            &mut out,
+        );
+        assert_eq!(t.current().param("BAT_CRIT_THR"), Some(0.1));
+    }
+
+    #[test]
+    fn lost_param_requests_are_retried() {
+        let mut out = Outbox::new();
+        let mut fake = FakeVehicle::new();
+        fake.gcs = ME;
+        fake.params = px4_params();
+        let mut t = VehicleTracker::new(1, ORIGIN, ME);
+        t.on_frame(0, &frame(1, heartbeat(false, 0)), &mut out);
+        // The first requests are lost on the link.
+        out.drain();
+        let mut now = t.deadline().unwrap();
+        assert_eq!(now, crate::protocol::param_read::PARAM_TIMEOUT_MS);
+        t.on_tick(now, &mut out);
+        assert_eq!(side_requests(&out).1, VEHICLE_PARAMS, "all re-requested");
+        exchange(&mut t, &mut fake, &mut now, &mut out);
+        assert!(!t.is_reading_params());
+        assert_eq!(t.current().param("RTL_RETURN_ALT"), Some(30.0));
+    }
+
+    #[test]
+    fn a_vehicle_that_never_answers_keeps_nan() {
+        let mut out = Outbox::new();
+        let mut fake = FakeVehicle::new();
+        fake.gcs = ME;
+        // Answers only two of them (an autopilot without the others).
+        fake.params = vec![("MPC_XY_CRUISE", 6.0), ("BAT_CRIT_THR", 0.1)];
+        let mut t = VehicleTracker::new(1, ORIGIN, ME);
+        let mut now = 0;
+        t.on_frame(now, &frame(1, heartbeat(false, 0)), &mut out);
+        exchange(&mut t, &mut fake, &mut now, &mut out);
+        let mut sent = 0;
+        while t.is_reading_params() {
+            now = t.deadline().unwrap();
+            assert!(now < 60_000, "gave up at {now}");
+            t.on_tick(now, &mut out);
+            t.on_frame(now, &frame(1, heartbeat(false, 0)), &mut out);
+            sent += side_requests(&out).1.len();
+            out.drain();
+        }
+        let retries = usize::from(crate::protocol::param_read::PARAM_MAX_RETRIES);
+        assert_eq!(sent, 6 * retries, "each unanswered one retried");
+        let s = *t.current();
+        assert_eq!(s.param("MPC_XY_CRUISE"), Some(6.0));
+        assert_eq!(s.param("BAT_CRIT_THR"), Some(0.1));
+        for name in [
+            "MPC_TKO_SPEED",
+            "MPC_Z_V_AUTO_UP",
+            "RTL_RETURN_ALT",
+            "BAT_EMERGEN_THR",
+        ] {
+            assert!(s.param(name).is_none(), "{name}");
+        }
+        assert!(s.mpc_land_speed.is_nan() && s.rtl_return_alt.is_nan());
+        // Read again, later, for the missing ones only.
+        let given_up = now;
+        t.on_tick(given_up + PARAM_REREAD_MS - 1, &mut out);
+        assert!(side_requests(&out).1.is_empty());
+        t.on_tick(given_up + PARAM_REREAD_MS, &mut out);
+        let again = side_requests(&out).1;
+        assert_eq!(again.len(), 6);
+        assert!(!again.contains(&"MPC_XY_CRUISE".to_string()));
     }
 }

@@ -1,5 +1,5 @@
 //! Sans-IO MAVLink protocol machines (mission transfer, commands with
-//! acknowledgement and retry).
+//! acknowledgement and retry, parameter reads).
 //!
 //! Every machine is driven the same way, so that one I/O shell can run many
 //! of them and tests can script a vehicle without sockets:
@@ -40,6 +40,7 @@ pub mod command;
 pub mod convert;
 pub mod mission_download;
 pub mod mission_upload;
+pub mod param_read;
 
 #[cfg(test)]
 mod roundtrip_tests;
@@ -55,6 +56,7 @@ pub use mission_download::{DownloadError, DownloadStage, DownloadedMission, Miss
 pub use mission_upload::{
     MissionUpload, UploadError, UploadStage, UploadedMission, fix_frames, is_positional_command,
 };
+pub use param_read::{ParamRead, ParamReadError, ParamValues};
 
 use mavlink::MavHeader;
 use mavlink::dialects::common::MavMessage;

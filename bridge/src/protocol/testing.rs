@@ -8,9 +8,10 @@
 use std::collections::VecDeque;
 
 use mavlink::dialects::common::{
-    COMMAND_ACK_DATA, GLOBAL_POSITION_INT_DATA, HEARTBEAT_DATA, MISSION_ACK_DATA,
-    MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA, MISSION_REQUEST_DATA, MISSION_REQUEST_INT_DATA,
-    MavMessage, MavMissionResult, MavMissionType, MavResult,
+    COMMAND_ACK_DATA, GLOBAL_POSITION_INT_DATA, HEARTBEAT_DATA, HOME_POSITION_DATA,
+    MISSION_ACK_DATA, MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA, MISSION_REQUEST_DATA,
+    MISSION_REQUEST_INT_DATA, MavCmd, MavMessage, MavMissionResult, MavMissionType, MavParamType,
+    MavResult, PARAM_VALUE_DATA,
 };
 use shared_types::MissionItem;
 
@@ -133,6 +134,10 @@ pub(crate) struct FakeVehicle {
     pub chatty: bool,
     /// Refuse every upload with this result (at its last item).
     pub reject_with: Option<MavMissionResult>,
+    /// Parameters answered to PARAM_REQUEST_READ (REAL32); others get no answer.
+    pub params: Vec<(&'static str, f32)>,
+    /// Sent on MAV_CMD_REQUEST_MESSAGE(242) (None: no home yet).
+    pub home: Option<HOME_POSITION_DATA>,
     seen_item_int: bool,
     /// Upload in progress: announced count and items so far.
     incoming: Option<(u16, Vec<MISSION_ITEM_INT_DATA>)>,
@@ -160,6 +165,8 @@ impl FakeVehicle {
             command_result: Some(MavResult::MAV_RESULT_ACCEPTED),
             chatty: false,
             reject_with: None,
+            params: Vec::new(),
+            home: None,
             seen_item_int: false,
             incoming: None,
             last_upload_end: None,
@@ -336,6 +343,24 @@ impl FakeVehicle {
             MavMessage::COMMAND_LONG(d) => {
                 if let Some(result) = self.command_result {
                     replies.push(command_ack(d.command, result));
+                }
+                if d.command == MavCmd::MAV_CMD_REQUEST_MESSAGE
+                    && d.param1 == 242.0
+                    && let Some(h) = &self.home
+                {
+                    replies.push(MavMessage::HOME_POSITION(h.clone()));
+                }
+            }
+            MavMessage::PARAM_REQUEST_READ(d) => {
+                let name = d.param_id.to_str().unwrap_or_default();
+                if let Some(i) = self.params.iter().position(|(n, _)| *n == name) {
+                    replies.push(MavMessage::PARAM_VALUE(PARAM_VALUE_DATA {
+                        param_value: self.params[i].1,
+                        param_count: self.params.len() as u16,
+                        param_index: i as u16,
+                        param_id: name.into(),
+                        param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+                    }));
                 }
             }
             MavMessage::COMMAND_INT(d) => {
