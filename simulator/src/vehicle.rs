@@ -162,6 +162,8 @@ pub struct Vehicle {
     pub home: Point,
     pub speed_mps: f64,
     pub max_flight_time_s: f64,
+    /// PX4 parameters it reports ([`params`]).
+    pub params: params::Px4Params,
     /// State of charge 0..=1.
     pub soc: f64,
     pub armed: bool,
@@ -307,6 +309,11 @@ impl Vehicle {
             home,
             speed_mps,
             max_flight_time_s,
+            params: params::Px4Params::for_uav(
+                speed_mps,
+                None,
+                droneport_model::route::RTL_RETURN_ALT_M,
+            ),
             soc,
             armed: false,
             mode: Mode::Hold,
@@ -405,7 +412,11 @@ impl Vehicle {
             return Vec::new();
         }
         let mut out = Vec::new();
+        let was_armed = self.armed;
         match msg {
+            MavMessage::PARAM_REQUEST_READ(_) | MavMessage::PARAM_REQUEST_LIST(_) => {
+                self.on_param_request(msg, &mut out)
+            }
             MavMessage::HEARTBEAT(_) => {
                 self.last_gcs_heartbeat = Some(now);
                 self.dll_triggered = false;
@@ -502,6 +513,9 @@ impl Vehicle {
                 out.push(self.mission_current_msg());
             }
             _ => {}
+        }
+        if self.armed && !was_armed {
+            self.on_armed(now, &mut out);
         }
         if out
             .iter()
@@ -1417,6 +1431,9 @@ fn next_tick(prev: SimTime, period: f64, now: SimTime) -> SimTime {
     let n = prev + period;
     if n + 1e-9 < now { now + period } else { n }
 }
+
+mod params;
+pub use params::Px4Params;
 
 #[cfg(test)]
 mod tests;

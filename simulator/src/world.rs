@@ -92,6 +92,8 @@ impl World {
                     u.max_flight_time_s,
                     u.soc,
                 );
+                v.params =
+                    crate::vehicle::Px4Params::for_uav(u.speed_mps, u.vertical, u.rtl_return_alt_m);
                 let mission = match &u.mission {
                     Some(m) => m.clone(),
                     None => waypoint_mission(
@@ -248,7 +250,7 @@ mod tests {
         w.handle(v, &MavMessage::HEARTBEAT(Default::default()), GCS);
         let out = w.handle(v, &long(MavCmd::MAV_CMD_MISSION_START, 0.0), GCS);
         assert!(
-            matches!(&out[..], [MavMessage::MISSION_CURRENT(_), MavMessage::COMMAND_ACK(a)] if a.result == MavResult::MAV_RESULT_ACCEPTED),
+            matches!(&out[..], [MavMessage::MISSION_CURRENT(_), MavMessage::COMMAND_ACK(a), MavMessage::HOME_POSITION(_)] if a.result == MavResult::MAV_RESULT_ACCEPTED),
             "{out:?}"
         );
         let dt = 0.02;

@@ -1,14 +1,14 @@
 use super::*;
 
-const GCS: (u8, u8) = (255, 190);
+pub(super) const GCS: (u8, u8) = (255, 190);
 const ORIGIN: [f64; 3] = [49.7206839, 13.3680989, 300.0];
 
-fn vehicle() -> Vehicle {
+pub(super) fn vehicle() -> Vehicle {
     let frame = EnuFrame::new(ORIGIN);
     Vehicle::new(1, frame, ORIGIN[2], Point::zeros(), 5.0, 600.0, 1.0)
 }
 
-fn hb() -> MavMessage {
+pub(super) fn hb() -> MavMessage {
     MavMessage::HEARTBEAT(HEARTBEAT_DATA {
         mavtype: MavType::MAV_TYPE_GCS,
         autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
@@ -16,7 +16,7 @@ fn hb() -> MavMessage {
     })
 }
 
-fn long(command: MavCmd, p: [f32; 7]) -> MavMessage {
+pub(super) fn long(command: MavCmd, p: [f32; 7]) -> MavMessage {
     MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
         param1: p[0],
         param2: p[1],

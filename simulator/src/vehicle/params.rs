@@ -1,0 +1,241 @@
+//! The PX4 parameters the bridge reads (PARAM_REQUEST_READ / _LIST ->
+//! PARAM_VALUE, floats as MAV_PARAM_TYPE_REAL32), and home reset at
+//! arming as PX4 does (with a HOME_POSITION at once), so the bridge and
+//! the planner see what a PX4 vehicle reports. Kept apart from the flight
+//! rules in `vehicle.rs`.
+
+use droneport_model::VerticalRates;
+use mavlink::dialects::common::{MavMessage, MavParamType, PARAM_VALUE_DATA};
+
+use super::{SimTime, Vehicle};
+
+/// The parameter values a simulated vehicle reports; defaults are PX4's.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Px4Params {
+    pub mpc_xy_cruise: f32,
+    pub mpc_tko_speed: f32,
+    pub mpc_z_v_auto_up: f32,
+    pub mpc_z_v_auto_dn: f32,
+    pub mpc_land_speed: f32,
+    pub rtl_return_alt: f32,
+    pub bat_crit_thr: f32,
+    pub bat_emergen_thr: f32,
+}
+
+impl Default for Px4Params {
+    fn default() -> Self {
+        Px4Params {
+            mpc_xy_cruise: 5.0,
+            mpc_tko_speed: 1.5,
+            mpc_z_v_auto_up: 3.0,
+            mpc_z_v_auto_dn: 1.5,
+            mpc_land_speed: 0.7,
+            rtl_return_alt: 60.0,
+            bat_crit_thr: super::BAT_CRITICAL as f32,
+            bat_emergen_thr: super::BAT_EMERGENCY as f32,
+        }
+    }
+}
+
+impl Px4Params {
+    /// The parameters of a scenario UAV: its speed, its vertical rates
+    /// (take-off and mission climb alike, auto and landing descent alike,
+    /// so a planner taking the slower of each pair gets the scenario's
+    /// rate back), its RTL altitude; PX4's defaults for what it lacks.
+    pub fn for_uav(speed_mps: f64, vertical: Option<VerticalRates>, rtl_return_alt_m: f64) -> Self {
+        let mut p = Px4Params {
+            mpc_xy_cruise: speed_mps as f32,
+            rtl_return_alt: rtl_return_alt_m as f32,
+            ..Default::default()
+        };
+        if let Some(r) = vertical {
+            p.mpc_tko_speed = r.climb_mps as f32;
+            p.mpc_z_v_auto_up = r.climb_mps as f32;
+            p.mpc_z_v_auto_dn = r.descent_mps as f32;
+            p.mpc_land_speed = r.descent_mps as f32;
+        }
+        p
+    }
+
+    /// (PX4 name, value), in the order of their parameter index.
+    pub fn table(&self) -> [(&'static str, f32); 8] {
+        [
+            ("MPC_XY_CRUISE", self.mpc_xy_cruise),
+            ("MPC_TKO_SPEED", self.mpc_tko_speed),
+            ("MPC_Z_V_AUTO_UP", self.mpc_z_v_auto_up),
+            ("MPC_Z_V_AUTO_DN", self.mpc_z_v_auto_dn),
+            ("MPC_LAND_SPEED", self.mpc_land_speed),
+            ("RTL_RETURN_ALT", self.rtl_return_alt),
+            ("BAT_CRIT_THR", self.bat_crit_thr),
+            ("BAT_EMERGEN_THR", self.bat_emergen_thr),
+        ]
+    }
+
+    fn value(&self, index: usize) -> MavMessage {
+        let table = self.table();
+        let (name, v) = table[index];
+        MavMessage::PARAM_VALUE(PARAM_VALUE_DATA {
+            param_value: v,
+            param_count: table.len() as u16,
+            param_index: index as u16,
+            param_id: name.into(),
+            param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+        })
+    }
+}
+
+impl Vehicle {
+    /// Answers a parameter request; unknown names get no answer (as from
+    /// a PX4 without that parameter).
+    pub(super) fn on_param_request(&self, msg: &MavMessage, out: &mut Vec<MavMessage>) {
+        let table = self.params.table();
+        match msg {
+            MavMessage::PARAM_REQUEST_READ(d) => {
+                let index = if d.param_index >= 0 {
+                    Some(d.param_index as usize).filter(|&i| i < table.len())
+                } else {
+                    let name = d.param_id.to_str().unwrap_or_default();
+                    table.iter().position(|(n, _)| *n == name)
+                };
+                if let Some(i) = index {
+                    out.push(self.params.value(i));
+                }
+            }
+            MavMessage::PARAM_REQUEST_LIST(_) => {
+                out.extend((0..table.len()).map(|i| self.params.value(i)));
+            }
+            _ => {}
+        }
+    }
+
+    /// PX4 sets home where it arms (after a swap: the station's pad) and
+    /// announces it with HOME_POSITION.
+    pub(super) fn on_armed(&mut self, now: SimTime, out: &mut Vec<MavMessage>) {
+        if self.on_ground() {
+            self.home = self.pos;
+        }
+        out.push(self.home_msg(now));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::vehicle::tests::{GCS, hb, long, vehicle};
+    use droneport_model::Point;
+    use mavlink::dialects::common::{MavCmd, PARAM_REQUEST_LIST_DATA, PARAM_REQUEST_READ_DATA};
+
+    fn read(name: &str, index: i16) -> MavMessage {
+        MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
+            param_index: index,
+            target_system: 1,
+            target_component: 1,
+            param_id: name.into(),
+        })
+    }
+
+    fn values(out: &[MavMessage]) -> Vec<(String, f32, u16)> {
+        out.iter()
+            .filter_map(|m| match m {
+                MavMessage::PARAM_VALUE(d) => {
+                    assert_eq!(d.param_type, MavParamType::MAV_PARAM_TYPE_REAL32);
+                    assert_eq!(d.param_count, 8);
+                    Some((
+                        d.param_id.to_str().unwrap().to_string(),
+                        d.param_value,
+                        d.param_index,
+                    ))
+                }
+                _ => None,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn answers_reads_by_name_and_index_with_px4_defaults() {
+        let mut v = vehicle();
+        let out = v.handle(&read("MPC_LAND_SPEED", -1), GCS, 0.0);
+        assert_eq!(values(&out), [("MPC_LAND_SPEED".to_string(), 0.7, 4)]);
+        let out = v.handle(&read("", 6), GCS, 0.0);
+        assert_eq!(values(&out), [("BAT_CRIT_THR".to_string(), 0.07, 6)]);
+        assert!(v.handle(&read("NAV_DLL_ACT", -1), GCS, 0.0).is_empty());
+        assert!(v.handle(&read("", 8), GCS, 0.0).is_empty());
+        // Meant for another vehicle: no answer.
+        let mut other = read("MPC_XY_CRUISE", -1);
+        if let MavMessage::PARAM_REQUEST_READ(d) = &mut other {
+            d.target_system = 2;
+        }
+        assert!(v.handle(&other, GCS, 0.0).is_empty());
+        let list = MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA {
+            target_system: 1,
+            target_component: 1,
+        });
+        let all = values(&v.handle(&list, GCS, 0.0));
+        let expected: Vec<_> = Px4Params::default()
+            .table()
+            .iter()
+            .enumerate()
+            .map(|(i, (n, x))| (n.to_string(), *x, i as u16))
+            .collect();
+        assert_eq!(all, expected);
+        assert_eq!(all[0].1, 5.0);
+        assert_eq!(all[5], ("RTL_RETURN_ALT".to_string(), 60.0, 5));
+    }
+
+    #[test]
+    fn a_scenario_uav_reports_its_own_speeds() {
+        let rates = VerticalRates {
+            climb_mps: 2.5,
+            descent_mps: 1.25,
+        };
+        let p = Px4Params::for_uav(7.0, Some(rates), 35.0);
+        assert_eq!(
+            (p.mpc_xy_cruise, p.mpc_tko_speed, p.mpc_z_v_auto_up),
+            (7.0, 2.5, 2.5)
+        );
+        assert_eq!((p.mpc_z_v_auto_dn, p.mpc_land_speed), (1.25, 1.25));
+        assert_eq!((p.rtl_return_alt, p.bat_crit_thr), (35.0, 0.07));
+        let flat = Px4Params::for_uav(7.0, None, 60.0);
+        assert_eq!(
+            flat,
+            Px4Params {
+                mpc_xy_cruise: 7.0,
+                ..Default::default()
+            }
+        );
+        let mut v = vehicle();
+        v.params = p;
+        let out = v.handle(&read("MPC_Z_V_AUTO_DN", -1), GCS, 0.0);
+        assert_eq!(values(&out), [("MPC_Z_V_AUTO_DN".to_string(), 1.25, 3)]);
+    }
+
+    #[test]
+    fn home_is_sent_on_request_and_reset_at_arming() {
+        let mut v = vehicle();
+        let home_of = |out: &[MavMessage]| {
+            out.iter().find_map(|m| match m {
+                MavMessage::HOME_POSITION(h) => Some((h.latitude, h.longitude)),
+                _ => None,
+            })
+        };
+        let req = long(
+            MavCmd::MAV_CMD_REQUEST_MESSAGE,
+            [242.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        );
+        let first = home_of(&v.handle(&req, GCS, 0.0)).expect("HOME_POSITION on request");
+        // Moved on the ground (a swap carries it to a pad), then armed.
+        v.pos = Point::new(30.0, 40.0, 0.0);
+        v.handle(&hb(), GCS, 1.0);
+        let arm = long(
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        );
+        let out = v.handle(&arm, GCS, 1.0);
+        let moved = home_of(&out).expect("HOME_POSITION at arming");
+        assert_ne!(moved, first);
+        assert_eq!(v.home, Point::new(30.0, 40.0, 0.0));
+        assert_eq!(home_of(&v.handle(&req, GCS, 2.0)), Some(moved));
+        // Arming again while armed moves nothing and announces nothing.
+        assert!(home_of(&v.handle(&arm, GCS, 2.0)).is_none());
+    }
+}
