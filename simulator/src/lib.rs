@@ -8,5 +8,5 @@ pub mod vehicle;
 pub mod world;
 
 pub use station::{Station, SwapDone};
-pub use vehicle::{Landed, Mode, SimTime, Vehicle, VehicleConfig};
+pub use vehicle::{FlightParams, Landed, Mode, SimTime, Terrain, Vehicle, VehicleConfig};
 pub use world::{Node, World, WorldConfig};

@@ -5,9 +5,12 @@
 //!
 //! Behaviour follows `../shared/notes/px4-mavlink.md`. Choices where PX4 has
 //! parameters (documented so the bridge can rely on them):
-//! - all motion (climb, cruise, descent) is at the vehicle's speed, in
-//!   straight lines, so flight times match the planner's model exactly;
-//! - terrain is flat at the home altitude;
+//! - motion follows the planner's model exactly ([`flight`]): the scenario
+//!   UAV's speed, vertical rates, holds, DO_CHANGE_SPEED and RTL, so a
+//!   flight takes the time the planner budgeted;
+//! - home is where the vehicle last armed (PX4 resets it at every arming);
+//! - terrain is flat at the altitude the vehicle started on, station pads
+//!   at their own altitude ([`flight::Terrain`]);
 //! - data-link loss (no HEARTBEAT from another system for
 //!   [`VehicleConfig::dll_timeout_s`]) while flying triggers Return, as SITL
 //!   with `NAV_DLL_ACT = 2`; arming is refused while no such heartbeat is
@@ -22,12 +25,22 @@
 // MISSION_ITEM and MISSION_SET_CURRENT: the simulator must speak them.
 #![allow(deprecated)]
 
-use crate::mav::{cmd_from_u16, frame_from_u8};
-use droneport_model::Point;
+mod flight;
+
+pub use flight::{FlightParams, Terrain, change_speed, hold_s};
+
+use std::collections::VecDeque;
+
+use crate::mav::{
+    cmd_from_u16, command_int_deg, frame_from_u8, is_global_frame as is_global, item_from_int,
+    item_to_int,
+};
 use droneport_model::geo::EnuFrame;
+use droneport_model::{Point, Speeds};
+use flight::Leg;
 use mavlink::Message;
 use mavlink::dialects::common::*;
-use shared_types::{MavCmd as Cmd, MavFrame as Frame, MissionItem};
+use shared_types::{MavCmd as Cmd, MissionItem};
 
 /// Simulated seconds since the simulation started.
 pub type SimTime = f64;
@@ -139,15 +152,6 @@ struct Upload {
     retries: u32,
 }
 
-/// What the current mission item still needs.
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum Step {
-    Goto(Point),
-    Wait(f64),
-    Descend,
-    Stay,
-}
-
 /// One simulated PX4 vehicle.
 #[derive(Debug, Clone)]
 pub struct Vehicle {
@@ -159,8 +163,14 @@ pub struct Vehicle {
     origin_alt: f64,
     pub pos: Point,
     pub vel: Point,
+    /// Where RTL returns to: the position at the last arming (before the
+    /// first, the scenario's home).
     pub home: Point,
-    pub speed_mps: f64,
+    /// The vehicle's own speeds and RTL altitude.
+    pub params: FlightParams,
+    /// Speeds in force (DO_CHANGE_SPEED changes them).
+    pub speeds: Speeds,
+    pub terrain: Terrain,
     pub max_flight_time_s: f64,
     /// State of charge 0..=1.
     pub soc: f64,
@@ -170,12 +180,12 @@ pub struct Vehicle {
     mission: Vec<MissionItem>,
     mission_id: u32,
     current: u16,
-    /// Remaining work of the current item (`None`: not started yet).
-    item_step: Option<Step>,
+    /// Whether the current item's motion has been planned into `legs`.
+    item_started: bool,
     mission_done: bool,
-    hold_target: Option<Point>,
-    /// Mode-level descent (Land, RTL after arriving home).
-    descending: bool,
+    /// What is left of the current motion: the mission item's in Mission
+    /// mode, the reposition's in Hold, the descent's in Land, RTL's in Rtl.
+    legs: VecDeque<Leg>,
     upload: Option<Upload>,
     /// PX4 asks for the first item with the legacy MISSION_REQUEST until it
     /// has seen a MISSION_ITEM_INT on the link.
@@ -194,10 +204,6 @@ pub struct Vehicle {
 
 fn deg_e7(d: f64) -> i32 {
     (d * 1e7).round() as i32
-}
-
-fn is_global(frame: u8) -> bool {
-    Frame::ROUTE.contains(&frame)
 }
 
 /// FNV-1a over the items: PX4's opaque id is a CRC of the mission; equal
@@ -223,58 +229,6 @@ fn mission_hash(items: &[MissionItem]) -> u32 {
     h.max(1)
 }
 
-/// A MISSION_ITEM_INT in the form the vehicle stores it.
-pub fn item_from_int(d: &MISSION_ITEM_INT_DATA) -> MissionItem {
-    let frame = d.frame as u8;
-    let (p5, p6) = if is_global(frame) {
-        (d.x as f64 / 1e7, d.y as f64 / 1e7)
-    } else {
-        (d.x as f64, d.y as f64)
-    };
-    MissionItem {
-        seq: d.seq,
-        current: d.current != 0,
-        frame,
-        command: d.command as u16,
-        params: [
-            d.param1 as f64,
-            d.param2 as f64,
-            d.param3 as f64,
-            d.param4 as f64,
-            p5,
-            p6,
-            d.z as f64,
-        ],
-        autocontinue: d.autocontinue != 0,
-    }
-}
-
-/// The MISSION_ITEM_INT for a stored item (unknown command or frame: `None`).
-pub fn item_to_int(it: &MissionItem, target: (u8, u8)) -> Option<MISSION_ITEM_INT_DATA> {
-    let (x, y) = if is_global(it.frame) {
-        (deg_e7(it.params[4]), deg_e7(it.params[5]))
-    } else {
-        (it.params[4] as i32, it.params[5] as i32)
-    };
-    Some(MISSION_ITEM_INT_DATA {
-        param1: it.params[0] as f32,
-        param2: it.params[1] as f32,
-        param3: it.params[2] as f32,
-        param4: it.params[3] as f32,
-        x,
-        y,
-        z: it.params[6] as f32,
-        seq: it.seq,
-        command: cmd_from_u16(it.command)?,
-        target_system: target.0,
-        target_component: target.1,
-        frame: frame_from_u8(it.frame)?,
-        current: it.current as u8,
-        autocontinue: it.autocontinue as u8,
-        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
-    })
-}
-
 /// A command's fields, whether it came as COMMAND_LONG or COMMAND_INT.
 struct Command {
     command: MavCmd,
@@ -286,13 +240,15 @@ struct Command {
 }
 
 impl Vehicle {
-    /// A disarmed vehicle on the ground at `home` (local ENU point of `frame`).
+    /// A disarmed vehicle on the ground at `pos` (local ENU point of
+    /// `frame`), which is its home until set otherwise; the ground is flat
+    /// at `pos`'s altitude.
     pub fn new(
         sysid: u8,
         frame: EnuFrame,
         origin_alt: f64,
-        home: Point,
-        speed_mps: f64,
+        pos: Point,
+        params: FlightParams,
         max_flight_time_s: f64,
         soc: f64,
     ) -> Self {
@@ -302,10 +258,15 @@ impl Vehicle {
             config: VehicleConfig::default(),
             frame,
             origin_alt,
-            pos: home,
+            pos,
             vel: Point::zeros(),
-            home,
-            speed_mps,
+            home: pos,
+            params,
+            speeds: params.own_speeds(),
+            terrain: Terrain {
+                flat_z: pos.z,
+                ..Terrain::default()
+            },
             max_flight_time_s,
             soc,
             armed: false,
@@ -314,10 +275,9 @@ impl Vehicle {
             mission: Vec::new(),
             mission_id: 0,
             current: 0,
-            item_step: None,
+            item_started: false,
             mission_done: false,
-            hold_target: None,
-            descending: false,
+            legs: VecDeque::new(),
             upload: None,
             link_uses_int: false,
             last_gcs_heartbeat: None,
@@ -344,9 +304,9 @@ impl Vehicle {
             })
             .collect();
         self.mission_id = mission_hash(&self.mission);
-        self.current = 0;
-        self.item_step = None;
-        self.mission_done = false;
+        self.set_current(0);
+        // A new mission starts at the vehicle's own speeds.
+        self.speeds = self.params.own_speeds();
     }
 
     pub fn mission(&self) -> &[MissionItem] {
@@ -366,10 +326,6 @@ impl Vehicle {
         self.frame.to_geodetic(&self.pos)
     }
 
-    fn ground_z(&self) -> f64 {
-        self.home.z
-    }
-
     fn on_ground(&self) -> bool {
         self.landed == Landed::OnGround
     }
@@ -383,9 +339,10 @@ impl Vehicle {
         if power_cycle {
             self.armed = false;
             self.mode = Mode::Hold;
-            self.current = 0;
-            self.item_step = None;
-            self.mission_done = false;
+            self.legs.clear();
+            self.set_current(0);
+            // A reboot forgets DO_CHANGE_SPEED.
+            self.speeds = self.params.own_speeds();
             self.upload = None;
             self.link_uses_int = false;
         }
@@ -422,12 +379,11 @@ impl Vehicle {
                 out.push(self.ack(c.command, r, from));
             }
             MavMessage::COMMAND_INT(c) => {
-                let ll = |v: i32| if v == 0 { f64::NAN } else { v as f64 / 1e7 };
                 let cmd = Command {
                     command: c.command,
                     p: [c.param1, c.param2, c.param3, c.param4],
-                    lat: ll(c.x),
-                    lon: ll(c.y),
+                    lat: command_int_deg(c.x),
+                    lon: command_int_deg(c.y),
                     alt: c.z as f64,
                 };
                 let r = self.command(&cmd, now, &mut out);
@@ -548,6 +504,9 @@ impl Vehicle {
         self.armed_at = now;
         self.touchdown_at = None;
         self.dll_triggered = false;
+        // PX4 sets home at every arming: after a swap, RTL returns to the
+        // station's pad.
+        self.home = self.pos;
         tracing::info!(sysid = self.sysid, "armed");
         Ok(())
     }
@@ -558,13 +517,10 @@ impl Vehicle {
         }
         self.armed = false;
         self.vel = Point::zeros();
-        self.hold_target = None;
-        self.descending = false;
+        self.legs.clear();
         self.touchdown_at = None;
         // PX4 resets the current mission item to 0 on disarm.
-        self.current = 0;
-        self.item_step = None;
-        self.mission_done = false;
+        self.set_current(0);
         if self.mode != Mode::Mission {
             self.mode = Mode::Hold;
         }
@@ -573,22 +529,32 @@ impl Vehicle {
         self.last_sent_current = Some(self.current);
     }
 
+    /// Makes `seq` the current item; in Mission mode the vehicle leaves
+    /// what it was doing and flies to it (other modes keep their motion).
     fn set_current(&mut self, seq: u16) {
         self.current = seq;
-        self.item_step = None;
+        self.item_started = false;
         self.mission_done = false;
+        if self.mode == Mode::Mission {
+            self.legs.clear();
+        }
     }
 
+    /// Switches mode and plans its motion: Hold hovers, Land descends here,
+    /// Rtl returns home (planned from where the vehicle is now), Mission
+    /// (re)starts the current item.
     fn set_mode(&mut self, mode: Mode) {
         if mode != self.mode {
             tracing::info!(sysid = self.sysid, ?mode, "mode");
         }
         self.mode = mode;
-        self.descending = false;
-        self.hold_target = None;
-        if mode == Mode::Mission {
-            self.item_step = None;
-        }
+        self.item_started = false;
+        self.legs = match mode {
+            Mode::Hold | Mode::Mission => VecDeque::new(),
+            Mode::Land if self.on_ground() => VecDeque::new(),
+            Mode::Land => VecDeque::from([Leg::Land]),
+            Mode::Rtl => self.rtl_legs(),
+        };
     }
 
     fn command(&mut self, c: &Command, now: SimTime, out: &mut Vec<MavMessage>) -> MavResult {
@@ -600,7 +566,8 @@ impl Vehicle {
                         return r;
                     }
                     if self.mode == Mode::Mission {
-                        self.item_step = None;
+                        self.item_started = false;
+                        self.legs.clear();
                     }
                     MAV_RESULT_ACCEPTED
                 } else if self.on_ground() || c.p[1] as i32 == 21196 {
@@ -676,10 +643,12 @@ impl Vehicle {
                 };
                 let target = self.frame.to_local(lat, lon, alt);
                 self.set_mode(Mode::Hold);
-                self.hold_target = Some(target);
-                if self.on_ground() {
-                    self.landed = Landed::Takeoff;
-                }
+                // One straight leg at the speeds in force (param1, a ground
+                // speed, is not used: the bridge sends -1, "keep").
+                self.legs.push_back(Leg::To {
+                    to: target,
+                    takeoff: false,
+                });
                 MAV_RESULT_ACCEPTED
             }
             MavCmd::MAV_CMD_NAV_LAND => {
@@ -704,6 +673,14 @@ impl Vehicle {
                     _ => return MAV_RESULT_UNSUPPORTED,
                 }
                 MAV_RESULT_ACCEPTED
+            }
+            MavCmd::MAV_CMD_DO_CHANGE_SPEED => {
+                let own = self.params.own_speeds();
+                if change_speed(&mut self.speeds, own, c.p[0] as f64, c.p[1] as f64) {
+                    MAV_RESULT_ACCEPTED
+                } else {
+                    MAV_RESULT_DENIED
+                }
             }
             MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => MAV_RESULT_ACCEPTED,
             _ => MAV_RESULT_UNSUPPORTED,
@@ -958,12 +935,11 @@ impl Vehicle {
             let h = self.vel.x.atan2(self.vel.y).to_degrees().rem_euclid(360.0);
             self.heading_cdeg = (h * 100.0).round() as u16 % 36000;
         }
-        let climbing_takeoff = self.mode == Mode::Mission
-            && self
-                .mission
-                .get(self.current as usize)
-                .is_some_and(|it| matches!(it.command, Cmd::NAV_TAKEOFF | Cmd::NAV_VTOL_TAKEOFF));
-        if self.landed == Landed::Takeoff && !climbing_takeoff && self.pos.z - self.ground_z() > 1.0
+        // Off the ground by more than a metre outside a take-off climb
+        // (a reposition or a waypoint flown from the ground): in the air.
+        if self.landed == Landed::Takeoff
+            && !self.climbing_takeoff()
+            && self.pos.z - self.ground_z() > 1.0
         {
             self.landed = Landed::InAir;
         }
@@ -1030,207 +1006,6 @@ impl Vehicle {
         };
         if since {
             self.disarm(out);
-        }
-    }
-
-    /// Moves toward `target` for at most `*budget` seconds; true on arrival.
-    fn goto(&mut self, target: Point, budget: &mut f64, flown: &mut f64) -> bool {
-        let d = target - self.pos;
-        let dist = d.norm();
-        let t_need = dist / self.speed_mps;
-        if target.z > self.ground_z() + 1e-6 && self.on_ground() {
-            self.landed = Landed::Takeoff;
-        }
-        if t_need <= *budget {
-            self.pos = target;
-            *budget -= t_need;
-            *flown += t_need;
-            true
-        } else {
-            self.pos += d * (*budget / t_need);
-            *flown += *budget;
-            *budget = 0.0;
-            false
-        }
-    }
-
-    /// Descends to the ground; true on touchdown.
-    fn descend(&mut self, budget: &mut f64, flown: &mut f64, now: SimTime) -> bool {
-        self.landed = Landed::Landing;
-        let ground = Point::new(self.pos.x, self.pos.y, self.ground_z());
-        if self.goto(ground, budget, flown) {
-            // Touchdown happens `budget` seconds before the end of the step.
-            self.landed = Landed::OnGround;
-            self.touchdown_at = Some(now - *budget);
-            self.vel = Point::zeros();
-            tracing::info!(sysid = self.sysid, "landed");
-            true
-        } else {
-            false
-        }
-    }
-
-    /// Flies for `dt` seconds in the current mode; returns the airborne time.
-    fn fly(&mut self, dt: f64, now: SimTime, out: &mut Vec<MavMessage>) -> f64 {
-        let mut budget = dt;
-        let mut flown = 0.0;
-        match self.mode {
-            Mode::Hold => {
-                if let Some(t) = self.hold_target
-                    && self.goto(t, &mut budget, &mut flown)
-                {
-                    self.hold_target = None;
-                }
-                if !self.on_ground() {
-                    if self.landed == Landed::Takeoff && self.hold_target.is_none() {
-                        self.landed = Landed::InAir;
-                    }
-                    flown += budget;
-                }
-            }
-            Mode::Land => {
-                if !self.on_ground() {
-                    self.descend(&mut budget, &mut flown, now);
-                }
-            }
-            Mode::Rtl => {
-                if !self.on_ground() {
-                    let over_home = Point::new(self.home.x, self.home.y, self.pos.z);
-                    if self.descending || self.goto(over_home, &mut budget, &mut flown) {
-                        self.descending = true;
-                        self.descend(&mut budget, &mut flown, now);
-                    }
-                }
-            }
-            Mode::Mission => self.fly_mission(&mut budget, &mut flown, now, out),
-        }
-        flown
-    }
-
-    fn item_target(&self, it: &MissionItem) -> Point {
-        let g = self.geodetic();
-        let (lat, lon) = if droneport_model::geo::valid_position(it.lat(), it.lon(), 0.0) {
-            (it.lat(), it.lon())
-        } else {
-            (g[0], g[1])
-        };
-        let z = if !it.alt().is_finite() {
-            self.pos.z
-        } else if Frame::AMSL.contains(&it.frame) {
-            it.alt() - self.origin_alt
-        } else {
-            // Relative and terrain frames: above home (flat terrain).
-            self.home.z + it.alt()
-        };
-        let mut p = self.frame.to_local(lat, lon, 0.0);
-        p.z = z;
-        p
-    }
-
-    fn fly_mission(
-        &mut self,
-        budget: &mut f64,
-        flown: &mut f64,
-        now: SimTime,
-        out: &mut Vec<MavMessage>,
-    ) {
-        // Several items may complete in one step (DO_* items take no time).
-        for _ in 0..2 * self.mission.len() + 2 {
-            if self.mission_done || self.current as usize >= self.mission.len() {
-                break;
-            }
-            let it = self.mission[self.current as usize];
-            let step = match self.item_step {
-                Some(s) => s,
-                None => {
-                    let s = self.start_item(&it);
-                    self.item_step = Some(s);
-                    s
-                }
-            };
-            let done = match step {
-                Step::Goto(t) => {
-                    if self.goto(t, budget, flown) {
-                        if self.landed == Landed::Takeoff {
-                            self.landed = Landed::InAir;
-                        }
-                        match it.command {
-                            Cmd::NAV_LOITER_TIME => {
-                                self.item_step = Some(Step::Wait(it.params[0].max(0.0)));
-                                continue;
-                            }
-                            Cmd::NAV_LOITER_UNLIM => {
-                                self.item_step = Some(Step::Stay);
-                                continue;
-                            }
-                            Cmd::NAV_LAND | Cmd::NAV_VTOL_LAND | Cmd::NAV_RETURN_TO_LAUNCH => {
-                                self.item_step = Some(Step::Descend);
-                                continue;
-                            }
-                            _ => true,
-                        }
-                    } else {
-                        false
-                    }
-                }
-                Step::Wait(left) => {
-                    let used = left.min(*budget);
-                    *budget -= used;
-                    *flown += used;
-                    if left - used <= 1e-12 {
-                        true
-                    } else {
-                        self.item_step = Some(Step::Wait(left - used));
-                        false
-                    }
-                }
-                Step::Descend => self.descend(budget, flown, now),
-                Step::Stay => false,
-            };
-            if !done {
-                break;
-            }
-            out.push(MavMessage::MISSION_ITEM_REACHED(
-                MISSION_ITEM_REACHED_DATA { seq: self.current },
-            ));
-            // Only a landing ends a mission on the ground: a DO_* item taken
-            // before take-off does not.
-            let ends_on_ground = self.on_ground() && matches!(step, Step::Descend);
-            if self.current as usize + 1 >= self.mission.len() || ends_on_ground {
-                self.mission_done = true;
-                if !ends_on_ground {
-                    // PX4 holds at the last waypoint when the mission ends in the air.
-                    self.set_mode(Mode::Hold);
-                }
-                break;
-            }
-            self.set_current(self.current + 1);
-        }
-        // Waiting, holding or finished in the air still uses the battery.
-        if !self.on_ground() {
-            *flown += *budget;
-            *budget = 0.0;
-        }
-    }
-
-    fn start_item(&mut self, it: &MissionItem) -> Step {
-        match it.command {
-            Cmd::NAV_TAKEOFF | Cmd::NAV_VTOL_TAKEOFF => {
-                let t = self.item_target(it);
-                // Takeoff climbs vertically.
-                Step::Goto(Point::new(self.pos.x, self.pos.y, t.z.max(self.pos.z)))
-            }
-            Cmd::NAV_LAND | Cmd::NAV_VTOL_LAND if is_global(it.frame) => {
-                let t = self.item_target(it);
-                Step::Goto(Point::new(t.x, t.y, self.pos.z))
-            }
-            Cmd::NAV_LAND | Cmd::NAV_VTOL_LAND => Step::Descend,
-            Cmd::NAV_RETURN_TO_LAUNCH => {
-                Step::Goto(Point::new(self.home.x, self.home.y, self.pos.z))
-            }
-            c if Cmd::ROUTE.contains(&c) && is_global(it.frame) => Step::Goto(self.item_target(it)),
-            // DO_* and the like: done the moment they are current.
-            _ => Step::Wait(0.0),
         }
     }
 

@@ -2,7 +2,7 @@
 //! and the landing-on-pad detection that connects a vehicle to a station.
 
 use crate::station::Station;
-use crate::vehicle::{Landed, SimTime, Vehicle};
+use crate::vehicle::{FlightParams, Landed, SimTime, Vehicle};
 use droneport_model::Scenario;
 use droneport_model::geo::EnuFrame;
 use mavlink::dialects::common::MavMessage;
@@ -73,30 +73,37 @@ fn waypoint_mission(
 }
 
 impl World {
-    /// Each UAV on the ground at its position (its home) with its mission
-    /// stored; each station with `batteries` full slots.
+    /// Each UAV on the ground at its position with its mission stored and
+    /// its own flight parameters (speed, vertical rates; see
+    /// [`FlightParams::of_uav`]); its home is the scenario's until it arms
+    /// (PX4 then sets home where it is). The stations' pads are terrain at
+    /// their own altitude. Each station has `batteries` full slots.
     pub fn from_scenario(sc: &Scenario, config: WorldConfig) -> World {
         let origin = sc.origin.unwrap_or(DEFAULT_ORIGIN);
         let frame = EnuFrame::new(origin);
+        let pads: Vec<_> = sc.stations.iter().map(|s| s.position).collect();
         let vehicles = sc
             .uavs
             .iter()
             .map(|u| {
-                let home = u.route.points.first().copied().unwrap_or_default();
+                let p0 = u.route.points.first().copied().unwrap_or_default();
                 let mut v = Vehicle::new(
                     u.id,
                     frame,
                     origin[2],
-                    home,
-                    u.speed_mps,
+                    p0,
+                    FlightParams::of_uav(u),
                     u.max_flight_time_s,
                     u.soc,
                 );
+                v.home = u.home;
+                v.terrain.pads = pads.clone();
+                v.terrain.pad_radius_m = config.pad_radius_m;
                 let mission = match &u.mission {
                     Some(m) => m.clone(),
                     None => waypoint_mission(
                         &frame,
-                        home.z,
+                        p0.z,
                         &u.route.points[1.min(u.route.points.len())..],
                     ),
                 };

@@ -5,7 +5,15 @@ const ORIGIN: [f64; 3] = [49.7206839, 13.3680989, 300.0];
 
 fn vehicle() -> Vehicle {
     let frame = EnuFrame::new(ORIGIN);
-    Vehicle::new(1, frame, ORIGIN[2], Point::zeros(), 5.0, 600.0, 1.0)
+    Vehicle::new(
+        1,
+        frame,
+        ORIGIN[2],
+        Point::zeros(),
+        FlightParams::at_speed(5.0),
+        600.0,
+        1.0,
+    )
 }
 
 fn hb() -> MavMessage {
@@ -469,8 +477,9 @@ fn full_flight_reaches_every_item_in_order_then_lands_and_disarms() {
     v.handle(&long(MavCmd::MAV_CMD_MISSION_START, [0.0; 7]), GCS, 0.0);
     let (_, out) = run(&mut v, 0.0, 120.0, 0.02);
     assert_eq!(reached(&out), vec![0, 1, 2, 3, 4]);
-    // Takeoff 10 m + 50 + 50 + back 70.7 + descent 10, at 5 m/s.
-    let flight = (10.0 + 50.0 + 50.0 + 50.0 * 2f64.sqrt() + 10.0) / 5.0;
+    // Takeoff 10 m + 50 + 50, then RTL: up to 60 m above home, back 70.7
+    // and the 60 m descent, all at 5 m/s (no vertical rates).
+    let flight = (10.0 + 50.0 + 50.0 + 50.0 + 50.0 * 2f64.sqrt() + 60.0) / 5.0;
     // (degE7 coordinates quantise the waypoints to about a centimetre)
     assert!((1.0 - v.soc - flight / 600.0).abs() < 1e-5, "soc {}", v.soc);
     assert!(!v.armed, "auto-disarmed after landing");
@@ -740,15 +749,16 @@ mod props {
             prop_assert_eq!(ack.mavtype, MavMissionResult::MAV_MISSION_ACCEPTED);
             v.handle(&hb(), GCS, 0.0);
             v.handle(&long(MavCmd::MAV_CMD_MISSION_START, [0.0; 7]), GCS, 0.0);
-            // The route as the vehicle stores it (degE7), then the model's length.
-            let mut route = vec![Point::zeros(), Point::new(0.0, 0.0, 10.0)];
-            for it in &v.mission()[1..v.mission().len() - 1] {
-                route.push(v.item_target(it));
-            }
-            let last = *route.last().unwrap();
-            route.push(Point::new(0.0, 0.0, last.z));
-            route.push(Point::zeros());
-            let length: f64 = route.windows(2).map(|w| (w[1] - w[0]).norm()).sum();
+            // The model's route of the mission as the vehicle stores it
+            // (degE7), RTL's climb, return and landing included.
+            let rules = droneport_model::route::RouteRules {
+                own: v.params.own_speeds(),
+                home: Point::zeros(),
+                rtl_return_alt_m: 60.0,
+            };
+            let route = droneport_model::route::mission_route(
+                v.mission(), 0, Point::zeros(), &rules, |it| v.item_target(it));
+            let length: f64 = route.points.windows(2).map(|w| (w[1] - w[0]).norm()).sum();
             let (_, out) = run(&mut v, 0.0, length / 5.0 + 5.0, dt);
             prop_assert_eq!(reached(&out).len(), items.len());
             prop_assert!(!v.armed);

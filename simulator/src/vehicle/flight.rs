@@ -1,0 +1,504 @@
+//! How the vehicle moves: the flight rules of the planning model
+//! (`droneport_model`, FORMAT.md "The model") flown on a simulated clock,
+//! so that a flight takes exactly the time the planner budgeted and a wrong
+//! prediction shows as a failure instead of being absorbed by the simulator.
+//!
+//! Every motion is a queue of [`Leg`]s flown one after another within a
+//! step's time budget (a leg that ends mid-step hands the rest of the step
+//! to the next one, so step size never changes a flight's duration):
+//! - a straight leg flies at constant velocity along the line, each axis
+//!   capped ([`Speeds::leg_time`] with [`LegShape::Straight`]): with
+//!   vertical rates it takes max(horizontal / v, rise / climb, drop /
+//!   descent), without them the 3-D distance / v, as the model's legs;
+//! - with vertical rates (PX4-like) a start from the ground climbs
+//!   vertically to the item's altitude first and then flies level (the
+//!   model's leg back from a station), a NAV_LAND item flies level over its
+//!   point and descends vertically, and every landing descends at the
+//!   descent rate; without them (the model's plain rule) a start from the
+//!   ground and a NAV_LAND item are straight legs too;
+//! - holds (NAV_WAYPOINT / NAV_LOITER_TIME param1 seconds, NAV_LOITER_TURNS
+//!   turns * 2 pi |radius| / v, hovering in place) and DO_CHANGE_SPEED as
+//!   the model's route rules; NAV_LOITER_UNLIM loiters until told otherwise;
+//! - RETURN_TO_LAUNCH (item, mode, failsafe): straight up to max(altitude,
+//!   home + `rtl_return_alt_m`), level over home, vertical landing.
+//!
+//! There is no acceleration: PX4's slow-down at corners is not simulated.
+
+use std::collections::VecDeque;
+
+use droneport_model::route::RTL_RETURN_ALT_M;
+use droneport_model::{LegShape, Point, Speeds, Uav, VerticalRates};
+use mavlink::dialects::common::*;
+use shared_types::{MavCmd as Cmd, MissionItem};
+
+use super::{Landed, Mode, SimTime, Vehicle};
+use crate::mav::is_global_frame;
+
+/// DO_CHANGE_SPEED (MAV_CMD 178).
+const DO_CHANGE_SPEED: u16 = 178;
+
+/// A vehicle's own flight parameters: those of its scenario UAV.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FlightParams {
+    /// Horizontal speed (PX4's MPC_XY_CRUISE) until a DO_CHANGE_SPEED.
+    pub speed_mps: f64,
+    /// Climb and descent rates; `None`: every motion at `speed_mps` in 3-D,
+    /// as the model flies a UAV without them.
+    pub vertical: Option<VerticalRates>,
+    /// RTL's return altitude above home (PX4's RTL_RETURN_ALT).
+    pub rtl_return_alt_m: f64,
+}
+
+impl FlightParams {
+    /// `speed_mps` in 3-D, no vertical rates, PX4's RTL altitude.
+    pub fn at_speed(speed_mps: f64) -> Self {
+        FlightParams {
+            speed_mps,
+            vertical: None,
+            rtl_return_alt_m: RTL_RETURN_ALT_M,
+        }
+    }
+
+    /// The parameters of a scenario UAV. The model's `Uav` does not keep
+    /// its `rtl_return_alt_m` (it is folded into the route), so PX4's
+    /// default is used; set the field for another one.
+    pub fn of_uav(u: &Uav) -> Self {
+        FlightParams {
+            speed_mps: u.speed_mps,
+            vertical: u.vertical,
+            rtl_return_alt_m: RTL_RETURN_ALT_M,
+        }
+    }
+
+    /// The speeds DO_CHANGE_SPEED -2 returns to.
+    pub fn own_speeds(&self) -> Speeds {
+        Speeds {
+            horizontal_mps: self.speed_mps,
+            vertical: self.vertical,
+        }
+    }
+}
+
+/// The ground under the vehicle: flat at the altitude it started on, with
+/// station pads at their own altitude (a roof-top pad is landed on, not
+/// flown through).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Terrain {
+    pub flat_z: f64,
+    /// Pad centres, and the horizontal radius within which the ground is at
+    /// a pad's altitude.
+    pub pads: Vec<Point>,
+    pub pad_radius_m: f64,
+}
+
+impl Terrain {
+    /// Ground altitude at horizontal position `p`.
+    pub fn z_at(&self, p: &Point) -> f64 {
+        self.pads
+            .iter()
+            .find(|c| (c.xy() - p.xy()).norm() <= self.pad_radius_m)
+            .map_or(self.flat_z, |c| c.z)
+    }
+}
+
+/// One piece of motion.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) enum Leg {
+    /// A straight line to the point at the speeds in force. `takeoff`: a
+    /// climb off the ground, reported as landed state TAKEOFF until done.
+    To { to: Point, takeoff: bool },
+    /// Hover in place this many seconds.
+    Hold(f64),
+    /// Descend vertically to the ground and touch down.
+    Land,
+    /// Hover until the motion is replaced (NAV_LOITER_UNLIM, as PX4).
+    Forever,
+}
+
+fn to(p: Point) -> Leg {
+    Leg::To {
+        to: p,
+        takeoff: false,
+    }
+}
+
+/// Seconds held at a route point (the model's rule, `route::mission_route`):
+/// NAV_WAYPOINT and NAV_LOITER_TIME param1 seconds, NAV_LOITER_TURNS param1
+/// turns of radius |param3| at the horizontal speed; 0 otherwise.
+pub fn hold_s(it: &MissionItem, horizontal_mps: f64) -> f64 {
+    let p1 = it.params[0];
+    let positive = |v: f64| v.is_finite() && v > 0.0;
+    match it.command {
+        Cmd::NAV_WAYPOINT | Cmd::NAV_LOITER_TIME if positive(p1) => p1,
+        Cmd::NAV_LOITER_TURNS if positive(p1) && positive(it.params[2].abs()) => {
+            p1 * 2.0 * std::f64::consts::PI * it.params[2].abs() / horizontal_mps
+        }
+        _ => 0.0,
+    }
+}
+
+/// DO_CHANGE_SPEED (item or command) applied to `speeds`, as FORMAT.md:
+/// param1 the speed type (0 air, 1 ground or NaN: horizontal; 2 climb, 3
+/// descent: the vertical rates, ignored without them), param2 the speed
+/// when > 0; -2 back to `own`; -1, 0, NaN and other negatives change
+/// nothing. Returns whether anything was understood.
+pub fn change_speed(speeds: &mut Speeds, own: Speeds, kind: f64, value: f64) -> bool {
+    if !value.is_finite() || value == -1.0 || value == 0.0 {
+        return true;
+    }
+    if value == -2.0 {
+        *speeds = own;
+        return true;
+    }
+    if value < 0.0 {
+        return true;
+    }
+    if kind == 0.0 || kind == 1.0 || !kind.is_finite() {
+        speeds.horizontal_mps = value;
+        return true;
+    }
+    if kind != 2.0 && kind != 3.0 {
+        return false;
+    }
+    if let Some(r) = speeds.vertical.as_mut() {
+        if kind == 2.0 {
+            r.climb_mps = value;
+        } else {
+            r.descent_mps = value;
+        }
+    }
+    true
+}
+
+impl Vehicle {
+    /// Ground altitude under the vehicle.
+    pub(super) fn ground_z(&self) -> f64 {
+        self.terrain.z_at(&self.pos)
+    }
+
+    /// Moves straight toward `target` for at most `*budget` seconds at the
+    /// speeds in force; true on arrival. The velocity is constant along
+    /// the line, so partial progress leaves exactly the rest of the leg's
+    /// time.
+    fn advance(&mut self, target: Point, budget: &mut f64, flown: &mut f64) -> bool {
+        let need = self.speeds.leg_time(&self.pos, &target, LegShape::Straight);
+        // Zero (or no) distance: arrived at once.
+        let need = if need.is_finite() && need > 0.0 {
+            need
+        } else {
+            0.0
+        };
+        if need <= *budget {
+            self.pos = target;
+            *budget -= need;
+            *flown += need;
+            true
+        } else {
+            self.pos += (target - self.pos) * (*budget / need);
+            *flown += *budget;
+            *budget = 0.0;
+            false
+        }
+    }
+
+    /// Flies the queued legs for at most `*budget` seconds; true when the
+    /// queue is empty (the motion is complete).
+    pub(super) fn fly_legs(&mut self, budget: &mut f64, flown: &mut f64, now: SimTime) -> bool {
+        while let Some(leg) = self.legs.front().copied() {
+            let done = match leg {
+                Leg::To { to, takeoff } => {
+                    if self.on_ground() {
+                        if to.z <= self.ground_z() + 1e-6 {
+                            // Nothing to fly on the ground.
+                            self.legs.pop_front();
+                            continue;
+                        }
+                        self.landed = Landed::Takeoff;
+                        self.touchdown_at = None;
+                    }
+                    let arrived = self.advance(to, budget, flown);
+                    if arrived && takeoff && self.landed == Landed::Takeoff {
+                        self.landed = Landed::InAir;
+                    }
+                    arrived
+                }
+                Leg::Hold(left) => {
+                    let used = left.min(*budget);
+                    *budget -= used;
+                    *flown += used;
+                    if left - used <= 1e-12 {
+                        true
+                    } else {
+                        self.legs[0] = Leg::Hold(left - used);
+                        false
+                    }
+                }
+                Leg::Land => self.on_ground() || self.descend(budget, flown, now),
+                Leg::Forever => {
+                    *flown += *budget;
+                    *budget = 0.0;
+                    false
+                }
+            };
+            if !done {
+                return false;
+            }
+            self.legs.pop_front();
+        }
+        true
+    }
+
+    /// Whether the leg being flown is a take-off climb.
+    pub(super) fn climbing_takeoff(&self) -> bool {
+        matches!(self.legs.front(), Some(Leg::To { takeoff: true, .. }))
+    }
+
+    /// Descends vertically to the ground; true on touchdown.
+    fn descend(&mut self, budget: &mut f64, flown: &mut f64, now: SimTime) -> bool {
+        self.landed = Landed::Landing;
+        let ground = Point::new(self.pos.x, self.pos.y, self.ground_z());
+        if self.advance(ground, budget, flown) {
+            // Touchdown happens `budget` seconds before the end of the step.
+            self.landed = Landed::OnGround;
+            self.touchdown_at = Some(now - *budget);
+            self.vel = Point::zeros();
+            tracing::info!(sysid = self.sysid, "landed");
+            true
+        } else {
+            false
+        }
+    }
+
+    /// RETURN_TO_LAUNCH from here (the model's `route` rule): straight up
+    /// to max(altitude, home + rtl_return_alt_m), level over home, land.
+    pub(super) fn rtl_legs(&self) -> VecDeque<Leg> {
+        if self.on_ground() {
+            return VecDeque::new();
+        }
+        let z_ret = self.pos.z.max(self.home.z + self.params.rtl_return_alt_m);
+        VecDeque::from([
+            to(Point::new(self.pos.x, self.pos.y, z_ret)),
+            to(Point::new(self.home.x, self.home.y, z_ret)),
+            Leg::Land,
+        ])
+    }
+
+    /// Flies for `dt` seconds in the current mode; returns the airborne time.
+    pub(super) fn fly(&mut self, dt: f64, now: SimTime, out: &mut Vec<MavMessage>) -> f64 {
+        let mut budget = dt;
+        let mut flown = 0.0;
+        match self.mode {
+            Mode::Hold | Mode::Land | Mode::Rtl => {
+                self.fly_legs(&mut budget, &mut flown, now);
+            }
+            Mode::Mission => self.fly_mission(&mut budget, &mut flown, now, out),
+        }
+        // Hovering (a hold, a finished reposition or mission) uses the
+        // battery too.
+        if !self.on_ground() {
+            flown += budget;
+        }
+        flown
+    }
+
+    /// The local point a positional item flies to: its lat/lon (the
+    /// vehicle's own when not valid) and altitude (AMSL frames: above the
+    /// origin; relative and terrain frames: above home, as PX4).
+    pub(super) fn item_target(&self, it: &MissionItem) -> Point {
+        let g = self.geodetic();
+        let (lat, lon) = if droneport_model::geo::valid_position(it.lat(), it.lon(), 0.0) {
+            (it.lat(), it.lon())
+        } else {
+            (g[0], g[1])
+        };
+        let z = if !it.alt().is_finite() {
+            self.pos.z
+        } else if shared_types::MavFrame::AMSL.contains(&it.frame) {
+            it.alt() - self.origin_alt
+        } else {
+            self.home.z + it.alt()
+        };
+        let mut p = self.frame.to_local(lat, lon, 0.0);
+        p.z = z;
+        p
+    }
+
+    /// The motion of a mission item, begun now. DO_CHANGE_SPEED takes
+    /// effect here (it is current for no time); other non-positional items
+    /// have no motion.
+    fn item_legs(&mut self, it: &MissionItem) -> VecDeque<Leg> {
+        let global = is_global_frame(it.frame);
+        let vertical = self.speeds.vertical.is_some();
+        let from_ground = self.on_ground();
+        let mut legs = VecDeque::new();
+        match it.command {
+            DO_CHANGE_SPEED => {
+                let own = self.params.own_speeds();
+                change_speed(&mut self.speeds, own, it.params[0], it.params[1]);
+            }
+            Cmd::NAV_RETURN_TO_LAUNCH => legs = self.rtl_legs(),
+            Cmd::NAV_LAND | Cmd::NAV_VTOL_LAND if global => {
+                let t = self.item_target(it);
+                if vertical {
+                    legs.push_back(to(Point::new(t.x, t.y, self.pos.z)));
+                } else {
+                    legs.push_back(to(Point::new(t.x, t.y, t.z.max(self.terrain.z_at(&t)))));
+                }
+                legs.push_back(Leg::Land);
+            }
+            Cmd::NAV_LAND | Cmd::NAV_VTOL_LAND => legs.push_back(Leg::Land),
+            c if Cmd::ROUTE.contains(&c) && global => {
+                let takeoff = matches!(c, Cmd::NAV_TAKEOFF | Cmd::NAV_VTOL_TAKEOFF);
+                let mut t = self.item_target(it);
+                if takeoff {
+                    // A take-off never descends.
+                    t.z = t.z.max(self.pos.z);
+                }
+                if from_ground && vertical && t.z > self.pos.z {
+                    // PX4 takes off vertically, then flies to the item.
+                    legs.push_back(Leg::To {
+                        to: Point::new(self.pos.x, self.pos.y, t.z),
+                        takeoff: true,
+                    });
+                    legs.push_back(to(t));
+                } else {
+                    legs.push_back(Leg::To {
+                        to: t,
+                        takeoff: takeoff && from_ground,
+                    });
+                }
+                if c == Cmd::NAV_LOITER_UNLIM {
+                    legs.push_back(Leg::Forever);
+                } else {
+                    let hold = hold_s(it, self.speeds.horizontal_mps);
+                    if hold > 0.0 {
+                        legs.push_back(Leg::Hold(hold));
+                    }
+                }
+            }
+            // DO_* and the like: done the moment they are current.
+            _ => {}
+        }
+        legs
+    }
+
+    fn fly_mission(
+        &mut self,
+        budget: &mut f64,
+        flown: &mut f64,
+        now: SimTime,
+        out: &mut Vec<MavMessage>,
+    ) {
+        // Several items may complete in one step (DO_* items take no time).
+        for _ in 0..2 * self.mission.len() + 2 {
+            if self.mission_done || self.current as usize >= self.mission.len() {
+                break;
+            }
+            let it = self.mission[self.current as usize];
+            if !self.item_started {
+                self.legs = self.item_legs(&it);
+                self.item_started = true;
+            }
+            if !self.fly_legs(budget, flown, now) {
+                break;
+            }
+            out.push(MavMessage::MISSION_ITEM_REACHED(
+                MISSION_ITEM_REACHED_DATA { seq: self.current },
+            ));
+            // Only a landing ends a mission on the ground: a DO_* item taken
+            // before take-off does not.
+            let landing = matches!(
+                it.command,
+                Cmd::NAV_LAND | Cmd::NAV_VTOL_LAND | Cmd::NAV_RETURN_TO_LAUNCH
+            );
+            let ends_on_ground = self.on_ground() && landing;
+            if self.current as usize + 1 >= self.mission.len() || ends_on_ground {
+                self.mission_done = true;
+                if !ends_on_ground {
+                    // PX4 holds at the last waypoint when the mission ends in the air.
+                    self.set_mode(Mode::Hold);
+                }
+                break;
+            }
+            self.set_current(self.current + 1);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rates() -> Speeds {
+        Speeds {
+            horizontal_mps: 5.0,
+            vertical: Some(VerticalRates {
+                climb_mps: 1.5,
+                descent_mps: 1.0,
+            }),
+        }
+    }
+
+    #[test]
+    fn change_speed_kinds() {
+        let own = rates();
+        let mut s = own;
+        assert!(change_speed(&mut s, own, 1.0, 8.0));
+        assert_eq!(s.horizontal_mps, 8.0);
+        change_speed(&mut s, own, f64::NAN, 7.0);
+        assert_eq!(s.horizontal_mps, 7.0);
+        change_speed(&mut s, own, 2.0, 3.0);
+        change_speed(&mut s, own, 3.0, 2.5);
+        assert_eq!(
+            s.vertical,
+            Some(VerticalRates {
+                climb_mps: 3.0,
+                descent_mps: 2.5
+            })
+        );
+        for nothing in [-1.0, 0.0, f64::NAN, -5.0] {
+            let before = s;
+            change_speed(&mut s, own, 0.0, nothing);
+            assert_eq!(s, before);
+        }
+        change_speed(&mut s, own, 0.0, -2.0);
+        assert_eq!(s, own);
+        let flat = Speeds {
+            vertical: None,
+            ..own
+        };
+        let mut f = flat;
+        change_speed(&mut f, flat, 2.0, 9.0);
+        assert_eq!(f, flat, "vertical rates ignored without them");
+        assert!(!change_speed(&mut f, flat, 7.0, 9.0));
+    }
+
+    #[test]
+    fn holds() {
+        let item = |command, p1, p3| MissionItem {
+            seq: 0,
+            current: false,
+            frame: 3,
+            command,
+            params: [p1, 0.0, p3, 0.0, 49.0, 13.0, 10.0],
+            autocontinue: true,
+        };
+        assert_eq!(hold_s(&item(Cmd::NAV_WAYPOINT, 7.0, 0.0), 5.0), 7.0);
+        assert_eq!(hold_s(&item(Cmd::NAV_LOITER_TIME, 3.0, 0.0), 5.0), 3.0);
+        assert_eq!(hold_s(&item(Cmd::NAV_WAYPOINT, f64::NAN, 0.0), 5.0), 0.0);
+        let turns = hold_s(&item(Cmd::NAV_LOITER_TURNS, 2.0, -10.0), 5.0);
+        assert!((turns - 2.0 * 2.0 * std::f64::consts::PI * 10.0 / 5.0).abs() < 1e-12);
+        assert_eq!(hold_s(&item(Cmd::NAV_LOITER_TURNS, 2.0, 0.0), 5.0), 0.0);
+    }
+
+    #[test]
+    fn terrain_has_pads() {
+        let t = Terrain {
+            flat_z: 1.0,
+            pads: vec![Point::new(10.0, 0.0, 4.0)],
+            pad_radius_m: 3.0,
+        };
+        assert_eq!(t.z_at(&Point::new(11.0, 1.0, 30.0)), 4.0);
+        assert_eq!(t.z_at(&Point::new(20.0, 0.0, 30.0)), 1.0);
+    }
+}
