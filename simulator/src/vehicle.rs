@@ -674,6 +674,19 @@ impl Vehicle {
                 }
                 MAV_RESULT_ACCEPTED
             }
+            MavCmd::MAV_CMD_DO_SET_HOME => {
+                // param1 = 1: here; otherwise lat/lon/alt (AMSL), as PX4.
+                // The way to undo the home reset of an arming on a pad.
+                if c.p[0] >= 0.5 {
+                    self.home = self.pos;
+                } else if droneport_model::geo::valid_position(c.lat, c.lon, c.alt) {
+                    self.home = self.frame.to_local(c.lat, c.lon, c.alt - self.origin_alt);
+                } else {
+                    return MAV_RESULT_DENIED;
+                }
+                out.push(self.home_msg(now));
+                MAV_RESULT_ACCEPTED
+            }
             MavCmd::MAV_CMD_DO_CHANGE_SPEED => {
                 let own = self.params.own_speeds();
                 if change_speed(&mut self.speeds, own, c.p[0] as f64, c.p[1] as f64) {

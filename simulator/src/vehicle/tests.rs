@@ -620,6 +620,135 @@ fn nav_land_lands_here_then_auto_disarms() {
     assert_eq!(v.landed_state(), MavLandedState::MAV_LANDED_STATE_ON_GROUND);
 }
 
+/// The RTL command (and so the failsafes, which switch to the same mode):
+/// straight up to home + 60 m at the climb rate, level over home, down at
+/// the descent rate; each phase takes the model's leg time.
+#[test]
+fn rtl_command_climbs_returns_level_and_descends_at_the_rates() {
+    let mut v = vehicle();
+    v.params.vertical = Some(droneport_model::VerticalRates {
+        climb_mps: 1.5,
+        descent_mps: 1.0,
+    });
+    upload(&mut v, &short_mission(), 0.0);
+    v.handle(&hb(), GCS, 0.0);
+    v.handle(&long(MavCmd::MAV_CMD_MISSION_START, [0.0; 7]), GCS, 0.0);
+    // Take-off 10 m at 1.5 m/s, then 4 s east.
+    let (t, _) = run(&mut v, 0.0, 10.0 / 1.5 + 4.0, 0.01);
+    let here = v.pos;
+    assert!(
+        (here - Point::new(20.0, 0.0, 10.0)).norm() < 0.05,
+        "{here:?}"
+    );
+    let out = v.handle(
+        &long(MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH, [0.0; 7]),
+        GCS,
+        t,
+    );
+    assert_eq!(ack_result(&out), Some(MavResult::MAV_RESULT_ACCEPTED));
+    let expect = [50.0 / 1.5, 50.0 / 1.5 + 20.0 / 5.0, 50.0 / 1.5 + 4.0 + 60.0];
+    let mut seen = [None; 3];
+    let mut now = t;
+    let mut i = 0;
+    while v.landed != Landed::OnGround && now < t + 200.0 {
+        if i % 100 == 0 {
+            v.handle(&hb(), GCS, now);
+        }
+        i += 1;
+        now += 0.01;
+        v.step(0.01, now);
+        let p = v.pos;
+        if seen[0].is_none() && (p.z - 60.0).abs() < 1e-9 {
+            seen[0] = Some(now - t);
+            // (the rest of the step already flies toward home)
+            assert!((p.xy() - here.xy()).norm() <= 0.05 + 1e-9, "straight up");
+        }
+        if seen[1].is_none() && p.xy().norm() < 1e-6 {
+            seen[1] = Some(now - t);
+        }
+    }
+    seen[2] = Some(now - t);
+    for (got, want) in seen.iter().zip(expect) {
+        let got = got.expect("phase seen");
+        assert!((got - want).abs() <= 0.02, "{seen:?} vs {expect:?}");
+    }
+    assert!(v.pos.norm() < 1e-6, "landed at home: {:?}", v.pos);
+}
+
+/// PX4 sets home at every arming; DO_SET_HOME moves it (param1 = 1: here).
+#[test]
+fn home_is_where_it_armed_and_do_set_home_moves_it() {
+    let mut v = vehicle();
+    v.home = Point::new(-50.0, 0.0, 0.0);
+    v.pos = Point::new(5.0, 5.0, 0.0);
+    upload(&mut v, &short_mission(), 0.0);
+    v.handle(&hb(), GCS, 0.0);
+    v.handle(&long(MavCmd::MAV_CMD_MISSION_START, [0.0; 7]), GCS, 0.0);
+    assert_eq!(v.home, Point::new(5.0, 5.0, 0.0));
+    let g = EnuFrame::new(ORIGIN).to_geodetic(&Point::new(30.0, -40.0, 0.0));
+    let out = v.handle(
+        &long(
+            MavCmd::MAV_CMD_DO_SET_HOME,
+            [
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+                g[0] as f32,
+                g[1] as f32,
+                ORIGIN[2] as f32,
+            ],
+        ),
+        GCS,
+        0.1,
+    );
+    assert_eq!(ack_result(&out), Some(MavResult::MAV_RESULT_ACCEPTED));
+    assert!(
+        (v.home - Point::new(30.0, -40.0, 0.0)).norm() < 0.5,
+        "{:?}",
+        v.home
+    );
+    assert!(
+        out.iter()
+            .any(|m| matches!(m, MavMessage::HOME_POSITION(_)))
+    );
+    v.handle(
+        &long(
+            MavCmd::MAV_CMD_DO_SET_HOME,
+            [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        ),
+        GCS,
+        0.2,
+    );
+    assert_eq!(v.home, v.pos);
+}
+
+/// DO_CHANGE_SPEED as a command changes the speed of the motion in progress.
+#[test]
+fn do_change_speed_command_applies_at_once() {
+    let mut v = vehicle();
+    upload(&mut v, &short_mission(), 0.0);
+    v.handle(&hb(), GCS, 0.0);
+    v.handle(&long(MavCmd::MAV_CMD_MISSION_START, [0.0; 7]), GCS, 0.0);
+    let (t, _) = run(&mut v, 0.0, 2.0, 0.01); // take-off done
+    let out = v.handle(
+        &long(
+            MavCmd::MAV_CMD_DO_CHANGE_SPEED,
+            [1.0, 10.0, -1.0, 0.0, 0.0, 0.0, 0.0],
+        ),
+        GCS,
+        t,
+    );
+    assert_eq!(ack_result(&out), Some(MavResult::MAV_RESULT_ACCEPTED));
+    assert_eq!(v.speeds.horizontal_mps, 10.0);
+    run(&mut v, t, 5.0, 0.01); // 50 m at 10 m/s
+    assert!(
+        (v.pos - Point::new(50.0, 0.0, 10.0)).norm() < 0.05,
+        "{:?}",
+        v.pos
+    );
+}
+
 #[test]
 fn battery_drains_by_flight_time_over_max_flight_time() {
     let mut v = vehicle();
