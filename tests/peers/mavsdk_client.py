@@ -84,6 +84,10 @@ class Observed:
         return cb
 
 
+# PX4's RTL_RETURN_ALT, which the simulator uses: RTL climbs to at least this.
+RTL_RETURN_ALT_M = 60.0
+
+
 def build_mission(home_lat, home_lon, alt):
     """Take-off over home, three waypoints (the middle one 10 m higher),
     RETURN_TO_LAUNCH (frame MISSION, as PX4 wants). Returns (items,
@@ -113,10 +117,13 @@ def build_mission(home_lat, home_lon, alt):
         item(4, CMD_RTL, FRAME_MISSION, [0.0, 0.0, 0.0, 0.0]),
     ]
     targets = [(home_lat, home_lon, alt)] + pts + [(home_lat, home_lon, 0.0)]
-    # Vertical take-off, straight legs, back over home at the last altitude,
-    # descent: all at one speed.
-    legs = [(home_lat, home_lon, alt)] + pts + [(home_lat, home_lon, pts[-1][2])]
-    length = alt + pts[-1][2]
+    # Vertical take-off, straight legs, then RTL as PX4 (and the planner's
+    # model) flies it: straight up to the return altitude (60 m above home,
+    # never down), back over home at it, descent; all at one speed.
+    ret = max(pts[-1][2], RTL_RETURN_ALT_M)
+    legs = [(home_lat, home_lon, alt)] + pts + [(pts[-1][0], pts[-1][1], ret),
+                                              (home_lat, home_lon, ret)]
+    length = alt + ret
     for a, b in zip(legs, legs[1:]):
         length += math.hypot(ground_m(a[0], a[1], b[0], b[1]), b[2] - a[2])
     return items, targets, length

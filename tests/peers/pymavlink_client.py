@@ -349,12 +349,14 @@ def build_mission(home_lat, home_lon, alt):
         it["seq"] = i
     items[0]["current"] = 1
     targets = [(home_lat, home_lon, alt)] + pts + [(home_lat, home_lon, 0.0)]
-    # Vertical take-off, straight 3-D legs, landing: flown at one speed.
+    # Vertical take-off, straight 3-D legs, the NAV_LAND item a straight
+    # leg to its point on the ground as the planner's model flies it for a
+    # vehicle without vertical rates: all at one speed (DO_CHANGE_SPEED
+    # sets the vehicle's own 8 m/s).
     length = alt
-    legs = [targets[0]] + pts + [(home_lat, home_lon, pts[-1][2])]
+    legs = [targets[0]] + pts + [(home_lat, home_lon, 0.0)]
     for a, b in zip(legs, legs[1:]):
         length += math.hypot(ground_m(a[0], a[1], b[0], b[1]), b[2] - a[2])
-    length += pts[-1][2]
     return items, targets, length
 
 

@@ -217,7 +217,7 @@ fn common_args(sim: &Sim, alt: f64) -> Vec<String> {
 /// through every positional item then reset to 0 on disarm, the flight
 /// through every target to a landing at home, its duration (path / speed)
 /// and the battery drain (duration / max flight time).
-fn check_flight(s: &Value, ctx: &str, items: u64, alt: f64) {
+fn check_flight(s: &Value, ctx: &str, items: u64, max_alt_m: f64) {
     assert_eq!(s["ok"], true, "{ctx}");
     assert_eq!(s["mission"]["items"], items, "{ctx}");
     assert_eq!(s["mission"]["download_equal"], true, "{ctx}");
@@ -257,8 +257,8 @@ fn check_flight(s: &Value, ctx: &str, items: u64, alt: f64) {
 
     let max_alt = num(s, "/position/max_rel_alt_m", ctx);
     assert!(
-        (max_alt - (alt + 10.0)).abs() < 0.1,
-        "max altitude {max_alt}\n{ctx}"
+        (max_alt - max_alt_m).abs() < 0.1,
+        "max altitude {max_alt}, expected {max_alt_m}\n{ctx}"
     );
     assert!(
         num(s, "/position/max_dist_from_home_m", ctx) > 60.0,
@@ -311,7 +311,8 @@ fn pymavlink_flies_a_mission_on_the_simulator() {
     let (s, ctx) = (&run.summary, run.context.as_str());
     assert_eq!(run.code, Some(0), "{ctx}");
     assert_eq!(s["client"], "pymavlink", "{ctx}");
-    check_flight(s, ctx, 6, alt);
+    // The highest waypoint is 10 m above the take-off altitude.
+    check_flight(s, ctx, 6, alt + 10.0);
     // Every frame MAVLink 2, a quadrotor PX4, and PX4's fresh-link upload:
     // the legacy MISSION_REQUEST first, MISSION_REQUEST_INT after.
     assert_eq!(s["heartbeat"]["non_mavlink2_frames"], 0, "{ctx}");
@@ -365,7 +366,8 @@ fn mavsdk_flies_a_mission_on_the_simulator() {
                            "vehicle_type": "MULTICOPTER", "component_ids": [1]}),
         "{ctx}"
     );
-    check_flight(s, ctx, 5, alt);
+    // RTL climbs to 60 m above home (PX4's RTL_RETURN_ALT) before it returns.
+    check_flight(s, ctx, 5, 60.0);
     assert_eq!(
         s["heartbeat"]["type_autopilot_version"],
         serde_json::json!([[2, 12, 3]]),
