@@ -4,12 +4,12 @@
 //! the planner see what a PX4 vehicle reports. Kept apart from the flight
 //! rules in `vehicle.rs`.
 
-use droneport_model::VerticalRates;
 use mavlink::dialects::common::{MavMessage, MavParamType, PARAM_VALUE_DATA};
 
-use super::{SimTime, Vehicle};
+use super::{FlightParams, SimTime, Vehicle};
 
 /// The parameter values a simulated vehicle reports; defaults are PX4's.
+/// NaN: not reported (the vehicle has no such parameter to give).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Px4Params {
     pub mpc_xy_cruise: f32,
@@ -38,27 +38,32 @@ impl Default for Px4Params {
 }
 
 impl Px4Params {
-    /// The parameters of a scenario UAV: its speed, its vertical rates
-    /// (take-off and mission climb alike, auto and landing descent alike,
-    /// so a planner taking the slower of each pair gets the scenario's
-    /// rate back), its RTL altitude; PX4's defaults for what it lacks.
-    pub fn for_uav(speed_mps: f64, vertical: Option<VerticalRates>, rtl_return_alt_m: f64) -> Self {
-        let mut p = Px4Params {
-            mpc_xy_cruise: speed_mps as f32,
-            rtl_return_alt: rtl_return_alt_m as f32,
+    /// The parameters of what the vehicle flies: its speed, its vertical
+    /// rates (take-off and mission climb alike, auto and landing descent
+    /// alike, so a planner taking the slower of each pair gets the rate it
+    /// flies back), its RTL altitude. A vehicle flying without vertical
+    /// rates (every motion in 3-D at its speed, the model's rule for a UAV
+    /// without them) reports none: a planner then falls back to its
+    /// deployment, which has none either, instead of budgeting rates the
+    /// vehicle does not fly.
+    pub fn of(f: &FlightParams) -> Self {
+        let (climb, descent) = f.vertical.map_or((f32::NAN, f32::NAN), |r| {
+            (r.climb_mps as f32, r.descent_mps as f32)
+        });
+        Px4Params {
+            mpc_xy_cruise: f.speed_mps as f32,
+            mpc_tko_speed: climb,
+            mpc_z_v_auto_up: climb,
+            mpc_z_v_auto_dn: descent,
+            mpc_land_speed: descent,
+            rtl_return_alt: f.rtl_return_alt_m as f32,
             ..Default::default()
-        };
-        if let Some(r) = vertical {
-            p.mpc_tko_speed = r.climb_mps as f32;
-            p.mpc_z_v_auto_up = r.climb_mps as f32;
-            p.mpc_z_v_auto_dn = r.descent_mps as f32;
-            p.mpc_land_speed = r.descent_mps as f32;
         }
-        p
     }
 
-    /// (PX4 name, value), in the order of their parameter index.
-    pub fn table(&self) -> [(&'static str, f32); 8] {
+    /// (PX4 name, value) of every parameter it reports, in the order of
+    /// their parameter index.
+    pub fn table(&self) -> Vec<(&'static str, f32)> {
         [
             ("MPC_XY_CRUISE", self.mpc_xy_cruise),
             ("MPC_TKO_SPEED", self.mpc_tko_speed),
@@ -69,6 +74,9 @@ impl Px4Params {
             ("BAT_CRIT_THR", self.bat_crit_thr),
             ("BAT_EMERGEN_THR", self.bat_emergen_thr),
         ]
+        .into_iter()
+        .filter(|(_, v)| !v.is_nan())
+        .collect()
     }
 
     fn value(&self, index: usize) -> MavMessage {
@@ -88,7 +96,7 @@ impl Vehicle {
     /// Answers a parameter request; unknown names get no answer (as from
     /// a PX4 without that parameter).
     pub(super) fn on_param_request(&self, msg: &MavMessage, out: &mut Vec<MavMessage>) {
-        let table = self.params.table();
+        let table = self.px4_params.table();
         match msg {
             MavMessage::PARAM_REQUEST_READ(d) => {
                 let index = if d.param_index >= 0 {
@@ -98,11 +106,11 @@ impl Vehicle {
                     table.iter().position(|(n, _)| *n == name)
                 };
                 if let Some(i) = index {
-                    out.push(self.params.value(i));
+                    out.push(self.px4_params.value(i));
                 }
             }
             MavMessage::PARAM_REQUEST_LIST(_) => {
-                out.extend((0..table.len()).map(|i| self.params.value(i)));
+                out.extend((0..table.len()).map(|i| self.px4_params.value(i)));
             }
             _ => {}
         }
@@ -134,12 +142,13 @@ mod tests {
         })
     }
 
-    fn values(out: &[MavMessage]) -> Vec<(String, f32, u16)> {
+    /// (name, value, index) of every PARAM_VALUE, each of `count` reported.
+    fn values_of(out: &[MavMessage], count: u16) -> Vec<(String, f32, u16)> {
         out.iter()
             .filter_map(|m| match m {
                 MavMessage::PARAM_VALUE(d) => {
                     assert_eq!(d.param_type, MavParamType::MAV_PARAM_TYPE_REAL32);
-                    assert_eq!(d.param_count, 8);
+                    assert_eq!(d.param_count, count);
                     Some((
                         d.param_id.to_str().unwrap().to_string(),
                         d.param_value,
@@ -151,9 +160,14 @@ mod tests {
             .collect()
     }
 
+    fn values(out: &[MavMessage]) -> Vec<(String, f32, u16)> {
+        values_of(out, 8)
+    }
+
     #[test]
     fn answers_reads_by_name_and_index_with_px4_defaults() {
         let mut v = vehicle();
+        v.px4_params = Px4Params::default();
         let out = v.handle(&read("MPC_LAND_SPEED", -1), GCS, 0.0);
         assert_eq!(values(&out), [("MPC_LAND_SPEED".to_string(), 0.7, 4)]);
         let out = v.handle(&read("", 6), GCS, 0.0);
@@ -183,30 +197,47 @@ mod tests {
     }
 
     #[test]
-    fn a_scenario_uav_reports_its_own_speeds() {
-        let rates = VerticalRates {
+    fn a_vehicle_reports_the_speeds_it_flies() {
+        let rates = droneport_model::VerticalRates {
             climb_mps: 2.5,
             descent_mps: 1.25,
         };
-        let p = Px4Params::for_uav(7.0, Some(rates), 35.0);
+        let f = FlightParams {
+            speed_mps: 7.0,
+            vertical: Some(rates),
+            rtl_return_alt_m: 35.0,
+        };
+        let p = Px4Params::of(&f);
         assert_eq!(
             (p.mpc_xy_cruise, p.mpc_tko_speed, p.mpc_z_v_auto_up),
             (7.0, 2.5, 2.5)
         );
         assert_eq!((p.mpc_z_v_auto_dn, p.mpc_land_speed), (1.25, 1.25));
         assert_eq!((p.rtl_return_alt, p.bat_crit_thr), (35.0, 0.07));
-        let flat = Px4Params::for_uav(7.0, None, 60.0);
-        assert_eq!(
-            flat,
-            Px4Params {
-                mpc_xy_cruise: 7.0,
-                ..Default::default()
-            }
-        );
         let mut v = vehicle();
-        v.params = p;
+        v.px4_params = p;
         let out = v.handle(&read("MPC_Z_V_AUTO_DN", -1), GCS, 0.0);
         assert_eq!(values(&out), [("MPC_Z_V_AUTO_DN".to_string(), 1.25, 3)]);
+        // Flying every motion in 3-D at its speed, it has no vertical
+        // rates to report: only speed, RTL altitude and the thresholds.
+        let flat = Px4Params::of(&FlightParams::at_speed(7.0));
+        let names: Vec<&str> = flat.table().iter().map(|(n, _)| *n).collect();
+        assert_eq!(
+            names,
+            [
+                "MPC_XY_CRUISE",
+                "RTL_RETURN_ALT",
+                "BAT_CRIT_THR",
+                "BAT_EMERGEN_THR"
+            ]
+        );
+        v.px4_params = flat;
+        assert!(v.handle(&read("MPC_LAND_SPEED", -1), GCS, 0.0).is_empty());
+        let out = v.handle(&read("RTL_RETURN_ALT", -1), GCS, 0.0);
+        assert_eq!(
+            values_of(&out, 4),
+            [("RTL_RETURN_ALT".to_string(), 60.0, 1)]
+        );
     }
 
     #[test]

@@ -5,7 +5,15 @@ const ORIGIN: [f64; 3] = [49.7206839, 13.3680989, 300.0];
 
 pub(super) fn vehicle() -> Vehicle {
     let frame = EnuFrame::new(ORIGIN);
-    Vehicle::new(1, frame, ORIGIN[2], Point::zeros(), 5.0, 600.0, 1.0)
+    Vehicle::new(
+        1,
+        frame,
+        ORIGIN[2],
+        Point::zeros(),
+        FlightParams::at_speed(5.0),
+        600.0,
+        1.0,
+    )
 }
 
 pub(super) fn hb() -> MavMessage {
@@ -469,8 +477,9 @@ fn full_flight_reaches_every_item_in_order_then_lands_and_disarms() {
     v.handle(&long(MavCmd::MAV_CMD_MISSION_START, [0.0; 7]), GCS, 0.0);
     let (_, out) = run(&mut v, 0.0, 120.0, 0.02);
     assert_eq!(reached(&out), vec![0, 1, 2, 3, 4]);
-    // Takeoff 10 m + 50 + 50 + back 70.7 + descent 10, at 5 m/s.
-    let flight = (10.0 + 50.0 + 50.0 + 50.0 * 2f64.sqrt() + 10.0) / 5.0;
+    // Takeoff 10 m + 50 + 50, then RTL: up to 60 m above home, back 70.7
+    // and the 60 m descent, all at 5 m/s (no vertical rates).
+    let flight = (10.0 + 50.0 + 50.0 + 50.0 + 50.0 * 2f64.sqrt() + 60.0) / 5.0;
     // (degE7 coordinates quantise the waypoints to about a centimetre)
     assert!((1.0 - v.soc - flight / 600.0).abs() < 1e-5, "soc {}", v.soc);
     assert!(!v.armed, "auto-disarmed after landing");
@@ -611,6 +620,135 @@ fn nav_land_lands_here_then_auto_disarms() {
     assert_eq!(v.landed_state(), MavLandedState::MAV_LANDED_STATE_ON_GROUND);
 }
 
+/// The RTL command (and so the failsafes, which switch to the same mode):
+/// straight up to home + 60 m at the climb rate, level over home, down at
+/// the descent rate; each phase takes the model's leg time.
+#[test]
+fn rtl_command_climbs_returns_level_and_descends_at_the_rates() {
+    let mut v = vehicle();
+    v.params.vertical = Some(droneport_model::VerticalRates {
+        climb_mps: 1.5,
+        descent_mps: 1.0,
+    });
+    upload(&mut v, &short_mission(), 0.0);
+    v.handle(&hb(), GCS, 0.0);
+    v.handle(&long(MavCmd::MAV_CMD_MISSION_START, [0.0; 7]), GCS, 0.0);
+    // Take-off 10 m at 1.5 m/s, then 4 s east.
+    let (t, _) = run(&mut v, 0.0, 10.0 / 1.5 + 4.0, 0.01);
+    let here = v.pos;
+    assert!(
+        (here - Point::new(20.0, 0.0, 10.0)).norm() < 0.05,
+        "{here:?}"
+    );
+    let out = v.handle(
+        &long(MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH, [0.0; 7]),
+        GCS,
+        t,
+    );
+    assert_eq!(ack_result(&out), Some(MavResult::MAV_RESULT_ACCEPTED));
+    let expect = [50.0 / 1.5, 50.0 / 1.5 + 20.0 / 5.0, 50.0 / 1.5 + 4.0 + 60.0];
+    let mut seen = [None; 3];
+    let mut now = t;
+    let mut i = 0;
+    while v.landed != Landed::OnGround && now < t + 200.0 {
+        if i % 100 == 0 {
+            v.handle(&hb(), GCS, now);
+        }
+        i += 1;
+        now += 0.01;
+        v.step(0.01, now);
+        let p = v.pos;
+        if seen[0].is_none() && (p.z - 60.0).abs() < 1e-9 {
+            seen[0] = Some(now - t);
+            // (the rest of the step already flies toward home)
+            assert!((p.xy() - here.xy()).norm() <= 0.05 + 1e-9, "straight up");
+        }
+        if seen[1].is_none() && p.xy().norm() < 1e-6 {
+            seen[1] = Some(now - t);
+        }
+    }
+    seen[2] = Some(now - t);
+    for (got, want) in seen.iter().zip(expect) {
+        let got = got.expect("phase seen");
+        assert!((got - want).abs() <= 0.02, "{seen:?} vs {expect:?}");
+    }
+    assert!(v.pos.norm() < 1e-6, "landed at home: {:?}", v.pos);
+}
+
+/// PX4 sets home at every arming; DO_SET_HOME moves it (param1 = 1: here).
+#[test]
+fn home_is_where_it_armed_and_do_set_home_moves_it() {
+    let mut v = vehicle();
+    v.home = Point::new(-50.0, 0.0, 0.0);
+    v.pos = Point::new(5.0, 5.0, 0.0);
+    upload(&mut v, &short_mission(), 0.0);
+    v.handle(&hb(), GCS, 0.0);
+    v.handle(&long(MavCmd::MAV_CMD_MISSION_START, [0.0; 7]), GCS, 0.0);
+    assert_eq!(v.home, Point::new(5.0, 5.0, 0.0));
+    let g = EnuFrame::new(ORIGIN).to_geodetic(&Point::new(30.0, -40.0, 0.0));
+    let out = v.handle(
+        &long(
+            MavCmd::MAV_CMD_DO_SET_HOME,
+            [
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+                g[0] as f32,
+                g[1] as f32,
+                ORIGIN[2] as f32,
+            ],
+        ),
+        GCS,
+        0.1,
+    );
+    assert_eq!(ack_result(&out), Some(MavResult::MAV_RESULT_ACCEPTED));
+    assert!(
+        (v.home - Point::new(30.0, -40.0, 0.0)).norm() < 0.5,
+        "{:?}",
+        v.home
+    );
+    assert!(
+        out.iter()
+            .any(|m| matches!(m, MavMessage::HOME_POSITION(_)))
+    );
+    v.handle(
+        &long(
+            MavCmd::MAV_CMD_DO_SET_HOME,
+            [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        ),
+        GCS,
+        0.2,
+    );
+    assert_eq!(v.home, v.pos);
+}
+
+/// DO_CHANGE_SPEED as a command changes the speed of the motion in progress.
+#[test]
+fn do_change_speed_command_applies_at_once() {
+    let mut v = vehicle();
+    upload(&mut v, &short_mission(), 0.0);
+    v.handle(&hb(), GCS, 0.0);
+    v.handle(&long(MavCmd::MAV_CMD_MISSION_START, [0.0; 7]), GCS, 0.0);
+    let (t, _) = run(&mut v, 0.0, 2.0, 0.01); // take-off done
+    let out = v.handle(
+        &long(
+            MavCmd::MAV_CMD_DO_CHANGE_SPEED,
+            [1.0, 10.0, -1.0, 0.0, 0.0, 0.0, 0.0],
+        ),
+        GCS,
+        t,
+    );
+    assert_eq!(ack_result(&out), Some(MavResult::MAV_RESULT_ACCEPTED));
+    assert_eq!(v.speeds.horizontal_mps, 10.0);
+    run(&mut v, t, 5.0, 0.01); // 50 m at 10 m/s
+    assert!(
+        (v.pos - Point::new(50.0, 0.0, 10.0)).norm() < 0.05,
+        "{:?}",
+        v.pos
+    );
+}
+
 #[test]
 fn battery_drains_by_flight_time_over_max_flight_time() {
     let mut v = vehicle();
@@ -740,15 +878,16 @@ mod props {
             prop_assert_eq!(ack.mavtype, MavMissionResult::MAV_MISSION_ACCEPTED);
             v.handle(&hb(), GCS, 0.0);
             v.handle(&long(MavCmd::MAV_CMD_MISSION_START, [0.0; 7]), GCS, 0.0);
-            // The route as the vehicle stores it (degE7), then the model's length.
-            let mut route = vec![Point::zeros(), Point::new(0.0, 0.0, 10.0)];
-            for it in &v.mission()[1..v.mission().len() - 1] {
-                route.push(v.item_target(it));
-            }
-            let last = *route.last().unwrap();
-            route.push(Point::new(0.0, 0.0, last.z));
-            route.push(Point::zeros());
-            let length: f64 = route.windows(2).map(|w| (w[1] - w[0]).norm()).sum();
+            // The model's route of the mission as the vehicle stores it
+            // (degE7), RTL's climb, return and landing included.
+            let rules = droneport_model::route::RouteRules {
+                own: v.params.own_speeds(),
+                home: Point::zeros(),
+                rtl_return_alt_m: 60.0,
+            };
+            let route = droneport_model::route::mission_route(
+                v.mission(), 0, Point::zeros(), &rules, |it| v.item_target(it));
+            let length: f64 = route.points.windows(2).map(|w| (w[1] - w[0]).norm()).sum();
             let (_, out) = run(&mut v, 0.0, length / 5.0 + 5.0, dt);
             prop_assert_eq!(reached(&out).len(), items.len());
             prop_assert!(!v.armed);
