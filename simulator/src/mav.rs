@@ -1,120 +1,27 @@
-//! MAVLink helpers: integer <-> enum conversions the generated dialect does
-//! not expose without `num-traits`, mission items to and from the wire, and
-//! MAVLink 2 framing on byte buffers.
+//! The simulator's MAVLink plumbing. The wire facts themselves (mission
+//! items to and from MISSION_ITEM_INT, MAV_CMD / MAV_FRAME numbers, frame
+//! encoding, the station's BATTERY_STATUS byte) are `droneport_mav`'s, the
+//! same code the bridge speaks with; here are only what a simulated vehicle
+//! reads that the bridge never does (COMMAND_INT coordinates) and datagram
+//! decoding.
 
-use mavlink::dialects::common::{
-    COMMAND_ACK_DATA, COMMAND_INT_DATA, MISSION_ITEM_INT_DATA, MavCmd, MavFrame, MavMessage,
-    MavMissionType,
+use mavlink::dialects::common::MavMessage;
+use mavlink::{MavHeader, MavlinkReader};
+
+pub use droneport_mav::convert::{
+    command_from_u16 as cmd_from_u16, frame_from_u8, from_mission_item_int as item_from_int,
+    is_global_frame, is_local_frame,
 };
-use mavlink::{MAVLinkV2MessageRaw, MavHeader, MavlinkReader, MavlinkVersion, MessageData};
-use shared_types::MissionItem;
-
+pub use droneport_mav::encode;
 pub use mavlink::dialects::common;
 
-/// `MavCmd` from its number, `None` if the dialect does not know it.
-/// (Parses a tiny COMMAND_ACK payload: the dialect's own decoder decides.)
-pub fn cmd_from_u16(c: u16) -> Option<MavCmd> {
-    let mut p = [0u8; 10];
-    p[..2].copy_from_slice(&c.to_le_bytes());
-    COMMAND_ACK_DATA::deser(MavlinkVersion::V2, &p)
-        .ok()
-        .map(|d| d.command)
-}
-
-/// `MavFrame` from its number, `None` if unknown.
-pub fn frame_from_u8(f: u8) -> Option<MavFrame> {
-    let mut p = [0u8; 35];
-    p[28..30].copy_from_slice(&16u16.to_le_bytes());
-    p[32] = f;
-    COMMAND_INT_DATA::deser(MavlinkVersion::V2, &p)
-        .ok()
-        .map(|d| d.frame)
-}
-
-/// Frames whose x/y are latitude/longitude (degE7 on the wire).
-pub fn is_global_frame(frame: u8) -> bool {
-    matches!(frame, 0 | 3 | 5 | 6 | 10 | 11)
-}
-
-/// Frames whose x/y are metres (metres * 1e4 on the wire).
-pub fn is_local_frame(frame: u8) -> bool {
-    matches!(frame, 1 | 4 | 7 | 8 | 9 | 12 | 20 | 21)
-}
-
-/// Scale of MISSION_ITEM_INT x/y in `frame`, as the MAVLink mission protocol
-/// defines it and PX4 reads it (the bridge's `protocol::convert` agrees):
-/// degrees * 1e7 in global frames, metres * 1e4 in local ones, the plain
-/// value otherwise (MAV_FRAME_MISSION).
-fn xy_scale(frame: u8) -> f64 {
-    if is_global_frame(frame) {
-        1e7
-    } else if is_local_frame(frame) {
-        1e4
-    } else {
-        1.0
-    }
-}
-
-/// An x/y value on the wire: NaN ("unset") is MAVLink's INT32_MAX marker;
-/// values beyond the range saturate just below the marker, so they never
-/// read back as NaN.
-pub fn xy_to_wire(value: f64, frame: u8) -> i32 {
-    if value.is_nan() {
-        return i32::MAX;
-    }
-    let scaled = (value * xy_scale(frame)).round();
-    scaled.clamp(f64::from(i32::MIN), f64::from(i32::MAX - 1)) as i32
-}
-
-/// An x/y value from the wire: INT32_MAX is NaN, not 214.7 degrees.
-pub fn xy_from_wire(value: i32, frame: u8) -> f64 {
-    if value == i32::MAX {
-        f64::NAN
-    } else {
-        f64::from(value) / xy_scale(frame)
-    }
-}
-
-/// A MISSION_ITEM_INT in the form the vehicle stores it.
-pub fn item_from_int(d: &MISSION_ITEM_INT_DATA) -> MissionItem {
-    let frame = d.frame as u8;
-    MissionItem {
-        seq: d.seq,
-        current: d.current != 0,
-        frame,
-        command: d.command as u16,
-        params: [
-            f64::from(d.param1),
-            f64::from(d.param2),
-            f64::from(d.param3),
-            f64::from(d.param4),
-            xy_from_wire(d.x, frame),
-            xy_from_wire(d.y, frame),
-            f64::from(d.z),
-        ],
-        autocontinue: d.autocontinue != 0,
-    }
-}
-
-/// The MISSION_ITEM_INT for a stored item (unknown command or frame: `None`).
-pub fn item_to_int(it: &MissionItem, target: (u8, u8)) -> Option<MISSION_ITEM_INT_DATA> {
-    Some(MISSION_ITEM_INT_DATA {
-        param1: it.params[0] as f32,
-        param2: it.params[1] as f32,
-        param3: it.params[2] as f32,
-        param4: it.params[3] as f32,
-        x: xy_to_wire(it.params[4], it.frame),
-        y: xy_to_wire(it.params[5], it.frame),
-        z: it.params[6] as f32,
-        seq: it.seq,
-        command: cmd_from_u16(it.command)?,
-        target_system: target.0,
-        target_component: target.1,
-        frame: frame_from_u8(it.frame)?,
-        current: it.current as u8,
-        autocontinue: it.autocontinue as u8,
-        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
-    })
+/// The MISSION_ITEM_INT for a stored item (unknown command or frame, or x/y
+/// beyond the wire's range: `None`).
+pub fn item_to_int(
+    it: &shared_types::MissionItem,
+    target: (u8, u8),
+) -> Option<common::MISSION_ITEM_INT_DATA> {
+    droneport_mav::convert::to_mission_item_int(it, target.0, target.1).ok()
 }
 
 /// Latitude or longitude of a COMMAND_INT (degE7): INT32_MAX is "unset"
@@ -128,39 +35,15 @@ pub fn command_int_deg(value: i32) -> f64 {
     }
 }
 
-/// One MAVLink 2 frame.
-pub fn encode(sysid: u8, compid: u8, sequence: u8, msg: &MavMessage) -> Vec<u8> {
-    let header = MavHeader {
-        system_id: sysid as u32,
-        component_id: compid,
-        sequence,
-    };
-    let mut raw = MAVLinkV2MessageRaw::new();
-    raw.serialize_message(header, msg);
-    raw.raw_bytes().to_vec()
-}
-
-/// A station's BATTERY_STATUS frame with `battery_function` = id + 1, which
-/// the dialect's enum cannot hold for slot 4 and up: the byte is patched in
-/// the payload and the CRC recomputed.
+/// A station's BATTERY_STATUS frame ([`droneport_mav::station`]); any other
+/// message as it is.
 pub fn encode_station_battery(sysid: u8, compid: u8, sequence: u8, msg: &MavMessage) -> Vec<u8> {
-    let mut bytes = encode(sysid, compid, sequence, msg);
-    let MavMessage::BATTERY_STATUS(d) = msg else {
-        return bytes;
-    };
-    // battery_function sits at payload offset 33 (after the 4+4+2+20+2+1 bytes
-    // of the fields sorted by size); the station keeps charge_state non-zero so
-    // MAVLink 2 truncation never cuts the payload before it.
-    let len = bytes[1] as usize;
-    if len > 33 {
-        bytes[10 + 33] = d.id.wrapping_add(1);
-        let crc = mavlink::calculate_crc(
-            &bytes[1..10 + len],
-            <common::BATTERY_STATUS_DATA as MessageData>::EXTRA_CRC,
-        );
-        bytes[10 + len..12 + len].copy_from_slice(&crc.to_le_bytes());
+    match msg {
+        MavMessage::BATTERY_STATUS(d) => {
+            droneport_mav::station::encode_station_battery(sysid, compid, sequence, d)
+        }
+        _ => encode(sysid, compid, sequence, msg),
     }
-    bytes
 }
 
 /// Every MAVLink frame in one datagram, with the sender's ids; frames that do
@@ -181,6 +64,8 @@ pub fn decode_all(datagram: &[u8]) -> Vec<(MavHeader, MavMessage)> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use mavlink::dialects::common::{MavCmd, MavFrame};
+    use shared_types::MissionItem;
 
     #[test]
     #[allow(deprecated)]
@@ -240,10 +125,9 @@ mod tests {
         let m = item(2, 206, [25.0, 0.0, 1.0, 0.0, 7.0, -3.0, 0.0]);
         let w = item_to_int(&m, (1, 1)).unwrap();
         assert_eq!((w.x, w.y), (7, -3));
-        // Out of range saturates below the NaN marker.
+        // Out of range is refused, never sent clamped or as the NaN marker.
         let far = item(1, 16, [0.0, 0.0, 0.0, 0.0, 1e9, -1e9, 0.0]);
-        let w = item_to_int(&far, (1, 1)).unwrap();
-        assert_eq!((w.x, w.y), (i32::MAX - 1, i32::MIN));
+        assert!(item_to_int(&far, (1, 1)).is_none());
     }
 
     #[test]

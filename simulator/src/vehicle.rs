@@ -45,15 +45,6 @@ use shared_types::{MavCmd as Cmd, MissionItem};
 /// Simulated seconds since the simulation started.
 pub type SimTime = f64;
 
-/// PX4 custom_mode values (main mode AUTO = 4 in bits 16..24, sub mode in 24..32).
-pub mod custom_mode {
-    pub const AUTO_TAKEOFF: u32 = 0x0204_0000;
-    pub const AUTO_LOITER: u32 = 0x0304_0000;
-    pub const AUTO_MISSION: u32 = 0x0404_0000;
-    pub const AUTO_RTL: u32 = 0x0504_0000;
-    pub const AUTO_LAND: u32 = 0x0604_0000;
-}
-
 /// Flight mode (the AUTO sub modes the bridge uses).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Mode {
@@ -65,13 +56,16 @@ pub enum Mode {
 }
 
 impl Mode {
+    /// HEARTBEAT `custom_mode`, PX4's numbers (`droneport_mav::px4`).
     pub fn custom_mode(self) -> u32 {
+        use droneport_mav::px4::AutoMode;
         match self {
-            Mode::Hold => custom_mode::AUTO_LOITER,
-            Mode::Mission => custom_mode::AUTO_MISSION,
-            Mode::Rtl => custom_mode::AUTO_RTL,
-            Mode::Land => custom_mode::AUTO_LAND,
+            Mode::Hold => AutoMode::Loiter,
+            Mode::Mission => AutoMode::Mission,
+            Mode::Rtl => AutoMode::Rtl,
+            Mode::Land => AutoMode::Land,
         }
+        .custom_mode()
     }
 }
 

@@ -465,7 +465,10 @@ fn set_mode_then_arm_starts_the_mission_and_set_current_keeps_mode() {
         MavMessage::HEARTBEAT(h) => Some(h.custom_mode),
         _ => None,
     });
-    assert_eq!(hb_mode, Some(custom_mode::AUTO_MISSION));
+    assert_eq!(
+        hb_mode,
+        Some(droneport_mav::px4::AutoMode::Mission.custom_mode())
+    );
     assert_eq!(v.current(), 1);
 }
 
