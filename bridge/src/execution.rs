@@ -361,9 +361,12 @@ impl ExecContext<'_> {
             swap_time_s: st.swap_time_s / self.time_scale.max(1e-3),
             mission_seq,
         };
+        // The planner's rules for this vehicle: its PX4 parameters where it
+        // reported them, the deployment's values otherwise.
+        let rules = droneport_model::live::VehicleRules::of(vc, &v.state);
         let model = FlightModel {
-            speed_mps: vc.speed_mps,
-            vertical: None,
+            speed_mps: rules.speeds.horizontal_mps,
+            vertical: rules.speeds.vertical,
             max_flight_time_s: vc.max_flight_time_s,
             min_soc: self.deployment.planner.min_soc,
         };

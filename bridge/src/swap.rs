@@ -125,6 +125,8 @@ pub struct VehicleView {
     /// Home altitude AMSL: HOME_POSITION, else GLOBAL_POSITION_INT's
     /// alt - relative_alt.
     pub home_amsl_m: Option<f64>,
+    /// HOME_POSITION `[lat, lon, alt AMSL]`, when known and valid.
+    pub home: Option<[f64; 3]>,
 }
 
 impl VehicleView {
@@ -144,6 +146,7 @@ impl VehicleView {
                 .map(|h| h[2])
                 .filter(|a| a.is_finite())
                 .or_else(|| from_pos.is_finite().then_some(from_pos)),
+            home: home.filter(|h| droneport_model::geo::valid_position(h[0], h[1], h[2])),
         }
     }
 
@@ -352,6 +355,9 @@ pub struct SwapExecutor {
     deadline: Option<Millis>,
     resume_seq: u16,
     cruise_amsl: f64,
+    /// Home before the swap: PX4 sets home where it arms (the pad), and the
+    /// mission's RTL, as the plan budgets it, returns to this one.
+    home: Option<[f64; 3]>,
     cmd: Option<CommandSender>,
     cmd_accepted: bool,
     upload: Option<MissionUpload>,
@@ -416,6 +422,7 @@ impl SwapExecutor {
             deadline: None,
             resume_seq,
             cruise_amsl,
+            home: view.home,
             cmd: None,
             cmd_accepted: false,
             upload: None,
@@ -659,6 +666,7 @@ impl SwapExecutor {
             }
             SwapPhase::Starting if self.cmd_accepted && view.armed && view.in_mission_mode() => {
                 self.enter(SwapPhase::BackToPk, now, Some(self.timeouts.back_ms));
+                self.restore_home(now, out);
             }
             SwapPhase::BackToPk
                 if view.armed && view.in_mission_mode() && view.mission_seq > self.resume_seq =>
@@ -727,6 +735,29 @@ impl SwapExecutor {
         self.send(now, Command::mission_start(self.resume_seq, 0), out);
     }
 
+    /// Armed on the pad, PX4 moved home there: set it back to the home the
+    /// mission started from, so that its RTL (and an RTL failsafe) lands
+    /// where the plan budgeted, not on a station pad.
+    fn restore_home(&mut self, now: Millis, out: &mut Outbox) {
+        let Some([lat, lon, alt]) = self.home else {
+            warn!(
+                uav = self.order.uav,
+                "home before the swap unknown: RTL will land on the pad"
+            );
+            return;
+        };
+        match Command::set_home(lat, lon, alt as f32) {
+            Ok(c) => {
+                info!(
+                    uav = self.order.uav,
+                    lat, lon, alt, "home set back to the mission's"
+                );
+                self.send(now, c, out);
+            }
+            Err(e) => warn!(uav = self.order.uav, "home not restored: {e}"),
+        }
+    }
+
     fn restore(&mut self, now: Millis, out: &mut Outbox) {
         self.enter(SwapPhase::Restoring, now, None);
         self.next_replay(now, out);
@@ -779,6 +810,16 @@ impl SwapExecutor {
         }
         if o == CommandOutcome::Accepted {
             self.cmd_accepted = true;
+            return;
+        }
+        // A refused DO_SET_HOME leaves home on the pad: worth a warning,
+        // not a failed swap (the UAV is back on its way).
+        if id == M::MAV_CMD_DO_SET_HOME {
+            warn!(
+                uav = self.order.uav,
+                ?o,
+                "DO_SET_HOME not accepted: RTL will land on the pad"
+            );
             return;
         }
         // A refused disarm on the ground: wait for the auto-disarm (or the

@@ -164,6 +164,42 @@ impl Command {
         alt_amsl_m: f32,
         ground_speed: Option<f32>,
     ) -> Result<Self, BuildError> {
+        let params = [
+            ground_speed.unwrap_or(-1.0),
+            REPOSITION_CHANGE_MODE,
+            0.0,
+            f32::NAN,
+        ];
+        Self::at(
+            MavCmd::MAV_CMD_DO_REPOSITION,
+            params,
+            lat_deg,
+            lon_deg,
+            alt_amsl_m,
+        )
+    }
+
+    /// DO_SET_HOME at a given position (param1 0: "use the location given"),
+    /// AMSL altitude, as COMMAND_INT for exact coordinates.
+    pub fn set_home(lat_deg: f64, lon_deg: f64, alt_amsl_m: f32) -> Result<Self, BuildError> {
+        let params = [0.0, 0.0, 0.0, f32::NAN];
+        Self::at(
+            MavCmd::MAV_CMD_DO_SET_HOME,
+            params,
+            lat_deg,
+            lon_deg,
+            alt_amsl_m,
+        )
+    }
+
+    /// A COMMAND_INT at a global position, MAV_FRAME_GLOBAL (AMSL).
+    fn at(
+        command: MavCmd,
+        params: [f32; 4],
+        lat_deg: f64,
+        lon_deg: f64,
+        alt_amsl_m: f32,
+    ) -> Result<Self, BuildError> {
         let valid = lat_deg.is_finite()
             && lon_deg.is_finite()
             && lat_deg.abs() <= 90.0
@@ -175,14 +211,14 @@ impl Command {
             });
         }
         Ok(Command::Int(COMMAND_INT_DATA {
-            param1: ground_speed.unwrap_or(-1.0),
-            param2: REPOSITION_CHANGE_MODE,
-            param3: 0.0,
-            param4: f32::NAN,
+            param1: params[0],
+            param2: params[1],
+            param3: params[2],
+            param4: params[3],
             x: (lat_deg * 1e7).round() as i32,
             y: (lon_deg * 1e7).round() as i32,
             z: alt_amsl_m,
-            command: MavCmd::MAV_CMD_DO_REPOSITION,
+            command,
             target_system: 0,
             target_component: 0,
             frame: MavFrame::MAV_FRAME_GLOBAL,

@@ -42,6 +42,7 @@ fn flying(seq: u16, soc: f32) -> VehicleView {
         alt_amsl_m: 430.0,
         soc,
         home_amsl_m: Some(HOME[2]),
+        home: Some(HOME),
     }
 }
 
@@ -196,6 +197,16 @@ impl Harness {
         self.view.mission_seq = 3;
         self.tick(500);
         assert_eq!(self.ex.phase(), SwapPhase::BackToPk);
+        // Armed on the pad, PX4 moved home there: set back to the mission's.
+        let Some(MavMessage::COMMAND_INT(h)) = self.sent.iter().rev().find(
+            |m| matches!(m, MavMessage::COMMAND_INT(d) if d.command == M::MAV_CMD_DO_SET_HOME),
+        ) else {
+            panic!("no DO_SET_HOME: {:?}", self.commands())
+        };
+        assert_eq!(
+            (h.param1, h.x, h.y, h.z),
+            (0.0, 497_200_000, 133_600_000, 400.0)
+        );
         self.feed(reached(3));
         assert_eq!(self.ex.phase(), SwapPhase::Done);
         assert_eq!(self.outcome, Some(SwapOutcome::Done));
@@ -237,6 +248,7 @@ fn happy_path() {
             M::MAV_CMD_DO_REPOSITION,
             M::MAV_CMD_NAV_LAND,
             M::MAV_CMD_MISSION_START,
+            M::MAV_CMD_DO_SET_HOME,
             M::MAV_CMD_DO_SET_CAM_TRIGG_DIST
         ]
     );
