@@ -363,7 +363,7 @@ impl ExecContext<'_> {
         };
         // The planner's rules for this vehicle: its PX4 parameters where it
         // reported them, the deployment's values otherwise.
-        let rules = droneport_model::live::VehicleRules::of(vc, &v.state);
+        let rules = droneport_model::live::VehicleRules::of(vc, v.state);
         let model = FlightModel {
             speed_mps: rules.speeds.horizontal_mps,
             vertical: rules.speeds.vertical,
