@@ -506,7 +506,7 @@ fn bridge_tracks_a_mavsdk_autopilot() {
         true,
         |v, _| v.lat_deg.is_finite() && v.soc.is_finite() && v.link_ok == 1,
     );
-    assert_eq!(v.schema_version, 1);
+    assert_eq!(v.schema_version, VehicleState::SCHEMA_VERSION);
     // MAVSDK truncates degrees * 1e7 to an integer.
     assert!((v.lat_deg - 49.7210001).abs() < 1.5e-7, "{v:?}");
     assert!((v.lon_deg - 13.3690002).abs() < 1.5e-7, "{v:?}");

@@ -94,9 +94,12 @@ fn bridge_publishes_simulated_fleet() {
                         && v.link_ok == 1
                         && usize::from(v.mission_count) == n
                         && v.home().is_some()
-                        && shared_types::ipc::VEHICLE_PARAMS
+                        // The survey's UAVs fly without vertical rates: they
+                        // report speed, RTL altitude and battery thresholds.
+                        && ["MPC_XY_CRUISE", "RTL_RETURN_ALT", "BAT_CRIT_THR", "BAT_EMERGEN_THR"]
                             .iter()
                             .all(|p| v.param(p).is_some())
+                        && v.param("MPC_LAND_SPEED").is_none()
                 }) && m.get(id).is_some_and(|m| m.items.len() == n)
             }) && station_ids
                 .iter()
@@ -182,11 +185,12 @@ fn bridge_publishes_simulated_fleet() {
         assert_eq!(v.mission_version, m.mission_version, "vehicle {id}");
         assert!(v.state_version > 0);
         // Home and the PX4 parameters as the simulator reports them: the
-        // survey's speed, PX4's defaults for the rest.
+        // survey's speed, PX4's RTL altitude and thresholds, and no vertical
+        // rates (the survey's UAVs fly without them).
         let home = v.home().unwrap();
         assert!((home[0] - v.lat_deg).abs() < 1e-5 && (home[1] - v.lon_deg).abs() < 1e-5);
         assert_eq!(v.param("MPC_XY_CRUISE"), Some(5.0), "vehicle {id}");
-        assert_eq!(v.param("MPC_LAND_SPEED"), Some(0.7));
+        assert_eq!(v.param("MPC_LAND_SPEED"), None);
         assert_eq!(v.param("RTL_RETURN_ALT"), Some(60.0));
         assert_eq!(v.param("BAT_CRIT_THR"), Some(0.07));
         // The survey's vehicles start at their home inside the local frame.
