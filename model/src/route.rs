@@ -126,7 +126,17 @@ pub fn mission_route(
         .map(|(_, it)| it);
     for it in rest.by_ref() {
         match it.command {
-            DO_CHANGE_SPEED => change_speed(&mut speeds, rules, it, &mut notes),
+            DO_CHANGE_SPEED => {
+                let (kind, value) = (it.params[0], it.params[1]);
+                if change_speed(&mut speeds, rules.own, kind, value) == SpeedChange::NeedsRates {
+                    notes.push(RouteNote {
+                        seq: it.seq,
+                        what: "DO_CHANGE_SPEED of a vertical rate is ignored: the UAV has no \
+                               climb_mps/descent_mps"
+                            .into(),
+                    });
+                }
+            }
             MavCmd::NAV_RETURN_TO_LAUNCH => {
                 return_to_launch(&mut route, rules, speeds, it.seq);
                 break;
@@ -180,56 +190,79 @@ fn push(route: &mut Route, p: Point, seq: Option<u16>, speeds: Speeds, hold: f64
 }
 
 /// Time held at a route point: NAV_WAYPOINT and NAV_LOITER_TIME hold
-/// param1 seconds; NAV_LOITER_TURNS flies param1 turns of radius |param3|.
-fn hold_s(it: &MissionItem, speed_mps: f64) -> f64 {
+/// param1 seconds; NAV_LOITER_TURNS flies param1 turns of radius |param3|
+/// at the horizontal speed. The simulator holds by this rule too.
+///
+/// ```
+/// use droneport_model::route::hold_s;
+/// use shared_types::MissionItem;
+/// let turns = MissionItem { seq: 3, current: false, frame: 3, command: 18,
+///     params: [2.0, 0.0, -10.0, 0.0, 49.7, 13.3, 50.0], autocontinue: true };
+/// assert!((hold_s(&turns, 5.0) - 2.0 * 2.0 * std::f64::consts::PI * 10.0 / 5.0).abs() < 1e-12);
+/// ```
+pub fn hold_s(it: &MissionItem, horizontal_mps: f64) -> f64 {
     let p1 = it.params[0];
     let positive = |v: f64| v.is_finite() && v > 0.0;
     match it.command {
         MavCmd::NAV_WAYPOINT | MavCmd::NAV_LOITER_TIME if positive(p1) => p1,
         MavCmd::NAV_LOITER_TURNS if positive(p1) && positive(it.params[2].abs()) => {
-            p1 * 2.0 * std::f64::consts::PI * it.params[2].abs() / speed_mps
+            p1 * 2.0 * std::f64::consts::PI * it.params[2].abs() / horizontal_mps
         }
         _ => 0.0,
     }
 }
 
-/// DO_CHANGE_SPEED: param1 speed type (0 air, 1 ground, 2 climb, 3
-/// descent), param2 the speed; -2 back to the UAV's own, -1, 0, NaN: none.
-fn change_speed(
-    speeds: &mut Speeds,
-    rules: &RouteRules,
-    it: &MissionItem,
-    notes: &mut Vec<RouteNote>,
-) {
-    let (kind, value) = (it.params[0], it.params[1]);
+/// What a DO_CHANGE_SPEED did to the speeds in force.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SpeedChange {
+    /// Understood: applied, or a value that means "no change".
+    Applied,
+    /// A climb or descent rate for a UAV flying without vertical rates.
+    NeedsRates,
+    /// A speed type FORMAT.md does not know.
+    UnknownType,
+}
+
+/// DO_CHANGE_SPEED (mission item or command): param1 `kind` (0 air, 1
+/// ground, NaN: the horizontal speed; 2 climb, 3 descent), param2 `value`
+/// when > 0; -2 back to `own`; -1, 0, NaN and other negatives change
+/// nothing. The one rule for the planner's routes and the simulator's flight.
+///
+/// ```
+/// use droneport_model::route::{SpeedChange, change_speed};
+/// use droneport_model::Speeds;
+/// let own = Speeds { horizontal_mps: 5.0, vertical: None };
+/// let mut v = own;
+/// assert_eq!(change_speed(&mut v, own, 1.0, 8.0), SpeedChange::Applied);
+/// assert_eq!(v.horizontal_mps, 8.0);
+/// assert_eq!(change_speed(&mut v, own, 2.0, 3.0), SpeedChange::NeedsRates);
+/// change_speed(&mut v, own, 0.0, -2.0);
+/// assert_eq!(v, own);
+/// ```
+pub fn change_speed(speeds: &mut Speeds, own: Speeds, kind: f64, value: f64) -> SpeedChange {
     if !value.is_finite() || value == -1.0 || value == 0.0 {
-        return;
+        return SpeedChange::Applied;
     }
     if value == -2.0 {
-        *speeds = rules.own;
-        return;
+        *speeds = own;
+        return SpeedChange::Applied;
     }
     if value < 0.0 {
-        return;
+        return SpeedChange::Applied;
     }
-    let vertical = match kind {
-        k if k == 0.0 || k == 1.0 || !k.is_finite() => {
-            speeds.horizontal_mps = value;
-            return;
-        }
-        k if k == 2.0 || k == 3.0 => k,
-        _ => return,
-    };
+    if kind == 0.0 || kind == 1.0 || !kind.is_finite() {
+        speeds.horizontal_mps = value;
+        return SpeedChange::Applied;
+    }
+    if kind != 2.0 && kind != 3.0 {
+        return SpeedChange::UnknownType;
+    }
     match speeds.vertical.as_mut() {
-        Some(r) if vertical == 2.0 => r.climb_mps = value,
+        Some(r) if kind == 2.0 => r.climb_mps = value,
         Some(r) => r.descent_mps = value,
-        None => notes.push(RouteNote {
-            seq: it.seq,
-            what: "DO_CHANGE_SPEED of a vertical rate is ignored: the UAV has no \
-                   climb_mps/descent_mps"
-                .into(),
-        }),
+        None => return SpeedChange::NeedsRates,
     }
+    SpeedChange::Applied
 }
 
 /// RETURN_TO_LAUNCH as PX4 flies it: straight up to the return altitude

@@ -122,52 +122,14 @@ fn to(p: Point) -> Leg {
     }
 }
 
-/// Seconds held at a route point (the model's rule, `route::mission_route`):
-/// NAV_WAYPOINT and NAV_LOITER_TIME param1 seconds, NAV_LOITER_TURNS param1
-/// turns of radius |param3| at the horizontal speed; 0 otherwise.
-pub fn hold_s(it: &MissionItem, horizontal_mps: f64) -> f64 {
-    let p1 = it.params[0];
-    let positive = |v: f64| v.is_finite() && v > 0.0;
-    match it.command {
-        Cmd::NAV_WAYPOINT | Cmd::NAV_LOITER_TIME if positive(p1) => p1,
-        Cmd::NAV_LOITER_TURNS if positive(p1) && positive(it.params[2].abs()) => {
-            p1 * 2.0 * std::f64::consts::PI * it.params[2].abs() / horizontal_mps
-        }
-        _ => 0.0,
-    }
-}
+pub use droneport_model::route::hold_s;
 
-/// DO_CHANGE_SPEED (item or command) applied to `speeds`, as FORMAT.md:
-/// param1 the speed type (0 air, 1 ground or NaN: horizontal; 2 climb, 3
-/// descent: the vertical rates, ignored without them), param2 the speed
-/// when > 0; -2 back to `own`; -1, 0, NaN and other negatives change
-/// nothing. Returns whether anything was understood.
+/// DO_CHANGE_SPEED (item or command) applied to `speeds`: the model's rule
+/// ([`droneport_model::route::change_speed`]). Returns whether the speed
+/// type was understood (a vertical rate without rates is, and is ignored).
 pub fn change_speed(speeds: &mut Speeds, own: Speeds, kind: f64, value: f64) -> bool {
-    if !value.is_finite() || value == -1.0 || value == 0.0 {
-        return true;
-    }
-    if value == -2.0 {
-        *speeds = own;
-        return true;
-    }
-    if value < 0.0 {
-        return true;
-    }
-    if kind == 0.0 || kind == 1.0 || !kind.is_finite() {
-        speeds.horizontal_mps = value;
-        return true;
-    }
-    if kind != 2.0 && kind != 3.0 {
-        return false;
-    }
-    if let Some(r) = speeds.vertical.as_mut() {
-        if kind == 2.0 {
-            r.climb_mps = value;
-        } else {
-            r.descent_mps = value;
-        }
-    }
-    true
+    droneport_model::route::change_speed(speeds, own, kind, value)
+        != droneport_model::route::SpeedChange::UnknownType
 }
 
 impl Vehicle {
