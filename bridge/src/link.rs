@@ -173,6 +173,26 @@ impl Default for LocalIds {
     }
 }
 
+/// The bridge's own 1 Hz HEARTBEAT: `kind` GCS (6) by default, since PX4
+/// counts only GCS heartbeats for its data-link check and refuses to arm
+/// without one; autopilot MAV_AUTOPILOT_INVALID (8), as for any
+/// non-autopilot component.
+pub fn own_heartbeat(kind: droneport_model::deployment::HeartbeatType) -> MavMessage {
+    use droneport_model::deployment::HeartbeatType;
+    use mavlink::dialects::common::{HEARTBEAT_DATA, MavAutopilot, MavModeFlag, MavState, MavType};
+    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        custom_mode: 0,
+        mavtype: match kind {
+            HeartbeatType::Gcs => MavType::MAV_TYPE_GCS,
+            HeartbeatType::Onboard => MavType::MAV_TYPE_ONBOARD_CONTROLLER,
+        },
+        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+        base_mode: MavModeFlag::empty(),
+        system_status: MavState::MAV_STATE_ACTIVE,
+        mavlink_version: 3,
+    })
+}
+
 /// One UDP endpoint.
 #[derive(Debug)]
 pub struct Link {
@@ -289,6 +309,28 @@ mod tests {
         assert_eq!(e, Endpoint::UdpIn("0.0.0.0:14550".parse().unwrap()));
         assert!("tcp:1.2.3.4:5".parse::<Endpoint>().is_err());
         assert!("udpout:nonsense".parse::<Endpoint>().is_err());
+    }
+
+    #[test]
+    fn heartbeat_is_a_gcs_by_default() {
+        use droneport_model::deployment::HeartbeatType;
+        let MavMessage::HEARTBEAT(h) = own_heartbeat(HeartbeatType::default()) else {
+            panic!()
+        };
+        assert_eq!(h.mavtype as u8, 6, "MAV_TYPE_GCS");
+        assert_eq!(h.autopilot as u8, 8, "MAV_AUTOPILOT_INVALID");
+        let MavMessage::HEARTBEAT(h) = own_heartbeat(HeartbeatType::Onboard) else {
+            panic!()
+        };
+        assert_eq!(h.mavtype as u8, 18, "MAV_TYPE_ONBOARD_CONTROLLER");
+        assert_eq!(h.autopilot as u8, 8);
+        // The mav_type number the config documents is the one sent.
+        for k in [HeartbeatType::Gcs, HeartbeatType::Onboard] {
+            let MavMessage::HEARTBEAT(h) = own_heartbeat(k) else {
+                panic!()
+            };
+            assert_eq!(h.mavtype as u8, k.mav_type());
+        }
     }
 
     #[test]

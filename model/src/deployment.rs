@@ -89,6 +89,14 @@ pub struct BridgeConfig {
     /// Limits of each swap step, seconds of vehicle time.
     #[serde(default)]
     pub timeouts: SwapTimeoutsConfig,
+    /// HEARTBEAT type the bridge announces itself with: PX4 counts only
+    /// a GCS for its data-link check (and refuses to arm without one).
+    #[serde(default)]
+    pub heartbeat_type: HeartbeatType,
+    /// After a swap, set home back to the one before it (DO_SET_HOME):
+    /// PX4 moves home to the pad on arming. `false` leaves it there.
+    #[serde(default = "default_true")]
+    pub restore_home: bool,
 }
 
 impl Default for BridgeConfig {
@@ -99,6 +107,56 @@ impl Default for BridgeConfig {
             charged_pct: default_charged_pct(),
             on_failure: OnFailure::default(),
             timeouts: SwapTimeoutsConfig::default(),
+            heartbeat_type: HeartbeatType::default(),
+            restore_home: true,
+        }
+    }
+}
+
+fn default_true() -> bool {
+    true
+}
+
+/// `bridge.heartbeat_type`: who the bridge says it is in its HEARTBEAT.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
+pub enum HeartbeatType {
+    /// MAV_TYPE_GCS (6): the only type PX4's data-link check counts.
+    #[default]
+    Gcs,
+    /// MAV_TYPE_ONBOARD_CONTROLLER (18): for a bridge beside a real GCS.
+    Onboard,
+}
+
+impl HeartbeatType {
+    /// The MAV_TYPE number.
+    pub fn mav_type(self) -> u8 {
+        match self {
+            HeartbeatType::Gcs => 6,
+            HeartbeatType::Onboard => 18,
+        }
+    }
+}
+
+impl TryFrom<String> for HeartbeatType {
+    type Error = String;
+
+    fn try_from(s: String) -> Result<Self, Self::Error> {
+        match s.as_str() {
+            "gcs" => Ok(HeartbeatType::Gcs),
+            "onboard" => Ok(HeartbeatType::Onboard),
+            _ => Err(format!(
+                "bridge.heartbeat_type: expected \"gcs\" or \"onboard\", got {s:?}"
+            )),
+        }
+    }
+}
+
+impl From<HeartbeatType> for String {
+    fn from(t: HeartbeatType) -> String {
+        match t {
+            HeartbeatType::Gcs => "gcs".into(),
+            HeartbeatType::Onboard => "onboard".into(),
         }
     }
 }
@@ -432,6 +490,16 @@ swap_time_s = 60.0
         assert_eq!(d.bridge, BridgeConfig::default());
         assert_eq!((d.bridge.sysid, d.bridge.compid), (191, 191));
         assert_eq!(d.bridge.on_failure, OnFailure::Rtl);
+        assert_eq!(d.bridge.heartbeat_type, HeartbeatType::Gcs);
+        assert_eq!(d.bridge.heartbeat_type.mav_type(), 6);
+        assert!(d.bridge.restore_home);
+        let d = load(&format!(
+            "{GOOD}[bridge]\nheartbeat_type = \"onboard\"\nrestore_home = false\n"
+        ))
+        .unwrap();
+        assert_eq!(d.bridge.heartbeat_type, HeartbeatType::Onboard);
+        assert_eq!(d.bridge.heartbeat_type.mav_type(), 18);
+        assert!(!d.bridge.restore_home);
         let d = load(&format!(
             "{GOOD}[bridge]\nsysid = 250\ncompid = 1\ncharged_pct = 90\non_failure = \"hold\"\n\
              [bridge.timeouts]\nland_s = 30.0\n"
@@ -468,6 +536,10 @@ swap_time_s = 60.0
                 "unknown variant `panic`",
             ),
             ("[bridge]\nsysidd = 3\n", "unknown field `sysidd`"),
+            (
+                "[bridge]\nheartbeat_type = \"quadrotor\"\n",
+                "bridge.heartbeat_type: expected \"gcs\" or \"onboard\", got \"quadrotor\"",
+            ),
             ("[ipc]\nprefix = \"a b\"\n", "ipc.prefix"),
         ] {
             let e = load(&format!("{GOOD}{extra}")).unwrap_err().to_string();

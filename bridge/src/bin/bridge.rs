@@ -26,9 +26,6 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
-use mavlink::dialects::common::{
-    HEARTBEAT_DATA, MavAutopilot, MavMessage, MavModeFlag, MavState, MavType,
-};
 use shared_types::ipc::{
     MISSION_QOS, MissionMsg, PLAN_QOS, PlanMsg, ReceiveMsgError, ServiceNames, StationState,
     SwapStatus, VehicleState, domain_config, event_service, message_publisher, mission_service,
@@ -285,17 +282,6 @@ fn reserve_guard_pass(
     }
 }
 
-fn gcs_heartbeat() -> MavMessage {
-    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-        custom_mode: 0,
-        mavtype: MavType::MAV_TYPE_ONBOARD_CONTROLLER,
-        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
-        base_mode: MavModeFlag::empty(),
-        system_status: MavState::MAV_STATE_ACTIVE,
-        mavlink_version: 3,
-    })
-}
-
 fn main() -> Result<()> {
     tracing_subscriber::fmt()
         .with_env_filter(
@@ -394,7 +380,8 @@ fn main() -> Result<()> {
     let mut next_station: Millis = 0;
     let mut next_mission: Millis = MISSION_PERIOD_MS;
     let mut next_connections: Millis = 0;
-    let heartbeat = gcs_heartbeat();
+    let heartbeat = bridge::link::own_heartbeat(deployment.bridge.heartbeat_type);
+    tracing::info!(heartbeat_type = ?deployment.bridge.heartbeat_type, "own heartbeat");
     let mut sorted_vehicles: Vec<u8> = vehicles.keys().copied().collect();
     sorted_vehicles.sort_unstable();
     let mut sorted_stations: Vec<u8> = stations.keys().copied().collect();
