@@ -63,6 +63,8 @@ pub struct VehicleTracker {
     /// SoC at the last version bump.
     versioned_soc: f32,
     last_heartbeat: Option<Millis>,
+    /// HEARTBEAT `autopilot` of the autopilot (12: PX4).
+    autopilot: Option<u8>,
     seen: bool,
     battery_status_seen: bool,
     home: Option<[f64; 3]>,
@@ -101,6 +103,7 @@ impl VehicleTracker {
             material: true,
             versioned_soc: f32::NAN,
             last_heartbeat: None,
+            autopilot: None,
             seen: false,
             battery_status_seen: false,
             home: None,
@@ -128,6 +131,11 @@ impl VehicleTracker {
 
     pub fn sysid(&self) -> u8 {
         self.peer.system_id
+    }
+
+    /// The autopilot's HEARTBEAT `autopilot` (MAV_AUTOPILOT), once heard.
+    pub fn autopilot(&self) -> Option<u8> {
+        self.autopilot
     }
 
     /// Whether any frame has arrived from the vehicle.
@@ -212,6 +220,10 @@ impl VehicleTracker {
                 }
                 self.peer.component_id = from.component_id;
                 self.last_heartbeat = Some(now);
+                if self.autopilot != Some(d.autopilot as u8) {
+                    tracing::info!(sysid = self.sysid(), autopilot = ?d.autopilot, "autopilot");
+                    self.autopilot = Some(d.autopilot as u8);
+                }
                 let armed = u8::from(
                     d.base_mode
                         .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED),
@@ -557,7 +569,7 @@ impl VehicleTracker {
         self.synced_key = self.download_key.or(Some((opaque_id, count)));
         if let Some(old) = &self.mission
             && old.opaque_id == opaque_id
-            && shared_types::same_mission(&old.items, &m.items)
+            && droneport_mav::convert::same_mission_on_board(&old.items, &m.items)
         {
             tracing::debug!(sysid = self.sysid(), "mission unchanged");
             return None;
@@ -923,6 +935,50 @@ mod tests {
         let done = exchange(&mut t, &mut fake, &mut now, &mut out);
         assert!(done.is_empty(), "{done:?}");
         assert_eq!(t.current().mission_version, 1);
+    }
+
+    #[test]
+    #[allow(deprecated)] // PX4 still reports the INT frames
+    fn redownload_in_the_int_frame_is_no_change() {
+        let mut out = Outbox::new();
+        let mut fake = FakeVehicle::new();
+        fake.gcs = ME;
+        fake.mission = fake_mission(4);
+        for it in &mut fake.mission {
+            if it.frame == MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT {
+                it.frame = MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT;
+            }
+        }
+        let mut t = VehicleTracker::new(1, ORIGIN, ME);
+        let mut now = 1000;
+        t.on_frame(now, &frame(1, heartbeat(false, 0)), &mut out);
+        assert_eq!(t.autopilot(), Some(12), "PX4");
+        let done = exchange(&mut t, &mut fake, &mut now, &mut out);
+        assert_eq!(done.len(), 1);
+        assert!(done[0].items.iter().any(|it| it.frame == 3));
+        // Read back in frame 6 (as PX4 reports frame 3 waypoints): the
+        // same mission.
+        for it in &mut fake.mission {
+            if it.frame == MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT {
+                it.frame = MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT;
+            }
+        }
+        now += 100;
+        t.on_frame(now, &frame(1, mission_current(0, 4, 99)), &mut out);
+        let done = exchange(&mut t, &mut fake, &mut now, &mut out);
+        assert!(done.is_empty(), "{done:?}");
+        assert_eq!(t.current().mission_version, 1);
+        // Really different (GLOBAL, AMSL altitude): a new mission.
+        for it in &mut fake.mission {
+            if it.frame == MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT {
+                it.frame = MavFrame::MAV_FRAME_GLOBAL_INT;
+            }
+        }
+        now += 100;
+        t.on_frame(now, &frame(1, mission_current(0, 4, 98)), &mut out);
+        let done = exchange(&mut t, &mut fake, &mut now, &mut out);
+        assert_eq!(done.len(), 1);
+        assert_eq!(t.current().mission_version, 2);
     }
 
     #[test]

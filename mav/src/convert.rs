@@ -102,6 +102,71 @@ fn decode_xy(value: i32, scale: f64) -> f64 {
     }
 }
 
+/// The frame an item is stored under, up to the float/INT twins PX4 does
+/// not keep apart: an item uploaded in GLOBAL_RELATIVE_ALT (3) comes back
+/// in GLOBAL_RELATIVE_ALT_INT (6), likewise GLOBAL 0 / GLOBAL_INT 5 and
+/// GLOBAL_TERRAIN_ALT 10 / _INT 11.
+pub fn canonical_frame(frame: u8) -> u8 {
+    match frame {
+        5 => 0,
+        6 => 3,
+        11 => 10,
+        f => f,
+    }
+}
+
+/// Whether two items are the same item on board: seq, command and
+/// autocontinue equal, frames equal up to [`canonical_frame`], params as
+/// MISSION_ITEM_INT carries them (x/y at the frame's wire scale, the others
+/// through f32), NaN equal to NaN. `current` is ignored: it is the
+/// vehicle's progress, not the mission.
+///
+/// ```
+/// use droneport_mav::convert::same_item_on_board;
+/// use shared_types::MissionItem;
+/// let up = MissionItem {
+///     seq: 1, current: false, frame: 3, command: 16,
+///     params: [0.0, 0.0, 0.0, f64::NAN, 49.72182651, 13.36, 30.0], autocontinue: true,
+/// };
+/// let mut down = up;
+/// down.frame = 6;
+/// down.params[4] = 49.7218265;
+/// assert!(same_item_on_board(&up, &down));
+/// down.params[6] = 31.0;
+/// assert!(!same_item_on_board(&up, &down));
+/// ```
+pub fn same_item_on_board(a: &MissionItem, b: &MissionItem) -> bool {
+    if a.seq != b.seq
+        || a.command != b.command
+        || a.autocontinue != b.autocontinue
+        || canonical_frame(a.frame) != canonical_frame(b.frame)
+    {
+        return false;
+    }
+    let scale = xy_scale(canonical_frame(a.frame));
+    a.params
+        .iter()
+        .zip(&b.params)
+        .enumerate()
+        .all(|(i, (&p, &q))| {
+            if p.is_nan() || q.is_nan() {
+                return p.is_nan() && q.is_nan();
+            }
+            if i == 4 || i == 5 {
+                (p * scale).round() == (q * scale).round()
+            } else {
+                p as f32 == q as f32
+            }
+        })
+}
+
+/// Two missions, item for item [`same_item_on_board`]: how the bridge tells
+/// whether a downloaded mission is the one it knows (change detection,
+/// the mission check after a swap).
+pub fn same_mission_on_board(a: &[MissionItem], b: &[MissionItem]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| same_item_on_board(x, y))
+}
+
 /// The MISSION_ITEM_INT for `item`, addressed to `target_system` /
 /// `target_component`, mission type MISSION.
 pub fn to_mission_item_int(
@@ -300,5 +365,34 @@ mod tests {
         assert_eq!((it.seq, it.frame, it.command), (2, 3, 16));
         assert_eq!((it.lat(), it.lon(), it.alt()), (49.5, 13.25, 50.0));
         assert!(it.autocontinue);
+    }
+
+    #[test]
+    fn missions_compare_across_frame_twins() {
+        let wp = |frame, lat: f64| item(1, frame, 16, [0.0, 0.0, 0.0, f64::NAN, lat, 13.36, 30.0]);
+        let dl = |frame| item(0, frame, 206, [25.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0]);
+        for (up, down) in [(3u8, 6u8), (0, 5), (10, 11)] {
+            let a = vec![dl(2), wp(up, 49.72182651)];
+            // PX4's download: INT frame, degE7 position.
+            let b = vec![dl(2), wp(down, 49.7218265)];
+            assert!(same_mission_on_board(&a, &b), "{up} vs {down}");
+            assert!(same_mission_on_board(&b, &a), "{down} vs {up}");
+        }
+        let a = vec![dl(2), wp(3, 49.72)];
+        // Really different: another altitude reference, position, param, length.
+        assert!(!same_mission_on_board(&a, &[dl(2), wp(0, 49.72)]));
+        assert!(!same_mission_on_board(&a, &[dl(2), wp(5, 49.72)]));
+        assert!(!same_mission_on_board(&a, &[dl(2), wp(6, 49.7201)]));
+        let mut other = a.clone();
+        other[0].params[0] = 30.0;
+        assert!(!same_mission_on_board(&a, &other));
+        assert!(!same_mission_on_board(&a, &a[..1]));
+        let mut nan = a.clone();
+        nan[1].params[3] = 0.0;
+        assert!(!same_mission_on_board(&a, &nan), "NaN is not 0");
+        let mut cur = a.clone();
+        cur[1].current = true;
+        assert!(same_mission_on_board(&a, &cur), "current is progress");
+        assert_eq!(canonical_frame(2), 2);
     }
 }
