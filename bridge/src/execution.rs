@@ -22,6 +22,8 @@ pub struct VehicleInput<'a> {
     pub home: Option<[f64; 3]>,
     pub mission: Option<&'a MissionMsg>,
     pub downloading: bool,
+    /// HEARTBEAT `autopilot` (12: PX4), once heard.
+    pub autopilot: Option<u8>,
 }
 
 impl<'a> VehicleInput<'a> {
@@ -31,6 +33,7 @@ impl<'a> VehicleInput<'a> {
             home: v.home(),
             mission: v.mission(),
             downloading: v.is_downloading(),
+            autopilot: v.autopilot(),
         }
     }
 }
@@ -379,8 +382,11 @@ impl ExecContext<'_> {
             model,
             self.timeouts,
         )
-        .map(|s| s.with_on_failure(self.deployment.bridge.on_failure))
-        {
+        .map(|s| {
+            s.with_on_failure(self.deployment.bridge.on_failure)
+                .with_restore_home(self.deployment.bridge.restore_home)
+                .with_autopilot(v.autopilot)
+        }) {
             Ok(s) => {
                 tracing::info!(
                     sysid,

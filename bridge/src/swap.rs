@@ -8,15 +8,21 @@
 //! owns the [`CommandSender`] / [`MissionUpload`] it needs.
 //!
 //! ```text
-//!  WaitPk --MISSION_ITEM_REACHED(Pk) / current seq > Pk--> ToStation
+//!  WaitPk --MISSION_ITEM_REACHED(Pk) / MISSION_CURRENT > Pk--> ToStation
 //!  ToStation   DO_REPOSITION(pad, cruise AMSL), until within ARRIVE_RADIUS_M
 //!  Landing     NAV_LAND, until landed ON_GROUND and disarmed
 //!  Swapping    until SoC jumps by SOC_JUMP (the station swapped the pack)
 //!  CheckMission  the next MISSION_CURRENT: count / opaque id as before?
-//!     \-- no (power cycle lost it) --> Uploading (MissionUpload of our copy)
+//!     |-- count as before, other opaque id: download, compare frame-aware
+//!     \-- lost or different --> Uploading (MissionUpload of our copy), then
+//!         the MISSION_CURRENT that reports the uploaded mission
 //!  Starting    MISSION_START(resume seq), until armed in AUTO.MISSION
-//!  BackToPk    until MISSION_ITEM_REACHED(resume seq) / seq past it
-//!  Restoring   DO_* state in effect at Pk replayed as commands
+//!              (a "no valid mission" denial is retried)
+//!  BackToPk    DO_SET_HOME (unless `restore_home` is off); once the current
+//!              seq was seen at or before the resume seq:
+//!              MISSION_ITEM_REACHED(resume seq) / MISSION_CURRENT past it
+//!  Restoring   DO_* state in effect at Pk replayed as commands (not for
+//!              PX4, which replays it itself); camera commands unacknowledged
 //!  Done
 //!  any timeout or refused command --> Failed: the deployment's
 //!  `bridge.on_failure` (RTL, land or hold) while airborne, nothing (stay
@@ -41,8 +47,8 @@ pub use shared_types::ipc::{SafeAction, SwapPhase};
 use tracing::{info, warn};
 
 use crate::protocol::{
-    Command, CommandOutcome, CommandSender, Millis, MissionUpload, Outbox, Peer, command_from_u16,
-    earliest,
+    Command, CommandOutcome, CommandSender, Millis, MissionDownload, MissionUpload, Outbox, Peer,
+    command_from_u16, earliest,
 };
 
 /// Horizontal distance to the pad under which the UAV counts as over it
@@ -60,6 +66,12 @@ pub const DISARM_AFTER_MS: Millis = 5000;
 pub const LANDED_ON_GROUND: u8 = 1;
 /// MAV_LANDED_STATE_IN_AIR.
 pub const LANDED_IN_AIR: u8 = 2;
+/// HEARTBEAT `autopilot` of PX4 (MAV_AUTOPILOT_PX4).
+pub const AUTOPILOT_PX4: u8 = 12;
+/// Camera commands PX4 never acknowledges (SET_CAMERA_MODE,
+/// DO_SET_CAM_TRIGG_DIST / _INTERVAL, IMAGE and VIDEO start/stop): sent
+/// once, never waited for, never a failure.
+pub const FIRE_AND_FORGET: &[u16] = &[530, 206, 214, 2000, 2001, 2500, 2501];
 
 /// Per-step time limits.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -369,6 +381,18 @@ pub struct SwapExecutor {
     outcome: Option<SwapOutcome>,
     on_failure: OnFailure,
     entered: Vec<SwapPhase>,
+    /// `bridge.restore_home`: DO_SET_HOME back to `home` in BackToPk.
+    restore_home: bool,
+    /// After a re-upload: the (count, opaque id) the next MISSION_CURRENT
+    /// must report before MISSION_START (PX4 denies it for a moment).
+    confirm: Option<(u16, Option<u32>)>,
+    /// CheckMission: the mission on board, downloaded to compare with ours.
+    check: Option<MissionDownload>,
+    /// BackToPk: the current seq was seen at or before the resume seq
+    /// since MISSION_START, so "past it" and a reached report are new (a
+    /// PX4 that keeps its current item over a disarm still says Pk+1, and
+    /// re-sends its last MISSION_ITEM_REACHED).
+    back_seen: bool,
 }
 
 impl SwapExecutor {
@@ -434,7 +458,44 @@ impl SwapExecutor {
             outcome: None,
             on_failure: OnFailure::default(),
             entered: Vec::new(),
+            restore_home: true,
+            confirm: None,
+            check: None,
+            back_seen: false,
         })
+    }
+
+    /// `bridge.restore_home`: `false` leaves home where PX4 put it on
+    /// arming (the pad) after the swap.
+    pub fn with_restore_home(mut self, restore_home: bool) -> Self {
+        self.restore_home = restore_home;
+        self
+    }
+
+    /// The vehicle's HEARTBEAT `autopilot`, when known. PX4 ([`AUTOPILOT_PX4`])
+    /// replays the cached camera, gimbal, trigger and speed items itself
+    /// when a mission resumes mid-way, so the bridge's replay is dropped;
+    /// any other autopilot keeps it.
+    pub fn with_autopilot(mut self, autopilot: Option<u8>) -> Self {
+        if self.replay.is_empty() {
+            return self;
+        }
+        if autopilot == Some(AUTOPILOT_PX4) {
+            info!(
+                uav = self.order.uav,
+                items = self.replay.len(),
+                "PX4 replays the DO_* state before the resume item itself: no DO_* replay"
+            );
+            self.replay.clear();
+        } else {
+            info!(
+                uav = self.order.uav,
+                ?autopilot,
+                items = self.replay.len(),
+                "not PX4: the DO_* state before Pk is replayed at Pk"
+            );
+        }
+        self
     }
 
     /// What to do in the air when a step fails (default: RTL).
@@ -474,8 +535,11 @@ impl SwapExecutor {
     /// When [`Self::on_tick`] next has something to do.
     pub fn deadline(&self) -> Option<Millis> {
         let machines = earliest(
-            self.cmd.as_ref().and_then(|c| c.deadline()),
-            self.upload.as_ref().and_then(|u| u.deadline()),
+            earliest(
+                self.cmd.as_ref().and_then(|c| c.deadline()),
+                self.upload.as_ref().and_then(|u| u.deadline()),
+            ),
+            self.check.as_ref().and_then(|d| d.deadline()),
         );
         earliest(earliest(machines, self.deadline), self.start_retry_at)
     }
@@ -506,31 +570,26 @@ impl SwapExecutor {
         {
             self.upload = None;
             match r {
-                Ok(_) => {
-                    info!(uav = self.order.uav, "mission re-uploaded");
-                    self.start_mission(now, out);
+                Ok(up) => {
+                    info!(
+                        uav = self.order.uav,
+                        opaque_id = ?up.opaque_id,
+                        "mission re-uploaded: MISSION_START once MISSION_CURRENT reports it"
+                    );
+                    self.confirm = Some((self.count(), up.opaque_id));
                 }
                 Err(e) => self.fail(now, format!("re-upload failed: {e}"), view, out),
             }
         }
+        if let Some(d) = &mut self.check
+            && let Some(r) = d.on_message(now, from, msg, out)
+        {
+            self.check = None;
+            self.on_checked(now, r.ok(), view, out);
+        }
         match msg {
             MavMessage::MISSION_ITEM_REACHED(d) => self.on_reached(now, d.seq, view, out),
-            MavMessage::MISSION_CURRENT(d) if self.phase == SwapPhase::CheckMission => {
-                let count = u16::try_from(self.mission.len()).unwrap_or(u16::MAX);
-                let lost = d.total != count
-                    || (self.opaque_id != 0 && d.mission_id != 0 && d.mission_id != self.opaque_id);
-                if lost {
-                    warn!(
-                        uav = self.order.uav,
-                        total = d.total,
-                        opaque_id = d.mission_id,
-                        "mission lost or changed on board (power cycle?): re-uploading"
-                    );
-                    self.upload_mission(now, view, out);
-                } else {
-                    self.start_mission(now, out);
-                }
-            }
+            MavMessage::MISSION_CURRENT(d) => self.on_current(now, d, view, out),
             _ => {}
         }
         self.on_view(now, view, out);
@@ -558,6 +617,13 @@ impl SwapExecutor {
         {
             self.upload = None;
             self.fail(now, format!("re-upload failed: {e}"), view, out);
+        }
+        if let Some(d) = &mut self.check
+            && let Some(Err(e)) = d.on_tick(now, out)
+        {
+            self.check = None;
+            warn!(uav = self.order.uav, "mission check download failed: {e}");
+            self.on_checked(now, None, view, out);
         }
         if self.phase == SwapPhase::Starting
             && self.cmd.is_none()
@@ -605,8 +671,129 @@ impl SwapExecutor {
     fn on_reached(&mut self, now: Millis, seq: u16, view: &VehicleView, out: &mut Outbox) {
         match self.phase {
             SwapPhase::WaitPk if Some(seq) == self.order.mission_seq => self.leave(now, view, out),
-            SwapPhase::BackToPk if seq == self.resume_seq => self.restore(now, out),
+            SwapPhase::BackToPk
+                if seq == self.resume_seq
+                    && (self.back_seen || view.mission_seq <= self.resume_seq) =>
+            {
+                self.restore(now, out)
+            }
             _ => {}
+        }
+    }
+
+    fn count(&self) -> u16 {
+        u16::try_from(self.mission.len()).unwrap_or(u16::MAX)
+    }
+
+    /// MISSION_CURRENT: the mission check after the swap, the confirmation
+    /// of a re-upload, and "Pk reached" when the seq jumps past Pk (PX4
+    /// never reports a waypoint followed by a DO_* item as reached: 8 -> 10).
+    fn on_current(
+        &mut self,
+        now: Millis,
+        d: &mavlink::dialects::common::MISSION_CURRENT_DATA,
+        view: &VehicleView,
+        out: &mut Outbox,
+    ) {
+        let flying_mission = view.armed && view.in_mission_mode();
+        match self.phase {
+            SwapPhase::WaitPk
+                if flying_mission && self.order.mission_seq.is_some_and(|k| d.seq > k) =>
+            {
+                self.leave(now, view, out)
+            }
+            SwapPhase::BackToPk => {
+                if d.seq <= self.resume_seq {
+                    self.back_seen = true;
+                } else if flying_mission && self.back_seen {
+                    self.restore(now, out);
+                }
+            }
+            SwapPhase::CheckMission if self.check.is_none() => {
+                let count = self.count();
+                if d.total != count {
+                    warn!(
+                        uav = self.order.uav,
+                        total = d.total,
+                        ours = count,
+                        "mission lost or changed on board (power cycle?): re-uploading"
+                    );
+                    self.upload_mission(now, view, out);
+                } else if self.opaque_id != 0 && d.mission_id != 0 && d.mission_id != self.opaque_id
+                {
+                    // PX4's opaque id is a checksum of the raw fields: an
+                    // equal mission stored again can get another one.
+                    info!(
+                        uav = self.order.uav,
+                        opaque_id = d.mission_id,
+                        ours = self.opaque_id,
+                        "mission id changed on board: downloading it to compare"
+                    );
+                    self.check =
+                        Some(MissionDownload::new(self.vehicle, now, out).with_local(self.local));
+                } else {
+                    self.start_mission(now, out);
+                }
+            }
+            SwapPhase::Uploading => {
+                let Some((count, id)) = self.confirm else {
+                    return;
+                };
+                // total 0: the vehicle does not report its mission
+                // (MAVLink's "not supported"), nothing to wait for.
+                let ours =
+                    d.total == count && id.is_none_or(|i| d.mission_id == 0 || d.mission_id == i);
+                if ours || d.total == 0 {
+                    if let Some(i) = id {
+                        self.opaque_id = i;
+                    }
+                    self.confirm = None;
+                    self.start_mission(now, out);
+                } else {
+                    tracing::debug!(
+                        uav = self.order.uav,
+                        total = d.total,
+                        opaque_id = d.mission_id,
+                        "MISSION_CURRENT not yet of the uploaded mission"
+                    );
+                }
+            }
+            _ => {}
+        }
+    }
+
+    /// The mission check's download ended: the same mission (frame-aware:
+    /// PX4 returns frame 3 items in frame 6) -> start; else, or when it
+    /// could not be read, upload ours.
+    fn on_checked(
+        &mut self,
+        now: Millis,
+        got: Option<crate::protocol::DownloadedMission>,
+        view: &VehicleView,
+        out: &mut Outbox,
+    ) {
+        if self.phase != SwapPhase::CheckMission {
+            return;
+        }
+        match got {
+            Some(m) if droneport_mav::convert::same_mission_on_board(&m.items, &self.mission) => {
+                info!(
+                    uav = self.order.uav,
+                    opaque_id = ?m.opaque_id,
+                    "mission on board is ours under a new id"
+                );
+                if let Some(i) = m.opaque_id {
+                    self.opaque_id = i;
+                }
+                self.start_mission(now, out);
+            }
+            _ => {
+                warn!(
+                    uav = self.order.uav,
+                    "mission on board differs from ours (or unreadable): re-uploading"
+                );
+                self.upload_mission(now, view, out);
+            }
         }
     }
 
@@ -666,10 +853,15 @@ impl SwapExecutor {
             }
             SwapPhase::Starting if self.cmd_accepted && view.armed && view.in_mission_mode() => {
                 self.enter(SwapPhase::BackToPk, now, Some(self.timeouts.back_ms));
+                self.back_seen = view.mission_seq <= self.resume_seq;
                 self.restore_home(now, out);
             }
+            SwapPhase::BackToPk if view.mission_seq <= self.resume_seq => self.back_seen = true,
             SwapPhase::BackToPk
-                if view.armed && view.in_mission_mode() && view.mission_seq > self.resume_seq =>
+                if self.back_seen
+                    && view.armed
+                    && view.in_mission_mode()
+                    && view.mission_seq > self.resume_seq =>
             {
                 self.restore(now, out)
             }
@@ -732,6 +924,7 @@ impl SwapExecutor {
         // Keeps the resume_ms deadline started after the swap.
         self.set_phase(SwapPhase::Starting);
         self.start_retry_at = None;
+        self.back_seen = false;
         self.send(now, Command::mission_start(self.resume_seq, 0), out);
     }
 
@@ -739,6 +932,13 @@ impl SwapExecutor {
     /// mission started from, so that its RTL (and an RTL failsafe) lands
     /// where the plan budgeted, not on a station pad.
     fn restore_home(&mut self, now: Millis, out: &mut Outbox) {
+        if !self.restore_home {
+            info!(
+                uav = self.order.uav,
+                "home left on the pad (bridge.restore_home = false)"
+            );
+            return;
+        }
         let Some([lat, lon, alt]) = self.home else {
             warn!(
                 uav = self.order.uav,
@@ -767,6 +967,16 @@ impl SwapExecutor {
         while !self.replay.is_empty() {
             let it = self.replay.remove(0);
             if let Some(c) = item_command(&it) {
+                if FIRE_AND_FORGET.contains(&it.command) {
+                    info!(
+                        uav = self.order.uav,
+                        seq = it.seq,
+                        command = it.command,
+                        "replaying camera item (sent once, no ACK awaited)"
+                    );
+                    out.push(self.vehicle, c.to_message(self.vehicle, 0));
+                    continue;
+                }
                 info!(
                     uav = self.order.uav,
                     seq = it.seq,
@@ -794,7 +1004,7 @@ impl SwapExecutor {
         view: &VehicleView,
         out: &mut Outbox,
     ) {
-        use mavlink::dialects::common::MavCmd as M;
+        use mavlink::dialects::common::{MavCmd as M, MavResult};
         if self.phase == SwapPhase::Restoring {
             if o != CommandOutcome::Accepted {
                 warn!(uav = self.order.uav, command = ?id, ?o, "DO_* replay not accepted");
@@ -828,8 +1038,18 @@ impl SwapExecutor {
             warn!(uav = self.order.uav, ?o, "disarm not accepted");
             return;
         }
-        // Refused MISSION_START on the ground: try again until resume_ms.
-        if id == M::MAV_CMD_MISSION_START && !view.armed && matches!(o, CommandOutcome::Denied(_)) {
+        // MISSION_START denied on the ground ("no valid mission" right
+        // after an upload, a rebooted flight controller not ready to arm):
+        // try again every START_RETRY_MS until resume_ms.
+        if id == M::MAV_CMD_MISSION_START
+            && !view.armed
+            && matches!(
+                o,
+                CommandOutcome::Denied(
+                    MavResult::MAV_RESULT_DENIED | MavResult::MAV_RESULT_TEMPORARILY_REJECTED
+                )
+            )
+        {
             warn!(uav = self.order.uav, ?o, "MISSION_START refused; retrying");
             self.start_retry_at = Some(now.saturating_add(START_RETRY_MS));
             return;
@@ -874,6 +1094,8 @@ impl SwapExecutor {
             "swap failed: {reason}"
         );
         self.upload = None;
+        self.check = None;
+        self.confirm = None;
         self.cmd = None;
         self.set_phase(SwapPhase::Failed);
         self.deadline = None;

@@ -129,6 +129,7 @@ impl T {
             home: Some([49.72, 13.36, 0.0]),
             mission: Some(&self.m),
             downloading: false,
+            autopilot: None,
         };
         ctx.pick(p, &input, &mut self.ex);
     }
@@ -239,6 +240,7 @@ fn start_missions_once_ready() {
         home: None,
         mission: Some(&m),
         downloading: false,
+        autopilot: None,
     };
     maybe_start(0, &input, &mut ex, GCS, &mut out);
     assert!(out.is_empty(), "home unknown");

@@ -59,6 +59,7 @@ fn order(seq: Option<u16>) -> SwapOrder {
 
 struct Harness {
     ex: SwapExecutor,
+    pk: u16,
     fake: FakeVehicle,
     out: Outbox,
     now: Millis,
@@ -79,10 +80,15 @@ impl Harness {
             SwapTimeouts::default(),
         )
         .expect("accepted");
+        Self::with(view, ex, 3)
+    }
+
+    fn with(view: VehicleView, ex: SwapExecutor, pk: u16) -> Self {
         let mut fake = FakeVehicle::new();
         fake.opaque_id = 0x77;
         Harness {
             ex,
+            pk,
             fake,
             out: Outbox::new(),
             now: 0,
@@ -151,7 +157,7 @@ impl Harness {
     }
 
     fn fly_to_pad_and_swap(&mut self) {
-        self.feed(reached(3));
+        self.feed(reached(self.pk));
         assert_eq!(self.ex.phase(), SwapPhase::ToStation);
         let MavMessage::COMMAND_INT(r) = &self.sent[0] else {
             panic!("{:?}", self.sent)
@@ -190,11 +196,11 @@ impl Harness {
         ) else {
             panic!("no MISSION_START")
         };
-        assert_eq!(s.param1, 3.0, "resume at Pk");
+        assert_eq!(s.param1, f32::from(self.pk), "resume at Pk");
         self.view.armed = true;
         self.view.custom_mode = MISSION_MODE;
         self.view.landed_state = LANDED_IN_AIR;
-        self.view.mission_seq = 3;
+        self.view.mission_seq = self.pk;
         self.tick(500);
         assert_eq!(self.ex.phase(), SwapPhase::BackToPk);
         // Armed on the pad, PX4 moved home there: set back to the mission's.
@@ -207,7 +213,7 @@ impl Harness {
             (h.param1, h.x, h.y, h.z),
             (0.0, 497_200_000, 133_600_000, 400.0)
         );
-        self.feed(reached(3));
+        self.feed(reached(self.pk));
         assert_eq!(self.ex.phase(), SwapPhase::Done);
         assert_eq!(self.outcome, Some(SwapOutcome::Done));
         assert_eq!(
@@ -361,6 +367,17 @@ fn power_cycle_reuploads_then_starts() {
             .any(|m| matches!(m, MavMessage::MISSION_COUNT(_)))
     );
     assert_eq!(h.fake.mission.len(), 6, "our copy uploaded");
+    assert_eq!(h.ex.phase(), SwapPhase::Uploading);
+    assert!(
+        !h.commands().contains(&M::MAV_CMD_MISSION_START),
+        "no MISSION_START before the vehicle reports the new mission"
+    );
+    // An old report (no mission yet), another id: still waiting.
+    h.feed(current(0, u16::MAX, 0));
+    h.feed(current(0, 6, 0x55));
+    assert!(!h.commands().contains(&M::MAV_CMD_MISSION_START));
+    let id = h.fake.opaque_id;
+    h.feed(current(0, 6, id));
     h.resume();
 }
 
@@ -369,7 +386,16 @@ fn changed_opaque_id_reuploads() {
     let mut h = Harness::new(flying(3, 0.6));
     h.fly_to_pad_and_swap();
     h.feed(current(0, 6, 0x99));
+    // Downloaded to compare (the fake has none): ours is uploaded.
+    assert!(
+        h.sent
+            .iter()
+            .any(|m| matches!(m, MavMessage::MISSION_REQUEST_LIST(_)))
+    );
     assert_eq!(h.fake.mission.len(), 6);
+    assert_eq!(h.ex.phase(), SwapPhase::Uploading);
+    let id = h.fake.opaque_id;
+    h.feed(current(0, 6, id));
     assert_eq!(h.ex.phase(), SwapPhase::Starting);
 }
 
@@ -519,4 +545,306 @@ fn landed_but_armed_is_disarmed() {
     h.view.armed = false;
     h.tick(100);
     assert_eq!(h.ex.phase(), SwapPhase::Swapping);
+}
+
+/// A survey where W8 is directly followed by a DO_* item (9): PX4 never
+/// reports W8 reached, MISSION_CURRENT jumps 8 -> 10.
+fn mission_do_after_pk() -> Vec<MissionItem> {
+    let mut m = vec![
+        item(0, 3, 22, [0.0, 0.0, 0.0, N, N, N, 30.0]),
+        item(1, 2, 206, [25.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0]),
+    ];
+    for seq in 2..=8u16 {
+        let d = f64::from(seq) * 1e-5;
+        m.push(item(
+            seq,
+            3,
+            16,
+            [0.0, 0.0, 0.0, N, 49.7201 + d, 13.3601, 30.0],
+        ));
+    }
+    m.push(item(9, 2, 178, [1.0, 8.0, -1.0, 0.0, 0.0, 0.0, 0.0]));
+    m.push(item(10, 3, 16, [0.0, 0.0, 0.0, N, 49.7211, 13.3601, 30.0]));
+    m.push(item(11, 2, 20, [0.0; 7]));
+    m
+}
+
+fn harness_pk8(view: VehicleView) -> Harness {
+    let ex = SwapExecutor::new(
+        order(Some(8)),
+        GCS,
+        &view,
+        mission_do_after_pk(),
+        0x77,
+        model(),
+        SwapTimeouts::default(),
+    )
+    .expect("accepted");
+    Harness::with(view, ex, 8)
+}
+
+#[test]
+fn mission_current_jump_past_pk_leaves_in_wait_pk() {
+    // The tracker already took the seq from the message (the view says 10).
+    let mut h = harness_pk8(flying(8, 0.6));
+    h.feed(current(8, 12, 0x77));
+    assert_eq!(h.ex.phase(), SwapPhase::WaitPk);
+    h.view.mission_seq = 10;
+    h.feed(current(10, 12, 0x77));
+    assert_eq!(h.ex.phase(), SwapPhase::ToStation);
+    assert_eq!(h.commands(), vec![M::MAV_CMD_DO_REPOSITION]);
+    // The message alone is a trigger too (the view not yet updated).
+    let mut h = harness_pk8(flying(8, 0.6));
+    h.feed(current(10, 12, 0x77));
+    assert_eq!(h.ex.phase(), SwapPhase::ToStation);
+    // Not outside Mission mode (an operator's Hold, a jump by hand).
+    let mut h = harness_pk8(flying(8, 0.6));
+    h.view.custom_mode = HOLD_MODE;
+    h.feed(current(10, 12, 0x77));
+    assert_eq!(h.ex.phase(), SwapPhase::WaitPk);
+}
+
+#[test]
+fn mission_current_jump_past_pk_ends_back_to_pk() {
+    let mut h = harness_pk8(flying(8, 0.6));
+    h.view.mission_seq = 10;
+    h.feed(current(10, 12, 0x77));
+    h.view.lat_deg = PAD[0];
+    h.view.lon_deg = PAD[1];
+    h.tick(100);
+    h.view.landed_state = LANDED_ON_GROUND;
+    h.view.armed = false;
+    h.tick(100);
+    h.view.soc = 1.0;
+    h.tick(100);
+    assert_eq!(h.ex.phase(), SwapPhase::CheckMission);
+    h.feed(current(10, 12, 0x77));
+    assert_eq!(h.ex.phase(), SwapPhase::Starting);
+    // Armed in Mission mode; PX4 (2026) still reports the item it kept
+    // over the disarm (10) and re-sends its last reached (8): not "back".
+    h.view.armed = true;
+    h.view.custom_mode = MISSION_MODE;
+    h.view.landed_state = LANDED_IN_AIR;
+    h.tick(500);
+    assert_eq!(h.ex.phase(), SwapPhase::BackToPk);
+    h.feed(current(10, 12, 0x77));
+    h.feed(reached(8));
+    assert_eq!(h.ex.phase(), SwapPhase::BackToPk, "stale reports");
+    // MISSION_START(8) took effect, then W8 passed without a report.
+    h.view.mission_seq = 8;
+    h.feed(current(8, 12, 0x77));
+    assert_eq!(h.ex.phase(), SwapPhase::BackToPk);
+    h.view.mission_seq = 10;
+    h.feed(current(10, 12, 0x77));
+    assert_eq!(h.ex.phase(), SwapPhase::Done);
+    // Not PX4 (no autopilot given): the DO_* state before 8 is replayed.
+    assert_eq!(h.commands().last(), Some(&M::MAV_CMD_DO_SET_CAM_TRIGG_DIST));
+}
+
+#[test]
+fn camera_replay_is_fire_and_forget() {
+    let mut m = mission();
+    m.insert(2, item(2, 2, 530, [0.0, 1.0, N, N, 0.0, 0.0, N]));
+    m.insert(3, item(3, 2, 178, [1.0, 8.0, -1.0, 0.0, 0.0, 0.0, 0.0]));
+    for (i, it) in m.iter_mut().enumerate() {
+        it.seq = i as u16;
+    }
+    let view = flying(5, 0.6);
+    let ex = SwapExecutor::new(
+        order(Some(5)),
+        GCS,
+        &view,
+        m,
+        0x77,
+        model(),
+        SwapTimeouts::default(),
+    )
+    .unwrap();
+    let mut h = Harness::with(view, ex, 5);
+    h.fly_to_pad_and_swap();
+    h.feed(current(0, 8, 0x77));
+    // The vehicle answers no command from now on, as PX4 for cameras.
+    let resume_without_acks = |h: &mut Harness| {
+        h.view.armed = true;
+        h.view.custom_mode = MISSION_MODE;
+        h.view.landed_state = LANDED_IN_AIR;
+        h.view.mission_seq = 5;
+        h.tick(500);
+        assert_eq!(h.ex.phase(), SwapPhase::BackToPk);
+        h.tick(100); // DO_SET_HOME acknowledged
+        h.fake.command_result = None;
+        h.feed(reached(5));
+    };
+    resume_without_acks(&mut h);
+    // SET_CAMERA_MODE and TRIGG_DIST went out at once, DO_CHANGE_SPEED
+    // waits for its ACK.
+    let count = |h: &Harness, c| h.commands().iter().filter(|x| **x == c).count();
+    assert_eq!(count(&h, M::MAV_CMD_SET_CAMERA_MODE), 1);
+    assert_eq!(count(&h, M::MAV_CMD_DO_SET_CAM_TRIGG_DIST), 1);
+    assert_eq!(h.ex.phase(), SwapPhase::Restoring);
+    for _ in 0..10 {
+        h.tick(1000);
+    }
+    // The speed command timed out after its retries (logged), the swap is
+    // done, and no camera command was ever re-sent.
+    assert_eq!(h.outcome, Some(SwapOutcome::Done));
+    assert_eq!(count(&h, M::MAV_CMD_SET_CAMERA_MODE), 1);
+    assert_eq!(count(&h, M::MAV_CMD_DO_SET_CAM_TRIGG_DIST), 1);
+    assert!(count(&h, M::MAV_CMD_DO_CHANGE_SPEED) > 1, "retried");
+    // Camera commands only: done on reaching Pk, without any ACK.
+    let mut h = Harness::new(flying(3, 0.6));
+    h.fly_to_pad_and_swap();
+    h.feed(current(0, 6, 0x77));
+    h.view.mission_seq = 3;
+    resume_without_acks_pk3(&mut h);
+    assert_eq!(h.outcome, Some(SwapOutcome::Done));
+    assert_eq!(count(&h, M::MAV_CMD_DO_SET_CAM_TRIGG_DIST), 1);
+}
+
+fn resume_without_acks_pk3(h: &mut Harness) {
+    h.view.armed = true;
+    h.view.custom_mode = MISSION_MODE;
+    h.view.landed_state = LANDED_IN_AIR;
+    h.tick(500);
+    h.tick(100);
+    h.fake.command_result = None;
+    h.feed(reached(3));
+}
+
+#[test]
+fn px4_replays_do_items_itself() {
+    let view = flying(3, 0.6);
+    let mk = |autopilot| {
+        SwapExecutor::new(
+            order(Some(3)),
+            GCS,
+            &view,
+            mission(),
+            0x77,
+            model(),
+            SwapTimeouts::default(),
+        )
+        .unwrap()
+        .with_autopilot(autopilot)
+    };
+    assert!(mk(Some(AUTOPILOT_PX4)).replay().is_empty());
+    assert_eq!(mk(Some(3)).replay().len(), 1, "ArduPilot keeps the replay");
+    assert_eq!(mk(Some(0)).replay().len(), 1, "MAVSDK (generic) keeps it");
+    assert_eq!(mk(None).replay().len(), 1);
+    let mut h = Harness::with(view, mk(Some(AUTOPILOT_PX4)), 3);
+    h.fly_to_pad_and_swap();
+    h.feed(current(0, 6, 0x77));
+    h.view.armed = true;
+    h.view.custom_mode = MISSION_MODE;
+    h.view.landed_state = LANDED_IN_AIR;
+    h.view.mission_seq = 3;
+    h.tick(500);
+    h.feed(reached(3));
+    assert_eq!(h.outcome, Some(SwapOutcome::Done));
+    assert_eq!(
+        h.commands(),
+        vec![
+            M::MAV_CMD_DO_REPOSITION,
+            M::MAV_CMD_NAV_LAND,
+            M::MAV_CMD_MISSION_START,
+            M::MAV_CMD_DO_SET_HOME,
+        ],
+        "no DO_* replay for PX4"
+    );
+}
+
+#[test]
+fn restore_home_can_be_off() {
+    let view = flying(3, 0.6);
+    let ex = SwapExecutor::new(
+        order(Some(3)),
+        GCS,
+        &view,
+        mission(),
+        0x77,
+        model(),
+        SwapTimeouts::default(),
+    )
+    .unwrap()
+    .with_restore_home(false);
+    let mut h = Harness::with(view, ex, 3);
+    h.fly_to_pad_and_swap();
+    h.feed(current(0, 6, 0x77));
+    h.view.armed = true;
+    h.view.custom_mode = MISSION_MODE;
+    h.view.landed_state = LANDED_IN_AIR;
+    h.view.mission_seq = 3;
+    h.tick(500);
+    assert_eq!(h.ex.phase(), SwapPhase::BackToPk);
+    h.feed(reached(3));
+    assert_eq!(h.outcome, Some(SwapOutcome::Done));
+    assert!(!h.commands().contains(&M::MAV_CMD_DO_SET_HOME));
+}
+
+#[test]
+fn same_mission_under_new_id_is_not_reuploaded() {
+    let mut h = Harness::new(flying(3, 0.6));
+    // On board: our mission, stored in frame 6, under another opaque id.
+    h.fake.mission = mission()
+        .iter()
+        .map(|it| {
+            let mut it = *it;
+            if it.frame == 3 {
+                it.frame = 6;
+            }
+            droneport_mav::convert::to_mission_item_int(&it, 191, 191).unwrap()
+        })
+        .collect();
+    h.fake.opaque_id = 0x99;
+    h.fly_to_pad_and_swap();
+    h.feed(current(0, 6, 0x99));
+    assert!(
+        !h.sent
+            .iter()
+            .any(|m| matches!(m, MavMessage::MISSION_COUNT(_))),
+        "no re-upload"
+    );
+    h.resume();
+    // A really different mission under the new id is replaced.
+    let mut h = Harness::new(flying(3, 0.6));
+    let mut other = mission();
+    other[3].params[6] = 45.0;
+    h.fake.mission = other
+        .iter()
+        .map(|it| droneport_mav::convert::to_mission_item_int(it, 191, 191).unwrap())
+        .collect();
+    h.fake.opaque_id = 0x99;
+    h.fly_to_pad_and_swap();
+    h.feed(current(0, 6, 0x99));
+    assert!(
+        h.sent
+            .iter()
+            .any(|m| matches!(m, MavMessage::MISSION_COUNT(_)))
+    );
+    assert_eq!(h.fake.mission[3].z, 30.0, "ours back on board");
+}
+
+#[test]
+fn mission_start_denied_no_valid_mission_is_retried_others_fail() {
+    use mavlink::dialects::common::MavResult as R;
+    let mut h = Harness::new(flying(3, 0.6));
+    h.fly_to_pad_and_swap();
+    h.fake.command_result = Some(R::MAV_RESULT_TEMPORARILY_REJECTED);
+    h.feed(current(0, 6, 0x77));
+    h.tick(START_RETRY_MS);
+    h.fake.command_result = Some(R::MAV_RESULT_ACCEPTED);
+    h.tick(START_RETRY_MS);
+    h.resume();
+    // UNSUPPORTED will not go away: fail at once, on the ground.
+    let mut h = Harness::new(flying(3, 0.6));
+    h.fly_to_pad_and_swap();
+    h.fake.command_result = Some(R::MAV_RESULT_UNSUPPORTED);
+    h.feed(current(0, 6, 0x77));
+    let Some(SwapOutcome::Failed { phase, action, .. }) = &h.outcome else {
+        panic!("{:?}", h.outcome)
+    };
+    assert_eq!(
+        (*phase, *action),
+        (SwapPhase::Starting, SafeAction::HoldOnGround)
+    );
 }
