@@ -4,12 +4,15 @@
 //! - [`convert`]: `MissionItem` <-> MISSION_ITEM_INT / MISSION_ITEM (degE7,
 //!   the local 1e4 scale, the `INT32_MAX` "unset" marker), MAV_CMD and
 //!   MAV_FRAME numbers to the dialect's enums;
+//! - [`dialects`]: CRC_EXTRA of other dialects' messages, to count them apart
+//!   from corrupt bytes;
 //! - [`px4`]: PX4's custom main and sub modes;
 //! - [`station`]: the Droneport station's BATTERY_STATUS per slot, whose
 //!   `battery_function` = slot + 1 the dialect's enum cannot hold;
 //! - [`encode`]: one MAVLink 2 frame.
 
 pub mod convert;
+pub mod dialects;
 pub mod px4;
 pub mod station;
 #[cfg(any(test, feature = "testing"))]
