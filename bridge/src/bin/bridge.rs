@@ -1,5 +1,6 @@
-//! `bridge`: the I/O shell around the bridge's sans-IO parts. One UDP
-//! socket per vehicle and station of the deployment, MAVLink 2 framing, a
+//! `bridge`: the I/O shell around the bridge's sans-IO parts. One link (UDP,
+//! TCP or serial)
+//! per vehicle and station of the deployment, MAVLink 2 framing, a
 //! GCS heartbeat at 1 Hz; vehicle, station and mission state published on
 //! the iceoryx2 services of `shared_types::ipc`; plans received and each
 //! vehicle's next swap executed by a `bridge::swap::SwapExecutor`.
