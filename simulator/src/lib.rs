@@ -8,5 +8,7 @@ pub mod vehicle;
 pub mod world;
 
 pub use station::{Station, SwapDone};
-pub use vehicle::{FlightParams, Landed, Mode, SimTime, Terrain, Vehicle, VehicleConfig};
+pub use vehicle::{
+    FlightParams, Landed, Mode, PX4_DEFAULT_RATES, SimTime, Terrain, Vehicle, VehicleConfig,
+};
 pub use world::{Node, World, WorldConfig};

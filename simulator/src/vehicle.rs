@@ -11,23 +11,30 @@
 //! - home is where the vehicle last armed (PX4 resets it at every arming);
 //! - terrain is flat at the altitude the vehicle started on, station pads
 //!   at their own altitude ([`flight::Terrain`]);
-//! - data-link loss (no HEARTBEAT from another system for
+//! - data-link loss (no HEARTBEAT of type MAV_TYPE_GCS for
 //!   [`VehicleConfig::dll_timeout_s`]) while flying triggers Return, as SITL
 //!   with `NAV_DLL_ACT = 2`; arming is refused while no such heartbeat is
-//!   fresh (PX4's "no connection to the GCS" preflight check);
+//!   fresh (PX4's "no connection to the GCS" preflight check; PX4 counts
+//!   only GCS heartbeats, an ONBOARD_CONTROLLER's does not);
+//! - the battery drains with armed time (PX4's `battery_simulator`), and
+//!   BATTERY_STATUS / SYS_STATUS report whole percent at 0.5 Hz;
+//! - the current item survives a disarm (PX4 2026); a finished mission
+//!   restarts from its first item;
+//! - camera commands sent as commands get no COMMAND_ACK at all;
 //! - battery failsafe: warning at 15 %, Return at 7 %, Land at 5 %;
 //! - auto-disarm 2 s after touchdown (`COM_DISARM_LAND`) and 10 s after arming
 //!   without taking off (`COM_DISARM_PRFLT`);
 //! - MISSION_ITEM_REACHED is sent for every item, DO_* items included (they
 //!   complete the moment they become current).
 
-// PX4 still sends the deprecated MISSION_REQUEST first, and tools still send
-// MISSION_ITEM and MISSION_SET_CURRENT: the simulator must speak them.
+// PX4 falls back to the deprecated MISSION_REQUEST for uploaders that refuse
+// MISSION_REQUEST_INT, and tools still send MISSION_ITEM and
+// MISSION_SET_CURRENT: the simulator must speak them.
 #![allow(deprecated)]
 
 mod flight;
 
-pub use flight::{FlightParams, Terrain, change_speed, hold_s};
+pub use flight::{FlightParams, PX4_DEFAULT_RATES, Terrain, change_speed, hold_s};
 
 use std::collections::VecDeque;
 
@@ -184,12 +191,15 @@ pub struct Vehicle {
     /// mode, the reposition's in Hold, the descent's in Land, RTL's in Rtl.
     legs: VecDeque<Leg>,
     upload: Option<Upload>,
-    /// PX4 asks for the first item with the legacy MISSION_REQUEST until it
-    /// has seen a MISSION_ITEM_INT on the link.
+    /// Which request an upload pulls items with: MISSION_REQUEST_INT from
+    /// seq 0 (PX4 2026); the legacy MISSION_REQUEST after an uploader
+    /// answered the INT request with MISSION_ACK UNSUPPORTED.
     link_uses_int: bool,
     last_gcs_heartbeat: Option<SimTime>,
     dll_triggered: bool,
     bat_level: u8,
+    /// Next BATTERY_STATUS / SYS_STATUS (0.5 Hz, as PX4 on the API link).
+    next_battery: SimTime,
     touchdown_at: Option<SimTime>,
     armed_at: SimTime,
     heading_cdeg: u16,
@@ -224,6 +234,34 @@ fn mission_hash(items: &[MissionItem]) -> u32 {
         }
     }
     h.max(1)
+}
+
+/// The frame PX4 reports a stored item in on download: the INT variant of
+/// a global frame (an item uploaded in GLOBAL_RELATIVE_ALT, 3, comes back
+/// in GLOBAL_RELATIVE_ALT_INT, 6), others as uploaded.
+fn int_frame(f: MavFrame) -> MavFrame {
+    match f {
+        MavFrame::MAV_FRAME_GLOBAL => MavFrame::MAV_FRAME_GLOBAL_INT,
+        MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT => MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+        MavFrame::MAV_FRAME_GLOBAL_TERRAIN_ALT => MavFrame::MAV_FRAME_GLOBAL_TERRAIN_ALT_INT,
+        other => other,
+    }
+}
+
+/// Camera commands PX4 takes only as mission items: sent as commands they
+/// get no COMMAND_ACK at all (`../shared/notes/px4-mavlink.md`), so a peer
+/// that waits for one must time out, as against PX4.
+fn is_camera_command(c: MavCmd) -> bool {
+    matches!(
+        c,
+        MavCmd::MAV_CMD_SET_CAMERA_MODE
+            | MavCmd::MAV_CMD_DO_SET_CAM_TRIGG_DIST
+            | MavCmd::MAV_CMD_DO_SET_CAM_TRIGG_INTERVAL
+            | MavCmd::MAV_CMD_IMAGE_START_CAPTURE
+            | MavCmd::MAV_CMD_IMAGE_STOP_CAPTURE
+            | MavCmd::MAV_CMD_VIDEO_START_CAPTURE
+            | MavCmd::MAV_CMD_VIDEO_STOP_CAPTURE
+    )
 }
 
 /// A command's fields, whether it came as COMMAND_LONG or COMMAND_INT.
@@ -277,10 +315,11 @@ impl Vehicle {
             mission_done: false,
             legs: VecDeque::new(),
             upload: None,
-            link_uses_int: false,
+            link_uses_int: true,
             last_gcs_heartbeat: None,
             dll_triggered: false,
             bat_level: 0,
+            next_battery: 0.0,
             touchdown_at: None,
             armed_at: 0.0,
             heading_cdeg: 0,
@@ -342,7 +381,7 @@ impl Vehicle {
             // A reboot forgets DO_CHANGE_SPEED.
             self.speeds = self.params.own_speeds();
             self.upload = None;
-            self.link_uses_int = false;
+            self.link_uses_int = true;
         }
     }
 
@@ -365,9 +404,16 @@ impl Vehicle {
             MavMessage::PARAM_REQUEST_READ(_) | MavMessage::PARAM_REQUEST_LIST(_) => {
                 self.on_param_request(msg, &mut out)
             }
-            MavMessage::HEARTBEAT(_) => {
+            // PX4 counts a ground station only from GCS heartbeats.
+            MavMessage::HEARTBEAT(h) if h.mavtype == MavType::MAV_TYPE_GCS => {
                 self.last_gcs_heartbeat = Some(now);
                 self.dll_triggered = false;
+            }
+            MavMessage::COMMAND_LONG(c) if is_camera_command(c.command) => {
+                tracing::debug!(sysid = self.sysid, command = ?c.command, "camera command: no ack");
+            }
+            MavMessage::COMMAND_INT(c) if is_camera_command(c.command) => {
+                tracing::debug!(sysid = self.sysid, command = ?c.command, "camera command: no ack");
             }
             MavMessage::COMMAND_LONG(c) => {
                 let cmd = Command {
@@ -524,14 +570,22 @@ impl Vehicle {
         self.vel = Point::zeros();
         self.legs.clear();
         self.touchdown_at = None;
-        // PX4 resets the current mission item to 0 on disarm.
-        self.set_current(0);
+        // PX4 2026 keeps the current item (and a finished mission stays
+        // finished): only a restart of a finished mission goes back to 0.
         if self.mode != Mode::Mission {
             self.mode = Mode::Hold;
         }
         tracing::info!(sysid = self.sysid, "disarmed");
         out.push(self.mission_current_msg());
         self.last_sent_current = Some(self.current);
+    }
+
+    /// A finished mission started again (Mission mode, arming in it) flies
+    /// from its first item, as PX4 2026 (which keeps the item otherwise).
+    fn restart_if_finished(&mut self) {
+        if self.mission_done {
+            self.set_current(0);
+        }
     }
 
     /// Makes `seq` the current item; in Mission mode the vehicle leaves
@@ -571,6 +625,7 @@ impl Vehicle {
                         return r;
                     }
                     if self.mode == Mode::Mission {
+                        self.restart_if_finished();
                         self.item_started = false;
                         self.legs.clear();
                     }
@@ -601,14 +656,21 @@ impl Vehicle {
                 if matches!(mode, Mode::Rtl | Mode::Land) && !self.armed {
                     return MAV_RESULT_DENIED;
                 }
+                if mode == Mode::Mission {
+                    self.restart_if_finished();
+                }
                 self.set_mode(mode);
                 MAV_RESULT_ACCEPTED
             }
             MavCmd::MAV_CMD_MISSION_START => {
+                // `first` given: from there; not given: where it stands, or
+                // from the first item if the mission had finished.
                 let first = if c.p[0].is_finite() {
                     c.p[0].max(0.0) as usize
-                } else {
+                } else if self.mission_done {
                     0
+                } else {
+                    self.current as usize
                 };
                 if self.mission.is_empty() || first >= self.mission.len() {
                     return MAV_RESULT_DENIED;
@@ -890,6 +952,7 @@ impl Vehicle {
         {
             Some(mut d) => {
                 d.current = (seq == self.current) as u8;
+                d.frame = int_frame(d.frame);
                 out.push(MavMessage::MISSION_ITEM_INT(d));
             }
             None => {
@@ -934,15 +997,10 @@ impl Vehicle {
         let mut out = Vec::new();
         self.upload_timeouts(now, &mut out);
         self.failsafes(now);
-        let airborne_before = self.armed && !self.on_ground();
+        let armed_before = self.armed;
         let start = self.pos;
-        let mut flown = 0.0;
         if self.armed {
-            flown = self.fly(dt_s, now, &mut out);
-        }
-        // SoC falls by flight time / max flight time (the planner's model).
-        if airborne_before || (self.armed && !self.on_ground()) {
-            self.soc = (self.soc - flown / self.max_flight_time_s).max(0.0);
+            self.fly(dt_s, now, &mut out);
         }
         self.vel = if dt_s > 0.0 {
             (self.pos - start) / dt_s
@@ -961,7 +1019,15 @@ impl Vehicle {
         {
             self.landed = Landed::InAir;
         }
-        self.auto_disarm(now, &mut out);
+        // SoC falls by armed time / max flight time: PX4's simulated battery
+        // drains while armed, on the ground too (the planner's model counts
+        // airborne time; the difference is the ground time before
+        // auto-disarm). An auto-disarm ends the armed time mid-step.
+        let disarmed_at = self.auto_disarm(now, &mut out);
+        if armed_before {
+            let armed_s = disarmed_at.map_or(dt_s, |t| (dt_s - (now - t)).clamp(0.0, dt_s));
+            self.soc = (self.soc - armed_s / self.max_flight_time_s).max(0.0);
+        }
         if self.last_sent_current != Some(self.current) {
             out.push(self.mission_current_msg());
             self.last_sent_current = Some(self.current);
@@ -1014,16 +1080,21 @@ impl Vehicle {
         }
     }
 
-    fn auto_disarm(&mut self, now: SimTime, out: &mut Vec<MavMessage>) {
+    /// Disarms on the ground after the auto-disarm delay; returns the
+    /// (simulated) time the delay ran out, within the step just flown.
+    fn auto_disarm(&mut self, now: SimTime, out: &mut Vec<MavMessage>) -> Option<SimTime> {
         if !self.armed || !self.on_ground() {
-            return;
+            return None;
         }
-        let since = match self.touchdown_at {
-            Some(t) => now - t >= self.config.disarm_land_s,
-            None => now - self.armed_at >= self.config.disarm_preflight_s,
+        let at = match self.touchdown_at {
+            Some(t) => t + self.config.disarm_land_s,
+            None => self.armed_at + self.config.disarm_preflight_s,
         };
-        if since {
+        if now + 1e-9 >= at {
             self.disarm(out);
+            Some(at)
+        } else {
+            None
         }
     }
 
@@ -1044,9 +1115,12 @@ impl Vehicle {
             out.push(self.position_msg(now));
             self.next_pos = next_tick(self.next_pos, 0.02, now);
         }
-        if now + 1e-9 >= self.next_slow {
+        if now + 1e-9 >= self.next_battery {
             out.push(self.battery_msg());
             out.push(self.sys_status_msg());
+            self.next_battery = next_tick(self.next_battery, 2.0, now);
+        }
+        if now + 1e-9 >= self.next_slow {
             out.push(MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
                 vtol_state: MavVtolState::MAV_VTOL_STATE_MC,
                 landed_state: self.landed_state(),
@@ -1103,8 +1177,11 @@ impl Vehicle {
         })
     }
 
+    /// Remaining charge in whole percent, floored: PX4's voltage-based
+    /// estimate steps down a percent at a time (a small epsilon keeps an
+    /// exact 0.57 from reading 56).
     fn pct(&self) -> i8 {
-        (self.soc * 100.0).round().clamp(0.0, 100.0) as i8
+        (self.soc * 100.0 + 1e-9).floor().clamp(0.0, 100.0) as i8
     }
 
     /// 4S LiPo: 3.5 V per cell empty to 4.2 V full, in mV.

@@ -210,9 +210,18 @@ impl World {
 mod tests {
     use super::*;
     use droneport_model::{Point, Station as PStation, Uav};
-    use mavlink::dialects::common::{COMMAND_LONG_DATA, MavCmd, MavResult};
+    use mavlink::dialects::common::{
+        COMMAND_LONG_DATA, HEARTBEAT_DATA, MavCmd, MavResult, MavType,
+    };
 
     const GCS: (u8, u8) = (255, 190);
+
+    fn gcs_heartbeat() -> MavMessage {
+        MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            mavtype: MavType::MAV_TYPE_GCS,
+            ..Default::default()
+        })
+    }
 
     fn long(command: MavCmd, p1: f32) -> MavMessage {
         MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
@@ -252,7 +261,7 @@ mod tests {
     fn landing_on_the_pad_swaps_the_battery_after_swap_time() {
         let mut w = World::from_scenario(&pad_scenario(), WorldConfig::default());
         let v = Node::Vehicle(0);
-        w.handle(v, &MavMessage::HEARTBEAT(Default::default()), GCS);
+        w.handle(v, &gcs_heartbeat(), GCS);
         let out = w.handle(v, &long(MavCmd::MAV_CMD_MISSION_START, 0.0), GCS);
         assert!(
             matches!(&out[..], [MavMessage::MISSION_CURRENT(_), MavMessage::COMMAND_ACK(a), MavMessage::HOME_POSITION(_)] if a.result == MavResult::MAV_RESULT_ACCEPTED),
@@ -264,7 +273,7 @@ mod tests {
         let mut soc_on_pad = 0.0;
         while w.now() < 120.0 && swapped_at.is_none() {
             if ((w.now() / dt).round() as u64).is_multiple_of(50) {
-                w.handle(v, &MavMessage::HEARTBEAT(Default::default()), GCS);
+                w.handle(v, &gcs_heartbeat(), GCS);
             }
             // Mission done (hovering over the pad): land there.
             if w.vehicles[0].mode == crate::Mode::Hold && w.vehicles[0].armed && landed_at.is_none()
@@ -273,7 +282,8 @@ mod tests {
                 assert!(
                     matches!(&out[..], [MavMessage::COMMAND_ACK(a)] if a.result == MavResult::MAV_RESULT_ACCEPTED)
                 );
-                landed_at = Some(w.now() + 2.0); // 10 m at 5 m/s
+                // 10 m at PX4's 0.7 m/s (the UAV has no rates of its own).
+                landed_at = Some(w.now() + 10.0 / 0.7);
             }
             let before = w.vehicles[0].soc;
             w.step(dt);
@@ -291,8 +301,9 @@ mod tests {
         );
         assert_eq!(w.vehicles[0].soc, 1.0);
         assert_eq!(w.stations[0].slots, vec![soc_on_pad, 1.0]);
-        // 22.36 m diagonal climb plus the 10 m descent from 0.5.
-        let flown = (20f64.hypot(10.0) + 10.0) / 5.0;
+        // From 0.5: PX4's vertical take-off to 10 m at 1.5 m/s, 20 m level
+        // at 5 m/s, the 10 m landing at 0.7 m/s and 2 s armed on the pad.
+        let flown = 10.0 / 1.5 + 20.0 / 5.0 + 10.0 / 0.7 + 2.0;
         assert!(
             (0.5 - soc_on_pad - flown / 600.0).abs() < 1e-4,
             "{soc_on_pad}"

@@ -206,7 +206,12 @@ impl Run {
     fn until(&mut self, max_s: f64, mut done: impl FnMut(&Run) -> bool) -> f64 {
         let end = self.w.now() + max_s;
         while !done(self) {
-            assert!(self.w.now() < end, "not done within {max_s} s");
+            assert!(
+                self.w.now() < end,
+                "not done within {max_s} s; reached {:?}, at {:?}",
+                self.reached,
+                self.w.vehicles[0].pos
+            );
             self.step();
         }
         self.w.now()
@@ -224,10 +229,17 @@ impl Run {
 /// reached, and checks every route point's time and SoC (at the end of its
 /// hold) against the model; the last one is `original_time()`.
 fn fly_and_compare(sc: &Scenario) -> Run {
+    fly_and_compare_as(sc, sc)
+}
+
+/// The simulator flying `flown` against the model of `budgeted` (the same
+/// mission with the rates the simulator gives a UAV without its own).
+fn fly_and_compare_as(flown: &Scenario, budgeted: &Scenario) -> Run {
+    let sc = budgeted;
     let u = &sc.uavs[0];
     let trace = simulate(sc, 0, &[]);
     assert!((trace.planned_time_s - u.original_time()).abs() < 1e-9);
-    let mut run = Run::new(sc);
+    let mut run = Run::new(flown);
     accepted(&mut run.w, &long(MavCmd::MAV_CMD_MISSION_START, [0.0; 7]));
     let last_seq = u.route.seqs[u.route.last()].expect("mission route");
     run.until(u.original_time() + 10.0, |r| r.reached(last_seq).is_some());
@@ -293,17 +305,29 @@ fn vertical_rates_on_take_off_climbs_descents_and_landing() {
     );
 }
 
-/// Without vertical rates every leg takes its 3-D distance / speed,
-/// take-off and a NAV_LAND flown as straight legs included.
+/// PX4's default rates as (climb, descent): what a UAV without its own flies.
+const PX4: Option<(f64, f64)> = Some((
+    simulator::PX4_DEFAULT_RATES.climb_mps,
+    simulator::PX4_DEFAULT_RATES.descent_mps,
+));
+
+/// A UAV without vertical rates takes off and lands as PX4 does: at PX4's
+/// default rates (the model of the same UAV with those rates is the
+/// budget), not in 3-D at its speed as the model's plain rule.
 #[test]
-fn no_vertical_rates_fly_three_d_at_speed() {
+fn no_vertical_rates_fly_px4s_defaults() {
+    assert_eq!(PX4, Some((1.5, 0.7)));
     let items = numbered(vec![
-        at(Cmd::NAV_TAKEOFF, 0.0, 0.0, 20.0, [0.0; 4]),
+        at(Cmd::NAV_TAKEOFF, 0.0, 0.0, 20.0, [0.0; 4]), // 20 m at 1.5 m/s
         wp(60.0, 80.0, 50.0),
-        at(Cmd::NAV_LAND, 90.0, 120.0, 0.0, [0.0; 4]),
+        // Right below: 50 m at 0.7 m/s. (An offset NAV_LAND is flown level,
+        // then down, which the model's diagonal leg does not budget.)
+        at(Cmd::NAV_LAND, 60.0, 80.0, 0.0, [0.0; 4]),
     ]);
-    let sc = scenario((0.0, 0.0), 4.0, None, &items, &[]);
-    fly_and_compare(&sc);
+    let plain = scenario((0.0, 0.0), 4.0, None, &items, &[]);
+    let px4 = scenario((0.0, 0.0), 4.0, PX4, &items, &[]);
+    assert!(px4.uavs[0].original_time() > plain.uavs[0].original_time() + 60.0);
+    fly_and_compare_as(&plain, &px4);
 }
 
 /// NAV_WAYPOINT and NAV_LOITER_TIME hold param1 s, NAV_LOITER_TURNS flies
@@ -341,7 +365,7 @@ fn holds_and_loiters_take_the_models_time() {
         at(Cmd::NAV_LOITER_UNLIM, 30.0, -30.0, 20.0, [0.0; 4]),
         wp(100.0, 100.0, 20.0), // never flown
     ]);
-    let sc = scenario((0.0, 0.0), 5.0, None, &items, &[]);
+    let sc = scenario((0.0, 0.0), 5.0, PX4, &items, &[]);
     let u = &sc.uavs[0];
     let turns = 2.0 * 2.0 * std::f64::consts::PI * 15.0 / 2.5;
     assert_eq!(u.route.holds[2..7], [7.0, 12.0, turns, 0.0, 0.0]);
@@ -408,7 +432,8 @@ fn do_change_speed_of_each_kind() {
     assert!((sc.uavs[0].original_time() - expect).abs() < 0.01);
     fly_and_compare(&sc);
 
-    // Without vertical rates, kinds 2 and 3 are ignored (3-D at speed).
+    // Without rates of its own the UAV flies PX4's, and kinds 2 and 3
+    // change those.
     let items = numbered(vec![
         at(Cmd::NAV_TAKEOFF, 0.0, 0.0, 20.0, [0.0; 4]),
         change_speed(2.0, 10.0),
@@ -416,9 +441,10 @@ fn do_change_speed_of_each_kind() {
         wp(30.0, 40.0, 20.0),
         wp(30.0, 40.0, 70.0),
     ]);
-    let sc = scenario((0.0, 0.0), 5.0, None, &items, &[]);
-    assert!((sc.uavs[0].original_time() - 24.0).abs() < 0.01);
-    fly_and_compare(&sc);
+    let plain = scenario((0.0, 0.0), 5.0, None, &items, &[]);
+    let px4 = scenario((0.0, 0.0), 5.0, PX4, &items, &[]);
+    assert!((px4.uavs[0].original_time() - (20.0 / 1.5 + 10.0 + 5.0)).abs() < 0.01);
+    fly_and_compare_as(&plain, &px4);
 }
 
 /// RETURN_TO_LAUNCH as a mission item: straight up to home + 60 m, level

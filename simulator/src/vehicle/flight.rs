@@ -37,20 +37,34 @@ use crate::mav::is_global_frame;
 /// DO_CHANGE_SPEED (MAV_CMD 178).
 const DO_CHANGE_SPEED: u16 = 178;
 
+/// The vertical rates a vehicle flies when its scenario UAV gives none:
+/// PX4's defaults, each the slower figure of its pair, since the model has
+/// one climb and one descent rate: climb MPC_TKO_SPEED 1.5 m/s (mission
+/// climbs, MPC_Z_V_AUTO_UP 3 m/s on PX4, are flown at it too), descent
+/// MPC_LAND_SPEED 0.7 m/s (PX4 descends at MPC_Z_V_AUTO_DN 1.5 m/s down to
+/// MPC_LAND_ALT2, 5 m, and slower below; the simulator flies all of it at
+/// 0.7 m/s, so a 20 m landing takes 29 s here against PX4's 23-24 s).
+pub const PX4_DEFAULT_RATES: VerticalRates = VerticalRates {
+    climb_mps: 1.5,
+    descent_mps: 0.7,
+};
+
 /// A vehicle's own flight parameters: those of its scenario UAV.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FlightParams {
     /// Horizontal speed (PX4's MPC_XY_CRUISE) until a DO_CHANGE_SPEED.
     pub speed_mps: f64,
-    /// Climb and descent rates; `None`: every motion at `speed_mps` in 3-D,
-    /// as the model flies a UAV without them.
+    /// Climb and descent rates; `None` (unit tests of the flight rules
+    /// only: a scenario vehicle always has rates, [`Self::of_uav`]): every
+    /// motion at `speed_mps` in 3-D.
     pub vertical: Option<VerticalRates>,
     /// RTL's return altitude above home (PX4's RTL_RETURN_ALT).
     pub rtl_return_alt_m: f64,
 }
 
 impl FlightParams {
-    /// `speed_mps` in 3-D, no vertical rates, PX4's RTL altitude.
+    /// `speed_mps` in 3-D, no vertical rates, PX4's RTL altitude (for
+    /// tests of the flight rules).
     pub fn at_speed(speed_mps: f64) -> Self {
         FlightParams {
             speed_mps,
@@ -59,13 +73,13 @@ impl FlightParams {
         }
     }
 
-    /// The parameters of a scenario UAV. The model's `Uav` does not keep
-    /// its `rtl_return_alt_m` (it is folded into the route), so PX4's
-    /// default is used; set the field for another one.
+    /// The parameters of a scenario UAV: its speed, RTL altitude and
+    /// vertical rates, or PX4's ([`PX4_DEFAULT_RATES`]) when it has none,
+    /// since PX4 takes off and lands vertically whatever the plan assumed.
     pub fn of_uav(u: &Uav) -> Self {
         FlightParams {
             speed_mps: u.speed_mps,
-            vertical: u.vertical,
+            vertical: Some(u.vertical.unwrap_or(PX4_DEFAULT_RATES)),
             rtl_return_alt_m: u.rtl_return_alt_m,
         }
     }

@@ -41,15 +41,16 @@ impl Px4Params {
     /// The parameters of what the vehicle flies: its speed, its vertical
     /// rates (take-off and mission climb alike, auto and landing descent
     /// alike, so a planner taking the slower of each pair gets the rate it
-    /// flies back), its RTL altitude. A vehicle flying without vertical
-    /// rates (every motion in 3-D at its speed, the model's rule for a UAV
-    /// without them) reports none: a planner then falls back to its
-    /// deployment, which has none either, instead of budgeting rates the
-    /// vehicle does not fly.
+    /// flies back), its RTL altitude. Always all of them: a scenario
+    /// vehicle without rates of its own flies PX4's defaults
+    /// ([`super::flight::PX4_DEFAULT_RATES`]) and reports those; a
+    /// vehicle without rates (flight-rule tests: every motion in 3-D at its
+    /// speed) climbs and descends vertically at its speed and reports that.
     pub fn of(f: &FlightParams) -> Self {
-        let (climb, descent) = f.vertical.map_or((f32::NAN, f32::NAN), |r| {
-            (r.climb_mps as f32, r.descent_mps as f32)
-        });
+        let (climb, descent) = f
+            .vertical
+            .map_or((f.speed_mps, f.speed_mps), |r| (r.climb_mps, r.descent_mps));
+        let (climb, descent) = (climb as f32, descent as f32);
         Px4Params {
             mpc_xy_cruise: f.speed_mps as f32,
             mpc_tko_speed: climb,
@@ -218,26 +219,51 @@ mod tests {
         v.px4_params = p;
         let out = v.handle(&read("MPC_Z_V_AUTO_DN", -1), GCS, 0.0);
         assert_eq!(values(&out), [("MPC_Z_V_AUTO_DN".to_string(), 1.25, 3)]);
-        // Flying every motion in 3-D at its speed, it has no vertical
-        // rates to report: only speed, RTL altitude and the thresholds.
+        // Flying every motion in 3-D at its speed (flight-rule tests), it
+        // climbs and descends vertically at that speed and says so.
         let flat = Px4Params::of(&FlightParams::at_speed(7.0));
-        let names: Vec<&str> = flat.table().iter().map(|(n, _)| *n).collect();
+        assert_eq!(flat.table().len(), 8);
+        assert_eq!((flat.mpc_tko_speed, flat.mpc_land_speed), (7.0, 7.0));
+    }
+
+    /// A scenario UAV without rates of its own flies PX4's defaults and
+    /// reports them (always every parameter); its own rates override them.
+    #[test]
+    fn a_uav_without_rates_reports_px4s_defaults() {
+        let mut u = droneport_model::Uav::on_points(
+            1,
+            5.0,
+            600.0,
+            1.0,
+            vec![Point::zeros(), Point::new(10.0, 0.0, 10.0)],
+        );
+        u.vertical = None;
+        let f = FlightParams::of_uav(&u);
+        assert_eq!(f.vertical, Some(crate::vehicle::PX4_DEFAULT_RATES));
+        let mut v = vehicle();
+        v.px4_params = Px4Params::of(&f);
+        let list = MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA {
+            target_system: 1,
+            target_component: 1,
+        });
+        let got = values_of(&v.handle(&list, GCS, 0.0), 8);
+        let vertical: Vec<(&str, f32)> =
+            got[1..5].iter().map(|(n, x, _)| (n.as_str(), *x)).collect();
         assert_eq!(
-            names,
+            vertical,
             [
-                "MPC_XY_CRUISE",
-                "RTL_RETURN_ALT",
-                "BAT_CRIT_THR",
-                "BAT_EMERGEN_THR"
+                ("MPC_TKO_SPEED", 1.5),
+                ("MPC_Z_V_AUTO_UP", 1.5),
+                ("MPC_Z_V_AUTO_DN", 0.7),
+                ("MPC_LAND_SPEED", 0.7)
             ]
         );
-        v.px4_params = flat;
-        assert!(v.handle(&read("MPC_LAND_SPEED", -1), GCS, 0.0).is_empty());
-        let out = v.handle(&read("RTL_RETURN_ALT", -1), GCS, 0.0);
-        assert_eq!(
-            values_of(&out, 4),
-            [("RTL_RETURN_ALT".to_string(), 60.0, 1)]
-        );
+        u.vertical = Some(droneport_model::VerticalRates {
+            climb_mps: 2.0,
+            descent_mps: 1.0,
+        });
+        let p = Px4Params::of(&FlightParams::of_uav(&u));
+        assert_eq!((p.mpc_tko_speed, p.mpc_z_v_auto_dn), (2.0, 1.0));
     }
 
     #[test]

@@ -162,39 +162,35 @@ fn reached(out: &[MavMessage]) -> Vec<u16> {
         .collect()
 }
 
+/// PX4 2026 pulls every item with MISSION_REQUEST_INT, seq 0 included, on
+/// a fresh link too (and again after a power cycle).
 #[test]
-fn upload_starts_with_legacy_request_then_int() {
+fn upload_requests_int_from_seq_0() {
     let mut v = vehicle();
     let items = short_mission();
     let (ack, reqs) = upload(&mut v, &items, 0.0);
     assert_eq!(ack.mavtype, MavMissionResult::MAV_MISSION_ACCEPTED);
     assert_ne!(ack.opaque_id, 0);
     assert_eq!(
-        reqs[0],
-        (false, 0),
-        "first request is the legacy MISSION_REQUEST"
-    );
-    assert!(
-        reqs[1..].iter().all(|r| r.0),
-        "then MISSION_REQUEST_INT: {reqs:?}"
-    );
-    assert_eq!(
-        reqs.iter().map(|r| r.1).collect::<Vec<_>>(),
-        vec![0, 1, 2, 3, 4]
+        reqs,
+        (0..5).map(|k| (true, k)).collect::<Vec<_>>(),
+        "MISSION_REQUEST_INT from seq 0"
     );
     assert_eq!(v.mission().len(), 5);
-    // The link now knows INT: the next upload asks with MISSION_REQUEST_INT at once.
     let (_, reqs) = upload(&mut v, &items, 1.0);
     assert_eq!(reqs[0], (true, 0));
     // Same mission, same opaque id.
     assert_eq!(v.mission_id(), ack.opaque_id);
+    v.swap_battery(1.0, true);
+    let (_, reqs) = upload(&mut v, &items, 2.0);
+    assert_eq!(reqs[0], (true, 0), "after a power cycle too");
 }
 
-/// MAVSDK answers the legacy MISSION_REQUEST with MISSION_ACK
-/// MAV_MISSION_UNSUPPORTED: like PX4, the vehicle then asks again with
-/// MISSION_REQUEST_INT (and a cancelling ACK ends the upload).
+/// An uploader that answers MISSION_REQUEST_INT with MISSION_ACK
+/// MAV_MISSION_UNSUPPORTED is served with the legacy MISSION_REQUEST, as
+/// PX4 does (and a cancelling ACK ends the upload).
 #[test]
-fn unsupported_ack_switches_to_request_int_and_cancel_ends_the_upload() {
+fn unsupported_ack_switches_to_legacy_request_and_cancel_ends_the_upload() {
     let mut v = vehicle();
     let items = short_mission();
     let count = MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
@@ -215,7 +211,7 @@ fn unsupported_ack_switches_to_request_int_and_cancel_ends_the_upload() {
     };
     let out = v.handle(&count, GCS, 0.0);
     assert!(
-        matches!(&out[..], [MavMessage::MISSION_REQUEST(r)] if r.seq == 0),
+        matches!(&out[..], [MavMessage::MISSION_REQUEST_INT(r)] if r.seq == 0),
         "{out:?}"
     );
     // Another system's ACK changes nothing.
@@ -227,21 +223,37 @@ fn unsupported_ack_switches_to_request_int_and_cancel_ends_the_upload() {
     assert!(out.is_empty(), "{out:?}");
     let out = v.handle(&nack(MavMissionResult::MAV_MISSION_UNSUPPORTED), GCS, 0.01);
     assert!(
-        matches!(&out[..], [MavMessage::MISSION_REQUEST_INT(r)] if r.seq == 0),
+        matches!(&out[..], [MavMessage::MISSION_REQUEST(r)] if r.seq == 0),
         "{out:?}"
     );
+    // A legacy uploader answers with the float MISSION_ITEM throughout.
+    let legacy = |d: &MISSION_ITEM_INT_DATA| {
+        MavMessage::MISSION_ITEM(MISSION_ITEM_DATA {
+            param1: d.param1,
+            param2: d.param2,
+            param3: d.param3,
+            param4: d.param4,
+            x: d.x as f32 / 1e7,
+            y: d.y as f32 / 1e7,
+            z: d.z,
+            seq: d.seq,
+            command: d.command,
+            target_system: 1,
+            target_component: 1,
+            frame: d.frame,
+            current: 0,
+            autocontinue: 1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        })
+    };
     let mut seq = 0;
     let mut pending = out;
     while let Some(m) = pending.pop() {
         match m {
-            MavMessage::MISSION_REQUEST_INT(r) => {
+            MavMessage::MISSION_REQUEST(r) => {
                 assert_eq!(r.seq, seq);
                 seq += 1;
-                pending = v.handle(
-                    &MavMessage::MISSION_ITEM_INT(items[r.seq as usize].clone()),
-                    GCS,
-                    0.02,
-                );
+                pending = v.handle(&legacy(&items[r.seq as usize]), GCS, 0.02);
             }
             MavMessage::MISSION_ACK(a) => {
                 assert_eq!(a.mavtype, MavMissionResult::MAV_MISSION_ACCEPTED);
@@ -309,7 +321,7 @@ fn download_returns_the_stored_items() {
         };
         assert_eq!(
             (got.seq, got.command, got.frame),
-            (sent.seq, sent.command, sent.frame)
+            (sent.seq, sent.command, int_frame(sent.frame))
         );
         assert_eq!((got.x, got.y, got.z), (sent.x, sent.y, sent.z));
         assert_eq!(got.param1, sent.param1);
@@ -329,6 +341,52 @@ fn download_returns_the_stored_items() {
     assert!(
         matches!(&out[0], MavMessage::MISSION_ACK(a) if a.mavtype == MavMissionResult::MAV_MISSION_INVALID_SEQUENCE)
     );
+}
+
+/// PX4 reports items uploaded in GLOBAL_RELATIVE_ALT (3) as
+/// GLOBAL_RELATIVE_ALT_INT (6) on download; MISSION (2) stays 2.
+#[test]
+fn download_reports_relative_alt_items_in_the_int_frame() {
+    let mut v = vehicle();
+    let mut items = short_mission();
+    for it in &mut items {
+        if it.frame == MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT {
+            it.frame = MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT;
+        }
+    }
+    let (ack, _) = upload(&mut v, &items, 0.0);
+    assert_eq!(ack.mavtype, MavMissionResult::MAV_MISSION_ACCEPTED);
+    let frames: Vec<MavFrame> = (0..items.len() as u16)
+        .map(|seq| {
+            let out = v.handle(
+                &MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
+                    seq,
+                    target_system: 1,
+                    target_component: 1,
+                    mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+                }),
+                GCS,
+                1.0,
+            );
+            match &out[0] {
+                MavMessage::MISSION_ITEM_INT(d) => d.frame,
+                other => panic!("expected an item, got {other:?}"),
+            }
+        })
+        .collect();
+    use MavFrame::*;
+    assert_eq!(
+        frames,
+        [
+            MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+            MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+            MAV_FRAME_MISSION,
+            MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+            MAV_FRAME_MISSION
+        ]
+    );
+    // Stored as uploaded (the frame flies the same).
+    assert_eq!(v.mission()[1].frame, 3);
 }
 
 #[test]
@@ -412,13 +470,77 @@ fn mission_start_arms_and_flies_from_item_k() {
     assert_eq!(r, vec![3, 4], "flew from item 3 on");
 }
 
+/// Only a HEARTBEAT of type MAV_TYPE_GCS within 10 s counts, as PX4: an
+/// ONBOARD_CONTROLLER's (or a generic one's) does not.
 #[test]
 fn arming_needs_a_gcs_heartbeat() {
     let mut v = vehicle();
     upload(&mut v, &short_mission(), 0.0);
-    let out = v.handle(&long(MavCmd::MAV_CMD_MISSION_START, [0.0; 7]), GCS, 0.0);
+    let start = long(MavCmd::MAV_CMD_MISSION_START, [0.0; 7]);
+    let out = v.handle(&start, GCS, 0.0);
+    assert_eq!(ack_result(&out), Some(MavResult::MAV_RESULT_DENIED));
+    for t in [
+        MavType::MAV_TYPE_ONBOARD_CONTROLLER,
+        MavType::MAV_TYPE_GENERIC,
+    ] {
+        let other = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            mavtype: t,
+            autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+            ..Default::default()
+        });
+        v.handle(&other, (1, 191), 0.5);
+        v.handle(&other, GCS, 0.5);
+        let out = v.handle(&start, GCS, 0.6);
+        assert_eq!(
+            ack_result(&out),
+            Some(MavResult::MAV_RESULT_DENIED),
+            "{t:?}"
+        );
+    }
+    v.handle(&hb(), GCS, 1.0);
+    // Too old: 10 s and more.
+    let out = v.handle(&start, GCS, 11.5);
     assert_eq!(ack_result(&out), Some(MavResult::MAV_RESULT_DENIED));
     assert!(!v.armed);
+    v.handle(&hb(), GCS, 12.0);
+    let out = v.handle(&start, GCS, 21.9);
+    assert_eq!(ack_result(&out), Some(MavResult::MAV_RESULT_ACCEPTED));
+    assert!(v.armed);
+    // Off (`--no-gcs-required`): no heartbeat needed.
+    let mut w = vehicle();
+    w.config.require_gcs = false;
+    upload(&mut w, &short_mission(), 0.0);
+    let out = w.handle(&start, GCS, 0.0);
+    assert_eq!(ack_result(&out), Some(MavResult::MAV_RESULT_ACCEPTED));
+}
+
+/// Camera commands sent as commands get no COMMAND_ACK at all (PX4), as
+/// COMMAND_LONG or COMMAND_INT; other commands still get theirs.
+#[test]
+fn camera_commands_get_no_ack() {
+    let mut v = vehicle();
+    v.handle(&hb(), GCS, 0.0);
+    for c in [
+        MavCmd::MAV_CMD_SET_CAMERA_MODE,
+        MavCmd::MAV_CMD_DO_SET_CAM_TRIGG_DIST,
+        MavCmd::MAV_CMD_DO_SET_CAM_TRIGG_INTERVAL,
+        MavCmd::MAV_CMD_IMAGE_START_CAPTURE,
+        MavCmd::MAV_CMD_IMAGE_STOP_CAPTURE,
+        MavCmd::MAV_CMD_VIDEO_START_CAPTURE,
+        MavCmd::MAV_CMD_VIDEO_STOP_CAPTURE,
+    ] {
+        let out = v.handle(&long(c, [25.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0]), GCS, 0.1);
+        assert!(out.is_empty(), "{c:?}: {out:?}");
+        let int = MavMessage::COMMAND_INT(COMMAND_INT_DATA {
+            command: c,
+            target_system: 1,
+            target_component: 1,
+            ..Default::default()
+        });
+        assert!(v.handle(&int, GCS, 0.1).is_empty(), "{c:?} as COMMAND_INT");
+    }
+    let out = v.handle(&long(MavCmd::MAV_CMD_DO_SET_SERVO, [0.0; 7]), GCS, 0.1);
+    assert_eq!(ack_result(&out), Some(MavResult::MAV_RESULT_UNSUPPORTED));
 }
 
 #[test]
@@ -481,13 +603,15 @@ fn full_flight_reaches_every_item_in_order_then_lands_and_disarms() {
     let (_, out) = run(&mut v, 0.0, 120.0, 0.02);
     assert_eq!(reached(&out), vec![0, 1, 2, 3, 4]);
     // Takeoff 10 m + 50 + 50, then RTL: up to 60 m above home, back 70.7
-    // and the 60 m descent, all at 5 m/s (no vertical rates).
+    // and the 60 m descent, all at 5 m/s (no vertical rates); armed 2 s
+    // more on the ground before the auto-disarm.
     let flight = (10.0 + 50.0 + 50.0 + 50.0 + 50.0 * 2f64.sqrt() + 60.0) / 5.0;
+    let armed = flight + v.config.disarm_land_s;
     // (degE7 coordinates quantise the waypoints to about a centimetre)
-    assert!((1.0 - v.soc - flight / 600.0).abs() < 1e-5, "soc {}", v.soc);
+    assert!((1.0 - v.soc - armed / 600.0).abs() < 1e-5, "soc {}", v.soc);
     assert!(!v.armed, "auto-disarmed after landing");
     assert_eq!(v.landed, Landed::OnGround);
-    assert_eq!(v.current(), 0, "PX4 resets the current item on disarm");
+    assert_eq!(v.current(), 4, "PX4 2026 keeps the current item on disarm");
     assert!(v.pos.norm() < 1e-6, "landed at home: {:?}", v.pos);
     let last_landed = out.iter().rev().find_map(|m| match m {
         MavMessage::EXTENDED_SYS_STATE(e) => Some(e.landed_state),
@@ -517,8 +641,9 @@ fn full_flight_reaches_every_item_in_order_then_lands_and_disarms() {
     );
 }
 
+/// PX4 2026 keeps the current item on disarm.
 #[test]
-fn disarm_resets_current_to_zero() {
+fn disarm_keeps_the_current_item() {
     let mut v = vehicle();
     upload(&mut v, &short_mission(), 0.0);
     v.handle(&hb(), GCS, 0.0);
@@ -547,11 +672,88 @@ fn disarm_resets_current_to_zero() {
     );
     assert_eq!(ack_result(&out), Some(MavResult::MAV_RESULT_ACCEPTED));
     assert!(!v.armed);
-    assert_eq!(v.current(), 0);
+    assert_eq!(v.current(), 2);
     assert!(
         out.iter()
-            .any(|m| matches!(m, MavMessage::MISSION_CURRENT(c) if c.seq == 0))
+            .any(|m| matches!(m, MavMessage::MISSION_CURRENT(c) if c.seq == 2))
     );
+    // Not finished: MISSION_START without `first` goes on from there.
+    let out = v.handle(
+        &long(
+            MavCmd::MAV_CMD_MISSION_START,
+            [f32::NAN, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        ),
+        GCS,
+        0.2,
+    );
+    assert_eq!(ack_result(&out), Some(MavResult::MAV_RESULT_ACCEPTED));
+    assert_eq!(v.current(), 2);
+}
+
+/// A finished mission (landed, disarmed, current item still the last one)
+/// restarts from the first item on MISSION_START without `first`, on
+/// mode Mission, or on arming in Mission mode; MISSION_START(k) starts at k.
+#[test]
+fn a_finished_mission_restarts_from_the_first_item() {
+    let finished = || {
+        let mut v = vehicle();
+        upload(&mut v, &short_mission(), 0.0);
+        v.handle(&hb(), GCS, 0.0);
+        v.handle(&long(MavCmd::MAV_CMD_MISSION_START, [0.0; 7]), GCS, 0.0);
+        let (t, _) = run(&mut v, 0.0, 120.0, 0.02);
+        assert!(!v.armed);
+        assert_eq!(v.current(), 4);
+        assert!(matches!(
+            v.mission_current_msg(),
+            MavMessage::MISSION_CURRENT(c) if c.mission_state == MissionState::MISSION_STATE_COMPLETE
+        ));
+        (v, t)
+    };
+    let nan = [f32::NAN, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+    let (mut v, t) = finished();
+    v.handle(&hb(), GCS, t);
+    let out = v.handle(&long(MavCmd::MAV_CMD_MISSION_START, nan), GCS, t);
+    assert_eq!(ack_result(&out), Some(MavResult::MAV_RESULT_ACCEPTED));
+    assert_eq!(v.current(), 0);
+    let (_, out) = run(&mut v, t, 5.0, 0.02);
+    assert_eq!(reached(&out), vec![0], "flies the take-off again");
+
+    let (mut v, t) = finished();
+    v.handle(&hb(), GCS, t);
+    let out = v.handle(
+        &long(
+            MavCmd::MAV_CMD_MISSION_START,
+            [3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        ),
+        GCS,
+        t,
+    );
+    assert_eq!(ack_result(&out), Some(MavResult::MAV_RESULT_ACCEPTED));
+    assert_eq!(v.current(), 3, "`first` given");
+
+    let (mut v, t) = finished();
+    v.handle(&hb(), GCS, t);
+    let mission_mode = long(
+        MavCmd::MAV_CMD_DO_SET_MODE,
+        [1.0, 4.0, 4.0, 0.0, 0.0, 0.0, 0.0],
+    );
+    let out = v.handle(&mission_mode, GCS, t);
+    assert_eq!(ack_result(&out), Some(MavResult::MAV_RESULT_ACCEPTED));
+    assert_eq!(v.current(), 0, "mode Mission restarts it");
+
+    // Still in Mission mode after the landing: arming restarts it too.
+    let (mut v, t) = finished();
+    assert_eq!(v.mode, Mode::Mission);
+    v.handle(&hb(), GCS, t);
+    let arm = long(
+        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    );
+    let out = v.handle(&arm, GCS, t);
+    assert_eq!(ack_result(&out), Some(MavResult::MAV_RESULT_ACCEPTED));
+    assert_eq!(v.current(), 0);
+    let (_, out) = run(&mut v, t, 5.0, 0.02);
+    assert_eq!(reached(&out), vec![0]);
 }
 
 #[test]
@@ -619,7 +821,7 @@ fn nav_land_lands_here_then_auto_disarms() {
     assert!((v.pos.xy() - here.xy()).norm() < 1e-9);
     run(&mut v, t, 2.0, 0.02);
     assert!(!v.armed);
-    assert_eq!(v.current(), 0);
+    assert_eq!(v.current(), 1, "the item it was flying to stays current");
     assert_eq!(v.landed_state(), MavLandedState::MAV_LANDED_STATE_ON_GROUND);
 }
 
@@ -752,8 +954,11 @@ fn do_change_speed_command_applies_at_once() {
     );
 }
 
+/// PX4's simulated battery drains with armed time: in flight, and on the
+/// ground while armed (until the auto-disarm, which ends it mid-step);
+/// disarmed nothing is used.
 #[test]
-fn battery_drains_by_flight_time_over_max_flight_time() {
+fn battery_drains_by_armed_time_over_max_flight_time() {
     let mut v = vehicle();
     upload(&mut v, &short_mission(), 0.0);
     v.handle(&hb(), GCS, 0.0);
@@ -763,13 +968,69 @@ fn battery_drains_by_flight_time_over_max_flight_time() {
     v.handle(&hb(), GCS, t);
     v.step(0.37, t + 0.37);
     assert!((before - v.soc - 0.37 / 600.0).abs() < 1e-12);
-    // On the ground nothing is used.
+    // Disarmed on the ground nothing is used.
     let mut g = vehicle();
     g.handle(&hb(), GCS, 0.0);
     for i in 0..100 {
         g.step(0.1, i as f64 * 0.1);
     }
     assert_eq!(g.soc, 1.0);
+    // Armed on the ground: drains until the preflight auto-disarm at 10 s.
+    let arm = long(
+        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    );
+    let out = g.handle(&arm, GCS, 10.0);
+    assert_eq!(ack_result(&out), Some(MavResult::MAV_RESULT_ACCEPTED));
+    let (_, _) = run(&mut g, 10.0, 4.0, 0.1);
+    assert!(g.armed && g.on_ground());
+    assert!((1.0 - g.soc - 4.0 / 600.0).abs() < 1e-9, "soc {}", g.soc);
+    // Steps of 0.3 s: the disarm at 20 s falls inside one; no more after.
+    let mut t = 14.0;
+    while t < 30.0 {
+        t += 0.3;
+        g.step(0.3, t);
+    }
+    assert!(!g.armed);
+    assert!((1.0 - g.soc - 10.0 / 600.0).abs() < 1e-9, "soc {}", g.soc);
+}
+
+/// BATTERY_STATUS and SYS_STATUS every 2 s (PX4's 0.5 Hz on the API link),
+/// battery_remaining in whole percent, floored.
+#[test]
+fn battery_reports_whole_percent_floored_at_half_a_hertz() {
+    let mut v = vehicle();
+    v.soc = 0.578;
+    let (_, out) = run(&mut v, 0.0, 10.0, 0.01);
+    let bat: Vec<i8> = out
+        .iter()
+        .filter_map(|m| match m {
+            MavMessage::BATTERY_STATUS(b) => Some(b.battery_remaining),
+            _ => None,
+        })
+        .collect();
+    let sys: Vec<i8> = out
+        .iter()
+        .filter_map(|m| match m {
+            MavMessage::SYS_STATUS(s) => Some(s.battery_remaining),
+            _ => None,
+        })
+        .collect();
+    assert!((5..=6).contains(&bat.len()), "{} BATTERY_STATUS", bat.len());
+    assert_eq!(bat.len(), sys.len());
+    assert!(bat.iter().chain(&sys).all(|&p| p == 57), "{bat:?} {sys:?}");
+    v.soc = 0.999;
+    let (_, out) = run(&mut v, 10.0, 2.0, 0.01);
+    assert!(
+        out.iter()
+            .any(|m| matches!(m, MavMessage::BATTERY_STATUS(b) if b.battery_remaining == 99))
+    );
+    v.soc = 1.0;
+    let (_, out) = run(&mut v, 12.0, 2.0, 0.01);
+    assert!(
+        out.iter()
+            .any(|m| matches!(m, MavMessage::BATTERY_STATUS(b) if b.battery_remaining == 100))
+    );
 }
 
 #[test]
@@ -785,8 +1046,11 @@ fn telemetry_rates_over_ten_seconds() {
     let home = count(|m| matches!(m, MavMessage::HOME_POSITION(_)));
     assert!((9..=11).contains(&hbs), "{hbs} heartbeats");
     assert!((495..=505).contains(&pos), "{pos} positions");
-    for n in [bat, sys, ext, home] {
+    for n in [ext, home] {
         assert!((9..=11).contains(&n), "{n} 1 Hz messages");
+    }
+    for n in [bat, sys] {
+        assert!((5..=6).contains(&n), "{n} 0.5 Hz messages");
     }
     let MavMessage::HEARTBEAT(h) = out
         .iter()
@@ -864,7 +1128,7 @@ mod props {
 
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(24))]
-        /// SoC used = flight time / max flight time, for any waypoint route
+        /// SoC used = armed time / max flight time, for any waypoint route
         /// (takeoff, legs, RTL, descent), whatever the step size.
         #[test]
         fn soc_used_matches_the_planner_model(
@@ -894,7 +1158,9 @@ mod props {
             let (_, out) = run(&mut v, 0.0, length / 5.0 + 5.0, dt);
             prop_assert_eq!(reached(&out).len(), items.len());
             prop_assert!(!v.armed);
-            prop_assert!((1.0 - v.soc - length / 5.0 / 600.0).abs() < 1e-9, "soc {}", v.soc);
+            // Armed time: the flight, then 2 s on the ground to the disarm.
+            let armed = length / 5.0 + v.config.disarm_land_s;
+            prop_assert!((1.0 - v.soc - armed / 600.0).abs() < 1e-9, "soc {}", v.soc);
         }
     }
 }
