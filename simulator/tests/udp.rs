@@ -62,17 +62,105 @@ fn gcs_heartbeat() -> MavMessage {
     })
 }
 
+/// PX4's API link: vehicle i binds bind-port + i and sends to
+/// 127.0.0.1:remote-port + i from boot, before anyone has spoken (a
+/// `udpin` client there hears it); once a client has sent a datagram it
+/// replies to the address that spoke last (a `udpout` client to the bind
+/// port is answered, and the first one no longer hears anything).
+#[test]
+fn vehicle_ports_are_px4s_and_replies_go_to_the_last_sender() {
+    let rbase = free_base(4, 22000 + (std::process::id() % 1000) as u16 * 20);
+    let vbase = free_base(4, rbase + 5);
+    let sbase = free_base(3, vbase + 5);
+    // The udpin client binds its port before the simulator boots.
+    let udpin = UdpSocket::bind(("127.0.0.1", rbase + 1)).unwrap();
+    udpin
+        .set_read_timeout(Some(Duration::from_millis(100)))
+        .unwrap();
+    let child = Command::new(env!("CARGO_BIN_EXE_droneport-sim"))
+        .args(["--vehicle-bind-port", &vbase.to_string()])
+        .args(["--vehicle-remote-port", &rbase.to_string()])
+        .args(["--station-base-port", &sbase.to_string()])
+        .args(["--duration-s", "60", "--speedup", "2"])
+        .env("RUST_LOG", "warn")
+        .spawn()
+        .expect("spawn droneport-sim");
+    let _guard = Kill(child);
+    // Heard without a word: sysid 2, from its bind port.
+    let mut from = None;
+    let end = Instant::now() + Duration::from_secs(5);
+    let mut buf = [0u8; 65536];
+    while Instant::now() < end && from.is_none() {
+        let Ok((n, addr)) = udpin.recv_from(&mut buf) else {
+            continue;
+        };
+        let mut r = MavlinkReader::new(&buf[..n]);
+        while let Ok((h, m)) = r.read_any_message::<MavMessage>() {
+            if matches!(m, MavMessage::HEARTBEAT(_)) {
+                assert_eq!(h.system_id, 2);
+                from = Some(addr);
+            }
+        }
+    }
+    let from = from.expect("a heartbeat on the remote port before speaking");
+    assert_eq!(from.port(), vbase + 1);
+    // A udpin client answers to where it heard from: the vehicle replies.
+    send(
+        &udpin,
+        from.port(),
+        &MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
+            target_system: 2,
+            target_component: 1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        }),
+    );
+    assert!(
+        recv_until(&udpin, 3.0, |_, m| {
+            matches!(m, MavMessage::MISSION_COUNT(_)).then_some(())
+        })
+        .is_some()
+    );
+    // Another client speaks to the bind port: the link now goes there.
+    let other = UdpSocket::bind("127.0.0.1:0").unwrap();
+    other
+        .set_read_timeout(Some(Duration::from_millis(100)))
+        .unwrap();
+    send(&other, vbase + 1, &gcs_heartbeat());
+    assert!(
+        recv_until(&other, 3.0, |_, m| {
+            matches!(m, MavMessage::HEARTBEAT(_)).then_some(())
+        })
+        .is_some(),
+        "the last sender is answered"
+    );
+    // Drain what was in flight, then the first client hears nothing.
+    recv_until(&udpin, 0.3, |_, _| None::<()>);
+    let mut n = 0;
+    recv_until(&udpin, 1.0, |_, _| {
+        n += 1;
+        None::<()>
+    });
+    assert_eq!(n, 0, "{n} messages still to the old peer");
+    // Vehicle 0 still sends to its own remote port from boot.
+    let v0 = UdpSocket::bind(("127.0.0.1", rbase)).unwrap();
+    v0.set_read_timeout(Some(Duration::from_millis(100)))
+        .unwrap();
+    assert_eq!(
+        recv_until(&v0, 3.0, |h, m| matches!(m, MavMessage::HEARTBEAT(_))
+            .then_some(h.system_id)),
+        Some(1)
+    );
+}
+
 #[test]
 fn binary_serves_heartbeat_mission_and_station_slots() {
     let vbase = free_base(4, 20000 + (std::process::id() % 1000) as u16 * 20);
     let sbase = free_base(3, vbase + 10);
     let child = Command::new(env!("CARGO_BIN_EXE_droneport-sim"))
-        .args([
-            "--base-port",
-            &vbase.to_string(),
-            "--station-base-port",
-            &sbase.to_string(),
-        ])
+        .args(["--vehicle-bind-port", &vbase.to_string()])
+        // Nobody listens there: heard only once we have spoken.
+        .args(["--vehicle-remote-port", &(sbase + 5).to_string()])
+        .args(["--station-base-port", &sbase.to_string()])
         .args(["--duration-s", "30", "--speedup", "2", "--px4-boot"])
         .env("RUST_LOG", "warn")
         .spawn()
@@ -82,7 +170,8 @@ fn binary_serves_heartbeat_mission_and_station_slots() {
     sock.set_read_timeout(Some(Duration::from_millis(100)))
         .unwrap();
 
-    // Vehicle 1 (sysid 2) on base + 1: it answers once we have spoken.
+    // Vehicle 1 (sysid 2) binds base + 1: `udpout` to it, as to PX4's
+    // 14580 + i, is answered once we have spoken.
     let port = vbase + 1;
     let hb = (0..50).find_map(|_| {
         send(&sock, port, &gcs_heartbeat());
@@ -177,19 +266,16 @@ fn binary_serves_heartbeat_mission_and_station_slots() {
     }
 }
 
-/// Upload (legacy first request, then INT), MISSION_START, a whole flight
-/// and the auto-disarm, over UDP at 20x.
+/// Upload (MISSION_REQUEST_INT from seq 0, as PX4 2026), MISSION_START, a
+/// whole flight and the auto-disarm, over UDP at 20x.
 #[test]
 fn binary_flies_an_uploaded_mission() {
     let vbase = free_base(4, 21000 + (std::process::id() % 1000) as u16 * 20);
     let sbase = free_base(3, vbase + 10);
     let child = Command::new(env!("CARGO_BIN_EXE_droneport-sim"))
-        .args([
-            "--base-port",
-            &vbase.to_string(),
-            "--station-base-port",
-            &sbase.to_string(),
-        ])
+        .args(["--vehicle-bind-port", &vbase.to_string()])
+        .args(["--vehicle-remote-port", &(sbase + 5).to_string()])
+        .args(["--station-base-port", &sbase.to_string()])
         .args(["--duration-s", "600", "--speedup", "20"])
         .env("RUST_LOG", "warn")
         .spawn()
@@ -274,8 +360,8 @@ fn binary_flies_an_uploaded_mission() {
     assert_eq!(ack, Some(MavMissionResult::MAV_MISSION_ACCEPTED));
     assert_eq!(
         kinds,
-        vec![false, true, true],
-        "legacy MISSION_REQUEST first"
+        vec![true, true, true],
+        "MISSION_REQUEST_INT from seq 0"
     );
 
     send(

@@ -1,8 +1,10 @@
-//! `droneport-sim`: the simulator's UDP shell. Each vehicle listens on its
-//! own port like a PX4 SITL instance's API link (base-port + i) and each
-//! station on station-base-port + j; a socket replies to the last sender and
-//! sends nothing until a client has spoken. Simulated time runs at
-//! `--speedup` times wall time; the core steps at a fixed simulated dt.
+//! `droneport-sim`: the simulator's UDP shell. Each vehicle has the ports of
+//! a PX4 SITL instance's API link: it binds vehicle-bind-port + i (14580 + i)
+//! and sends to 127.0.0.1:vehicle-remote-port + i (14540 + i) from boot,
+//! then to whoever spoke last. Each station binds station-base-port + j and
+//! sends nothing until a client has spoken, then replies to the last sender.
+//! Simulated time runs at `--speedup` times wall time; the core steps at a
+//! fixed simulated dt.
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
@@ -25,9 +27,16 @@ struct Args {
     /// Simulated seconds per wall-clock second.
     #[arg(long, default_value_t = 1.0)]
     speedup: f64,
-    /// UDP port of vehicle 0; vehicle i listens on base-port + i.
+    /// Port vehicle 0 binds; vehicle i binds vehicle-bind-port + i (PX4
+    /// SITL: 14580 + instance). 0: every vehicle binds an ephemeral port
+    /// (enough when clients `udpin` on the remote ports).
+    #[arg(long, default_value_t = 14580)]
+    vehicle_bind_port: u16,
+    /// Port vehicle 0 sends to on 127.0.0.1 from boot, until a client
+    /// speaks; vehicle i sends to vehicle-remote-port + i (PX4 SITL: 14540 +
+    /// instance, where a bridge `udpin`s).
     #[arg(long, default_value_t = 14540)]
-    base_port: u16,
+    vehicle_remote_port: u16,
     /// UDP port of station 0; station j listens on station-base-port + j.
     #[arg(long, default_value_t = 14600)]
     station_base_port: u16,
@@ -60,6 +69,8 @@ struct Args {
 struct Link {
     sock: UdpSocket,
     node: Node,
+    /// Where it sends: a vehicle's remote port from boot, then (and a
+    /// station's only then) the address that spoke last.
     peer: Option<SocketAddr>,
     seq: u8,
 }
@@ -122,23 +133,36 @@ fn main() -> Result<()> {
     }
 
     let mut links = Vec::new();
-    let nodes = (0..world.vehicles.len())
-        .map(|i| (Node::Vehicle(i), args.base_port as usize + i))
-        .chain(
-            (0..world.stations.len())
-                .map(|j| (Node::Station(j), args.station_base_port as usize + j)),
-        );
-    for (node, port) in nodes {
-        let port = u16::try_from(port).context("port out of range")?;
+    let port = |base: u16, i: usize| -> Result<u16> {
+        let p = base as usize + if base == 0 { 0 } else { i };
+        u16::try_from(p).context("port out of range")
+    };
+    let mut nodes = Vec::new();
+    for i in 0..world.vehicles.len() {
+        let remote = SocketAddr::from(([127, 0, 0, 1], port(args.vehicle_remote_port, i)?));
+        nodes.push((
+            Node::Vehicle(i),
+            port(args.vehicle_bind_port, i)?,
+            Some(remote),
+        ));
+    }
+    for j in 0..world.stations.len() {
+        nodes.push((Node::Station(j), port(args.station_base_port, j)?, None));
+    }
+    for (node, port, remote) in nodes {
         let addr = format!("{}:{port}", args.bind);
         let sock = UdpSocket::bind(&addr).with_context(|| format!("binding {addr}"))?;
         sock.set_nonblocking(true)?;
         let ids = world.ids(node);
-        tracing::info!(sysid = ids.0, ?node, %addr, "listening");
+        let local = sock.local_addr()?;
+        match remote {
+            Some(r) => tracing::info!(sysid = ids.0, ?node, %local, remote = %r, "listening"),
+            None => tracing::info!(sysid = ids.0, ?node, %local, "listening"),
+        }
         links.push(Link {
             sock,
             node,
-            peer: None,
+            peer: remote,
             seq: 0,
         });
     }
