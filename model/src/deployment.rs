@@ -161,7 +161,8 @@ impl Default for SwapTimeoutsConfig {
 #[serde(deny_unknown_fields)]
 pub struct VehicleConfig {
     pub sysid: u8,
-    /// How the bridge reaches it (e.g. `udpout:127.0.0.1:14540`).
+    /// How the bridge reaches it (e.g. `udpin:127.0.0.1:14540`, where PX4
+    /// SITL instance 0 sends from boot).
     pub endpoint: String,
     pub speed_mps: f64,
     pub max_flight_time_s: f64,
@@ -345,9 +346,12 @@ impl Deployment {
         Ok(())
     }
 
-    /// The deployment that flies a geodetic scenario's fleet: vehicle i at
-    /// `udpout:127.0.0.1:{vehicle_port + i}`, station j at `station_port + j`
-    /// (the simulator's layout).
+    /// The deployment that flies a geodetic scenario's fleet: vehicle i
+    /// `udpin:127.0.0.1:{vehicle_port + i}` (PX4 SITL's API link sends to
+    /// 14540 + i from boot and answers the last sender; so does the
+    /// simulator with `--vehicle-remote-port vehicle_port`), station j
+    /// `udpout:127.0.0.1:{station_port + j}` (a station answers once
+    /// spoken to).
     pub fn for_scenario(
         scn: &Scenario,
         vehicle_port: u16,
@@ -374,7 +378,7 @@ impl Deployment {
                 .enumerate()
                 .map(|(i, u)| VehicleConfig {
                     sysid: u.id,
-                    endpoint: format!("udpout:127.0.0.1:{}", vehicle_port as usize + i),
+                    endpoint: format!("udpin:127.0.0.1:{}", vehicle_port as usize + i),
                     speed_mps: u.speed_mps,
                     max_flight_time_s: u.max_flight_time_s,
                     climb_mps: u.vertical.map(|r| r.climb_mps),
@@ -597,6 +601,9 @@ waypoints = [[49.721, 13.361, 20.0]]
         let scn = crate::scenario::load(&path).unwrap();
         let d = Deployment::for_scenario(&scn, 14540, 14600).unwrap();
         let (a, b) = (&d.vehicles[0], &d.vehicles[1]);
+        // PX4's API link: the bridge binds 14540 + i; stations are spoken to.
+        assert_eq!(a.endpoint, "udpin:127.0.0.1:14540");
+        assert_eq!(b.endpoint, "udpin:127.0.0.1:14541");
         assert_eq!((a.climb_mps, a.descent_mps), (Some(2.5), Some(1.25)));
         assert_eq!(a.rtl_return_alt_m, 35.0);
         assert_eq!((b.vertical(), b.rtl_return_alt_m), (None, 60.0));

@@ -515,7 +515,9 @@ mod tests {
         assert!(predicted < 0.95 && predicted > 0.5, "{predicted}");
         let mut s = w.vehicles[&1];
         s.mission_seq = 5;
-        s.soc = (predicted - 0.01) as f32;
+        // (Half a report step below the prediction: a whole step would sit
+        // on the threshold, where f32 rounding decides.)
+        s.soc = (predicted - 0.005) as f32;
         w.update_vehicle(&s);
         assert_eq!(w.replan_reason(&d, Some(&snap)), None);
         // Below the plan's prediction by more than replan_soc_delta.
@@ -697,6 +699,8 @@ mod tests {
             (v.speed_mps, 45.0)
         );
         // A deployment without rates and a vehicle with half of them: none.
+        d.vehicles[1].climb_mps = None;
+        d.vehicles[1].descent_mps = None;
         let flat = &d.vehicles[1];
         let mut half = VehicleState::unknown(flat.sysid);
         half.mpc_z_v_auto_up = 3.0;
@@ -733,8 +737,9 @@ mod tests {
         // The others fly the deployment's values still.
         assert_eq!(
             (other.speed_mps, other.vertical),
-            (d.vehicles[1].speed_mps, None)
+            (d.vehicles[1].speed_mps, d.vehicles[1].vertical())
         );
+        assert!(other.vertical.is_some(), "the survey's PX4-like rates");
         assert_eq!(other.rtl_return_alt_m, 60.0);
     }
 

@@ -31,6 +31,12 @@ pub struct SurveyParams {
     pub spacing_m: f64,
     pub altitude_m: f64,
     pub speed_mps: f64,
+    /// Vertical rates of every UAV, m/s (FORMAT.md's `climb_mps` /
+    /// `descent_mps`); PX4-like by default (take-off 1.5, descent 1.0, as
+    /// `park-px4.toml`), since PX4 takes off and lands vertically and the
+    /// plan must budget it. `None` (both): the model's 3-D rule.
+    pub climb_mps: Option<f64>,
+    pub descent_mps: Option<f64>,
     pub max_flight_time_s: f64,
     pub soc: f64,
     pub batteries: u32,
@@ -52,6 +58,8 @@ impl Default for SurveyParams {
             spacing_m: 25.0,
             altitude_m: 50.0,
             speed_mps: 5.0,
+            climb_mps: Some(1.5),
+            descent_mps: Some(1.0),
             max_flight_time_s: 600.0,
             soc: 1.0,
             batteries: 4,
@@ -111,6 +119,8 @@ pub fn survey(p: &SurveyParams) -> Result<Generated, String> {
         uavs.push(UavEntry {
             id: i as i64 + 1,
             speed_mps: p.speed_mps,
+            climb_mps: p.climb_mps,
+            descent_mps: p.descent_mps,
             max_flight_time_s: p.max_flight_time_s,
             soc: p.soc,
             position: vec![start[0], start[1], 0.0],

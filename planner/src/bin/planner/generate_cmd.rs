@@ -25,7 +25,8 @@ pub struct DeploymentArgs {
     /// Geodetic scenario (default: the built-in survey).
     #[arg(long)]
     scenario: Option<PathBuf>,
-    /// UDP port of the first vehicle (PX4 SITL's API link: 14540 + instance).
+    /// UDP port the bridge binds for the first vehicle (`udpin`; PX4 SITL's
+    /// API link sends to 14540 + instance).
     #[arg(long, default_value_t = 14540)]
     vehicle_port: u16,
     /// UDP port of the first station.
