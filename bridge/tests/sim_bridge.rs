@@ -34,7 +34,10 @@ fn bridge_publishes_simulated_fleet() {
         "droneport-sim",
         Command::new(simulator_binary())
             .args(["--speedup", "10"])
-            .args(["--base-port", &vehicle_port.to_string()])
+            // PX4 SITL's API link: it sends to the port the bridge binds
+            // (`udpin`, the deployment's endpoint); its own is ephemeral.
+            .args(["--vehicle-remote-port", &vehicle_port.to_string()])
+            .args(["--vehicle-bind-port", "0"])
             .args(["--station-base-port", &station_port.to_string()])
             .env("RUST_LOG", "warn")
             .stdout(Stdio::null())
@@ -94,12 +97,19 @@ fn bridge_publishes_simulated_fleet() {
                         && v.link_ok == 1
                         && usize::from(v.mission_count) == n
                         && v.home().is_some()
-                        // The survey's UAVs fly without vertical rates: they
-                        // report speed, RTL altitude and battery thresholds.
-                        && ["MPC_XY_CRUISE", "RTL_RETURN_ALT", "BAT_CRIT_THR", "BAT_EMERGEN_THR"]
+                        // Every PX4 parameter the simulator reports.
+                        && [
+                            "MPC_XY_CRUISE",
+                            "MPC_TKO_SPEED",
+                            "MPC_Z_V_AUTO_UP",
+                            "MPC_Z_V_AUTO_DN",
+                            "MPC_LAND_SPEED",
+                            "RTL_RETURN_ALT",
+                            "BAT_CRIT_THR",
+                            "BAT_EMERGEN_THR",
+                        ]
                             .iter()
                             .all(|p| v.param(p).is_some())
-                        && v.param("MPC_LAND_SPEED").is_none()
                 }) && m.get(id).is_some_and(|m| m.items.len() == n)
             }) && station_ids
                 .iter()
@@ -185,12 +195,13 @@ fn bridge_publishes_simulated_fleet() {
         assert_eq!(v.mission_version, m.mission_version, "vehicle {id}");
         assert!(v.state_version > 0);
         // Home and the PX4 parameters as the simulator reports them: the
-        // survey's speed, PX4's RTL altitude and thresholds, and no vertical
-        // rates (the survey's UAVs fly without them).
+        // survey's speed and PX4-like vertical rates (climb 1.5, descent
+        // 1.0 m/s), PX4's RTL altitude and thresholds.
         let home = v.home().unwrap();
         assert!((home[0] - v.lat_deg).abs() < 1e-5 && (home[1] - v.lon_deg).abs() < 1e-5);
         assert_eq!(v.param("MPC_XY_CRUISE"), Some(5.0), "vehicle {id}");
-        assert_eq!(v.param("MPC_LAND_SPEED"), None);
+        assert_eq!(v.param("MPC_TKO_SPEED"), Some(1.5));
+        assert_eq!(v.param("MPC_LAND_SPEED"), Some(1.0));
         assert_eq!(v.param("RTL_RETURN_ALT"), Some(60.0));
         assert_eq!(v.param("BAT_CRIT_THR"), Some(0.07));
         // The survey's vehicles start at their home inside the local frame.

@@ -62,6 +62,10 @@ safety_margin_s = 10.0
 id = 1
 speed_mps = 5.0
 max_flight_time_s = 150.0
+# PX4-like: the simulator takes off and lands vertically (PX4's 1.5 / 0.7
+# m/s without rates of the UAV's own), so the plan budgets it.
+climb_mps = 1.5
+descent_mps = 1.0
 soc = 1.0
 position = [{}, {}, 0.0]
 mission = "uav1.waypoints"
@@ -148,7 +152,13 @@ fn run(power_cycle: bool, port_offset: u16, with_plan: bool) {
             .arg("--scenario")
             .arg(&scenario_path)
             .args(["--speedup", SPEEDUP])
-            .args(["--base-port", &vehicle_port.to_string()])
+            // PX4 SITL's API link: it sends to the port the bridge binds
+            // (`udpin`, the deployment's endpoint); its own is ephemeral.
+            .args(["--vehicle-remote-port", &vehicle_port.to_string()])
+            .args(["--vehicle-bind-port", "0"])
+            // The bridge's heartbeat is ONBOARD_CONTROLLER, which PX4 does
+            // not count as a GCS: it could not arm. Until it sends GCS.
+            .arg("--no-gcs-required")
             .args(["--station-base-port", &station_port.to_string()])
             .args(power_cycle.then_some("--power-cycle"))
             .env("RUST_LOG", "warn")

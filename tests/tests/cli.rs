@@ -219,7 +219,7 @@ fn committed_deployment_is_the_generated_one_and_loads() {
     );
     let d = planner::live::Deployment::load(&committed).unwrap();
     assert_eq!(d.vehicles.len(), 4);
-    assert_eq!(d.vehicles[0].endpoint, "udpout:127.0.0.1:14540");
+    assert_eq!(d.vehicles[0].endpoint, "udpin:127.0.0.1:14540");
     assert_eq!(d.stations.len(), 3);
     // A scenario in the local frame has no deployment.
     let local = droneport_tests::shared_dir().join("scenarios/park-paper/park-paper.toml");
