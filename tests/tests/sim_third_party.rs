@@ -75,7 +75,10 @@ impl Sim {
                 .arg("--scenario")
                 .arg(&scenario)
                 .args(["--speedup", &SPEEDUP.to_string()])
-                .args(["--base-port", &port.to_string()])
+                // The peers `udpout` to the vehicle's bind port (PX4's
+                // 14580 + i); the port it sends to from boot is free.
+                .args(["--vehicle-bind-port", &port.to_string()])
+                .args(["--vehicle-remote-port", &free_udp_port().to_string()])
                 .args(["--station-base-port", &free_udp_port().to_string()])
                 // Ends by itself (simulated seconds) should the guard not run.
                 .args(["--duration-s", "1200"])
@@ -250,8 +253,8 @@ fn check_flight(s: &Value, ctx: &str, items: u64, max_alt_m: f64) {
     assert_eq!(current.last(), Some(&(items - 1)), "{ctx}");
     assert_eq!(
         seqs(s, "/progress/mission_current_after_disarm", ctx).last(),
-        Some(&0),
-        "PX4 resets the current item on disarm\n{ctx}"
+        Some(&(items - 1)),
+        "PX4 2026 keeps the current item on disarm\n{ctx}"
     );
     assert_eq!(s["progress"]["complete_state_seen"], true, "{ctx}");
 
@@ -331,10 +334,9 @@ fn pymavlink_flies_a_mission_on_the_simulator() {
         .map(|r| r.as_str().unwrap())
         .collect();
     assert_eq!(reqs.len(), 6, "{ctx}");
-    assert_eq!(reqs[0], "MISSION_REQUEST", "{ctx}");
     assert!(
-        reqs[1..].iter().all(|r| *r == "MISSION_REQUEST_INT"),
-        "{ctx}"
+        reqs.iter().all(|r| *r == "MISSION_REQUEST_INT"),
+        "PX4 2026: MISSION_REQUEST_INT from seq 0\n{ctx}"
     );
     // The DO_CHANGE_SPEED (seq 2) takes no time: reached with its waypoint.
     let reached = s["position"]["reached_sim_s"].as_array().unwrap();
