@@ -156,8 +156,8 @@ fn run(power_cycle: bool, port_offset: u16, with_plan: bool) {
             // (`udpin`, the deployment's endpoint); its own is ephemeral.
             .args(["--vehicle-remote-port", &vehicle_port.to_string()])
             .args(["--vehicle-bind-port", "0"])
-            // The bridge's heartbeat is ONBOARD_CONTROLLER, which PX4 does
-            // not count as a GCS: it could not arm. Until it sends GCS.
+            // At 8x the bridge's 1 Hz GCS heartbeat is 8 simulated seconds
+            // apart, too close to PX4's 10 s data-link-loss check.
             .arg("--no-gcs-required")
             .args(["--station-base-port", &station_port.to_string()])
             .args(power_cycle.then_some("--power-cycle"))

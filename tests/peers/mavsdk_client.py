@@ -39,7 +39,8 @@ from mavsdk.plugins.mavlink_direct import MavlinkDirect, MavlinkMessage
 from mavsdk.plugins.mission_raw import MissionItem, MissionRaw, MissionRawResult
 from mavsdk.plugins.telemetry import FlightMode, LandedState, Telemetry
 from mavsdk.vehicle import Vehicle
-from peer_common import MODE_HOLD, MODE_MISSION, Failure, f32, ground_m, offset, same_float
+from peer_common import (MODE_HOLD, MODE_MISSION, Failure, f32, ground_m, model_flight_s,
+                         offset, same_float)
 
 ARMED = 128  # MAV_MODE_FLAG_SAFETY_ARMED
 FRAME_MISSION = 2
@@ -88,10 +89,11 @@ class Observed:
 RTL_RETURN_ALT_M = 60.0
 
 
-def build_mission(home_lat, home_lon, alt):
+def build_mission(home_lat, home_lon, alt, speed, climb, descent):
     """Take-off over home, three waypoints (the middle one 10 m higher),
     RETURN_TO_LAUNCH (frame MISSION, as PX4 wants). Returns (items,
-    positional targets (lat, lon, rel alt), path length in metres)."""
+    positional targets (lat, lon, rel alt), path length in metres, flight
+    time in seconds as the planning model budgets it)."""
     nan = float("nan")
     pts = [
         offset(home_lat, home_lon, 0.0, 50.0) + (alt,),
@@ -121,12 +123,11 @@ def build_mission(home_lat, home_lon, alt):
     # model) flies it: straight up to the return altitude (60 m above home,
     # never down), back over home at it, descent; all at one speed.
     ret = max(pts[-1][2], RTL_RETURN_ALT_M)
-    legs = [(home_lat, home_lon, alt)] + pts + [(pts[-1][0], pts[-1][1], ret),
-                                              (home_lat, home_lon, ret)]
-    length = alt + ret
-    for a, b in zip(legs, legs[1:]):
-        length += math.hypot(ground_m(a[0], a[1], b[0], b[1]), b[2] - a[2])
-    return items, targets, length
+    legs = ([(home_lat, home_lon, 0.0), (home_lat, home_lon, alt)] + pts
+            + [(pts[-1][0], pts[-1][1], ret), (home_lat, home_lon, ret), (home_lat, home_lon, 0.0)])
+    length = sum(math.hypot(ground_m(a[0], a[1], b[0], b[1]), b[2] - a[2])
+                 for a, b in zip(legs, legs[1:]))
+    return items, targets, length, model_flight_s(legs, speed, climb, descent)
 
 
 def compare(sent, got):
@@ -318,9 +319,11 @@ class Client:
                           "disarmed, on ground")
 
         # ----------------------------------------------------- mission
-        items, targets, length = build_mission(home.latitude_deg, home.longitude_deg, a.alt)
+        items, targets, length, flight_s = build_mission(
+            home.latitude_deg, home.longitude_deg, a.alt, a.speed, a.climb, a.descent)
         n = len(items)
-        out["mission"] = {"items": n, "path_m": round(length, 3)}
+        out["mission"] = {"items": n, "path_m": round(length, 3),
+                          "model_flight_s": round(flight_s, 3)}
         (r,) = self.call("MissionRaw.upload_mission",
                          lambda cb: mr.upload_mission_async(items, lambda res, ud: cb(res)))
         out["mission"]["upload"] = r.name
@@ -450,8 +453,9 @@ class Client:
         if any(s not in range(n) for s in flight) or any(s not in flight for s in nav):
             raise Failure(f"MISSION_CURRENT went {flight}: expected increasing seqs of "
                           f"0..{n - 1} with every positional item {nav}")
-        if not after or after[-1] != 0:
-            raise Failure(f"MISSION_CURRENT after disarm {after}: PX4 resets it to 0")
+        if after:
+            raise Failure(f"MISSION_CURRENT went back after the flight {after}: "
+                          "PX4 (2026) keeps the current item on disarm")
         if ids != [mission_id]:
             raise Failure(f"MISSION_CURRENT mission_id changed in flight: {ids}")
         if not out["progress"]["complete_state_seen"]:
@@ -515,6 +519,9 @@ def main():
     ap.add_argument("--speedup", type=float, default=1.0,
                     help="the simulator's --speedup (sets our extra heartbeat rate)")
     ap.add_argument("--alt", type=float, default=25.0, help="mission altitude, m above home")
+    ap.add_argument("--speed", type=float, default=8.0, help="the vehicle's speed, m/s")
+    ap.add_argument("--climb", type=float, default=2.0, help="the vehicle's climb rate, m/s")
+    ap.add_argument("--descent", type=float, default=1.0, help="the vehicle's descent rate, m/s")
     ap.add_argument("--timeout", type=float, default=10.0,
                     help="wall seconds for connecting, each transfer and command")
     ap.add_argument("--flight-timeout", type=float, default=60.0,

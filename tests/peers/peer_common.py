@@ -38,3 +38,16 @@ def same_float(a, b):
     if math.isnan(a) or math.isnan(b):
         return math.isnan(a) and math.isnan(b)
     return a == b
+
+
+def model_flight_s(legs, speed, climb, descent):
+    """Seconds to fly `legs` ((lat, lon, rel alt) points, one after another)
+    as FORMAT.md's model with vertical rates flies a mission: every leg a
+    straight line with each axis capped (horizontal at `speed`, rising at
+    `climb`, sinking at `descent`), so the slowest axis decides. Written
+    from FORMAT.md here, not taken from the Rust model."""
+    total = 0.0
+    for a, b in zip(legs, legs[1:]):
+        h, dz = ground_m(a[0], a[1], b[0], b[1]), b[2] - a[2]
+        total += max(h / speed, dz / climb if dz > 0 else -dz / descent)
+    return total

@@ -30,7 +30,8 @@ import time
 os.environ["MAVLINK20"] = "1"  # before the dialect is loaded: speak MAVLink 2
 
 from pymavlink import mavutil  # noqa: E402
-from peer_common import MODE_HOLD, MODE_MISSION, Failure, f32, ground_m, offset, same_float
+from peer_common import (MODE_HOLD, MODE_MISSION, Failure, f32, ground_m, model_flight_s,
+                         offset, same_float)
 
 mavutil.set_dialect("common")
 mavlink = mavutil.mavlink
@@ -301,10 +302,11 @@ class Link:
         return got
 
 
-def build_mission(home_lat, home_lon, alt):
+def build_mission(home_lat, home_lon, alt, speed, climb, descent):
     """Take-off over home, three waypoints (one higher), a DO_CHANGE_SPEED,
-    and a landing at home. Returns (items, positional targets (lat, lon, rel
-    alt), path length in metres)."""
+    back over home and a landing there. Returns (items, positional targets
+    (lat, lon, rel alt), path length in metres, flight time in seconds as
+    the planning model budgets it at `speed` with the vertical rates)."""
     nan = float("nan")
     relative = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
     pts = [
@@ -342,22 +344,24 @@ def build_mission(home_lat, home_lon, alt):
              e7(pts[1][0]), e7(pts[1][1]), pts[1][2]),
         item(mavlink.MAV_CMD_NAV_WAYPOINT, relative, [0.0, 2.0, 0.0, 45.0],
              e7(pts[2][0]), e7(pts[2][1]), pts[2][2]),
+        item(mavlink.MAV_CMD_NAV_WAYPOINT, relative, [0.0, 2.0, 0.0, nan],
+             e7(home_lat), e7(home_lon), alt),
         item(mavlink.MAV_CMD_NAV_LAND, relative, [0.0, 0.0, 0.0, nan],
              e7(home_lat), e7(home_lon), 0.0),
     ]
     for i, it in enumerate(items):
         it["seq"] = i
     items[0]["current"] = 1
-    targets = [(home_lat, home_lon, alt)] + pts + [(home_lat, home_lon, 0.0)]
-    # Vertical take-off, straight 3-D legs, the NAV_LAND item a straight
-    # leg to its point on the ground as the planner's model flies it for a
-    # vehicle without vertical rates: all at one speed (DO_CHANGE_SPEED
-    # sets the vehicle's own 8 m/s).
-    length = alt
-    legs = [targets[0]] + pts + [(home_lat, home_lon, 0.0)]
-    for a, b in zip(legs, legs[1:]):
-        length += math.hypot(ground_m(a[0], a[1], b[0], b[1]), b[2] - a[2])
-    return items, targets, length
+    over_home = (home_lat, home_lon, alt)
+    targets = [over_home] + pts + [over_home, (home_lat, home_lon, 0.0)]
+    # The model of FORMAT.md with vertical rates: a vertical take-off, then
+    # every leg a straight line with each axis capped (horizontal at
+    # `speed`, rising at `climb`, sinking at `descent`); the landing is
+    # straight down. DO_CHANGE_SPEED sets the vehicle's own speed again.
+    legs = [(home_lat, home_lon, 0.0), over_home] + pts + [over_home, (home_lat, home_lon, 0.0)]
+    length = sum(math.hypot(ground_m(a[0], a[1], b[0], b[1]), b[2] - a[2])
+                 for a, b in zip(legs, legs[1:]))
+    return items, targets, length, model_flight_s(legs, speed, climb, descent)
 
 
 def compare(sent, got):
@@ -398,10 +402,11 @@ def run(args, out):
     home_lat, home_lon, home_amsl = link.home
     out["home"] = [home_lat, home_lon, home_amsl]
 
-    items, targets, length = build_mission(home_lat, home_lon, args.alt)
+    items, targets, length, flight_s = build_mission(
+        home_lat, home_lon, args.alt, args.speed, args.climb, args.descent)
     kinds = link.upload(items)
     out["mission"] = {"items": len(items), "path_m": round(length, 3),
-                      "upload_requests": kinds}
+                      "model_flight_s": round(flight_s, 3), "upload_requests": kinds}
     got = link.download()
     diffs = compare(items, got)
     out["mission"]["download_equal"] = not diffs
@@ -470,7 +475,7 @@ def run(args, out):
     after = []
     for i, s in enumerate(current_seqs):
         if flight_seqs and s < flight_seqs[-1]:
-            after = current_seqs[i:]  # the reset to 0 on disarm
+            after = current_seqs[i:]  # a reset (PX4 before 2026 reset to 0 on disarm)
             break
         if not flight_seqs or s != flight_seqs[-1]:
             flight_seqs.append(s)
@@ -491,8 +496,9 @@ def run(args, out):
             or any(s not in flight_seqs for s in nav)):
         raise Failure(f"MISSION_CURRENT went {flight_seqs}: expected increasing seqs "
                       f"of 0..{n - 1} with every positional item {nav}")
-    if not after or after[-1] != 0:
-        raise Failure(f"MISSION_CURRENT after disarm {after}: PX4 resets it to 0")
+    if after:
+        raise Failure(f"MISSION_CURRENT went back after the flight {after}: "
+                      "PX4 (2026) keeps the current item on disarm")
 
     # ------------------------------------------------------------ position
     pos = link.positions[pos_start:]
@@ -548,6 +554,9 @@ def main():
     ap.add_argument("--speedup", type=float, default=1.0,
                     help="the simulator's --speedup (sets our heartbeat rate)")
     ap.add_argument("--alt", type=float, default=20.0, help="mission altitude, m above home")
+    ap.add_argument("--speed", type=float, default=8.0, help="the vehicle's speed, m/s")
+    ap.add_argument("--climb", type=float, default=2.0, help="the vehicle's climb rate, m/s")
+    ap.add_argument("--descent", type=float, default=1.0, help="the vehicle's descent rate, m/s")
     ap.add_argument("--timeout", type=float, default=10.0,
                     help="wall seconds for connecting, each transfer and command")
     ap.add_argument("--flight-timeout", type=float, default=60.0,

@@ -6,8 +6,8 @@
 //! Each peer checks what it saw and prints a JSON summary; the tests here
 //! check the summary against what the scenario implies: heartbeat rate in
 //! simulated time, the PX4 mission-protocol details, every item reached,
-//! the flight time (path / speed) and the battery drain (flight time / max
-//! flight time).
+//! the flight time (as the model budgets it, vertical rates included) and
+//! the battery drain (flight time / max flight time).
 
 use std::net::UdpSocket;
 use std::path::{Path, PathBuf};
@@ -20,6 +20,9 @@ use serde_json::Value;
 /// Simulated seconds per wall second: a ~35 s mission in ~4.5 s.
 const SPEEDUP: f64 = 8.0;
 const SPEED_MPS: f64 = 8.0;
+/// The UAV's vertical rates (the simulator flies them, PX4-like).
+const CLIMB_MPS: f64 = 2.0;
+const DESCENT_MPS: f64 = 1.0;
 const MAX_FLIGHT_TIME_S: f64 = 300.0;
 const SOC: f64 = 0.9;
 const ORIGIN: [f64; 3] = [49.720_683_9, 13.368_098_9, 350.0];
@@ -51,6 +54,7 @@ fn write_scenario(dir: &Path) -> PathBuf {
          origin = [{lat}, {lon}, {alt}]\n\n\
          [planner]\nmin_soc = 0.2\nsafety_margin_s = 0.0\n\n\
          [[uav]]\nid = 1\nspeed_mps = {SPEED_MPS}\nmax_flight_time_s = {MAX_FLIGHT_TIME_S}\n\
+         climb_mps = {CLIMB_MPS}\ndescent_mps = {DESCENT_MPS}\n\
          soc = {SOC}\nposition = [{lat}, {lon}, 0.0]\n\
          waypoints = [[49.7210, 13.3685, 20.0]]\n"
     );
@@ -205,6 +209,12 @@ fn common_args(sim: &Sim, alt: f64) -> Vec<String> {
         &SPEEDUP.to_string(),
         "--alt",
         &alt.to_string(),
+        "--speed",
+        &SPEED_MPS.to_string(),
+        "--climb",
+        &CLIMB_MPS.to_string(),
+        "--descent",
+        &DESCENT_MPS.to_string(),
         "--timeout",
         "10",
         "--flight-timeout",
@@ -217,9 +227,9 @@ fn common_args(sim: &Sim, alt: f64) -> Vec<String> {
 
 /// What both peers saw, checked against the scenario: the heartbeat at 1 Hz
 /// of simulated time, every item reached in order, MISSION_CURRENT rising
-/// through every positional item then reset to 0 on disarm, the flight
-/// through every target to a landing at home, its duration (path / speed)
-/// and the battery drain (duration / max flight time).
+/// through every positional item and kept on disarm (PX4 2026), the flight
+/// through every target to a landing at home, its duration (the model's,
+/// with vertical rates) and the battery drain (duration / max flight time).
 fn check_flight(s: &Value, ctx: &str, items: u64, max_alt_m: f64) {
     assert_eq!(s["ok"], true, "{ctx}");
     assert_eq!(s["mission"]["items"], items, "{ctx}");
@@ -251,9 +261,8 @@ fn check_flight(s: &Value, ctx: &str, items: u64, max_alt_m: f64) {
     assert!(current.windows(2).all(|w| w[0] < w[1]), "{ctx}");
     assert_eq!(current.first(), Some(&0), "{ctx}");
     assert_eq!(current.last(), Some(&(items - 1)), "{ctx}");
-    assert_eq!(
-        seqs(s, "/progress/mission_current_after_disarm", ctx).last(),
-        Some(&(items - 1)),
+    assert!(
+        seqs(s, "/progress/mission_current_after_disarm", ctx).is_empty(),
         "PX4 2026 keeps the current item on disarm\n{ctx}"
     );
     assert_eq!(s["progress"]["complete_state_seen"], true, "{ctx}");
@@ -278,17 +287,21 @@ fn check_flight(s: &Value, ctx: &str, items: u64, max_alt_m: f64) {
         num(s, "/position/final_rel_alt_m", ctx).abs() < 0.05,
         "{ctx}"
     );
-    let path = num(s, "/mission/path_m", ctx);
     let airborne = num(s, "/position/airborne_sim_s", ctx);
-    let expected = path / SPEED_MPS;
+    let expected = num(s, "/mission/model_flight_s", ctx);
     assert!(
         (airborne - expected).abs() < 0.1 + 0.005 * expected,
-        "airborne {airborne} s of simulated time, {path} m at {SPEED_MPS} m/s is {expected} s\n{ctx}"
+        "airborne {airborne} s of simulated time, the model budgets {expected} s\n{ctx}"
     );
 
     let start = num(s, "/battery/start_pct", ctx);
     let end = num(s, "/battery/end_pct", ctx);
-    assert_eq!(start, (SOC * 100.0).round(), "{ctx}");
+    // Whole percent, floored as PX4 reports it, after the armed seconds
+    // before take-off (the battery drains with armed time).
+    assert!(
+        (0.0..=1.0).contains(&(SOC * 100.0 - start)),
+        "battery at take-off {start} %, SoC {SOC}\n{ctx}"
+    );
     let drop = 100.0 * airborne / MAX_FLIGHT_TIME_S;
     assert!(
         (start - end - drop).abs() <= 1.0,
@@ -299,7 +312,8 @@ fn check_flight(s: &Value, ctx: &str, items: u64, max_alt_m: f64) {
 }
 
 /// pymavlink as the ground station: a take-off, three waypoints, a
-/// DO_CHANGE_SPEED and a NAV_LAND at home; ARM_DISARM then MISSION_START.
+/// DO_CHANGE_SPEED, back over home and a NAV_LAND there; ARM_DISARM then
+/// MISSION_START.
 #[test]
 fn pymavlink_flies_a_mission_on_the_simulator() {
     let dir = tempfile::tempdir().unwrap();
@@ -315,7 +329,7 @@ fn pymavlink_flies_a_mission_on_the_simulator() {
     assert_eq!(run.code, Some(0), "{ctx}");
     assert_eq!(s["client"], "pymavlink", "{ctx}");
     // The highest waypoint is 10 m above the take-off altitude.
-    check_flight(s, ctx, 6, alt + 10.0);
+    check_flight(s, ctx, 7, alt + 10.0);
     // Every frame MAVLink 2, a quadrotor PX4, and PX4's fresh-link upload:
     // the legacy MISSION_REQUEST first, MISSION_REQUEST_INT after.
     assert_eq!(s["heartbeat"]["non_mavlink2_frames"], 0, "{ctx}");
@@ -333,7 +347,7 @@ fn pymavlink_flies_a_mission_on_the_simulator() {
         .iter()
         .map(|r| r.as_str().unwrap())
         .collect();
-    assert_eq!(reqs.len(), 6, "{ctx}");
+    assert_eq!(reqs.len(), 7, "{ctx}");
     assert!(
         reqs.iter().all(|r| *r == "MISSION_REQUEST_INT"),
         "PX4 2026: MISSION_REQUEST_INT from seq 0\n{ctx}"

@@ -78,11 +78,6 @@ const SWAP_JUMP: f32 = 0.05;
 const ON_GROUND: u8 = 1;
 /// Above this speedup the simulator does not require a GCS heartbeat.
 const GCS_SPEEDUP_LIMIT: f64 = 4.0;
-/// Whether the bridge's HEARTBEAT is of type MAV_TYPE_GCS, the only one PX4
-/// (and the simulator) count as a ground station to arm. The bridge still
-/// sends ONBOARD_CONTROLLER: set true when it sends GCS (issue 8, bridge
-/// side), and the GCS check applies again up to [`GCS_SPEEDUP_LIMIT`].
-const BRIDGE_SENDS_GCS_HEARTBEAT: bool = false;
 
 pub fn run(a: DemoArgs) -> anyhow::Result<Outcome> {
     let started = Instant::now();
@@ -188,12 +183,10 @@ fn run_in(
                 .arg("0")
                 .arg("--station-base-port")
                 .arg(station_port.to_string());
-            if a.speedup > GCS_SPEEDUP_LIMIT || !BRIDGE_SENDS_GCS_HEARTBEAT {
+            if a.speedup > GCS_SPEEDUP_LIMIT {
                 // Above the limit the bridge's 1 Hz GCS heartbeat is seconds
                 // of simulated time apart: PX4's 10 s data-link-loss
-                // failsafe would fire. And a bridge whose heartbeat is not
-                // of type GCS does not count as a ground station for PX4
-                // (nor the simulator): it could not arm at all.
+                // failsafe would fire.
                 sim.arg("--no-gcs-required");
             }
             children.spawn("sim", sim, &log_path("sim"))?;

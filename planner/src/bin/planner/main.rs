@@ -54,6 +54,13 @@ pub enum Outcome {
 }
 
 fn main() -> ExitCode {
+    // A closed pipe (`planner plan | head`) ends the process quietly, as
+    // with any Unix tool, instead of a panic in `print!`.
+    // SAFETY: restoring the default disposition of SIGPIPE at start-up,
+    // before any thread exists.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
