@@ -398,3 +398,39 @@ fn binary_flies_an_uploaded_mission() {
     assert_eq!(reached, vec![0, 1, 2]);
     assert!(disarmed_on_ground.is_some(), "auto-disarmed after landing");
 }
+
+/// `--stations-only` (beside real PX4 SITL): the stations answer, no
+/// vehicle port is bound.
+#[test]
+fn stations_only_runs_the_stations_without_vehicles() {
+    let vbase = free_base(4, 23000 + (std::process::id() % 1000) as u16 * 20);
+    let sbase = free_base(3, vbase + 10);
+    let child = Command::new(env!("CARGO_BIN_EXE_droneport-sim"))
+        .args(["--vehicle-bind-port", &vbase.to_string()])
+        .args(["--station-base-port", &sbase.to_string()])
+        .args(["--duration-s", "20", "--stations-only"])
+        .env("RUST_LOG", "warn")
+        .spawn()
+        .expect("spawn droneport-sim");
+    let _guard = Kill(child);
+    let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
+    sock.set_read_timeout(Some(Duration::from_millis(100)))
+        .unwrap();
+    let station = (0..50).find_map(|_| {
+        send(&sock, sbase, &gcs_heartbeat());
+        recv_until(&sock, 0.2, |h, m| match m {
+            MavMessage::HEARTBEAT(_) => Some(h.system_id),
+            _ => None,
+        })
+    });
+    assert_eq!(station, Some(201), "station 201 answers on its port");
+    // The vehicles' ports are free: nothing simulated binds them.
+    for i in 0..4 {
+        assert!(
+            UdpSocket::bind(("127.0.0.1", vbase + i)).is_ok(),
+            "vehicle port {} bound",
+            vbase + i
+        );
+    }
+}
+

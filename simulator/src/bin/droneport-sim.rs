@@ -63,6 +63,11 @@ struct Args {
     /// Do not require a GCS heartbeat to arm (and no data-link-loss failsafe).
     #[arg(long)]
     no_gcs_required: bool,
+    /// Simulate only the scenario's stations (beside real PX4 SITL
+    /// vehicles): their slots and batteries are reported, but a swap needs
+    /// a simulated vehicle on the pad, so a real one's pack is not changed.
+    #[arg(long)]
+    stations_only: bool,
 }
 
 /// One UDP endpoint of a simulated system.
@@ -123,6 +128,9 @@ fn main() -> Result<()> {
         ..WorldConfig::default()
     };
     let mut world = World::from_scenario(&scenario, config);
+    if args.stations_only {
+        world.vehicles.clear();
+    }
     for v in &mut world.vehicles {
         if args.no_gcs_required {
             v.config.require_gcs = false;
