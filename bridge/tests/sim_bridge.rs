@@ -98,16 +98,7 @@ fn bridge_publishes_simulated_fleet() {
                         && usize::from(v.mission_count) == n
                         && v.home().is_some()
                         // Every PX4 parameter the simulator reports.
-                        && [
-                            "MPC_XY_CRUISE",
-                            "MPC_TKO_SPEED",
-                            "MPC_Z_V_AUTO_UP",
-                            "MPC_Z_V_AUTO_DN",
-                            "MPC_LAND_SPEED",
-                            "RTL_RETURN_ALT",
-                            "BAT_CRIT_THR",
-                            "BAT_EMERGEN_THR",
-                        ]
+                        && shared_types::ipc::VEHICLE_PARAMS
                             .iter()
                             .all(|p| v.param(p).is_some())
                 }) && m.get(id).is_some_and(|m| m.items.len() == n)

@@ -433,4 +433,3 @@ fn stations_only_runs_the_stations_without_vehicles() {
         );
     }
 }
-

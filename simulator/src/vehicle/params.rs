@@ -65,19 +65,22 @@ impl Px4Params {
     /// (PX4 name, value) of every parameter it reports, in the order of
     /// their parameter index.
     pub fn table(&self) -> Vec<(&'static str, f32)> {
-        [
-            ("MPC_XY_CRUISE", self.mpc_xy_cruise),
-            ("MPC_TKO_SPEED", self.mpc_tko_speed),
-            ("MPC_Z_V_AUTO_UP", self.mpc_z_v_auto_up),
-            ("MPC_Z_V_AUTO_DN", self.mpc_z_v_auto_dn),
-            ("MPC_LAND_SPEED", self.mpc_land_speed),
-            ("RTL_RETURN_ALT", self.rtl_return_alt),
-            ("BAT_CRIT_THR", self.bat_crit_thr),
-            ("BAT_EMERGEN_THR", self.bat_emergen_thr),
-        ]
-        .into_iter()
-        .filter(|(_, v)| !v.is_nan())
-        .collect()
+        let values = [
+            self.mpc_xy_cruise,
+            self.mpc_tko_speed,
+            self.mpc_z_v_auto_up,
+            self.mpc_z_v_auto_dn,
+            self.mpc_land_speed,
+            self.rtl_return_alt,
+            self.bat_crit_thr,
+            self.bat_emergen_thr,
+        ];
+        // The contract's names, in its order: what the bridge reads.
+        shared_types::ipc::VEHICLE_PARAMS
+            .into_iter()
+            .zip(values)
+            .filter(|(_, v)| !v.is_nan())
+            .collect()
     }
 
     fn value(&self, index: usize) -> MavMessage {
