@@ -68,19 +68,35 @@ struct Harness {
     outcome: Option<SwapOutcome>,
 }
 
+/// The executor for a swap after `pk` of `mission` (opaque id 0x77), as
+/// the bridge takes it on for the vehicle in `view`.
+fn executor(view: &VehicleView, mission: Vec<MissionItem>, pk: u16) -> SwapExecutor {
+    SwapExecutor::new(
+        order(Some(pk)),
+        GCS,
+        view,
+        mission,
+        0x77,
+        model(),
+        SwapTimeouts::default(),
+    )
+    .expect("accepted")
+}
+
 impl Harness {
     fn new(view: VehicleView) -> Self {
-        let ex = SwapExecutor::new(
-            order(Some(3)),
-            GCS,
-            &view,
-            mission(),
-            0x77,
-            model(),
-            SwapTimeouts::default(),
-        )
-        .expect("accepted");
+        let ex = executor(&view, mission(), 3);
         Self::with(view, ex, 3)
+    }
+
+    /// Armed in Mission mode, in the air, flying to `seq`: how PX4 looks
+    /// once MISSION_START took it off the pad.
+    fn taken_off(&mut self, seq: u16) {
+        self.view.armed = true;
+        self.view.custom_mode = MISSION_MODE;
+        self.view.landed_state = LANDED_IN_AIR;
+        self.view.mission_seq = seq;
+        self.tick(500);
     }
 
     fn with(view: VehicleView, ex: SwapExecutor, pk: u16) -> Self {
@@ -570,16 +586,7 @@ fn mission_do_after_pk() -> Vec<MissionItem> {
 }
 
 fn harness_pk8(view: VehicleView) -> Harness {
-    let ex = SwapExecutor::new(
-        order(Some(8)),
-        GCS,
-        &view,
-        mission_do_after_pk(),
-        0x77,
-        model(),
-        SwapTimeouts::default(),
-    )
-    .expect("accepted");
+    let ex = executor(&view, mission_do_after_pk(), 8);
     Harness::with(view, ex, 8)
 }
 
@@ -650,26 +657,13 @@ fn camera_replay_is_fire_and_forget() {
         it.seq = i as u16;
     }
     let view = flying(5, 0.6);
-    let ex = SwapExecutor::new(
-        order(Some(5)),
-        GCS,
-        &view,
-        m,
-        0x77,
-        model(),
-        SwapTimeouts::default(),
-    )
-    .unwrap();
+    let ex = executor(&view, m, 5);
     let mut h = Harness::with(view, ex, 5);
     h.fly_to_pad_and_swap();
     h.feed(current(0, 8, 0x77));
     // The vehicle answers no command from now on, as PX4 for cameras.
     let resume_without_acks = |h: &mut Harness| {
-        h.view.armed = true;
-        h.view.custom_mode = MISSION_MODE;
-        h.view.landed_state = LANDED_IN_AIR;
-        h.view.mission_seq = 5;
-        h.tick(500);
+        h.taken_off(5);
         assert_eq!(h.ex.phase(), SwapPhase::BackToPk);
         h.tick(100); // DO_SET_HOME acknowledged
         h.fake.command_result = None;
@@ -714,19 +708,7 @@ fn resume_without_acks_pk3(h: &mut Harness) {
 #[test]
 fn px4_replays_do_items_itself() {
     let view = flying(3, 0.6);
-    let mk = |autopilot| {
-        SwapExecutor::new(
-            order(Some(3)),
-            GCS,
-            &view,
-            mission(),
-            0x77,
-            model(),
-            SwapTimeouts::default(),
-        )
-        .unwrap()
-        .with_autopilot(autopilot)
-    };
+    let mk = |autopilot| executor(&view, mission(), 3).with_autopilot(autopilot);
     assert!(mk(Some(AUTOPILOT_PX4)).replay().is_empty());
     assert_eq!(mk(Some(3)).replay().len(), 1, "ArduPilot keeps the replay");
     assert_eq!(mk(Some(0)).replay().len(), 1, "MAVSDK (generic) keeps it");
@@ -734,11 +716,7 @@ fn px4_replays_do_items_itself() {
     let mut h = Harness::with(view, mk(Some(AUTOPILOT_PX4)), 3);
     h.fly_to_pad_and_swap();
     h.feed(current(0, 6, 0x77));
-    h.view.armed = true;
-    h.view.custom_mode = MISSION_MODE;
-    h.view.landed_state = LANDED_IN_AIR;
-    h.view.mission_seq = 3;
-    h.tick(500);
+    h.taken_off(3);
     h.feed(reached(3));
     assert_eq!(h.outcome, Some(SwapOutcome::Done));
     assert_eq!(
@@ -756,25 +734,11 @@ fn px4_replays_do_items_itself() {
 #[test]
 fn restore_home_can_be_off() {
     let view = flying(3, 0.6);
-    let ex = SwapExecutor::new(
-        order(Some(3)),
-        GCS,
-        &view,
-        mission(),
-        0x77,
-        model(),
-        SwapTimeouts::default(),
-    )
-    .unwrap()
-    .with_restore_home(false);
+    let ex = executor(&view, mission(), 3).with_restore_home(false);
     let mut h = Harness::with(view, ex, 3);
     h.fly_to_pad_and_swap();
     h.feed(current(0, 6, 0x77));
-    h.view.armed = true;
-    h.view.custom_mode = MISSION_MODE;
-    h.view.landed_state = LANDED_IN_AIR;
-    h.view.mission_seq = 3;
-    h.tick(500);
+    h.taken_off(3);
     assert_eq!(h.ex.phase(), SwapPhase::BackToPk);
     h.feed(reached(3));
     assert_eq!(h.outcome, Some(SwapOutcome::Done));
