@@ -251,7 +251,8 @@ impl WorldModel {
             let mut current = s.mission_seq;
             // In the middle of a swap the vehicle is where its swap puts
             // it, not where it is: on the station's pad, resuming at the
-            // resume item (PX4 resets the current item on disarm), with
+            // resume item (never the current one: PX4 before 2026 reset it
+            // on disarm, and a power cycle still does), with
             // the station's best pack until the swap is done.
             if let Some((w, phase)) = self.swap_at_station(d, v.sysid) {
                 let st = d
