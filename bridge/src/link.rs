@@ -58,11 +58,9 @@ pub enum EndpointError {
     Serial(String, String),
 }
 
-/// Baud rates termios can set (`serial:PATH:BAUD`).
-pub const BAUD_RATES: &[u32] = &[
-    1200, 2400, 4800, 9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 576000, 921600,
-    1000000, 1500000, 2000000, 3000000,
-];
+/// Baud rates termios can set (`serial:PATH:BAUD`): the deployment's
+/// list, so that a file it accepts opens here.
+pub use droneport_model::deployment::BAUD_RATES;
 
 impl std::str::FromStr for Endpoint {
     type Err = EndpointError;

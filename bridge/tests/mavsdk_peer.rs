@@ -349,6 +349,9 @@ impl Site {
 
         let prefix = format!("droneport_{test}/");
         let config = dir.path().join("deployment.toml");
+        // A deployment has a station: this one is never there (nothing
+        // listens on its port), which the bridge tolerates.
+        let station_port = free_udp_port();
         std::fs::write(
             &config,
             format!(
@@ -357,8 +360,10 @@ impl Site {
                  [ipc]\nprefix = \"{prefix}\"\n\n\
                  [planner]\nmin_soc = 0.2\nsafety_margin_s = 30.0\n\n\
                  [[vehicle]]\nsysid = {SYSID}\nendpoint = \"udpout:127.0.0.1:{port}\"\n\
-                 speed_mps = 5.0\nmax_flight_time_s = 600.0\n",
-                ORIGIN[0], ORIGIN[1], ORIGIN[2]
+                 speed_mps = 5.0\nmax_flight_time_s = 600.0\n\n\
+                 [[station]]\nsysid = 201\nendpoint = \"udpout:127.0.0.1:{station_port}\"\n\
+                 position = [{}, {}, 0.0]\nswap_time_s = 60.0\n",
+                ORIGIN[0], ORIGIN[1], ORIGIN[2], ORIGIN[0], ORIGIN[1]
             ),
         )
         .unwrap();

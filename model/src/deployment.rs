@@ -21,7 +21,8 @@ pub struct Deployment {
     pub planner: PlannerConfig,
     #[serde(default)]
     pub bridge: BridgeConfig,
-    #[serde(rename = "vehicle")]
+    /// Defaulted so that none is reported with the other problems.
+    #[serde(rename = "vehicle", default)]
     pub vehicles: Vec<VehicleConfig>,
     #[serde(rename = "station", default)]
     pub stations: Vec<StationConfig>,
@@ -275,13 +276,165 @@ pub enum DeploymentError {
     /// Not TOML, or not the shape of a deployment.
     #[error("{path}: {message}")]
     Syntax { path: PathBuf, message: String },
-    /// A field holds a value that cannot be used.
-    #[error("{path}: {field}: {problem}")]
-    Field {
+    /// Fields hold values that cannot be used: all of them, one a line.
+    #[error("{}", problem_lines(path, problems))]
+    Invalid {
         path: PathBuf,
-        field: String,
-        problem: String,
+        problems: Vec<Problem>,
     },
+}
+
+/// One field of a deployment that cannot be used, and what it should hold.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{field}: {message}")]
+pub struct Problem {
+    /// Where, as in the file: `vehicle[2].endpoint`.
+    pub field: String,
+    /// What was expected and what was found.
+    pub message: String,
+}
+
+fn problem_lines(path: &Path, problems: &[Problem]) -> String {
+    problems
+        .iter()
+        .map(|p| format!("{}: {p}", path.display()))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+/// Baud rates termios can set (`serial:PATH:BAUD`); the bridge opens
+/// serial links with these, so the model refuses the others up front.
+pub const BAUD_RATES: &[u32] = &[
+    1200, 2400, 4800, 9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 576000, 921600,
+    1000000, 1500000, 2000000, 3000000,
+];
+
+/// What two links must not share: the same scheme and address, or the
+/// same serial device (whatever its baud rate).
+#[derive(Debug, Clone, PartialEq, Eq)]
+enum LinkKey {
+    Net {
+        scheme: String,
+        host: String,
+        port: u16,
+    },
+    Serial(String),
+}
+
+impl LinkKey {
+    /// Whether two links would fight over one socket or device: equal
+    /// keys, or two `udpin` binds on one port where one is a wildcard.
+    fn clashes(&self, other: &LinkKey) -> bool {
+        let wildcard = |h: &str| matches!(h, "0.0.0.0" | "::" | "[::]");
+        match (self, other) {
+            (
+                LinkKey::Net {
+                    scheme: a,
+                    host: ha,
+                    port: pa,
+                },
+                LinkKey::Net {
+                    scheme: b,
+                    host: hb,
+                    port: pb,
+                },
+            ) if a == "udpin" && b == "udpin" && pa == pb => {
+                ha == hb || wildcard(ha) || wildcard(hb)
+            }
+            _ => self == other,
+        }
+    }
+}
+
+/// Checks an endpoint as the bridge reads it (`udpin:`, `udpout:`,
+/// `tcpout:` HOST:PORT, `serial:PATH:BAUD`, MAVSDK's `//` allowed),
+/// short of resolving the host, which only the bridge's machine can.
+fn endpoint_key(s: &str) -> Result<LinkKey, String> {
+    const FORMS: &str =
+        "expected udpin:HOST:PORT, udpout:HOST:PORT, tcpout:HOST:PORT or serial:PATH:BAUD";
+    let t = s.trim();
+    let Some((scheme, rest)) = t.split_once(':') else {
+        return Err(format!("{FORMS}, got {s:?}"));
+    };
+    let rest = rest.strip_prefix("//").unwrap_or(rest);
+    match scheme {
+        "udpin" | "udpout" | "tcpout" => {
+            let Some((host, port)) = rest.rsplit_once(':') else {
+                return Err(format!("expected {scheme}:HOST:PORT, got {s:?}"));
+            };
+            if host.is_empty() {
+                return Err(format!("expected {scheme}:HOST:PORT, got no host in {s:?}"));
+            }
+            match port.parse::<u16>() {
+                Ok(p) if p > 0 => Ok(LinkKey::Net {
+                    scheme: scheme.to_string(),
+                    host: host.to_ascii_lowercase(),
+                    port: p,
+                }),
+                _ => Err(format!(
+                    "expected a port in 1..=65535, got {port:?} in {s:?}"
+                )),
+            }
+        }
+        "serial" => {
+            let Some((path, baud)) = rest.rsplit_once(':') else {
+                return Err(format!("expected serial:PATH:BAUD, got {s:?}"));
+            };
+            if path.is_empty() {
+                return Err(format!(
+                    "expected serial:PATH:BAUD, got no device path in {s:?}"
+                ));
+            }
+            match baud.parse::<u32>() {
+                Ok(b) if BAUD_RATES.contains(&b) => Ok(LinkKey::Serial(path.to_string())),
+                _ => Err(format!(
+                    "expected a baud rate, one of {BAUD_RATES:?}, got {baud:?} in {s:?}"
+                )),
+            }
+        }
+        _ => Err(format!("{FORMS}, got {s:?}")),
+    }
+}
+
+/// Collects every problem of a deployment instead of stopping at the first.
+#[derive(Default)]
+struct Checker {
+    problems: Vec<Problem>,
+}
+
+impl Checker {
+    fn push(&mut self, field: impl Into<String>, message: impl Into<String>) {
+        self.problems.push(Problem {
+            field: field.into(),
+            message: message.into(),
+        });
+    }
+
+    /// `ok(v)` must hold; `expected` says what it is in words.
+    fn number(&mut self, field: impl Into<String>, v: f64, expected: &str, ok: bool) {
+        if !(v.is_finite() && ok) {
+            self.push(field, format!("expected {expected}, got {v}"));
+        }
+    }
+
+    fn positive(&mut self, field: impl Into<String>, v: f64) {
+        self.number(field, v, "a finite number > 0", v > 0.0);
+    }
+
+    fn lat_lon(&mut self, field: &str, lat: f64, lon: f64) {
+        self.number(
+            format!("{field}[0]"),
+            lat,
+            "a latitude in -90..=90 degrees",
+            (-90.0..=90.0).contains(&lat),
+        );
+        self.number(
+            format!("{field}[1]"),
+            lon,
+            "a longitude in -180..=180 degrees",
+            (-180.0..=180.0).contains(&lon),
+        );
+    }
 }
 
 impl Deployment {
@@ -295,28 +448,59 @@ impl Deployment {
             path: path.to_path_buf(),
             message: e.to_string().trim_end().to_string(),
         })?;
-        d.check(path)?;
+        d.validate().map_err(|problems| DeploymentError::Invalid {
+            path: path.to_path_buf(),
+            problems,
+        })?;
         Ok(d)
     }
 
-    fn check(&self, path: &Path) -> Result<(), DeploymentError> {
-        let err = |field: String, problem: String| DeploymentError::Field {
-            path: path.to_path_buf(),
-            field,
-            problem,
-        };
-        shared_types::ipc::ServiceNames::new(&self.ipc.prefix)
-            .map_err(|e| err("ipc.prefix".into(), e.to_string()))?;
-        if self.bridge.charged_pct > 100 {
-            return Err(err(
-                "bridge.charged_pct".into(),
-                format!(
-                    "expected a percentage 0..=100, got {}",
-                    self.bridge.charged_pct
-                ),
-            ));
+    /// Every problem of the deployment at once, in file order, so one
+    /// edit fixes them all; nothing flies on a deployment with any.
+    pub fn validate(&self) -> Result<(), Vec<Problem>> {
+        let mut c = Checker::default();
+        let [lat, lon, alt] = self.origin;
+        c.lat_lon("origin", lat, lon);
+        c.number("origin[2]", alt, "a finite altitude, metres", true);
+        if let Err(e) = shared_types::ipc::ServiceNames::new(&self.ipc.prefix) {
+            c.push("ipc.prefix", e.to_string());
         }
-        let t = &self.bridge.timeouts;
+
+        let p = &self.planner;
+        c.number(
+            "planner.min_soc",
+            p.min_soc,
+            "a fraction in (0, 1)",
+            p.min_soc > 0.0 && p.min_soc < 1.0,
+        );
+        c.number(
+            "planner.safety_margin_s",
+            p.safety_margin_s,
+            "seconds >= 0",
+            p.safety_margin_s >= 0.0,
+        );
+        if let Some(v) = p.max_leg_to_station_s {
+            c.positive("planner.max_leg_to_station_s", v);
+        }
+        c.number(
+            "planner.replan_soc_delta",
+            p.replan_soc_delta,
+            "a fraction in [0, 1)",
+            (0.0..1.0).contains(&p.replan_soc_delta),
+        );
+        c.positive("planner.replan_period_s", p.replan_period_s);
+        if p.max_nodes == Some(0) {
+            c.push("planner.max_nodes", "expected a search budget >= 1, got 0");
+        }
+
+        let b = &self.bridge;
+        if !(1..=100).contains(&b.charged_pct) {
+            c.push(
+                "bridge.charged_pct",
+                format!("expected a percentage 1..=100, got {}", b.charged_pct),
+            );
+        }
+        let t = &b.timeouts;
         for (name, v) in [
             ("reposition_s", t.reposition_s),
             ("land_s", t.land_s),
@@ -324,84 +508,90 @@ impl Deployment {
             ("resume_s", t.resume_s),
             ("back_s", t.back_s),
         ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(err(
-                    format!("bridge.timeouts.{name}"),
-                    format!("expected seconds > 0, got {v}"),
-                ));
-            }
+            c.number(format!("bridge.timeouts.{name}"), v, "seconds > 0", v > 0.0);
         }
-        let mut ids = vec![("bridge.sysid".to_string(), self.bridge.sysid)];
+
+        if self.vehicles.is_empty() {
+            c.push("vehicle", "expected at least one [[vehicle]], got none");
+        }
+        if self.stations.is_empty() {
+            c.push("station", "expected at least one [[station]], got none");
+        }
+        let mut ids = vec![("bridge.sysid".to_string(), b.sysid)];
+        let mut links: Vec<(String, LinkKey)> = Vec::new();
+        let mut endpoint = |c: &mut Checker, field: String, s: &str| match endpoint_key(s) {
+            Ok(key) => {
+                if let Some((other, _)) = links.iter().find(|(_, k)| k.clashes(&key)) {
+                    c.push(
+                        field.clone(),
+                        format!("expected an endpoint of its own, got {s:?}, as {other} has"),
+                    );
+                }
+                links.push((field, key));
+            }
+            Err(e) => c.push(field, e),
+        };
         for (i, v) in self.vehicles.iter().enumerate() {
-            if !(v.speed_mps.is_finite() && v.speed_mps > 0.0) {
-                return Err(err(
-                    format!("vehicle[{i}].speed_mps"),
-                    format!("expected > 0, got {}", v.speed_mps),
-                ));
-            }
-            if !(v.max_flight_time_s.is_finite() && v.max_flight_time_s > 0.0) {
-                return Err(err(
-                    format!("vehicle[{i}].max_flight_time_s"),
-                    format!("expected > 0, got {}", v.max_flight_time_s),
-                ));
-            }
+            let f = |name: &str| format!("vehicle[{i}].{name}");
+            ids.push((f("sysid"), v.sysid));
+            endpoint(&mut c, f("endpoint"), &v.endpoint);
+            c.positive(f("speed_mps"), v.speed_mps);
+            c.positive(f("max_flight_time_s"), v.max_flight_time_s);
             match (v.climb_mps, v.descent_mps) {
-                (Some(_), None) => {
-                    return Err(err(
-                        format!("vehicle[{i}].descent_mps"),
-                        "missing: give climb_mps and descent_mps together".into(),
-                    ));
-                }
-                (None, Some(_)) => {
-                    return Err(err(
-                        format!("vehicle[{i}].climb_mps"),
-                        "missing: give climb_mps and descent_mps together".into(),
-                    ));
-                }
+                (Some(_), None) => c.push(
+                    f("descent_mps"),
+                    "missing: give climb_mps and descent_mps together",
+                ),
+                (None, Some(_)) => c.push(
+                    f("climb_mps"),
+                    "missing: give climb_mps and descent_mps together",
+                ),
                 _ => {}
             }
             for (name, rate) in [("climb_mps", v.climb_mps), ("descent_mps", v.descent_mps)] {
-                if let Some(r) = rate
-                    && !(r.is_finite() && r > 0.0)
-                {
-                    return Err(err(
-                        format!("vehicle[{i}].{name}"),
-                        format!("expected > 0, got {r}"),
-                    ));
+                if let Some(r) = rate {
+                    c.positive(f(name), r);
                 }
             }
-            if !(v.rtl_return_alt_m.is_finite() && v.rtl_return_alt_m >= 0.0) {
-                return Err(err(
-                    format!("vehicle[{i}].rtl_return_alt_m"),
-                    format!("expected metres >= 0, got {}", v.rtl_return_alt_m),
-                ));
-            }
-            ids.push((format!("vehicle[{i}].sysid"), v.sysid));
+            c.number(
+                f("rtl_return_alt_m"),
+                v.rtl_return_alt_m,
+                "metres >= 0",
+                v.rtl_return_alt_m >= 0.0,
+            );
         }
-        for (i, s) in self.stations.iter().enumerate() {
-            if !(s.swap_time_s.is_finite() && s.swap_time_s >= 0.0) {
-                return Err(err(
-                    format!("station[{i}].swap_time_s"),
-                    format!("expected >= 0, got {}", s.swap_time_s),
-                ));
-            }
-            ids.push((format!("station[{i}].sysid"), s.sysid));
+        for (j, s) in self.stations.iter().enumerate() {
+            let f = |name: &str| format!("station[{j}].{name}");
+            ids.push((f("sysid"), s.sysid));
+            endpoint(&mut c, f("endpoint"), &s.endpoint);
+            let [lat, lon, alt] = s.position;
+            c.lat_lon(&f("position"), lat, lon);
+            c.number(
+                format!("{}[2]", f("position")),
+                alt,
+                "a finite altitude above the origin, metres",
+                true,
+            );
+            c.positive(f("swap_time_s"), s.swap_time_s);
         }
         for (i, (field, id)) in ids.iter().enumerate() {
             if *id == 0 {
-                return Err(err(
+                c.push(
                     field.clone(),
-                    "expected a MAVLink system id in 1..=255, got 0".into(),
-                ));
-            }
-            if let Some((other, _)) = ids[..i].iter().find(|(_, x)| x == id) {
-                return Err(err(
+                    "expected a MAVLink system id in 1..=255, got 0",
+                );
+            } else if let Some((other, _)) = ids[..i].iter().find(|(_, x)| x == id) {
+                c.push(
                     field.clone(),
-                    format!("system id {id} is also {other}"),
-                ));
+                    format!("expected a system id of its own, got {id}, which is also {other}"),
+                );
             }
         }
-        Ok(())
+        if c.problems.is_empty() {
+            Ok(())
+        } else {
+            Err(c.problems)
+        }
     }
 
     /// The deployment that flies a geodetic scenario's fleet: vehicle i
@@ -525,11 +715,11 @@ swap_time_s = 60.0
         for (extra, expected) in [
             (
                 "[bridge]\nsysid = 1\n",
-                "vehicle[0].sysid: system id 1 is also bridge.sysid",
+                "vehicle[0].sysid: expected a system id of its own, got 1, which is also bridge.sysid",
             ),
             (
                 "[bridge]\ncharged_pct = 120\n",
-                "bridge.charged_pct: expected a percentage 0..=100, got 120",
+                "bridge.charged_pct: expected a percentage 1..=100, got 120",
             ),
             (
                 "[bridge.timeouts]\nresume_s = 0.0\n",
@@ -556,7 +746,7 @@ swap_time_s = 60.0
             (
                 "speed_mps = 5.0",
                 "speed_mps = 0.0",
-                "vehicle[0].speed_mps: expected > 0",
+                "vehicle[0].speed_mps: expected a finite number > 0, got 0",
             ),
             (
                 "swap_time_s = 60.0",
@@ -566,7 +756,7 @@ swap_time_s = 60.0
             (
                 "sysid = 201",
                 "sysid = 1",
-                "station[0].sysid: system id 1 is also vehicle[0].sysid",
+                "station[0].sysid: expected a system id of its own, got 1, which is also vehicle[0].sysid",
             ),
             (
                 "sysid = 201",
@@ -586,17 +776,17 @@ swap_time_s = 60.0
             (
                 "max_flight_time_s = 600.0",
                 "max_flight_time_s = 600.0\nclimb_mps = 0.0\ndescent_mps = 1.0",
-                "vehicle[0].climb_mps: expected > 0, got 0",
+                "vehicle[0].climb_mps: expected a finite number > 0, got 0",
             ),
             (
                 "max_flight_time_s = 600.0",
                 "max_flight_time_s = 600.0\nclimb_mps = 1.0\ndescent_mps = nan",
-                "vehicle[0].descent_mps: expected > 0, got NaN",
+                "vehicle[0].descent_mps: expected a finite number > 0, got NaN",
             ),
             (
                 "max_flight_time_s = 600.0",
                 "max_flight_time_s = 600.0\nclimb_mps = inf\ndescent_mps = 1.0",
-                "vehicle[0].climb_mps: expected > 0, got inf",
+                "vehicle[0].climb_mps: expected a finite number > 0, got inf",
             ),
             (
                 "max_flight_time_s = 600.0",
@@ -609,6 +799,278 @@ swap_time_s = 60.0
         }
         let e = load("not toml [").unwrap_err().to_string();
         assert!(e.contains("deployment.toml"), "{e}");
+    }
+
+    /// `GOOD` with `from` replaced by `to`: its problems, one a line.
+    fn problems(from: &str, to: &str) -> Vec<String> {
+        assert!(GOOD.contains(from), "{from:?} is not in GOOD");
+        match load(&GOOD.replacen(from, to, 1)) {
+            Err(DeploymentError::Invalid { problems, .. }) => {
+                problems.iter().map(ToString::to_string).collect()
+            }
+            other => panic!("{to:?}: expected Invalid, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn each_rule_names_its_field_and_what_was_expected() {
+        let soc = "min_soc = 0.2";
+        let margin = "safety_margin_s = 30.0";
+        let ft = "max_flight_time_s = 600.0";
+        let vep = "endpoint = \"udpout:127.0.0.1:14540\"";
+        let sep = "endpoint = \"udpout:127.0.0.1:14600\"";
+        for (from, to, expected) in [
+            (
+                soc,
+                "min_soc = nan",
+                "planner.min_soc: expected a fraction in (0, 1), got NaN",
+            ),
+            (
+                soc,
+                "min_soc = 0.0",
+                "planner.min_soc: expected a fraction in (0, 1), got 0",
+            ),
+            (
+                soc,
+                "min_soc = 1.0",
+                "planner.min_soc: expected a fraction in (0, 1), got 1",
+            ),
+            (
+                margin,
+                "safety_margin_s = -1.0",
+                "planner.safety_margin_s: expected seconds >= 0, got -1",
+            ),
+            (
+                margin,
+                "safety_margin_s = inf",
+                "planner.safety_margin_s: expected seconds >= 0, got inf",
+            ),
+            (
+                margin,
+                "safety_margin_s = 1.0\nmax_leg_to_station_s = 0.0",
+                "planner.max_leg_to_station_s: expected a finite number > 0, got 0",
+            ),
+            (
+                margin,
+                "safety_margin_s = 1.0\nreplan_soc_delta = 1.0",
+                "planner.replan_soc_delta: expected a fraction in [0, 1), got 1",
+            ),
+            (
+                margin,
+                "safety_margin_s = 1.0\nreplan_soc_delta = -0.1",
+                "planner.replan_soc_delta: expected a fraction in [0, 1), got -0.1",
+            ),
+            (
+                margin,
+                "safety_margin_s = 1.0\nreplan_period_s = inf",
+                "planner.replan_period_s: expected a finite number > 0, got inf",
+            ),
+            (
+                margin,
+                "safety_margin_s = 1.0\nreplan_period_s = 0.0",
+                "planner.replan_period_s: expected a finite number > 0, got 0",
+            ),
+            (
+                margin,
+                "safety_margin_s = 1.0\nmax_nodes = 0",
+                "planner.max_nodes: expected a search budget >= 1, got 0",
+            ),
+            (
+                "origin = [49.72, 13.36, 0.0]",
+                "origin = [91.0, 13.36, 0.0]",
+                "origin[0]: expected a latitude in -90..=90 degrees, got 91",
+            ),
+            (
+                "origin = [49.72, 13.36, 0.0]",
+                "origin = [49.72, nan, 0.0]",
+                "origin[1]: expected a longitude in -180..=180 degrees, got NaN",
+            ),
+            (
+                "origin = [49.72, 13.36, 0.0]",
+                "origin = [49.72, 13.36, inf]",
+                "origin[2]: expected a finite altitude",
+            ),
+            (
+                "position = [49.7205, 13.3605, 0.0]",
+                "position = [49.7205, 181.0, 0.0]",
+                "station[0].position[1]: expected a longitude",
+            ),
+            (
+                "swap_time_s = 60.0",
+                "swap_time_s = 0.0",
+                "station[0].swap_time_s: expected a finite number > 0, got 0",
+            ),
+            (
+                ft,
+                "max_flight_time_s = inf",
+                "vehicle[0].max_flight_time_s: expected a finite number > 0, got inf",
+            ),
+            (
+                ft,
+                "max_flight_time_s = 600.0\nrtl_return_alt_m = nan",
+                "vehicle[0].rtl_return_alt_m: expected metres >= 0, got NaN",
+            ),
+            (
+                vep,
+                "endpoint = \"tcpin:127.0.0.1:5760\"",
+                "vehicle[0].endpoint: expected udpin:HOST:PORT, udpout:HOST:PORT, tcpout:HOST:PORT or serial:PATH:BAUD, got \"tcpin:127.0.0.1:5760\"",
+            ),
+            (
+                vep,
+                "endpoint = \"nonsense\"",
+                "vehicle[0].endpoint: expected udpin:HOST:PORT",
+            ),
+            (
+                vep,
+                "endpoint = \"udpin:127.0.0.1:0\"",
+                "vehicle[0].endpoint: expected a port in 1..=65535, got \"0\"",
+            ),
+            (
+                vep,
+                "endpoint = \"udpin:127.0.0.1:70000\"",
+                "vehicle[0].endpoint: expected a port in 1..=65535, got \"70000\"",
+            ),
+            (
+                vep,
+                "endpoint = \"tcpout:127.0.0.1\"",
+                "vehicle[0].endpoint: expected tcpout:HOST:PORT",
+            ),
+            (
+                vep,
+                "endpoint = \"udpout::14540\"",
+                "vehicle[0].endpoint: expected udpout:HOST:PORT, got no host",
+            ),
+            (
+                vep,
+                "endpoint = \"serial:/dev/ttyUSB0\"",
+                "vehicle[0].endpoint: expected serial:PATH:BAUD",
+            ),
+            (
+                vep,
+                "endpoint = \"serial::57600\"",
+                "vehicle[0].endpoint: expected serial:PATH:BAUD, got no device path",
+            ),
+            (
+                vep,
+                "endpoint = \"serial:/dev/ttyUSB0:57601\"",
+                "vehicle[0].endpoint: expected a baud rate",
+            ),
+            (
+                sep,
+                "endpoint = \"udpout:127.0.0.1:14540\"",
+                "station[0].endpoint: expected an endpoint of its own, got \"udpout:127.0.0.1:14540\", as vehicle[0].endpoint has",
+            ),
+            (
+                sep,
+                "endpoint = \"udpout://127.0.0.1:14540\"",
+                "station[0].endpoint: expected an endpoint of its own",
+            ),
+            (
+                "[planner]",
+                "[bridge]\ncharged_pct = 0\n[planner]",
+                "bridge.charged_pct: expected a percentage 1..=100, got 0",
+            ),
+            (
+                "[planner]",
+                "[bridge]\nsysid = 0\n[planner]",
+                "bridge.sysid: expected a MAVLink system id in 1..=255, got 0",
+            ),
+            (
+                "[planner]",
+                "[bridge.timeouts]\nback_s = inf\n[planner]",
+                "bridge.timeouts.back_s: expected seconds > 0, got inf",
+            ),
+        ] {
+            let got = problems(from, to);
+            assert!(
+                got.len() == 1 && got[0].starts_with(expected),
+                "{to:?}: expected one problem {expected:?}, got {got:#?}"
+            );
+        }
+        // Two udpin binds of one port clash when one is a wildcard;
+        // different addresses or directions do not.
+        let two = |a: &str, b: &str| {
+            let text = GOOD
+                .replace(vep, &format!("endpoint = \"{a}\""))
+                .replace(sep, &format!("endpoint = \"{b}\""));
+            load(&text).map(|_| ()).map_err(|e| e.to_string())
+        };
+        assert!(two("udpin:0.0.0.0:14550", "udpin://127.0.0.1:14550").is_err());
+        assert!(two("serial:/dev/ttyACM0:57600", "serial:/dev/ttyACM0:115200").is_err());
+        for (a, b) in [
+            ("udpin:127.0.0.1:14550", "udpin:192.168.1.5:14550"),
+            ("udpin:127.0.0.1:14550", "udpout:127.0.0.1:14550"),
+            ("tcpout:[::1]:5760", "udpout://sim.local:14600"),
+            (
+                "serial:/dev/serial/by-id/usb-PX4:1-if00:921600",
+                "serial:/dev/ttyUSB0:57600",
+            ),
+        ] {
+            assert_eq!(two(a, b), Ok(()), "{a} and {b}");
+        }
+    }
+
+    #[test]
+    fn no_vehicle_or_station_is_a_problem() {
+        let mut d = load(GOOD).unwrap();
+        d.vehicles.clear();
+        d.stations.clear();
+        let got: Vec<String> = d
+            .validate()
+            .unwrap_err()
+            .iter()
+            .map(ToString::to_string)
+            .collect();
+        assert_eq!(
+            got,
+            [
+                "vehicle: expected at least one [[vehicle]], got none",
+                "station: expected at least one [[station]], got none"
+            ]
+        );
+        let start = GOOD.find("[[vehicle]]").unwrap();
+        let e = load(&GOOD[..start]).unwrap_err().to_string();
+        assert!(
+            e.contains("deployment.toml: vehicle: expected at least one"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn every_problem_is_reported_at_once_one_a_line() {
+        let text = GOOD
+            .replace("min_soc = 0.2", "min_soc = nan\nreplan_period_s = inf")
+            .replace("sysid = 201", "sysid = 1")
+            .replace("udpout:127.0.0.1:14600", "udpout:127.0.0.1:99999")
+            .replace("speed_mps = 5.0", "speed_mps = -5.0");
+        let e = load(&text).unwrap_err();
+        let DeploymentError::Invalid { problems, .. } = &e else {
+            panic!("expected Invalid, got {e:?}");
+        };
+        let fields: Vec<&str> = problems.iter().map(|p| p.field.as_str()).collect();
+        assert_eq!(
+            fields,
+            [
+                "planner.min_soc",
+                "planner.replan_period_s",
+                "vehicle[0].speed_mps",
+                "station[0].endpoint",
+                "station[0].sysid",
+            ]
+        );
+        let shown = e.to_string();
+        let lines: Vec<&str> = shown.lines().collect();
+        assert_eq!(lines.len(), 5, "{shown}");
+        assert!(
+            lines
+                .iter()
+                .all(|l| l.contains("deployment.toml: ") && l.contains("expected")),
+            "{shown}"
+        );
+        assert!(
+            lines[4].ends_with("got 1, which is also vehicle[0].sysid"),
+            "{shown}"
+        );
     }
 
     #[test]
@@ -666,6 +1128,11 @@ speed_mps = 5.0
 max_flight_time_s = 600.0
 soc = 1.0
 waypoints = [[49.721, 13.361, 20.0]]
+[[station]]
+id = 201
+position = [49.7205, 13.3605, 0.0]
+batteries = 2
+swap_time_s = 60.0
 "#;
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("s.toml");
