@@ -284,3 +284,97 @@ fn plan_prints_landing_socs_and_warns_about_what_it_cannot_budget() {
         "{stderr}"
     );
 }
+
+fn committed_deployment() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/deployment.toml")
+}
+
+/// The committed deployment with three problems: a NaN reserve, vehicle 2
+/// given vehicle 1's system id, and a station port out of range.
+fn broken_deployment(dir: &std::path::Path) -> std::path::PathBuf {
+    let text = std::fs::read_to_string(committed_deployment()).unwrap();
+    let broken = text
+        .replacen("min_soc = 0.2", "min_soc = nan", 1)
+        .replacen("sysid = 2\n", "sysid = 1\n", 1)
+        .replacen("udpout:127.0.0.1:14601", "udpout:127.0.0.1:70000", 1);
+    assert_eq!(broken.matches("sysid = 1\n").count(), 2, "the edit applied");
+    let path = dir.join("broken.toml");
+    std::fs::write(&path, broken).unwrap();
+    path
+}
+
+#[test]
+fn check_config_accepts_the_committed_deployment() {
+    let path = committed_deployment();
+    let run = planner(&[os("check-config"), path.as_os_str()]);
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert_eq!(
+        run.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    assert!(
+        stdout
+            .trim_end()
+            .ends_with("deployment.toml: ok (4 vehicles, 3 stations)"),
+        "{stdout}"
+    );
+}
+
+#[test]
+fn check_config_exits_2_naming_every_problem() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = broken_deployment(dir.path());
+    let run = planner(&[os("check-config"), path.as_os_str()]);
+    assert_eq!(run.status.code(), Some(2));
+    assert!(run.stdout.is_empty(), "no \"ok\" line");
+    let err = String::from_utf8_lossy(&run.stderr);
+    for expected in [
+        "broken.toml: planner.min_soc: expected a fraction in (0, 1), got NaN",
+        "broken.toml: station[1].endpoint: expected a port in 1..=65535, got \"70000\"",
+        "broken.toml: vehicle[1].sysid: expected a system id of its own, got 1, which is also vehicle[0].sysid",
+    ] {
+        assert!(err.contains(expected), "{expected:?} not in\n{err}");
+    }
+    assert_eq!(
+        err.lines().filter(|l| l.contains("broken.toml: ")).count(),
+        3,
+        "one line per problem:\n{err}"
+    );
+}
+
+/// `planner run` refuses the file before it opens any IPC: it exits at once,
+/// with the same lines as `check-config`, in a domain of its own.
+#[test]
+fn run_refuses_an_invalid_deployment_before_starting() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = broken_deployment(dir.path());
+    let root = dir.path().join("iox");
+    let started = std::time::Instant::now();
+    let run = planner(&[
+        os("run"),
+        os("--config"),
+        path.as_os_str(),
+        os("--iox-root"),
+        root.as_os_str(),
+        os("--iox-prefix"),
+        os("clirefuse"),
+        os("--duration-s"),
+        os("30"),
+    ]);
+    assert_eq!(run.status.code(), Some(2));
+    assert!(
+        started.elapsed() < std::time::Duration::from_secs(20),
+        "it ran instead of refusing"
+    );
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(
+        err.contains("planner.min_soc: expected a fraction")
+            && err.contains("station[1].endpoint")
+            && err.contains("vehicle[1].sysid"),
+        "{err}"
+    );
+    assert!(!err.contains("planner running"), "{err}");
+    assert!(!root.exists(), "no iceoryx2 domain was created");
+}

@@ -129,6 +129,15 @@ pub fn run(cmd: GenCommand) -> anyhow::Result<Outcome> {
             };
             let d = planner::live::Deployment::for_scenario(&scn, a.vehicle_port, a.station_port)
                 .context("a deployment needs a geodetic scenario (frame = \"geodetic\")")?;
+            // Never write a file the bridge and `planner run` would refuse.
+            if let Err(problems) = d.validate() {
+                let lines: Vec<String> = problems.iter().map(ToString::to_string).collect();
+                anyhow::bail!(
+                    "{}: the generated deployment is invalid:\n{}",
+                    a.output.display(),
+                    lines.join("\n")
+                );
+            }
             let text = format!(
                 "# Deployment of {}: written by `planner gen deployment`; read by the bridge\n\
                  # and by `planner run`.\n{}",

@@ -5,6 +5,7 @@
 
 mod bench;
 mod bench_ipc;
+mod check_config_cmd;
 mod demo_cmd;
 mod generate_cmd;
 mod plan_cmd;
@@ -39,6 +40,8 @@ enum Command {
     BenchIpcPeer(bench_ipc::PeerArgs),
     /// The live planner process: plan from the bridge's iceoryx2 services, publish plans.
     Run(run_cmd::RunArgs),
+    /// Check a deployment file: every problem at once, nothing started.
+    CheckConfig(check_config_cmd::CheckConfigArgs),
     /// Subscribe to every service and print what goes by, once a second.
     Watch(watch_cmd::WatchArgs),
     /// Fly a survey end to end: simulator, bridge and planner as processes, with live progress.
@@ -78,6 +81,7 @@ fn main() -> ExitCode {
         Command::BenchIpc(b) => bench_ipc::run(b),
         Command::BenchIpcPeer(p) => bench_ipc::run_peer(p),
         Command::Run(r) => run_cmd::run(r),
+        Command::CheckConfig(c) => check_config_cmd::run(c),
         Command::Watch(w) => watch_cmd::run(w),
         Command::Demo(d) => demo_cmd::run(d),
     };

@@ -102,8 +102,25 @@ fn check_failsafe(
     }
 }
 
+/// The periodic replan interval, at least 0.1 s. An error, not
+/// `Duration::from_secs_f64`'s panic, for a value no `Duration` holds
+/// (NaN, infinite, beyond u64 seconds): `Deployment::load` refuses those,
+/// this guards any other way a deployment is built.
+fn replan_period(s: f64) -> anyhow::Result<Duration> {
+    Duration::try_from_secs_f64(s)
+        .map(|d| d.max(Duration::from_millis(100)))
+        .map_err(|_| anyhow::anyhow!("expected a finite number of seconds > 0, got {s}"))
+}
+
 pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
+    // Refused here, before any IPC: an invalid deployment never plans.
     let deployment = Deployment::load(&a.config)?;
+    if let Some(d) = a.duration_s {
+        anyhow::ensure!(
+            d.is_finite() && d >= 0.0,
+            "--duration-s: expected a non-negative number of seconds, got {d}"
+        );
+    }
     let names = ServiceNames::new(&deployment.ipc.prefix)?;
     let cfg = domain_config(a.iox_root.as_deref(), a.iox_prefix.as_deref())?;
     let node = NodeBuilder::new()
@@ -130,7 +147,8 @@ pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
     let mut last_plan_at: Option<Instant> = None;
     let mut plan_id = 0u64;
     let started = Instant::now();
-    let period = Duration::from_secs_f64(deployment.planner.replan_period_s.max(0.1));
+    let period = replan_period(deployment.planner.replan_period_s)
+        .with_context(|| format!("{}: planner.replan_period_s", a.config.display()))?;
     // Woken by the bridge's notification after each sample, so a change
     // is seen within microseconds and the subscriber buffers are drained
     // as they fill (a fixed poll lost samples of a 64-vehicle fleet at
@@ -267,6 +285,19 @@ pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn replan_period_never_panics() {
+        assert_eq!(replan_period(30.0).unwrap(), Duration::from_secs(30));
+        assert_eq!(replan_period(0.0).unwrap(), Duration::from_millis(100));
+        for bad in [f64::INFINITY, f64::NAN, 1e300, -1.0] {
+            let e = replan_period(bad).unwrap_err().to_string();
+            assert!(
+                e.contains("expected a finite number of seconds"),
+                "{bad}: {e}"
+            );
+        }
+    }
 
     #[test]
     fn reserve_not_above_a_px4_threshold_is_a_conflict() {

@@ -1,0 +1,41 @@
+//! The bridge refuses an invalid deployment before it opens any link:
+//! every problem on stderr, a non-zero exit, nothing flown.
+
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+#[test]
+fn invalid_deployment_is_refused_with_every_problem() {
+    let committed =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/deployment.toml");
+    let text = std::fs::read_to_string(committed).unwrap();
+    let broken = text
+        .replacen("min_soc = 0.2", "min_soc = nan", 1)
+        .replacen("sysid = 2\n", "sysid = 1\n", 1)
+        .replacen("udpout:127.0.0.1:14601", "udpout:127.0.0.1:70000", 1);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("broken.toml");
+    std::fs::write(&path, broken).unwrap();
+    let started = Instant::now();
+    let out = Command::new(env!("CARGO_BIN_EXE_bridge"))
+        .arg("--config")
+        .arg(&path)
+        .args(["--iox-root"])
+        .arg(dir.path().join("iox"))
+        .args(["--iox-prefix", "bridgerefuse", "--duration-s", "30"])
+        .env("RUST_LOG", "info")
+        .env("RUST_BACKTRACE", "0")
+        .output()
+        .expect("run the bridge");
+    assert!(!out.status.success(), "the bridge accepted it");
+    assert!(started.elapsed() < Duration::from_secs(20), "it ran");
+    let err = String::from_utf8_lossy(&out.stderr);
+    for expected in [
+        "broken.toml: planner.min_soc: expected a fraction in (0, 1), got NaN",
+        "broken.toml: station[1].endpoint: expected a port in 1..=65535",
+        "broken.toml: vehicle[1].sysid: expected a system id of its own, got 1",
+    ] {
+        assert!(err.contains(expected), "{expected:?} not in\n{err}");
+    }
+    assert!(!err.contains("link open"), "a link was opened:\n{err}");
+}
