@@ -1,14 +1,17 @@
 //! `planner demo` end to end: the simulator, the bridge and the planner as
 //! processes on a three-UAV survey and on the paper's park missions with
 //! PX4-like vertical rates, the summary JSON, and no shared memory left
-//! behind.
+//! behind; the go / no-go on the offline plan, the stall stop and the run
+//! directory kept only on failure.
 
 use std::ffi::OsString;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
+use std::time::Instant;
 
 use droneport_tests::{planner_bin, shared_dir};
 
-const KEYS: [&str; 8] = [
+const KEYS: [&str; 9] = [
     "missions_total",
     "missions_completed",
     "swaps_planned",
@@ -17,6 +20,7 @@ const KEYS: [&str; 8] = [
     "min_soc_allowed",
     "sim_time_s",
     "wall_time_s",
+    "end_reason",
 ];
 
 /// The demo's plumbing on a short run: processes up and stopped, summary
@@ -24,8 +28,16 @@ const KEYS: [&str; 8] = [
 /// complete.
 #[test]
 fn demo_runs_and_cleans_up() {
-    let (s, _, _) = run_demo(&survey3("20"), 3);
+    let (s, _, (code, context)) = run_demo(&survey3("20"), 3);
     assert!(s["sim_time_s"].as_f64().unwrap() > 60.0, "{s}");
+    // 20 s at 60x is not enough for the survey: a failed run keeps its logs.
+    assert_eq!(s["end_reason"], "timeout", "{context}");
+    assert_eq!(code, Some(1), "{context}");
+    let dir = kept_run_dir(&context);
+    for log in ["sim.log", "bridge.log", "planner.log"] {
+        assert!(dir.join(log).exists(), "{log} not kept\n{context}");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 /// The acceptance run: 3 UAVs and 2 stations, every mission completes
@@ -43,6 +55,135 @@ fn demo_flies_three_uavs_on_two_stations() {
         "{context}"
     );
     assert_eq!(code, Some(0), "{context}");
+    assert_eq!(s["end_reason"], "completed", "{context}");
+    assert!(
+        ["offline plan: optimal", "offline plan: feasible"]
+            .iter()
+            .any(|x| context.contains(x)),
+        "{context}"
+    );
+    // The live line shows the live planner's status.
+    assert!(
+        [" | plan optimal ", " | plan feasible "]
+            .iter()
+            .any(|x| context.contains(x)),
+        "live line: {context}"
+    );
+    // A successful run removes its run directory.
+    let dir = run_dir(&context);
+    assert!(!dir.exists(), "{} left\n{context}", dir.display());
+    assert!(!context.contains("run directory kept"), "{context}");
+}
+
+/// A fleet the offline planner finds infeasible (two batteries for three
+/// UAVs that need several swaps each) is refused before any process
+/// starts, with the planner's reason, exit 1 and no summary.
+#[test]
+fn demo_refuses_a_fleet_with_no_plan() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scn = too_few_batteries(tmp.path());
+    let json = tmp.path().join("summary.json");
+    let t0 = Instant::now();
+    let out = Command::new(planner_bin())
+        .arg("demo")
+        .arg("--scenario")
+        .arg(&scn)
+        .arg("--summary-json")
+        .arg(&json)
+        .env_remove("CARGO")
+        .output()
+        .unwrap();
+    let context = format!(
+        "stdout:\n{}\nstderr:\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(out.status.code(), Some(1), "{context}");
+    assert!(t0.elapsed().as_secs_f64() < 10.0, "not fast: {context}");
+    assert!(context.contains("offline plan: "), "{context}");
+    assert!(context.contains("infeasible"), "{context}");
+    // The planner's reason, as `planner plan` prints it.
+    assert!(
+        context.contains("charged batteries") || context.contains("cannot finish"),
+        "{context}"
+    );
+    assert!(context.contains("--force"), "{context}");
+    // Nothing started.
+    assert!(!context.contains("dpt_demo_"), "{context}");
+    assert!(!json.exists(), "{context}");
+}
+
+/// The same fleet with `--force` flies; with too few batteries the UAVs end
+/// up on the ground with no swap to make, and the demo stops as stalled
+/// long before its timeout, with exit 1 and its logs kept.
+#[test]
+fn demo_forced_without_a_plan_stalls_and_keeps_its_logs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scn = too_few_batteries(tmp.path());
+    let args: Vec<OsString> = vec![
+        "--scenario".into(),
+        scn.into(),
+        "--force".into(),
+        "--speedup".into(),
+        "60".into(),
+        "--stall-s".into(),
+        "120".into(),
+        "--timeout-s".into(),
+        "200".into(),
+    ];
+    let t0 = Instant::now();
+    let (s, _, (code, context)) = run_demo(&args, 3);
+    assert!(t0.elapsed().as_secs_f64() < 150.0, "{context}");
+    assert!(context.contains("starting anyway (--force)"), "{context}");
+    assert_eq!(s["end_reason"], "stalled", "{context}");
+    assert!(context.contains("demo ended: stalled"), "{context}");
+    assert_eq!(code, Some(1), "{context}");
+    assert!(f64_of(&s, "missions_completed") < 3.0, "{context}");
+    let dir = kept_run_dir(&context);
+    assert!(dir.join("planner.log").exists(), "{context}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The built-in survey with 3 UAVs and 2 stations of one charged battery
+/// each, written to `dir` with its missions; the scenario file's path.
+fn too_few_batteries(dir: &Path) -> PathBuf {
+    use planner::generate::{BUILTIN_SURVEY_TOML, SurveyParams, survey};
+    let mut p: SurveyParams = toml::from_str(BUILTIN_SURVEY_TOML).unwrap();
+    p.uavs = 3;
+    p.stations = 2;
+    p.batteries = 1;
+    let g = survey(&p).unwrap();
+    for (name, items) in &g.missions {
+        std::fs::write(dir.join(name), planner::mission::wpl::write_wpl(items)).unwrap();
+    }
+    let path = dir.join("few-batteries.toml");
+    std::fs::write(&path, planner::scenario::to_toml(&g.scenario)).unwrap();
+    path
+}
+
+fn f64_of(s: &serde_json::Value, k: &str) -> f64 {
+    s[k].as_f64().unwrap_or_else(|| panic!("{k}: {s}"))
+}
+
+/// The run directory the demo announced at start.
+fn run_dir(context: &str) -> PathBuf {
+    let line = context
+        .lines()
+        .find_map(|l| l.trim().strip_prefix("run directory "))
+        .unwrap_or_else(|| panic!("no run directory printed\n{context}"));
+    PathBuf::from(line.split(" (logs").next().unwrap())
+}
+
+/// The run directory the demo said it kept, which must exist.
+fn kept_run_dir(context: &str) -> PathBuf {
+    let line = context
+        .lines()
+        .find_map(|l| l.trim().strip_prefix("run directory kept: "))
+        .unwrap_or_else(|| panic!("run directory not kept\n{context}"));
+    let dir = PathBuf::from(line);
+    assert!(dir.is_dir(), "{} missing\n{context}", dir.display());
+    assert_eq!(dir, run_dir(context), "{context}");
+    dir
 }
 
 /// The park's seven real survey missions, every one ending with RTL, with
@@ -63,6 +204,7 @@ fn demo_flies_the_park_with_px4_rates_above_min_soc() {
     let (s, _, (code, context)) = run_demo(&args, 7);
     let f = |k: &str| s[k].as_f64().unwrap_or_else(|| panic!("{k}: {s}"));
     assert_eq!(s["missions_completed"], 7, "{context}");
+    assert_eq!(s["end_reason"], "completed", "{context}");
     assert!(f("swaps_done") >= 5.0, "{context}");
     assert!(f("min_soc_seen") >= f("min_soc_allowed"), "{context}");
     assert_eq!(code, Some(0), "{context}");
@@ -144,6 +286,19 @@ fn run_demo(args: &[OsString], uavs: u64) -> (serde_json::Value, bool, (Option<i
         "{text}"
     );
     assert!(f("swaps_done") <= f("swaps_planned"), "{text}");
+    let end = s["end_reason"].as_str().unwrap_or_default();
+    assert!(
+        [
+            "completed",
+            "stalled",
+            "timeout",
+            "child exited",
+            "interrupted"
+        ]
+        .contains(&end),
+        "{text}"
+    );
+    assert!(stdout.contains("demo ended: "), "{context}");
 
     // Nothing of the demo's iceoryx2 domain is left in /dev/shm.
     let prefix = format!("dpt_demo_{pid}_");

@@ -20,7 +20,10 @@ use planner::generate::{BUILTIN_SURVEY_TOML, SurveyParams, survey};
 use planner::live::Deployment;
 use planner::mission::wpl::write_wpl;
 use planner::model::Scenario;
+use planner::report;
 use planner::scenario::to_toml;
+use planner::search::{Limits, Planner};
+use shared_types::PlanStatus;
 use shared_types::ipc::{
     PLAN_QOS, PlanMsg, STATION_STATE_QOS, SWAP_STATUS_QOS, ServiceNames, StationState, SwapPhase,
     SwapStatus, VEHICLE_STATE_QOS, VehicleState, domain_config, plan_service,
@@ -50,9 +53,34 @@ pub struct DemoArgs {
     /// Give up after this many wall-clock seconds.
     #[arg(long, default_value_t = 600.0)]
     timeout_s: f64,
-    /// Keep the run directory (scenario, deployment, logs) at the end.
+    /// Keep the run directory (scenario, deployment, logs) at the end even
+    /// on success (a failed run always keeps it).
     #[arg(long)]
     keep_run_dir: bool,
+    /// Start even when the offline plan of the fleet is infeasible or
+    /// unsolved (the demo refuses by default: such a run cannot complete).
+    #[arg(long)]
+    force: bool,
+    /// End the run as stalled when no vehicle has made progress (mission
+    /// item, position, swap phase, SoC) for this many simulated seconds.
+    #[arg(long, default_value_t = 300.0, value_name = "S")]
+    stall_s: f64,
+}
+
+/// Why the run ended, as the summary says it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+enum EndReason {
+    #[serde(rename = "completed")]
+    Completed,
+    #[serde(rename = "stalled")]
+    Stalled,
+    #[serde(rename = "timeout")]
+    Timeout,
+    #[serde(rename = "child exited")]
+    ChildExited,
+    /// Ctrl-C or SIGTERM.
+    #[serde(rename = "interrupted")]
+    Interrupted,
 }
 
 /// What the demo prints at the end and writes with `--summary-json`.
@@ -67,6 +95,7 @@ struct Summary {
     min_soc_allowed: f64,
     sim_time_s: f64,
     wall_time_s: f64,
+    end_reason: EndReason,
 }
 
 /// Telemetry rounds SoC to whole percent.
@@ -87,6 +116,9 @@ pub fn run(a: DemoArgs) -> anyhow::Result<Outcome> {
     if !(a.timeout_s.is_finite() && a.timeout_s > 0.0) {
         bail!("--timeout-s: expected a number > 0, got {}", a.timeout_s);
     }
+    if !(a.stall_s.is_finite() && a.stall_s > 0.0) {
+        bail!("--stall-s: expected a number > 0, got {}", a.stall_s);
+    }
     let pid = std::process::id();
     let run_dir = std::env::temp_dir().join(format!(
         "droneport-demo-{pid}-{}",
@@ -96,9 +128,10 @@ pub fn run(a: DemoArgs) -> anyhow::Result<Outcome> {
     ));
     std::fs::create_dir_all(&run_dir)
         .with_context(|| format!("{}: cannot create the run directory", run_dir.display()))?;
-    // A child that failed left its log there: keep it to be read.
-    let mut keep = a.keep_run_dir;
+    // A failed run's logs are kept to be read; `run_in` says whether it failed.
+    let mut keep = false;
     let result = run_in(&a, &run_dir, started, &mut keep);
+    let keep = keep || a.keep_run_dir;
     if keep {
         eprintln!("run directory kept: {}", run_dir.display());
     } else {
@@ -121,6 +154,9 @@ fn run_in(
             scenario_path.display()
         );
     };
+    if !go_no_go(a, &scn)? {
+        return Ok(Outcome::NoPlan);
+    }
     let (sim_bin, bridge_bin) = sibling_binaries()?;
     let bridge_help = bridge_help(&bridge_bin);
     let start_missions = bridge_help.contains("--start-missions");
@@ -161,6 +197,8 @@ fn run_in(
          {station_port}+ (stations)"
     );
 
+    // From here on a failure (an error included) keeps the logs.
+    *keep = true;
     let mut children = Children::default();
     // The monitor's node first: its signal handler turns Ctrl-C into a clean stop.
     let monitored = {
@@ -224,7 +262,6 @@ fn run_in(
     children.stop();
     cleanup_domain(&cfg, &iox_prefix);
     let mut m = monitored?;
-    *keep |= m.child_failure.is_some();
     m.summary.wall_time_s = started.elapsed().as_secs_f64();
     print_summary(&m, &scn);
     if let Some(path) = &a.summary_json {
@@ -232,11 +269,51 @@ fn run_in(
             .with_context(|| format!("{}: cannot write", path.display()))?;
     }
     let s = &m.summary;
-    let ok = m.child_failure.is_none()
+    let ok = s.end_reason == EndReason::Completed
+        && m.child_failure.is_none()
         && s.missions_completed == s.missions_total
         && s.min_soc_seen
             .is_some_and(|q| q >= s.min_soc_allowed - SOC_TOLERANCE);
+    *keep = !ok;
     Ok(if ok { Outcome::Done } else { Outcome::NoPlan })
+}
+
+/// Plans the fleet offline as `planner plan` does, with the limits the live
+/// planner gets, and says whether to start: a fleet with no plan cannot
+/// complete, so flying it only shows UAVs running out of battery. Prints
+/// the plan's status, and the planner's reason when there is none.
+fn go_no_go(a: &DemoArgs, scn: &Scenario) -> anyhow::Result<bool> {
+    let mut limits = Limits::default();
+    // What `planner run` reads from the deployment the demo writes.
+    if let Some(n) = Deployment::for_scenario(scn, 0, 0).and_then(|d| d.planner.max_nodes) {
+        limits.max_nodes = n.max(1);
+    }
+    let sol = Planner::new(limits).solve(scn);
+    let plan = report::plan_file(scn, &sol);
+    match sol.status {
+        PlanStatus::Optimal | PlanStatus::Feasible => {
+            println!(
+                "offline plan: {}, {} swaps ({:.0} ms)",
+                sol.status.as_str(),
+                plan.objective.as_ref().map_or(0, |o| o.swaps),
+                plan.stats.solve_ms
+            );
+            Ok(true)
+        }
+        PlanStatus::Infeasible | PlanStatus::Unsolved => {
+            print!("offline plan: {}", report::tables(&plan));
+            if a.force {
+                println!("starting anyway (--force): the missions cannot all complete");
+                Ok(true)
+            } else {
+                println!(
+                    "not starting: the fleet has no plan ({}); --force starts it anyway",
+                    sol.status.as_str()
+                );
+                Ok(false)
+            }
+        }
+    }
 }
 
 /// The scenario file the simulator loads, and the scenario itself.
@@ -502,10 +579,49 @@ impl UavTrack {
     }
 }
 
+/// What counts as a vehicle making progress: its mission item, its
+/// position to within [`PROGRESS_M`], its swap phase, its SoC (whole percent,
+/// as telemetry reports it).
+#[derive(Debug, Clone, PartialEq)]
+struct Progress {
+    seq: u16,
+    /// Station and phase, not the plan id: a replan is not progress.
+    swap: Option<(u8, Option<SwapPhase>)>,
+    soc_pct: Option<i32>,
+    /// Where it was last seen to move from: `[lat, lon, alt]`.
+    at: [f64; 3],
+}
+
+/// A position change below this is noise, not progress.
+const PROGRESS_M: f64 = 1.0;
+
+impl Progress {
+    fn of(t: &UavTrack) -> Option<Progress> {
+        let s = t.last.as_ref()?;
+        Some(Progress {
+            seq: s.mission_seq,
+            swap: t.swap.as_ref().map(|w| (w.station, w.phase())),
+            soc_pct: s.soc().map(|q| (q * 100.0).round() as i32),
+            at: [s.lat_deg, s.lon_deg, s.rel_alt_m],
+        })
+    }
+
+    /// Whether `now` is progress over `self` (equirectangular distance:
+    /// exact enough over a metre).
+    fn advanced(&self, now: &Progress) -> bool {
+        const M_PER_DEG: f64 = 111_320.0;
+        let dn = (now.at[0] - self.at[0]) * M_PER_DEG;
+        let de = (now.at[1] - self.at[1]) * M_PER_DEG * self.at[0].to_radians().cos();
+        let du = now.at[2] - self.at[2];
+        let moved = (dn * dn + de * de + du * du).sqrt() > PROGRESS_M;
+        moved || now.seq != self.seq || now.swap != self.swap || now.soc_pct != self.soc_pct
+    }
+}
+
 struct Monitored {
     summary: Summary,
     child_failure: Option<String>,
-    why: &'static str,
+    why: String,
     /// Swaps the bridge reported failed: (UAV, plan id, Pk, what and why).
     swaps_failed: Vec<(u8, u64, Option<u16>, String)>,
 }
@@ -530,15 +646,20 @@ fn monitor(
         .collect();
     let mut st: BTreeMap<u8, StationState> = BTreeMap::new();
     let mut plan: Option<PlanMsg> = None;
+    let mut plan_at: Option<Instant> = None;
+    let mut progress: BTreeMap<u8, Progress> = BTreeMap::new();
+    // Simulated second of the last progress of any vehicle (0: the start).
+    let mut progressed_s = 0.0f64;
     let mut done_at_plan = 0usize;
     let mut min_soc: Option<f64> = None;
     let tty = std::io::stdout().is_terminal();
     let mut last_print: Option<Instant> = None;
     let deadline = Instant::now() + Duration::from_secs_f64(a.timeout_s);
     let mut child_failure = None;
-    let why = loop {
+    let sim_now = || sim_started.elapsed().as_secs_f64() * a.speedup;
+    let (end, why) = loop {
         if node.wait(Duration::from_millis(100)).is_err() {
-            break "interrupted";
+            break (EndReason::Interrupted, "interrupted".to_string());
         }
         drain_state(&vehicles, |s: VehicleState| {
             if s.is_armed()
@@ -562,8 +683,17 @@ fn monitor(
         while let Some(p) = next_msg::<PlanMsg>(&plans) {
             done_at_plan = uavs.values().map(|t| t.swaps_done).sum();
             plan = Some(p);
+            plan_at = Some(Instant::now());
+        }
+        for (id, t) in &uavs {
+            let Some(p) = Progress::of(t) else { continue };
+            if progress.get(id).is_none_or(|old| old.advanced(&p)) {
+                progress.insert(*id, p);
+                progressed_s = sim_now();
+            }
         }
         let now = Instant::now();
+        let plan_age = plan_at.map(|t| now - t);
         if last_print.is_none_or(|t| now - t >= Duration::from_secs(1)) {
             last_print = Some(now);
             let sim_s = sim_started.elapsed().as_secs_f64() * a.speedup;
@@ -571,21 +701,31 @@ fn monitor(
                 print!("\x1b[2J\x1b[H");
                 println!(
                     "{}",
-                    render_table(sim_s, &uavs, &st, plan.as_ref(), run_dir)
+                    render_table(sim_s, &uavs, &st, plan.as_ref(), plan_age, run_dir)
                 );
             } else {
-                println!("{}", render_line(sim_s, &uavs, &st, plan.as_ref()));
+                println!(
+                    "{}",
+                    render_line(sim_s, &uavs, &st, plan.as_ref(), plan_age)
+                );
             }
         }
         if uavs.values().all(|t| t.completed) {
-            break "every mission completed";
+            break (EndReason::Completed, "every mission completed".into());
+        }
+        let idle_s = sim_now() - progressed_s;
+        if idle_s >= a.stall_s {
+            break (
+                EndReason::Stalled,
+                format!("stalled: no vehicle made progress for {idle_s:.0} s simulated"),
+            );
         }
         if now >= deadline {
-            break "timeout";
+            break (EndReason::Timeout, "timeout".into());
         }
         if let Some(e) = children.exited() {
             child_failure = Some(e);
-            break "a child process exited";
+            break (EndReason::ChildExited, "a child process exited".into());
         }
     };
     let swaps_done: usize = uavs.values().map(|t| t.swaps_done).sum();
@@ -598,6 +738,7 @@ fn monitor(
         min_soc_allowed: scn.min_soc,
         sim_time_s: sim_started.elapsed().as_secs_f64() * a.speedup,
         wall_time_s: 0.0,
+        end_reason: end,
     };
     let swaps_failed = uavs
         .iter()
@@ -628,6 +769,17 @@ fn next_swap(plan: Option<&PlanMsg>, uav: u8) -> String {
         })
 }
 
+/// The live planner's latest status and how long ago (wall clock) it came:
+/// "plan optimal 3 s ago", "no plan yet".
+fn plan_status(plan: Option<&PlanMsg>, age: Option<Duration>) -> String {
+    match (plan, age) {
+        (Some(p), Some(age)) => {
+            format!("plan {} {:.0} s ago", p.status.as_str(), age.as_secs_f64())
+        }
+        _ => "no plan yet".into(),
+    }
+}
+
 fn landed_str(s: &VehicleState) -> &'static str {
     match s.landed_state {
         1 => "ground",
@@ -643,6 +795,7 @@ fn render_table(
     uavs: &BTreeMap<u8, UavTrack>,
     st: &BTreeMap<u8, StationState>,
     plan: Option<&PlanMsg>,
+    plan_age: Option<Duration>,
     run_dir: &Path,
 ) -> String {
     let mut out = format!(
@@ -714,7 +867,7 @@ fn render_table(
         Some(p) => format!(
             "plan {} ({}): {} swaps ahead, energy {:.4} SoC",
             p.plan_id,
-            p.status.as_str(),
+            plan_status(Some(p), plan_age),
             p.swaps.len(),
             p.energy_soc
         ),
@@ -727,8 +880,9 @@ fn render_line(
     uavs: &BTreeMap<u8, UavTrack>,
     st: &BTreeMap<u8, StationState>,
     plan: Option<&PlanMsg>,
+    plan_age: Option<Duration>,
 ) -> String {
-    let mut out = format!("t_sim={sim_s:.0}s");
+    let mut out = format!("t_sim={sim_s:.0}s | {}", plan_status(plan, plan_age));
     for (id, t) in uavs {
         match &t.last {
             None => out.push_str(&format!(" | uav{id} -")),
