@@ -11,7 +11,7 @@ use shared_types::ipc::{MissionMsg, PlanMsg, SwapStatus, VehicleState};
 
 use crate::protocol::{Command, CommandOutcome, CommandSender, Millis, Outbox, Peer};
 use crate::swap::{
-    FlightModel, LANDED_ON_GROUND, SwapExecutor, SwapOrder, SwapOutcome, SwapPhase, SwapTimeouts,
+    FlightModel, SafeAction, SwapExecutor, SwapOrder, SwapOutcome, SwapPhase, SwapTimeouts,
     VehicleView, check_fresh,
 };
 
@@ -70,8 +70,16 @@ pub struct VehicleExec {
     pub started: bool,
     pub start_cmd: Option<CommandSender>,
     pub start_retry_at: Millis,
+    /// --start-missions refused this vehicle (logged once).
+    pub start_refused: bool,
     /// The reserve guard looks at this vehicle again from then on.
     pub guard_at: Millis,
+    /// The bridge's own safe action in flight (RTL or land when no
+    /// station is left), kept to drive its retries.
+    pub safe_cmd: Option<CommandSender>,
+    /// Why the bridge itself took on the current swap (safe action and
+    /// reason), put on its first published status.
+    note: Option<(SafeAction, String)>,
     /// The swap (plan id, Pk) whose taking-on was queued.
     reported: Option<(u64, Option<u16>)>,
     /// Swap status changes not yet taken.
@@ -137,6 +145,17 @@ impl VehicleExec {
         self.backlog.pop_front()
     }
 
+    /// Queues a status of the bridge's own decision that is no swap (RTL
+    /// or land when no station is left): `uav`, station 0, phase Failed,
+    /// with the action and the reason.
+    pub fn report_decision(&mut self, uav: u8, action: SafeAction, reason: &str) {
+        let mut st = SwapStatus::new(uav, 0, GUARD_PLAN_ID, None);
+        st.phase = SwapPhase::Failed as u8;
+        st.safe_action = action as u8;
+        st.set_reason(reason);
+        self.backlog.push_back(st);
+    }
+
     fn collect_status(&mut self) {
         let Some(s) = self.swap.as_mut() else {
             return;
@@ -144,7 +163,12 @@ impl VehicleExec {
         let key = (s.order().plan_id, s.order().mission_seq);
         if self.reported != Some(key) {
             self.reported = Some(key);
-            self.backlog.push_back(status_of(s, SwapPhase::WaitPk));
+            let mut st = status_of(s, SwapPhase::WaitPk);
+            if let Some((action, reason)) = self.note.take() {
+                st.safe_action = action as u8;
+                st.set_reason(&reason);
+            }
+            self.backlog.push_back(st);
         }
         for p in s.take_entered() {
             // The end is queued by on_outcome, with what it did.
@@ -166,69 +190,9 @@ fn status_of(s: &SwapExecutor, phase: SwapPhase) -> SwapStatus {
 /// Plan id of the reserve guard's swaps (planner plan ids start at 1).
 pub const GUARD_PLAN_ID: u64 = 0;
 
-/// How close to the reserve a UAV without a swap may come before
-/// [`reserve_guard`] sends it to a station: SoC above min_soc at the pad.
-pub const RESERVE_MARGIN: f64 = 0.03;
-
-/// The safety net under the plans: a UAV on its mission with no swap
-/// taken on (the plan is infeasible, stale, or gave it none) that can
-/// neither finish its mission above `min_soc` nor fly much longer and
-/// still reach a station above it is sent to the station it reaches with
-/// the most charge left, among those with a charged battery and a free
-/// pad (`free`), at once (a leave-now swap). Judged with the planning
-/// model on the live scenario (`droneport_model::live::WorldModel::scenario`).
-/// Returns that station's id.
-pub fn reserve_guard(
-    scn: &droneport_model::Scenario,
-    uav: u8,
-    free: impl Fn(u8) -> bool,
-) -> Option<u8> {
-    let u = &scn.uavs[scn.uav_index(uav)?];
-    if u.soc - u.soc_use(u.original_time()) >= scn.min_soc {
-        return None; // it finishes its mission without a swap
-    }
-    let (station, left) = scn
-        .stations
-        .iter()
-        .filter(|st| st.batteries > 0 && free(st.id))
-        .map(|st| (st.id, u.soc - u.soc_use(u.time_to_station(0, st))))
-        .max_by(|a, b| a.1.total_cmp(&b.1))?;
-    (left <= scn.min_soc + RESERVE_MARGIN).then_some(station)
-}
-
 /// Horizontal distance from a pad within which a UAV on the ground
 /// occupies it (the station centres a UAV within 3 m).
 pub const PAD_RADIUS_M: f64 = 3.0;
-
-/// Who occupies a station's pad, `pad_enu` in the deployment's local
-/// frame: a UAV whose swap there is between landing and take-off, else a
-/// UAV on the ground within [`PAD_RADIUS_M`] (one a failed swap left
-/// there, or landed by hand); and whether its battery exchange is under
-/// way. A Droneport station reports only its slots, so this is what the
-/// bridge publishes as the station's `busy` / `swap_in_progress`.
-pub fn pad_use<'a>(
-    station: u8,
-    pad_enu: [f64; 3],
-    vehicles: impl IntoIterator<Item = (&'a VehicleState, &'a VehicleExec)>,
-) -> (Option<u8>, bool) {
-    let mut parked = None;
-    for (v, ex) in vehicles {
-        if let Some(s) = &ex.swap
-            && s.order().station == station
-            && s.phase().on_pad()
-        {
-            return (Some(v.sysid), s.phase() == SwapPhase::Swapping);
-        }
-        let [e, n, _] = v.local_enu_m;
-        if parked.is_none()
-            && v.landed_state == LANDED_ON_GROUND
-            && (e - pad_enu[0]).hypot(n - pad_enu[1]) <= PAD_RADIUS_M
-        {
-            parked = Some(v.sysid);
-        }
-    }
-    (parked, false)
-}
 
 /// Everything the bridge needs to turn a plan into swap orders.
 pub struct ExecContext<'a> {
@@ -317,20 +281,37 @@ impl ExecContext<'_> {
         );
     }
 
-    /// The reserve guard's swap ([`reserve_guard`]): leave now for
-    /// `station`, under plan id [`GUARD_PLAN_ID`].
-    pub fn guard(&self, station: u8, v: &VehicleInput, ex: &mut VehicleExec) {
+    /// The reserve guard's swap: leave now for `station`, under plan id
+    /// [`GUARD_PLAN_ID`], taken on even when the SoC check fails (it is
+    /// the best choice left). `wait_for_pack`: no charged pack is there;
+    /// land and wait on the pad for one to charge. `reason` goes on its
+    /// first status.
+    pub fn guard(
+        &self,
+        station: u8,
+        wait_for_pack: bool,
+        reason: &str,
+        v: &VehicleInput,
+        ex: &mut VehicleExec,
+    ) {
         let Some(mission) = v.mission else {
             return;
         };
         tracing::warn!(
-            sysid = v.state.sysid,
+            uav = v.state.sysid,
             station,
             soc = v.state.soc,
-            "reserve guard: no swap taken on and the reserve is near: leaving for the station now"
+            wait_for_pack,
+            "reserve guard: leaving for the station now: {reason}"
         );
         let view = VehicleView::new(v.state, v.home);
-        self.take_on(GUARD_PLAN_ID, station, None, v, &view, mission, ex);
+        self.take_on_as(GUARD_PLAN_ID, station, None, v, &view, mission, ex, true);
+        if let Some(s) = ex.swap.as_mut() {
+            if wait_for_pack {
+                s.set_wait_for_pack();
+            }
+            ex.note = Some((SafeAction::DivertToStation, reason.to_string()));
+        }
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -343,6 +324,21 @@ impl ExecContext<'_> {
         view: &VehicleView,
         mission: &MissionMsg,
         ex: &mut VehicleExec,
+    ) {
+        self.take_on_as(plan_id, station, mission_seq, v, view, mission, ex, false);
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn take_on_as(
+        &self,
+        plan_id: u64,
+        station: u8,
+        mission_seq: Option<u16>,
+        v: &VehicleInput,
+        view: &VehicleView,
+        mission: &MissionMsg,
+        ex: &mut VehicleExec,
+        emergency: bool,
     ) {
         let sysid = v.state.sysid;
         let Some(st) = self.deployment.stations.iter().find(|s| s.sysid == station) else {
@@ -373,7 +369,12 @@ impl ExecContext<'_> {
             max_flight_time_s: vc.max_flight_time_s,
             min_soc: self.deployment.planner.min_soc,
         };
-        match SwapExecutor::new(
+        let build = if emergency {
+            SwapExecutor::new_emergency
+        } else {
+            SwapExecutor::new
+        };
+        match build(
             order,
             self.local,
             view,
@@ -419,12 +420,28 @@ pub fn maybe_start(
         return;
     }
     let s = v.state;
+    if ex.swap.as_ref().is_some_and(|w| w.phase().is_started()) {
+        return; // mid-swap: its executor resumes the mission, never this
+    }
     let ready = s.link_ok != 0
         && s.armed == 0
         && s.landed_state == crate::swap::LANDED_ON_GROUND
         && s.mission_count > 0
         && !v.downloading
         && v.home.is_some();
+    if ready && !not_begun_at_home(v) {
+        if !ex.start_refused {
+            ex.start_refused = true;
+            tracing::warn!(
+                uav = s.sysid,
+                seq = s.mission_seq,
+                "--start-missions: not started: the vehicle is not at its home with its \
+                 mission not begun (current item {}); the planner or the operator decides",
+                s.mission_seq
+            );
+        }
+        return;
+    }
     if ready {
         tracing::info!(sysid = s.sysid, "starting the mission (--start-missions)");
         ex.start_cmd = Some(
@@ -437,6 +454,22 @@ pub fn maybe_start(
             .with_local(local),
         );
     }
+}
+
+/// Within this horizontal distance of its home a vehicle is at home.
+pub const AT_HOME_RADIUS_M: f64 = 5.0;
+
+/// `--start-missions` starts only a mission not begun (current item 0:
+/// PX4 keeps the current item over a disarm) of a vehicle standing at its
+/// home, never one on a station pad or mid-mission after a restart.
+pub fn not_begun_at_home(v: &VehicleInput) -> bool {
+    let s = v.state;
+    let Some([lat, lon, _]) = v.home else {
+        return false;
+    };
+    let f = droneport_model::geo::EnuFrame::new([lat, lon, 0.0]);
+    let p = f.to_local(s.lat_deg, s.lon_deg, 0.0);
+    s.mission_seq == 0 && p.x.hypot(p.y) <= AT_HOME_RADIUS_M
 }
 
 /// Records how --start-missions' MISSION_START ended.

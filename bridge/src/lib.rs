@@ -7,10 +7,14 @@
 //! - [`vehicle_tracker`], [`station_tracker`]: sans-IO state of one vehicle
 //!   or station, turned into the IPC contract's `VehicleState` /
 //!   `StationState` with versions from one [`StateCounter`].
+//! - [`core`]: the whole bridge as one sans-IO machine (frames, plans and
+//!   timeouts in; transmits, publications and the next deadline out), with
+//!   the fleet's pad and pack reservations and the safe action of every UAV.
 //! - [`swap`]: one planned battery swap on one vehicle (`SwapExecutor`,
 //!   sans IO), and [`execution`]: which swap of the latest plan each
 //!   vehicle executes next.
 
+pub mod core;
 pub mod execution;
 pub mod link;
 pub mod protocol;

@@ -393,7 +393,22 @@ pub struct SwapExecutor {
     /// PX4 that keeps its current item over a disarm still says Pk+1, and
     /// re-sends its last MISSION_ITEM_REACHED).
     back_seen: bool,
+    /// Set by the bridge core before every feed: the station's pad is
+    /// free for this UAV (or already its own) and a pack is there for it.
+    /// Without it the executor holds at Pk ([`SwapPhase::WaitPad`]).
+    pad_clear: bool,
+    /// The reserve guard's swap: the SoC checks only warn (it is the least
+    /// bad choice left, refusing it leaves the UAV to its failsafe).
+    emergency: bool,
+    /// Land and wait on the pad for a pack to charge: no time limit on
+    /// [`SwapPhase::Swapping`], no pack needed to leave.
+    wait_for_pack: bool,
 }
+
+/// While holding for a busy pad: give up once the SoC predicted at the
+/// pad falls to min_soc plus this (the reserve guard acts at
+/// `RESERVE_MARGIN` and needs room to choose another station).
+pub const WAIT_PAD_MARGIN: f64 = 0.06;
 
 impl SwapExecutor {
     /// Takes on `order` for the vehicle in `view`, with the bridge's copy
@@ -409,6 +424,40 @@ impl SwapExecutor {
         opaque_id: u32,
         model: FlightModel,
         timeouts: SwapTimeouts,
+    ) -> Result<Self, Refusal> {
+        Self::build(
+            order, local, view, mission, opaque_id, model, timeouts, false,
+        )
+    }
+
+    /// As [`Self::new`], for the reserve guard: a SoC check that fails
+    /// only warns (going is the least bad choice left; refusing it leaves
+    /// the UAV to its own failsafe). Pk and home are still required.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new_emergency(
+        order: SwapOrder,
+        local: Peer,
+        view: &VehicleView,
+        mission: Vec<MissionItem>,
+        opaque_id: u32,
+        model: FlightModel,
+        timeouts: SwapTimeouts,
+    ) -> Result<Self, Refusal> {
+        Self::build(
+            order, local, view, mission, opaque_id, model, timeouts, true,
+        )
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn build(
+        order: SwapOrder,
+        local: Peer,
+        view: &VehicleView,
+        mission: Vec<MissionItem>,
+        opaque_id: u32,
+        model: FlightModel,
+        timeouts: SwapTimeouts,
+        emergency: bool,
     ) -> Result<Self, Refusal> {
         let home = view.home_amsl_m.ok_or(Refusal::NoHome)?;
         let (resume_seq, cruise_amsl) = match order.mission_seq {
@@ -432,7 +481,16 @@ impl SwapExecutor {
                 (view.mission_seq, view.alt_amsl_m)
             }
         };
-        check_soc(view, &mission, order.mission_seq, order.pad, model)?;
+        if let Err(r) = check_soc(view, &mission, order.mission_seq, order.pad, model) {
+            if !emergency {
+                return Err(r);
+            }
+            warn!(
+                uav = order.uav,
+                station = order.station,
+                "reserve guard's swap taken on despite the SoC check: {r}"
+            );
+        }
         let replay = replay_items(&mission, resume_seq);
         Ok(SwapExecutor {
             vehicle: Peer::autopilot(order.uav),
@@ -462,7 +520,33 @@ impl SwapExecutor {
             confirm: None,
             check: None,
             back_seen: false,
+            pad_clear: true,
+            emergency,
+            wait_for_pack: false,
         })
+    }
+
+    /// Whether the pad is free for this UAV and a pack is there for it:
+    /// the bridge core's reservations, set before every feed. Until it is,
+    /// a swap at Pk holds there ([`SwapPhase::WaitPad`]).
+    pub fn set_pad_clear(&mut self, clear: bool) {
+        self.pad_clear = clear;
+    }
+
+    /// No charged pack anywhere reachable: land on the free pad and wait
+    /// there (disarmed, using nothing) until the station has charged one.
+    pub fn set_wait_for_pack(&mut self) {
+        self.wait_for_pack = true;
+    }
+
+    /// Whether the swap waits on the pad for a pack to charge.
+    pub fn waits_for_pack(&self) -> bool {
+        self.wait_for_pack
+    }
+
+    /// Whether this is the reserve guard's swap.
+    pub fn is_emergency(&self) -> bool {
+        self.emergency
     }
 
     /// `bridge.restore_home`: `false` leaves home where PX4 put it on
@@ -799,6 +883,26 @@ impl SwapExecutor {
 
     fn on_view(&mut self, now: Millis, view: &VehicleView, out: &mut Outbox) {
         match self.phase {
+            SwapPhase::WaitPad if self.pad_clear => self.leave(now, view, out),
+            SwapPhase::WaitPad => {
+                let left = check_soc(view, &[], None, self.order.pad, self.model);
+                let low = left
+                    .as_ref()
+                    .map_or(true, |p| *p < self.model.min_soc + WAIT_PAD_MARGIN);
+                if low {
+                    let reason = match left {
+                        Ok(p) => format!(
+                            "pad of station {} still not free; {:.3} SoC predicted at it, the \
+                             reserve is {:.3}",
+                            self.order.station, p, self.model.min_soc
+                        ),
+                        Err(r) => {
+                            format!("pad of station {} still not free; {r}", self.order.station)
+                        }
+                    };
+                    self.give_up_waiting(now, reason, out);
+                }
+            }
             SwapPhase::WaitPk => {
                 let passed = match self.order.mission_seq {
                     Some(pk) => view.armed && view.in_mission_mode() && view.mission_seq > pk,
@@ -837,7 +941,10 @@ impl SwapExecutor {
                 let limit = (self.order.swap_time_s.max(0.0) * 1000.0) as Millis
                     + self.timeouts.swap_extra_ms;
                 self.cmd = None;
-                self.enter(SwapPhase::Swapping, now, Some(limit));
+                // Waiting for a pack to charge takes what it takes; the
+                // UAV is safe on the pad meanwhile.
+                let limit = (!self.wait_for_pack).then_some(limit);
+                self.enter(SwapPhase::Swapping, now, limit);
             }
             SwapPhase::Swapping
                 if view.soc.is_finite()
@@ -869,9 +976,56 @@ impl SwapExecutor {
         }
     }
 
+    /// Holds where the UAV is (PX4 AUTO.LOITER) until the pad is clear.
+    fn hold_for_pad(&mut self, now: Millis, out: &mut Outbox) {
+        info!(
+            uav = self.order.uav,
+            station = self.order.station,
+            "pad reserved by another UAV or no pack for this one: holding until it is free"
+        );
+        self.enter(SwapPhase::WaitPad, now, None);
+        self.send(now, Command::set_mode_auto_loiter(), out);
+    }
+
+    /// Gives up holding for the pad before the reserve: back to the mission
+    /// (AUTO.MISSION goes on from the current item), where the plan or the
+    /// reserve guard decides again.
+    fn give_up_waiting(&mut self, now: Millis, reason: String, out: &mut Outbox) {
+        warn!(
+            uav = self.order.uav,
+            station = self.order.station,
+            "stopped holding for the pad: {reason}"
+        );
+        self.outcome = Some(SwapOutcome::Failed {
+            phase: SwapPhase::WaitPad,
+            reason,
+            action: SafeAction::ContinueMission,
+        });
+        self.set_phase(SwapPhase::Failed);
+        self.deadline = None;
+        self.cmd = Some(
+            CommandSender::new(self.vehicle, Command::set_mode_auto_mission(), now, out)
+                .with_local(self.local),
+        );
+    }
+
     fn leave(&mut self, now: Millis, view: &VehicleView, out: &mut Outbox) {
+        if !self.pad_clear {
+            if self.phase != SwapPhase::WaitPad {
+                self.hold_for_pad(now, out);
+            }
+            return;
+        }
         // Own last check, from here straight to the pad.
-        if let Err(r) = check_soc(view, &[], None, self.order.pad, self.model) {
+        if let Err(r) = check_soc(view, &[], None, self.order.pad, self.model)
+            && self.emergency
+        {
+            warn!(
+                uav = self.order.uav,
+                station = self.order.station,
+                "reserve guard's swap leaves despite the SoC check: {r}"
+            );
+        } else if let Err(r) = check_soc(view, &[], None, self.order.pad, self.model) {
             warn!(uav = self.order.uav, "swap refused at Pk: {r}");
             self.outcome = Some(SwapOutcome::Failed {
                 phase: SwapPhase::WaitPk,
@@ -1103,7 +1257,10 @@ impl SwapExecutor {
             SafeAction::ReturnToLaunch => Some(Command::return_to_launch()),
             SafeAction::LandInPlace => Some(Command::land()),
             SafeAction::HoldInAir => Some(Command::set_mode_auto_loiter()),
-            SafeAction::HoldOnGround | SafeAction::ContinueMission | SafeAction::None => None,
+            SafeAction::HoldOnGround
+            | SafeAction::ContinueMission
+            | SafeAction::DivertToStation
+            | SafeAction::None => None,
         };
         if let Some(c) = safe {
             // Kept to drive its retries; its outcome is only logged.

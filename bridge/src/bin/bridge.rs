@@ -1,27 +1,21 @@
-//! `bridge`: the I/O shell around the bridge's sans-IO parts. One link (UDP,
+//! `bridge`: the I/O shell around the sans-IO `bridge::core::Bridge`. One link (UDP,
 //! TCP or serial)
 //! per vehicle and station of the deployment, MAVLink 2 framing, a
 //! GCS heartbeat at 1 Hz; vehicle, station and mission state published on
 //! the iceoryx2 services of `shared_types::ipc`; plans received and each
 //! vehicle's next swap executed by a `bridge::swap::SwapExecutor`.
 
-use std::collections::{HashMap, HashSet};
+use std::collections::HashMap;
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
-use bridge::execution::{
-    ExecContext, VehicleExec, VehicleInput, maybe_start, on_start_outcome, pad_use, reserve_guard,
-};
+use bridge::core::{Bridge, BridgeOptions, Publication, Transmit};
 use bridge::link::{Endpoint, Frame, Link, LocalIds};
-use bridge::protocol::{Millis, Outbox, Peer};
-use bridge::swap::{SwapTimeouts, VehicleView};
-use bridge::{StateCounter, StationTracker, VehicleTracker};
+use bridge::protocol::{Millis, Peer};
 use clap::Parser;
 use droneport_model::deployment::Deployment;
-use droneport_model::geo::EnuFrame;
-use droneport_model::live::WorldModel;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
@@ -76,10 +70,6 @@ struct Args {
     no_execute: bool,
 }
 
-const HEARTBEAT_PERIOD_MS: Millis = 1000;
-const VEHICLE_PERIOD_MS: Millis = 100;
-const STATION_PERIOD_MS: Millis = 1000;
-const MISSION_PERIOD_MS: Millis = 5000;
 const CONNECTIONS_PERIOD_MS: Millis = 1000;
 const CYCLE: Duration = Duration::from_millis(5);
 
@@ -148,24 +138,6 @@ impl Ipc {
         }
     }
 
-    /// Publishes every change of the vehicle's swap since the last call:
-    /// called after each thing that can move a swap on (a message, a
-    /// tick, a plan), so that no phase is skipped.
-    fn swap_changes(&self, ex: &mut VehicleExec, now: Millis, state_version: u64) {
-        while let Some(mut st) = ex.take_status_change() {
-            st.stamp_us = now.saturating_mul(1000);
-            st.state_version = state_version;
-            tracing::info!(
-                uav = st.uav,
-                station = st.station,
-                plan_id = st.plan_id,
-                phase = ?st.phase(),
-                "swap status"
-            );
-            self.swap(st);
-        }
-    }
-
     fn mission(&self, m: &MissionMsg) {
         if let Err(e) = publish_msg(&self.mission_pub, m) {
             tracing::warn!(sysid = m.sysid, "cannot publish mission: {e}");
@@ -189,34 +161,12 @@ impl Ipc {
         }
     }
 
-    /// Logs every new plan and returns the latest.
-    fn receive_plans(&self) -> Option<PlanMsg> {
-        let mut latest = None;
+    /// Every plan received since the last call, oldest first.
+    fn receive_plans(&self) -> Vec<PlanMsg> {
+        let mut plans = Vec::new();
         loop {
             match receive_msg::<_, PlanMsg>(&self.plan_sub) {
-                Ok(Some(p)) => {
-                    tracing::info!(
-                        plan_id = p.plan_id,
-                        based_on_state_version = p.based_on_state_version,
-                        status = ?p.status,
-                        swaps = p.swaps.len(),
-                        "plan received"
-                    );
-                    for s in &p.swaps {
-                        tracing::info!(
-                            plan_id = p.plan_id,
-                            uav = s.uav,
-                            station = s.station,
-                            after_waypoint = s.after_waypoint,
-                            mission_seq = ?s.mission_seq,
-                            depart_s = s.depart_s,
-                            arrive_station_s = s.arrive_station_s,
-                            resume_s = s.resume_s,
-                            "  swap"
-                        );
-                    }
-                    latest = Some(p);
-                }
+                Ok(Some(p)) => plans.push(p),
                 Ok(None) => break,
                 // Already logged by receive_msg; go on with the next one.
                 Err(ReceiveMsgError::Decode(_) | ReceiveMsgError::Schema(_)) => {}
@@ -226,60 +176,7 @@ impl Ipc {
                 }
             }
         }
-        latest
-    }
-}
-
-/// Wait between two looks of the reserve guard at one vehicle after it acted.
-const GUARD_RETRY_MS: Millis = 5000;
-
-/// The reserve guard (`bridge::execution::reserve_guard`) over the fleet:
-/// the live scenario from what the bridge holds, judged with the planning
-/// model, for every vehicle flying its mission without a swap taken on.
-fn reserve_guard_pass(
-    now: Millis,
-    ctx: &ExecContext<'_>,
-    vehicles: &HashMap<u8, VehicleTracker>,
-    stations: &HashMap<u8, StationTracker>,
-    execs: &mut HashMap<u8, VehicleExec>,
-    order: &[u8],
-) {
-    let candidates: Vec<u8> = order
-        .iter()
-        .copied()
-        .filter(|id| {
-            let v = vehicles[id].current();
-            let ex = &execs[id];
-            ex.swap.is_none()
-                && now >= ex.guard_at
-                && v.armed != 0
-                && v.landed_state == bridge::swap::LANDED_IN_AIR
-                && VehicleView::new(v, None).in_mission_mode()
-        })
-        .collect();
-    if candidates.is_empty() {
-        return;
-    }
-    let mut world = WorldModel::default();
-    for v in vehicles.values() {
-        world.update_vehicle(v.current());
-        if let Some(m) = v.mission() {
-            world.update_mission(m.clone());
-        }
-    }
-    for s in stations.values() {
-        world.update_station(s.current());
-    }
-    let Ok((scn, _)) = world.scenario(ctx.deployment) else {
-        return;
-    };
-    let free = |id: u8| stations.get(&id).is_some_and(|s| s.current().busy == 0);
-    for id in candidates {
-        if let Some(station) = reserve_guard(&scn, id, free) {
-            let ex = execs.get_mut(&id).expect("configured");
-            ex.guard_at = now.saturating_add(GUARD_RETRY_MS);
-            ctx.guard(station, &VehicleInput::of(&vehicles[&id]), ex);
-        }
+        plans
     }
 }
 
@@ -319,12 +216,17 @@ fn main() -> Result<()> {
         system_id: ids.sysid,
         component_id: ids.compid,
     };
+    let opts = BridgeOptions {
+        local,
+        charged_pct,
+        start_missions: args.start_missions,
+        time_scale: args.time_scale,
+        execute: !args.no_execute,
+    };
 
     // Links, and which link reaches which system.
     let mut links = Vec::new();
     let mut route: HashMap<u8, usize> = HashMap::new();
-    let mut vehicles: HashMap<u8, VehicleTracker> = HashMap::new();
-    let mut stations: HashMap<u8, StationTracker> = HashMap::new();
     let endpoints = deployment
         .vehicles
         .iter()
@@ -345,15 +247,11 @@ fn main() -> Result<()> {
         route.insert(sysid, links.len());
         links.push(link);
     }
-    for v in &deployment.vehicles {
-        vehicles.insert(
-            v.sysid,
-            VehicleTracker::new(v.sysid, deployment.origin, local),
-        );
-    }
-    for s in &deployment.stations {
-        stations.insert(s.sysid, StationTracker::new(s.sysid, charged_pct));
-    }
+    let vehicles = deployment.vehicles.len();
+    let stations = deployment.stations.len();
+    tracing::info!(heartbeat_type = ?deployment.bridge.heartbeat_type, "own heartbeat");
+    let mut core =
+        Bridge::new(deployment, opts).with_context(|| args.config.display().to_string())?;
 
     let cfg = domain_config(args.iox_root.as_deref(), args.iox_prefix.as_deref())?;
     let node = NodeBuilder::new()
@@ -363,8 +261,8 @@ fn main() -> Result<()> {
     let ipc = Ipc::open(&node, &names)?;
     tracing::info!(
         services = %names,
-        vehicles = vehicles.len(),
-        stations = stations.len(),
+        vehicles,
+        stations,
         sysid = ids.sysid,
         compid = ids.compid,
         "bridge running"
@@ -372,51 +270,17 @@ fn main() -> Result<()> {
 
     let start = Instant::now();
     let now_ms = || u64::try_from(start.elapsed().as_millis()).unwrap_or(u64::MAX);
-    let mut counter = StateCounter::default();
-    let mut out = Outbox::new();
     let mut frames: Vec<Frame> = Vec::new();
-    let mut unknown: HashSet<u32> = HashSet::new();
-    let mut next_heartbeat: Millis = 0;
-    let mut next_vehicle: Millis = 0;
-    let mut next_station: Millis = 0;
-    let mut next_mission: Millis = MISSION_PERIOD_MS;
     let mut next_connections: Millis = 0;
-    let heartbeat = bridge::link::own_heartbeat(deployment.bridge.heartbeat_type);
-    tracing::info!(heartbeat_type = ?deployment.bridge.heartbeat_type, "own heartbeat");
-    let mut sorted_vehicles: Vec<u8> = vehicles.keys().copied().collect();
-    sorted_vehicles.sort_unstable();
-    let mut sorted_stations: Vec<u8> = stations.keys().copied().collect();
-    sorted_stations.sort_unstable();
-    if !(args.time_scale.is_finite() && args.time_scale > 0.0) {
-        bail!("--time-scale must be a positive number");
-    }
-    let ctx = ExecContext {
-        deployment: &deployment,
-        local,
-        timeouts: SwapTimeouts::from(&deployment.bridge.timeouts).scaled(args.time_scale),
-        time_scale: args.time_scale,
-    };
-    let mut execs: HashMap<u8, VehicleExec> = sorted_vehicles
-        .iter()
-        .map(|&id| (id, VehicleExec::default()))
-        .collect();
-    let mut latest_plan: Option<PlanMsg> = None;
-    let enu = EnuFrame::new(deployment.origin);
-    let pads: Vec<(u8, [f64; 3])> = deployment
-        .stations
-        .iter()
-        .map(|s| {
-            let p = enu.to_local(s.position[0], s.position[1], s.position[2]);
-            (s.sysid, [p.x, p.y, p.z])
-        })
-        .collect();
-
     loop {
-        if let Err(e) = node.wait(CYCLE) {
+        // Sleep until the core's next deadline, at most one link poll
+        // cycle (the sockets are read between waits).
+        let wait = Duration::from_millis(core.poll_timeout().saturating_sub(now_ms()))
+            .clamp(Duration::ZERO, CYCLE);
+        if let Err(e) = node.wait(wait) {
             tracing::info!("stopping: {e:?}");
             break;
         }
-        let now = now_ms();
         if args
             .duration_s
             .is_some_and(|d| start.elapsed().as_secs_f64() >= d)
@@ -424,177 +288,58 @@ fn main() -> Result<()> {
             tracing::info!("stopping: --duration-s reached");
             break;
         }
-
-        // Receive.
         for (li, link) in links.iter_mut().enumerate() {
             frames.clear();
             link.poll(&mut frames);
             for f in &frames {
-                let Ok(sysid) = u8::try_from(f.header.system_id) else {
-                    continue;
-                };
-                if let Some(v) = vehicles.get_mut(&sysid) {
+                if let Ok(sysid) = u8::try_from(f.header.system_id)
+                    && route.contains_key(&sysid)
+                {
+                    // Answer a system where it was last heard.
                     route.insert(sysid, li);
-                    if let Some(m) = v.on_frame(now, f, &mut out) {
-                        ipc.mission(&m);
-                    }
-                    let ex = execs.get_mut(&sysid).expect("configured");
-                    let Some(from) = Peer::from_header(&f.header) else {
-                        continue;
-                    };
-                    if let Some(c) = &mut ex.start_cmd
-                        && let Some(o) = c.on_message(now, from, &f.msg, &mut out)
-                    {
-                        on_start_outcome(now, sysid, o, ex);
-                    }
-                    if let Some(s) = &mut ex.swap {
-                        let view = VehicleView::new(v.current(), v.home());
-                        if let Some(o) = s.on_message(now, from, &f.msg, &view, &mut out) {
-                            ex.on_outcome(sysid, o, v.current().mission_version, counter.current());
+                }
+                core.handle_frame(now_ms(), f);
+            }
+        }
+        for p in ipc.receive_plans() {
+            core.handle_plan(now_ms(), p);
+        }
+        let now = now_ms();
+        if now >= core.poll_timeout() {
+            core.handle_timeout(now);
+        }
+        while let Some(t) = core.poll_transmit() {
+            match t {
+                Transmit::To { system, msg } => match route.get(&system) {
+                    Some(&li) => {
+                        if let Err(e) = links[li].send(&msg) {
+                            tracing::debug!(link = links[li].name(), "send: {e}");
                         }
                     }
-                    ipc.swap_changes(ex, now, counter.current());
-                } else if let Some(s) = stations.get_mut(&sysid) {
-                    route.insert(sysid, li);
-                    s.on_frame(now, f);
-                } else if unknown.insert(f.header.system_id) {
-                    tracing::info!(
-                        sysid,
-                        link = link.name(),
-                        "frames from a system not in the deployment: ignored"
-                    );
-                }
-            }
-        }
-        for v in vehicles.values_mut() {
-            v.on_tick(now, &mut out);
-            let sysid = v.sysid();
-            let ex = execs.get_mut(&sysid).expect("configured");
-            if let Some(c) = &mut ex.start_cmd
-                && let Some(o) = c.on_tick(now, &mut out)
-            {
-                on_start_outcome(now, sysid, o, ex);
-            }
-            if args.start_missions && v.is_seen() {
-                maybe_start(now, &VehicleInput::of(v), ex, local, &mut out);
-            }
-            if let Some(s) = &mut ex.swap {
-                let view = VehicleView::new(v.current(), v.home());
-                if let Some(o) = s.on_tick(now, &view, &mut out) {
-                    ex.on_outcome(sysid, o, v.current().mission_version, counter.current());
-                }
-            }
-            ipc.swap_changes(ex, now, counter.current());
-        }
-        for s in stations.values_mut() {
-            s.on_tick(now);
-        }
-
-        // Send.
-        for o in out.drain() {
-            match route.get(&o.target_system) {
-                Some(&li) => {
-                    if let Err(e) = links[li].send(&o.msg) {
-                        tracing::debug!(link = links[li].name(), "send: {e}");
+                    None => tracing::debug!(target = system, "no link to the target"),
+                },
+                Transmit::Broadcast(msg) => {
+                    for link in &mut links {
+                        if let Err(e) = link.send(&msg) {
+                            tracing::debug!(link = link.name(), "heartbeat: {e}");
+                        }
                     }
                 }
-                None => tracing::debug!(target = o.target_system, "no link to the target"),
             }
         }
-        if now >= next_heartbeat {
-            next_heartbeat = now + HEARTBEAT_PERIOD_MS;
-            for link in &mut links {
-                if let Err(e) = link.send(&heartbeat) {
-                    tracing::debug!(link = link.name(), "heartbeat: {e}");
-                }
-            }
-        }
-
-        // Publish.
-        let vehicle_due = now >= next_vehicle;
-        if vehicle_due {
-            next_vehicle = now + VEHICLE_PERIOD_MS;
-        }
-        for id in &sorted_vehicles {
-            let v = vehicles.get_mut(id).expect("configured");
-            if v.is_seen() && (vehicle_due || v.has_material_change()) {
-                let s = v.state(now, &mut counter);
-                let ex = execs.get_mut(id).expect("configured");
-                if ex.mission_version != Some(s.mission_version) {
-                    ex.mission_version = Some(s.mission_version);
-                    ex.mission_changed_at = s.state_version;
-                }
-                ipc.vehicle(s);
-            }
-        }
-        let station_due = now >= next_station;
-        if station_due {
-            next_station = now + STATION_PERIOD_MS;
-        }
-        for (id, pad_enu) in &pads {
-            let (uav, swapping) = pad_use(
-                *id,
-                *pad_enu,
-                sorted_vehicles
-                    .iter()
-                    .map(|v| (vehicles[v].current(), &execs[v])),
-            );
-            stations
-                .get_mut(id)
-                .expect("configured")
-                .set_pad_use(uav, swapping);
-        }
-        for id in &sorted_stations {
-            let s = stations.get_mut(id).expect("configured");
-            if s.is_seen() && (station_due || s.has_material_change()) {
-                ipc.station(s.state(now, &mut counter));
-            }
-        }
-        if now >= next_mission {
-            next_mission = now + MISSION_PERIOD_MS;
-            for id in &sorted_vehicles {
-                if let Some(m) = vehicles[id].mission() {
-                    ipc.mission(m);
-                }
+        while let Some(p) = core.poll_publish() {
+            match p {
+                Publication::Vehicle(s) => ipc.vehicle(s),
+                Publication::Station(s) => ipc.station(s),
+                Publication::Mission(m) => ipc.mission(&m),
+                Publication::Swap(s) => ipc.swap(s),
             }
         }
         if now >= next_connections {
             next_connections = now + CONNECTIONS_PERIOD_MS;
             ipc.update_connections();
         }
-        if let Some(p) = ipc.receive_plans() {
-            latest_plan = Some(p);
-        }
-        if vehicle_due && !args.no_execute {
-            reserve_guard_pass(
-                now,
-                &ctx,
-                &vehicles,
-                &stations,
-                &mut execs,
-                &sorted_vehicles,
-            );
-            for id in &sorted_vehicles {
-                ipc.swap_changes(
-                    execs.get_mut(id).expect("configured"),
-                    now,
-                    counter.current(),
-                );
-            }
-        }
-        if let Some(plan) = &latest_plan
-            && !args.no_execute
-        {
-            for id in &sorted_vehicles {
-                let v = &vehicles[id];
-                if v.is_seen() {
-                    let ex = execs.get_mut(id).expect("configured");
-                    ctx.pick(plan, &VehicleInput::of(v), ex);
-                    ipc.swap_changes(ex, now, counter.current());
-                }
-            }
-        }
     }
-    tracing::info!(state_version = counter.current(), "bridge stopped");
+    tracing::info!(state_version = core.state_version(), "bridge stopped");
     Ok(())
 }

@@ -244,9 +244,27 @@ fn start_missions_once_ready() {
     };
     maybe_start(0, &input, &mut ex, GCS, &mut out);
     assert!(out.is_empty(), "home unknown");
+    // 13 m from its home (on a station pad, say): never started.
     input.home = Some([49.72, 13.36, 0.0]);
     maybe_start(0, &input, &mut ex, GCS, &mut out);
-    assert_eq!(out.len(), 1);
+    assert!(out.is_empty(), "not at home");
+    // At home, but its mission begun (PX4 keeps the current item).
+    input.home = Some([s.lat_deg, s.lon_deg + 0.00003, 0.0]);
+    let mut begun = s;
+    begun.mission_seq = 4;
+    maybe_start(
+        0,
+        &VehicleInput {
+            state: &begun,
+            ..input
+        },
+        &mut ex,
+        GCS,
+        &mut out,
+    );
+    assert!(out.is_empty(), "mission begun");
+    maybe_start(0, &input, &mut ex, GCS, &mut out);
+    assert_eq!(out.len(), 1, "at home (2 m), not begun");
     assert!(matches!(&out.as_slice()[0].msg,
         MavMessage::COMMAND_LONG(d) if d.command == mavlink::dialects::common::MavCmd::MAV_CMD_MISSION_START && d.param1 == 0.0));
     on_start_outcome(
@@ -267,8 +285,19 @@ fn start_missions_once_ready() {
     assert!(out.is_empty(), "once");
 }
 
+/// (holder, swapping) of the bridge core's reservations.
+fn use_of(
+    station: u8,
+    pad_enu: [f64; 3],
+    s: &VehicleState,
+    ex: &VehicleExec,
+) -> (Option<u8>, bool) {
+    crate::core::reservations::pad_holder(station, pad_enu, [(s, ex)])
+        .map_or((None, false), |h| (Some(h.uav), h.swapping))
+}
+
 #[test]
-fn pad_use_follows_the_swap_and_parked_uavs() {
+fn pad_is_held_from_leaving_for_the_station_and_by_parked_uavs() {
     let mut t = T::new();
     let d = deployment();
     let enu = droneport_model::geo::EnuFrame::new(d.origin);
@@ -280,12 +309,12 @@ fn pad_use_follows_the_swap_and_parked_uavs() {
     t.pick(&plan(1, 12, vec![swap(201, 5)]), &s);
     assert_eq!(t.pending(), Some((201, Some(5))));
     assert_eq!(
-        pad_use(201, pad_enu, [(&s, &t.ex)]),
+        use_of(201, pad_enu, &s, &t.ex),
         (None, false),
         "a pending swap does not hold the pad"
     );
 
-    // Pk reached: to the station; over the pad: landing, which holds it.
+    // Pk reached: to the station, which holds the pad; over it: landing.
     let mut out = Outbox::new();
     let swap = t.ex.swap.as_mut().unwrap();
     let reached = MavMessage::MISSION_ITEM_REACHED(MISSION_ITEM_REACHED_DATA { seq: 5 });
@@ -312,16 +341,20 @@ fn pad_use_follows_the_swap_and_parked_uavs() {
         &view,
         &mut out,
     );
-    assert_eq!(pad_use(201, pad_enu, [(&s, &t.ex)]), (None, false));
+    assert_eq!(
+        use_of(201, pad_enu, &s, &t.ex),
+        (Some(1), false),
+        "on its way, the pad is reserved"
+    );
     s.lat_deg = pad[0];
     s.lon_deg = pad[1];
     let view = VehicleView::new(&s, Some([49.72, 13.36, 0.0]));
     let swap = t.ex.swap.as_mut().unwrap();
     swap.on_tick(200, &view, &mut out);
     assert_eq!(swap.phase(), SwapPhase::Landing);
-    assert_eq!(pad_use(201, pad_enu, [(&s, &t.ex)]), (Some(1), false));
+    assert_eq!(use_of(201, pad_enu, &s, &t.ex), (Some(1), false));
     assert_eq!(
-        pad_use(202, pad_enu, [(&s, &t.ex)]),
+        use_of(202, pad_enu, &s, &t.ex),
         (None, false),
         "only its own station"
     );
@@ -333,15 +366,15 @@ fn pad_use_follows_the_swap_and_parked_uavs() {
     let swap = t.ex.swap.as_mut().unwrap();
     swap.on_tick(300, &view, &mut out);
     assert_eq!(swap.phase(), SwapPhase::Swapping);
-    assert_eq!(pad_use(201, pad_enu, [(&s, &t.ex)]), (Some(1), true));
+    assert_eq!(use_of(201, pad_enu, &s, &t.ex), (Some(1), true));
 
     // Without a swap, a UAV on the ground on the pad still holds it; one
     // on the ground 10 m away does not.
     let idle = VehicleExec::default();
     s.local_enu_m = [p.x + 1.0, p.y - 1.0, 0.0];
-    assert_eq!(pad_use(201, pad_enu, [(&s, &idle)]), (Some(1), false));
+    assert_eq!(use_of(201, pad_enu, &s, &idle), (Some(1), false));
     s.local_enu_m = [p.x + 10.0, p.y, 0.0];
-    assert_eq!(pad_use(201, pad_enu, [(&s, &idle)]), (None, false));
+    assert_eq!(use_of(201, pad_enu, &s, &idle), (None, false));
 }
 
 #[test]
@@ -392,62 +425,4 @@ fn swap_status_is_reported_once_per_change_and_at_the_end() {
         st.reason()
     );
     assert_eq!(t.ex.take_status_change(), None);
-}
-
-#[test]
-fn reserve_guard_acts_only_when_the_mission_cannot_finish_and_the_reserve_is_near() {
-    use droneport_model::{Point, Scenario, Station, Uav};
-    // 5 m/s, 600 s a pack: 0.1 SoC per 300 m. A 1500 m mission left
-    // (0.5 SoC); stations 150 m (0.05) and 600 m (0.2) away.
-    let scn = |soc: f64, batteries: u32| Scenario {
-        name: "guard".into(),
-        origin: None,
-        min_soc: 0.2,
-        safety_margin_s: 30.0,
-        max_leg_to_station_s: None,
-        uavs: vec![{
-            let mut u = Uav::on_points(
-                1,
-                5.0,
-                600.0,
-                soc,
-                vec![Point::new(0.0, 0.0, 30.0), Point::new(1500.0, 0.0, 30.0)],
-            );
-            u.route.seqs = vec![None, Some(1)];
-            u
-        }],
-        stations: vec![
-            Station {
-                id: 201,
-                position: Point::new(0.0, 150.0, 0.0),
-                batteries,
-                swap_time_s: 60.0,
-            },
-            Station {
-                id: 202,
-                position: Point::new(0.0, -600.0, 0.0),
-                batteries: 1,
-                swap_time_s: 60.0,
-            },
-        ],
-    };
-    let all_free = |_| true;
-    assert_eq!(reserve_guard(&scn(0.75, 1), 1, all_free), None, "finishes");
-    assert_eq!(
-        reserve_guard(&scn(0.6, 1), 1, all_free),
-        None,
-        "far from the reserve"
-    );
-    // 0.27 - 0.05 = 0.22 at station 201: within the margin.
-    assert_eq!(reserve_guard(&scn(0.27, 1), 1, all_free), Some(201));
-    // No charged battery there: the other one, the best it can do.
-    assert_eq!(reserve_guard(&scn(0.27, 0), 1, all_free), Some(202));
-    // A busy pad is no option either.
-    assert_eq!(reserve_guard(&scn(0.27, 1), 1, |id| id != 201), Some(202));
-    assert_eq!(reserve_guard(&scn(0.27, 1), 1, |_| false), None);
-    assert_eq!(
-        reserve_guard(&scn(0.27, 1), 9, all_free),
-        None,
-        "unknown UAV"
-    );
 }

@@ -33,10 +33,16 @@ pub enum SwapPhase {
     Done = 9,
     /// A step timed out or was refused; see the safe action.
     Failed = 10,
+    /// At Pk (or where the swap left from), holding in the air: the
+    /// station's pad is reserved by another UAV or it has no pack left for
+    /// this one. Leaves for the pad once it is free, gives up (back to the
+    /// mission, the reserve guard then decides) before the reserve.
+    WaitPad = 11,
 }
 
 impl SwapPhase {
-    const ALL: [SwapPhase; 11] = [
+    /// Indexed by wire code.
+    const ALL: [SwapPhase; 12] = [
         SwapPhase::WaitPk,
         SwapPhase::ToStation,
         SwapPhase::Landing,
@@ -48,6 +54,7 @@ impl SwapPhase {
         SwapPhase::Restoring,
         SwapPhase::Done,
         SwapPhase::Failed,
+        SwapPhase::WaitPad,
     ];
 
     /// The phase of a wire code; `None` for a code of a newer contract.
@@ -96,16 +103,21 @@ pub enum SafeAction {
     HoldInAir = 4,
     /// Landed: nothing sent, it stays on the ground, disarmed.
     HoldOnGround = 5,
+    /// Sent to the nearest station with a free pad (and a charged pack
+    /// when one is reachable) without a plan: the bridge's own decision.
+    DivertToStation = 6,
 }
 
 impl SafeAction {
-    const ALL: [SafeAction; 6] = [
+    /// Indexed by wire code.
+    const ALL: [SafeAction; 7] = [
         SafeAction::None,
         SafeAction::ContinueMission,
         SafeAction::ReturnToLaunch,
         SafeAction::LandInPlace,
         SafeAction::HoldInAir,
         SafeAction::HoldOnGround,
+        SafeAction::DivertToStation,
     ];
 
     /// The action of a wire code; `None` for a code of a newer contract.
@@ -255,11 +267,11 @@ mod tests {
             assert_eq!(*p as u8 as usize, i);
             assert_eq!(SwapPhase::from_code(i as u8), Some(*p));
         }
-        assert_eq!(SwapPhase::from_code(11), None);
+        assert_eq!(SwapPhase::from_code(12), None);
         for (i, a) in SafeAction::ALL.iter().enumerate() {
             assert_eq!(SafeAction::from_code(i as u8), Some(*a));
         }
-        assert_eq!(SafeAction::from_code(6), None);
+        assert_eq!(SafeAction::from_code(7), None);
     }
 
     #[test]

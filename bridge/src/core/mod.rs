@@ -1,0 +1,690 @@
+//! The whole bridge as one sans-IO state machine, in the style of
+//! quinn-proto's `Connection`: frames, plans and timeouts go in
+//! ([`Bridge::handle_frame`], [`Bridge::handle_plan`],
+//! [`Bridge::handle_timeout`]); what to send, what to publish and when to
+//! be called next come out ([`Bridge::poll_transmit`],
+//! [`Bridge::poll_publish`], [`Bridge::poll_timeout`]). The `bridge` binary
+//! is a thin shell around it (sockets, iceoryx2, a clock); tests wire it to
+//! the simulator's world and the live planner in memory on a simulated
+//! clock.
+//!
+//! Besides the trackers and the swap executors it owns the fleet-wide
+//! rules: pads and packs as reservations ([`reservations`]), the safe
+//! action for every UAV no plan covers ([`guard`]).
+
+pub mod guard;
+pub mod reservations;
+
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
+
+use droneport_mav::px4::AutoMode;
+use droneport_model::deployment::Deployment;
+use droneport_model::geo::EnuFrame;
+use droneport_model::live::WorldModel;
+use mavlink::dialects::common::MavMessage;
+use shared_types::ipc::{MissionMsg, PlanMsg, StationState, SwapStatus, VehicleState};
+
+use crate::execution::{ExecContext, VehicleExec, VehicleInput, maybe_start, on_start_outcome};
+use crate::link::Frame;
+use crate::protocol::{Command, CommandSender, Millis, Outbox, Peer, earliest};
+use crate::swap::{LANDED_IN_AIR, SwapPhase, SwapTimeouts, VehicleView};
+use crate::{StateCounter, StationTracker, VehicleTracker};
+use guard::{SafeChoice, safe_choice};
+use reservations::{
+    Handover, PadAvailability, booked_packs, expire_handovers, holds_pad, pad_holder,
+};
+
+/// GCS heartbeat on every link.
+pub const HEARTBEAT_PERIOD_MS: Millis = 1000;
+/// Vehicle state published at least this often (and on every material
+/// change at once).
+pub const VEHICLE_PERIOD_MS: Millis = 100;
+/// Station state likewise.
+pub const STATION_PERIOD_MS: Millis = 1000;
+/// Every held mission published again this often (late subscribers).
+pub const MISSION_PERIOD_MS: Millis = 5000;
+/// Wait between two decisions of the guard for one vehicle.
+pub const GUARD_RETRY_MS: Millis = 5000;
+/// After the guard sent a vehicle home or down, it looks again this late.
+pub const ABORT_RETRY_MS: Millis = 30_000;
+
+/// How the bridge runs, beyond the deployment.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BridgeOptions {
+    /// Our MAVLink address.
+    pub local: Peer,
+    /// A station pack at this charge (%) or more counts as charged.
+    pub charged_pct: u8,
+    /// `--start-missions`: start each vehicle's mission once, when it is
+    /// ready at its home with the mission not begun.
+    pub start_missions: bool,
+    /// Swap time limits and station swap times divided by this (a
+    /// simulator running faster than wall time).
+    pub time_scale: f64,
+    /// Execute plans and safe actions; `false` only watches and publishes.
+    pub execute: bool,
+}
+
+/// Why a [`Bridge`] cannot be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum NewBridgeError {
+    /// Our own system id is one of the deployment's vehicles or stations.
+    #[error("system id {0}: a vehicle or station of the deployment has that system id")]
+    SysidClash(u8),
+    /// The time scale is not a positive finite number.
+    #[error("time scale {0}: expected a positive number")]
+    TimeScale(f64),
+}
+
+/// A message to send.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Transmit {
+    /// To one system, over the link it was last heard on.
+    To { system: u8, msg: MavMessage },
+    /// On every link (the GCS heartbeat).
+    Broadcast(MavMessage),
+}
+
+/// Something to publish on the iceoryx2 services.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Publication {
+    Vehicle(VehicleState),
+    Station(StationState),
+    Mission(MissionMsg),
+    Swap(SwapStatus),
+}
+
+/// The bridge. See the module doc.
+#[derive(Debug)]
+pub struct Bridge {
+    deployment: Deployment,
+    opts: BridgeOptions,
+    timeouts: SwapTimeouts,
+    vehicles: BTreeMap<u8, VehicleTracker>,
+    stations: BTreeMap<u8, StationTracker>,
+    execs: BTreeMap<u8, VehicleExec>,
+    /// Each station's pad in the deployment's local frame.
+    pads: Vec<(u8, [f64; 3])>,
+    counter: StateCounter,
+    out: Outbox,
+    transmits: VecDeque<Transmit>,
+    publications: VecDeque<Publication>,
+    heartbeat: MavMessage,
+    next_heartbeat: Millis,
+    next_vehicle: Millis,
+    next_station: Millis,
+    next_mission: Millis,
+    latest_plan: Option<PlanMsg>,
+    unknown: BTreeSet<u32>,
+    /// What the guard judges with: every published sample, kept across
+    /// the bridge's life (the live model learns from the history).
+    world: WorldModel,
+    handovers: Vec<Handover>,
+    now: Millis,
+}
+
+impl Bridge {
+    /// A bridge for `deployment`'s vehicles and stations.
+    ///
+    /// ```
+    /// use bridge::core::{Bridge, BridgeOptions, Publication};
+    /// use bridge::protocol::Peer;
+    /// let d = droneport_model::survey::deployment();
+    /// let opts = BridgeOptions {
+    ///     local: Peer { system_id: 190, component_id: 191 },
+    ///     charged_pct: 95,
+    ///     start_missions: false,
+    ///     time_scale: 1.0,
+    ///     execute: true,
+    /// };
+    /// let mut b = Bridge::new(d, opts).unwrap();
+    /// b.handle_timeout(0);
+    /// // Nothing heard yet: a heartbeat to send, nothing to publish.
+    /// assert!(b.poll_transmit().is_some());
+    /// assert!(b.poll_publish().is_none());
+    /// assert!(b.poll_timeout() > 0);
+    /// ```
+    pub fn new(deployment: Deployment, opts: BridgeOptions) -> Result<Self, NewBridgeError> {
+        let own = opts.local.system_id;
+        if deployment.vehicles.iter().any(|v| v.sysid == own)
+            || deployment.stations.iter().any(|s| s.sysid == own)
+        {
+            return Err(NewBridgeError::SysidClash(own));
+        }
+        if !(opts.time_scale.is_finite() && opts.time_scale > 0.0) {
+            return Err(NewBridgeError::TimeScale(opts.time_scale));
+        }
+        let enu = EnuFrame::new(deployment.origin);
+        let pads = deployment
+            .stations
+            .iter()
+            .map(|s| {
+                let p = enu.to_local(s.position[0], s.position[1], s.position[2]);
+                (s.sysid, [p.x, p.y, p.z])
+            })
+            .collect();
+        let vehicles = deployment
+            .vehicles
+            .iter()
+            .map(|v| {
+                (
+                    v.sysid,
+                    VehicleTracker::new(v.sysid, deployment.origin, opts.local),
+                )
+            })
+            .collect();
+        let stations = deployment
+            .stations
+            .iter()
+            .map(|s| (s.sysid, StationTracker::new(s.sysid, opts.charged_pct)))
+            .collect();
+        let execs = deployment
+            .vehicles
+            .iter()
+            .map(|v| (v.sysid, VehicleExec::default()))
+            .collect();
+        Ok(Bridge {
+            timeouts: SwapTimeouts::from(&deployment.bridge.timeouts).scaled(opts.time_scale),
+            heartbeat: crate::link::own_heartbeat(deployment.bridge.heartbeat_type),
+            deployment,
+            opts,
+            vehicles,
+            stations,
+            execs,
+            pads,
+            counter: StateCounter::default(),
+            out: Outbox::new(),
+            transmits: VecDeque::new(),
+            publications: VecDeque::new(),
+            next_heartbeat: 0,
+            next_vehicle: 0,
+            next_station: 0,
+            next_mission: MISSION_PERIOD_MS,
+            latest_plan: None,
+            unknown: BTreeSet::new(),
+            world: WorldModel::default(),
+            handovers: Vec::new(),
+            now: 0,
+        })
+    }
+
+    /// The deployment it runs.
+    pub fn deployment(&self) -> &Deployment {
+        &self.deployment
+    }
+
+    /// The latest version of the state counter.
+    pub fn state_version(&self) -> u64 {
+        self.counter.current()
+    }
+
+    /// One vehicle's tracker.
+    pub fn vehicle(&self, sysid: u8) -> Option<&VehicleTracker> {
+        self.vehicles.get(&sysid)
+    }
+
+    /// One vehicle's plan execution.
+    pub fn exec(&self, sysid: u8) -> Option<&VehicleExec> {
+        self.execs.get(&sysid)
+    }
+
+    /// Who holds each station's pad now: (station, holder).
+    pub fn pad_holders(&self) -> Vec<(u8, Option<reservations::PadHolder>)> {
+        self.pads
+            .iter()
+            .map(|(id, pad)| (*id, self.holder(*id, *pad)))
+            .collect()
+    }
+
+    fn holder(&self, station: u8, pad: [f64; 3]) -> Option<reservations::PadHolder> {
+        pad_holder(
+            station,
+            pad,
+            self.vehicles
+                .iter()
+                .map(|(id, v)| (v.current(), &self.execs[id])),
+        )
+    }
+
+    /// What `station` offers `uav`: its pad free (or already its own) and
+    /// the charged packs not booked by others.
+    pub fn availability(&self, station: u8, uav: u8) -> PadAvailability {
+        let Some((_, pad)) = self.pads.iter().find(|(id, _)| *id == station) else {
+            return PadAvailability {
+                pad_free: false,
+                packs: 0,
+            };
+        };
+        let pad_free = self.holder(station, *pad).is_none_or(|h| h.uav == uav);
+        let charged = self
+            .stations
+            .get(&station)
+            .filter(|s| s.is_seen())
+            .map_or(0, |s| s.current().charged);
+        let others = self
+            .execs
+            .iter()
+            .filter(|(id, _)| **id != uav)
+            .map(|(_, ex)| ex);
+        let own = self.execs.get(&uav).and_then(|ex| ex.swap.as_ref());
+        let own_booked = own
+            .is_some_and(|s| s.order().station == station && reservations::books_pack(s.phase()));
+        let booked = booked_packs(station, others, &self.handovers);
+        let packs = charged.saturating_sub(booked);
+        PadAvailability {
+            pad_free,
+            // Its own booked pack stays its own.
+            packs: if own_booked { packs.max(1) } else { packs },
+        }
+    }
+
+    /// Feeds one received frame.
+    pub fn handle_frame(&mut self, now: Millis, frame: &Frame) {
+        self.now = now;
+        let Ok(sysid) = u8::try_from(frame.header.system_id) else {
+            return;
+        };
+        if self.vehicles.contains_key(&sysid) {
+            self.set_pad_clear(sysid);
+            let v = self.vehicles.get_mut(&sysid).expect("checked");
+            if let Some(m) = v.on_frame(now, frame, &mut self.out) {
+                self.world.update_mission(m.clone());
+                self.publications.push_back(Publication::Mission(m));
+            }
+            if let Some(from) = Peer::from_header(&frame.header) {
+                let ex = self.execs.get_mut(&sysid).expect("configured");
+                if let Some(c) = &mut ex.start_cmd
+                    && let Some(o) = c.on_message(now, from, &frame.msg, &mut self.out)
+                {
+                    on_start_outcome(now, sysid, o, ex);
+                }
+                if let Some(c) = &mut ex.safe_cmd
+                    && let Some(o) = c.on_message(now, from, &frame.msg, &mut self.out)
+                {
+                    tracing::info!(uav = sysid, ?o, "safe action command answered");
+                    ex.safe_cmd = None;
+                }
+                let before = ex.swap.as_ref().map(|s| s.phase());
+                if let Some(s) = &mut ex.swap {
+                    let view = VehicleView::new(v.current(), v.home());
+                    if let Some(o) = s.on_message(now, from, &frame.msg, &view, &mut self.out) {
+                        ex.on_outcome(
+                            sysid,
+                            o,
+                            v.current().mission_version,
+                            self.counter.current(),
+                        );
+                    }
+                }
+                self.after_swap_step(now, sysid, before);
+            }
+        } else if let Some(s) = self.stations.get_mut(&sysid) {
+            s.on_frame(now, frame);
+        } else if self.unknown.insert(frame.header.system_id) {
+            tracing::info!(sysid, "frames from a system not in the deployment: ignored");
+        }
+        self.publish_changes(now, false, false);
+        self.drain_out();
+    }
+
+    /// Takes a plan from the planner. The newest counts; older or repeated
+    /// ones are ignored.
+    pub fn handle_plan(&mut self, now: Millis, plan: PlanMsg) {
+        self.now = now;
+        tracing::info!(
+            plan_id = plan.plan_id,
+            based_on_state_version = plan.based_on_state_version,
+            status = ?plan.status,
+            swaps = plan.swaps.len(),
+            "plan received"
+        );
+        for s in &plan.swaps {
+            tracing::info!(
+                plan_id = plan.plan_id,
+                uav = s.uav,
+                station = s.station,
+                after_waypoint = s.after_waypoint,
+                mission_seq = ?s.mission_seq,
+                depart_s = s.depart_s,
+                arrive_station_s = s.arrive_station_s,
+                resume_s = s.resume_s,
+                "  swap"
+            );
+        }
+        if let Some(last) = &self.latest_plan
+            && plan.plan_id == last.plan_id
+        {
+            tracing::debug!(plan_id = plan.plan_id, "plan already held: ignored");
+            return;
+        }
+        self.latest_plan = Some(plan);
+        self.pick_all(now);
+        self.drain_out();
+    }
+
+    /// Acts on everything due at `now`; call it at [`Self::poll_timeout`]
+    /// (earlier is harmless).
+    pub fn handle_timeout(&mut self, now: Millis) {
+        self.now = now;
+        let ids: Vec<u8> = self.vehicles.keys().copied().collect();
+        for sysid in &ids {
+            let sysid = *sysid;
+            self.set_pad_clear(sysid);
+            let v = self.vehicles.get_mut(&sysid).expect("configured");
+            v.on_tick(now, &mut self.out);
+            let ex = self.execs.get_mut(&sysid).expect("configured");
+            if let Some(c) = &mut ex.start_cmd
+                && let Some(o) = c.on_tick(now, &mut self.out)
+            {
+                on_start_outcome(now, sysid, o, ex);
+            }
+            if let Some(c) = &mut ex.safe_cmd
+                && let Some(o) = c.on_tick(now, &mut self.out)
+            {
+                tracing::warn!(uav = sysid, ?o, "safe action command not answered");
+                ex.safe_cmd = None;
+            }
+            if self.opts.start_missions && self.opts.execute && v.is_seen() {
+                maybe_start(
+                    now,
+                    &VehicleInput::of(v),
+                    ex,
+                    self.opts.local,
+                    &mut self.out,
+                );
+            }
+            let before = ex.swap.as_ref().map(|s| s.phase());
+            if let Some(s) = &mut ex.swap {
+                let view = VehicleView::new(v.current(), v.home());
+                if let Some(o) = s.on_tick(now, &view, &mut self.out) {
+                    ex.on_outcome(
+                        sysid,
+                        o,
+                        v.current().mission_version,
+                        self.counter.current(),
+                    );
+                }
+            }
+            self.after_swap_step(now, sysid, before);
+        }
+        for s in self.stations.values_mut() {
+            s.on_tick(now);
+        }
+        let stations = &self.stations;
+        expire_handovers(now, &mut self.handovers, |id| {
+            stations.get(&id).map(|s| *s.current())
+        });
+        if now >= self.next_heartbeat {
+            self.next_heartbeat = now + HEARTBEAT_PERIOD_MS;
+            self.transmits
+                .push_back(Transmit::Broadcast(self.heartbeat.clone()));
+        }
+        let vehicle_due = now >= self.next_vehicle;
+        if vehicle_due {
+            self.next_vehicle = now + VEHICLE_PERIOD_MS;
+        }
+        let station_due = now >= self.next_station;
+        if station_due {
+            self.next_station = now + STATION_PERIOD_MS;
+        }
+        self.publish_changes(now, vehicle_due, station_due);
+        if now >= self.next_mission {
+            self.next_mission = now + MISSION_PERIOD_MS;
+            for v in self.vehicles.values() {
+                if let Some(m) = v.mission() {
+                    self.publications.push_back(Publication::Mission(m.clone()));
+                }
+            }
+        }
+        if vehicle_due && self.opts.execute {
+            self.guard_pass(now);
+        }
+        self.pick_all(now);
+        self.drain_out();
+    }
+
+    /// The next message to send.
+    pub fn poll_transmit(&mut self) -> Option<Transmit> {
+        self.transmits.pop_front()
+    }
+
+    /// The next sample to publish.
+    pub fn poll_publish(&mut self) -> Option<Publication> {
+        self.publications.pop_front()
+    }
+
+    /// When [`Self::handle_timeout`] next has something to do.
+    pub fn poll_timeout(&self) -> Millis {
+        let mut t = Some(
+            self.next_heartbeat
+                .min(self.next_vehicle)
+                .min(self.next_station)
+                .min(self.next_mission),
+        );
+        for v in self.vehicles.values() {
+            t = earliest(t, v.deadline());
+        }
+        for ex in self.execs.values() {
+            t = earliest(t, ex.swap.as_ref().and_then(|s| s.deadline()));
+            t = earliest(t, ex.start_cmd.as_ref().and_then(|c| c.deadline()));
+            t = earliest(t, ex.safe_cmd.as_ref().and_then(|c| c.deadline()));
+        }
+        t.unwrap_or(self.now + VEHICLE_PERIOD_MS).max(self.now)
+    }
+
+    /// Tells a waiting swap whether its pad is clear (free, and a pack for
+    /// it unless it waits for one to charge).
+    fn set_pad_clear(&mut self, sysid: u8) {
+        let Some((station, wait_for_pack)) = self.execs[&sysid]
+            .swap
+            .as_ref()
+            .filter(|s| !holds_pad(s.phase()) && !s.phase().is_final())
+            .map(|s| (s.order().station, s.waits_for_pack()))
+        else {
+            return;
+        };
+        let a = self.availability(station, sysid);
+        let clear = if wait_for_pack {
+            a.pad_free
+        } else {
+            a.can_swap()
+        };
+        if let Some(s) = self.execs.get_mut(&sysid).and_then(|ex| ex.swap.as_mut()) {
+            s.set_pad_clear(clear);
+        }
+    }
+
+    /// After a swap was fed: records a pack handed over, and publishes the
+    /// swap's status changes.
+    fn after_swap_step(&mut self, now: Millis, sysid: u8, before: Option<SwapPhase>) {
+        let ex = self.execs.get_mut(&sysid).expect("configured");
+        let after = ex.swap.as_ref().map(|s| s.phase());
+        if before == Some(SwapPhase::Swapping) && after != Some(SwapPhase::Swapping) {
+            // Still there and past Swapping: the pack was handed over (a
+            // swap that failed in Swapping has ended, its pack not taken).
+            if let Some(station) = ex.swap.as_ref().map(|s| s.order().station)
+                && after.is_some_and(|p| p != SwapPhase::Failed)
+            {
+                let charged_before = self
+                    .stations
+                    .get(&station)
+                    .map_or(0, |s| s.current().charged);
+                tracing::info!(
+                    uav = sysid,
+                    station,
+                    "pack handed over: booked until the station shows it"
+                );
+                self.handovers.push(Handover {
+                    station,
+                    uav: sysid,
+                    at: now,
+                    charged_before,
+                });
+            }
+        }
+        self.swap_changes(now, sysid);
+    }
+
+    fn swap_changes(&mut self, now: Millis, sysid: u8) {
+        let version = self.counter.current();
+        let ex = self.execs.get_mut(&sysid).expect("configured");
+        while let Some(mut st) = ex.take_status_change() {
+            st.stamp_us = now.saturating_mul(1000);
+            st.state_version = version;
+            tracing::info!(
+                uav = st.uav,
+                station = st.station,
+                plan_id = st.plan_id,
+                phase = ?st.phase(),
+                safe_action = ?st.safe_action(),
+                reason = st.reason(),
+                "swap status"
+            );
+            self.world.update_swap(&st);
+            self.publications.push_back(Publication::Swap(st));
+        }
+    }
+
+    /// Publishes vehicles and stations that changed materially, and all
+    /// of them when due.
+    fn publish_changes(&mut self, now: Millis, vehicle_due: bool, station_due: bool) {
+        for (id, v) in self.vehicles.iter_mut() {
+            if v.is_seen() && (vehicle_due || v.has_material_change()) {
+                let s = v.state(now, &mut self.counter);
+                let ex = self.execs.get_mut(id).expect("configured");
+                if ex.mission_version != Some(s.mission_version) {
+                    ex.mission_version = Some(s.mission_version);
+                    ex.mission_changed_at = s.state_version;
+                }
+                self.world.update_vehicle(&s);
+                self.publications.push_back(Publication::Vehicle(s));
+            }
+        }
+        for (id, pad) in self.pads.clone() {
+            let h = self.holder(id, pad);
+            self.stations
+                .get_mut(&id)
+                .expect("configured")
+                .set_pad_use(h.map(|h| h.uav), h.is_some_and(|h| h.swapping));
+        }
+        for s in self.stations.values_mut() {
+            if s.is_seen() && (station_due || s.has_material_change()) {
+                let st = s.state(now, &mut self.counter);
+                self.world.update_station(&st);
+                self.publications.push_back(Publication::Station(st));
+            }
+        }
+    }
+
+    /// Every seen vehicle picks (or keeps) its next swap from the latest plan.
+    fn pick_all(&mut self, now: Millis) {
+        if !self.opts.execute {
+            return;
+        }
+        let Some(plan) = self.latest_plan.take() else {
+            return;
+        };
+        let ids: Vec<u8> = self.vehicles.keys().copied().collect();
+        for id in ids {
+            let v = &self.vehicles[&id];
+            if !v.is_seen() {
+                continue;
+            }
+            let ctx = ExecContext {
+                deployment: &self.deployment,
+                local: self.opts.local,
+                timeouts: self.timeouts,
+                time_scale: self.opts.time_scale,
+            };
+            ctx.pick(
+                &plan,
+                &VehicleInput::of(v),
+                self.execs.get_mut(&id).expect("configured"),
+            );
+            self.set_pad_clear(id);
+            self.swap_changes(now, id);
+        }
+        self.latest_plan = Some(plan);
+    }
+
+    /// The safe action for every airborne UAV no swap covers.
+    fn guard_pass(&mut self, now: Millis) {
+        let candidates: Vec<(u8, bool)> = self
+            .vehicles
+            .iter()
+            .filter_map(|(id, v)| {
+                let s = v.current();
+                let ex = &self.execs[id];
+                let mode = AutoMode::from_custom_mode(s.custom_mode);
+                let eligible = ex.swap.is_none()
+                    && ex.safe_cmd.is_none()
+                    && now >= ex.guard_at
+                    && s.armed != 0
+                    && s.landed_state == LANDED_IN_AIR
+                    && !matches!(mode, Some(AutoMode::Rtl | AutoMode::Land));
+                eligible.then_some((*id, mode == Some(AutoMode::Mission)))
+            })
+            .collect();
+        if candidates.is_empty() {
+            return;
+        }
+        let Ok((scn, _)) = self.world.scenario(&self.deployment) else {
+            return;
+        };
+        for (id, in_mission) in candidates {
+            let Some(choice) = safe_choice(
+                &scn,
+                id,
+                in_mission,
+                |st| self.availability(st, id),
+                self.deployment.bridge.on_failure,
+            ) else {
+                continue;
+            };
+            let soc = f64::from(self.vehicles[&id].current().soc);
+            let reason = choice.reason(soc, self.deployment.planner.min_soc);
+            let ctx = ExecContext {
+                deployment: &self.deployment,
+                local: self.opts.local,
+                timeouts: self.timeouts,
+                time_scale: self.opts.time_scale,
+            };
+            let v = &self.vehicles[&id];
+            let ex = self.execs.get_mut(&id).expect("configured");
+            ex.guard_at = now.saturating_add(GUARD_RETRY_MS);
+            match choice {
+                SafeChoice::Swap { station, .. } => {
+                    ctx.guard(station, false, &reason, &VehicleInput::of(v), ex)
+                }
+                SafeChoice::WaitForPack { station, .. } => {
+                    ctx.guard(station, true, &reason, &VehicleInput::of(v), ex)
+                }
+                SafeChoice::Abort { action, .. } => {
+                    tracing::warn!(uav = id, ?action, "reserve guard: {reason}");
+                    let cmd = if action == shared_types::ipc::SafeAction::LandInPlace {
+                        Command::land()
+                    } else {
+                        Command::return_to_launch()
+                    };
+                    ex.safe_cmd = Some(
+                        CommandSender::new(Peer::autopilot(id), cmd, now, &mut self.out)
+                            .with_local(self.opts.local),
+                    );
+                    ex.guard_at = now.saturating_add(ABORT_RETRY_MS);
+                    ex.report_decision(id, action, &reason);
+                }
+            }
+            self.set_pad_clear(id);
+            self.swap_changes(now, id);
+        }
+    }
+
+    fn drain_out(&mut self) {
+        for o in self.out.drain() {
+            self.transmits.push_back(Transmit::To {
+                system: o.target_system,
+                msg: o.msg,
+            });
+        }
+    }
+}
