@@ -132,6 +132,7 @@ fn bridge_publishes_simulated_fleet() {
             let plan_pub = message_publisher(&plans, &PLAN_QOS).unwrap();
             let plan = PlanMsg {
                 plan_id: 4242,
+                planner_epoch: 1,
                 based_on_state_version: 17,
                 status: shared_types::PlanStatus::Optimal,
                 energy_soc: 0.5,

@@ -246,6 +246,7 @@ fn run(power_cycle: bool, port_offset: u16, with_plan: bool) {
                 if with_plan && seen.published_at_version.is_none() && v.mission_count == 10 {
                     let plan = PlanMsg {
                         plan_id: 1,
+                        planner_epoch: 1,
                         based_on_state_version: v.state_version,
                         status: sol.status,
                         energy_soc: sol.energy,

@@ -19,6 +19,7 @@ use shared_types::mission::MissionItem;
 fn plan(swaps: usize) -> PlanMsg {
     PlanMsg {
         plan_id: 7,
+        planner_epoch: 1,
         based_on_state_version: 1234,
         status: PlanStatus::Optimal,
         energy_soc: 0.3631,

@@ -80,6 +80,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         if tick.is_multiple_of(20) {
             let plan = PlanMsg {
                 plan_id: tick / 20 + 1,
+                planner_epoch: 1,
                 based_on_state_version: version,
                 status: PlanStatus::Optimal,
                 energy_soc: 0.1,

@@ -35,6 +35,7 @@ fn mission() -> MissionMsg {
 fn plan() -> PlanMsg {
     PlanMsg {
         plan_id: 42,
+        planner_epoch: 0x1234_5678_9abc_def0,
         based_on_state_version: 1234,
         status: PlanStatus::Optimal,
         energy_soc: 0.25,
@@ -101,6 +102,29 @@ fn plan_round_trip() {
     let h = peek_header(&bytes).unwrap();
     assert_eq!(h.kind, MsgKind::Plan as u8);
     assert_eq!(h.schema_version, PlanMsg::SCHEMA_VERSION);
+}
+
+/// Schema 2 added `planner_epoch` after `plan_id`: a schema-1 publisher's
+/// plan is refused by its header, and the epoch sits right after the id.
+#[test]
+fn plan_schema_2_carries_the_epoch() {
+    assert_eq!(PlanMsg::SCHEMA_VERSION, 2);
+    let p = plan();
+    let bytes = encode_to_vec(&p).unwrap();
+    assert_eq!(&bytes[..8], &[b'D', b'P', b'R', b'T', 2, 0, 2, 0]);
+    // postcard: plan_id 42 is one varint byte, then the epoch's varint.
+    let (epoch, _) = postcard::take_from_bytes::<u64>(&bytes[HEADER_LEN + 1..]).unwrap();
+    assert_eq!(epoch, p.planner_epoch);
+    let mut old = bytes.clone();
+    old[4..6].copy_from_slice(&1u16.to_le_bytes());
+    assert_eq!(
+        decode::<PlanMsg>(&old).unwrap_err(),
+        DecodeError::SchemaMismatch {
+            kind: MsgKind::Plan,
+            expected: 2,
+            found: 1
+        }
+    );
 }
 
 #[test]
@@ -171,7 +195,7 @@ fn decode_schema_mismatch() {
     );
     let text = e.to_string();
     assert!(
-        text.contains("schema mismatch") && text.contains("expected version 1"),
+        text.contains("schema mismatch") && text.contains("expected version 2"),
         "{text}"
     );
 }
@@ -246,13 +270,14 @@ fn header_layout_is_fixed() {
 proptest! {
     #[test]
     fn plan_round_trips(
-        id in any::<u64>(), v in any::<u64>(), e in -1e6f64..1e6,
+        id in any::<u64>(), epoch in any::<u64>(), v in any::<u64>(), e in -1e6f64..1e6,
         swaps in proptest::collection::vec(
             (any::<u8>(), any::<u8>(), any::<u32>(), proptest::option::of(any::<u16>()),
              -1e6f64..1e6, -1e6f64..1e6, -1e6f64..1e6), 0..50)
     ) {
         let p = PlanMsg {
             plan_id: id,
+            planner_epoch: epoch,
             based_on_state_version: v,
             status: PlanStatus::Feasible,
             energy_soc: e,

@@ -222,6 +222,7 @@ fn plan_over_slice_service() {
     // grow its segment rather than refuse.
     let big = PlanMsg {
         plan_id: 1,
+        planner_epoch: 1,
         based_on_state_version: 77,
         status: PlanStatus::Feasible,
         energy_soc: 0.5,
@@ -463,6 +464,7 @@ fn cross_process_child_role() {
 fn cross_process_plan() -> PlanMsg {
     PlanMsg {
         plan_id: 7,
+        planner_epoch: 1,
         based_on_state_version: 99,
         status: PlanStatus::Optimal,
         energy_soc: 0.3,

@@ -48,6 +48,8 @@ fn planner_process_plans_from_published_state() {
             &prefix,
             "--duration-s",
             "60",
+            "--epoch",
+            "77",
         ])
         .env("RUST_LOG", "planner=info")
         .stdout(Stdio::null())
@@ -64,6 +66,7 @@ fn planner_process_plans_from_published_state() {
     let _ = unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(&cfg) };
 
     assert_eq!(plan.status, PlanStatus::Optimal);
+    assert_eq!(plan.planner_epoch, 77, "--epoch");
     let got: Vec<(u8, u8, u32)> = plan
         .swaps
         .iter()

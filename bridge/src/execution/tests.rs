@@ -88,6 +88,7 @@ fn swap(station: u8, seq: u16) -> PlanSwap {
 fn plan(id: u64, based_on: u64, swaps: Vec<PlanSwap>) -> PlanMsg {
     PlanMsg {
         plan_id: id,
+        planner_epoch: 1,
         based_on_state_version: based_on,
         status: PlanStatus::Optimal,
         energy_soc: 0.1,

@@ -128,8 +128,14 @@ impl From<&SwapRecord> for PlanSwap {
 /// A battery-swap plan, as the planner publishes it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PlanMsg {
-    /// Planner's counter; a later plan supersedes every earlier one.
+    /// Planner's counter, from 1 in each epoch; within an epoch a later
+    /// plan supersedes every earlier one.
     pub plan_id: u64,
+    /// Nonzero, fresh per planner process start. A consumer orders plans
+    /// by epoch change first (a plan of another epoch than the last one
+    /// taken is the newest: a restarted planner counts `plan_id` from 1
+    /// again), then by `plan_id` within the epoch.
+    pub planner_epoch: u64,
     /// The highest `state_version` among the vehicle and station states
     /// the plan was computed from. A state with a higher version is newer
     /// than the plan.
@@ -146,7 +152,8 @@ pub struct PlanMsg {
 
 impl Message for PlanMsg {
     const KIND: MsgKind = MsgKind::Plan;
-    const SCHEMA_VERSION: u16 = 1;
+    /// 2: `planner_epoch` added.
+    const SCHEMA_VERSION: u16 = 2;
 }
 
 /// Why a message could not be encoded.

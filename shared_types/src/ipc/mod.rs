@@ -17,6 +17,7 @@
 //!
 //! let plan = PlanMsg {
 //!     plan_id: 1,
+//!     planner_epoch: 1,
 //!     based_on_state_version: 42,
 //!     status: PlanStatus::Optimal,
 //!     energy_soc: 0.0,

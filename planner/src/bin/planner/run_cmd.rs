@@ -1,23 +1,24 @@
-//! `planner run`: the live planner process. Subscribes to the bridge's
-//! vehicle, mission and station services, keeps the world model, plans
-//! whenever it changes materially (and at least every `replan_period_s`),
-//! and publishes each plan on the plan service.
+//! `planner run`: the live planner process. A thin shell around
+//! [`LivePlanner`]: iceoryx2 subscribers feed it the bridge's vehicle,
+//! mission, station and swap samples, the process sleeps until its next
+//! deadline or a sample's notification, and publishes each plan it returns
+//! on the plan service.
 
 use std::path::PathBuf;
-use std::time::{Duration, Instant};
+use std::time::{Duration, Instant, SystemTime};
 
 use anyhow::Context;
 use clap::Args;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
-use planner::live::{Deployment, ReplanReason, WorldModel};
-use planner::search::{Limits, Planner};
+use planner::live::{Deployment, LivePlanner};
+use planner::search::Limits;
 use shared_types::ipc::{
-    MISSION_QOS, MissionMsg, PLAN_QOS, PlanMsg, PlanSwap, STATION_STATE_QOS, SWAP_STATUS_QOS,
-    ServiceNames, VEHICLE_STATE_QOS, VehicleState, domain_config, event_service, message_publisher,
-    mission_service, plan_service, publish_msg, station_state_service, subscriber,
-    swap_status_service, vehicle_state_service,
+    MISSION_QOS, MissionMsg, PLAN_QOS, STATION_STATE_QOS, SWAP_STATUS_QOS, ServiceNames,
+    VEHICLE_STATE_QOS, domain_config, event_service, message_publisher, mission_service,
+    plan_service, publish_msg, station_state_service, subscriber, swap_status_service,
+    vehicle_state_service,
 };
 
 use crate::Outcome;
@@ -37,91 +38,41 @@ pub struct RunArgs {
     /// Stop after this many seconds (default: until SIGINT/SIGTERM).
     #[arg(long)]
     duration_s: Option<f64>,
+    /// The nonzero epoch every plan carries (default: fresh per start,
+    /// from the wall clock's nanoseconds).
+    #[arg(long)]
+    epoch: Option<u64>,
 }
 
-/// Longest sleep when no sample wakes the loop (the periodic replan and
-/// `--duration-s` are checked at least this often).
-const TICK: Duration = Duration::from_millis(100);
-/// At most one plan per this interval: a burst of changes (a fleet coming
-/// up, every vehicle's state at once) is planned for once, at its end; a
-/// lone change is planned for at once.
-const MIN_PLAN_INTERVAL: Duration = Duration::from_millis(200);
+/// Longest sleep without a deadline or a sample: the plan publisher's
+/// connections (a late subscriber gets the last plan from its history)
+/// and `--duration-s` are looked after at least this often.
+const UPKEEP: Duration = Duration::from_millis(100);
 
-/// PX4's battery thresholds that act on their own, whatever the plan:
-/// BAT_CRIT_THR (by default Return) and BAT_EMERGEN_THR (Land).
-const FAILSAFE_PARAMS: [&str; 2] = ["BAT_CRIT_THR", "BAT_EMERGEN_THR"];
-
-/// A vehicle whose PX4 battery failsafe acts at or above the planner's
-/// reserve: PX4 would return or land before the plan's swap.
-#[derive(Debug, Clone, PartialEq)]
-struct FailsafeConflict {
-    sysid: u8,
-    param: &'static str,
-    threshold: f32,
-}
-
-/// The thresholds of `s` that `min_soc` is not above.
-fn failsafe_conflicts(min_soc: f64, s: &VehicleState) -> Vec<FailsafeConflict> {
-    FAILSAFE_PARAMS
-        .iter()
-        .filter_map(|&param| {
-            let threshold = s.param(param)?;
-            (min_soc <= f64::from(threshold)).then_some(FailsafeConflict {
-                sysid: s.sysid,
-                param,
-                threshold,
-            })
-        })
-        .collect()
-}
-
-/// Warns about `s`'s thresholds when they differ from those last seen
-/// (so once when they arrive, whether at start-up or later, and again if
-/// they change).
-fn check_failsafe(
-    min_soc: f64,
-    s: &VehicleState,
-    seen: &mut std::collections::HashMap<u8, [Option<f32>; 2]>,
-) {
-    let now = FAILSAFE_PARAMS.map(|p| s.param(p));
-    if now.iter().all(Option::is_none) || seen.insert(s.sysid, now) == Some(now) {
-        return;
-    }
-    for c in failsafe_conflicts(min_soc, s) {
-        tracing::warn!(
-            sysid = c.sysid,
-            param = c.param,
-            threshold = c.threshold,
-            min_soc,
-            "planner.min_soc {min_soc} is not above vehicle {}'s {} {}: PX4's battery \
-             failsafe would act before the plan's reserve",
-            c.sysid,
-            c.param,
-            c.threshold
-        );
-    }
-}
-
-/// The periodic replan interval, at least 0.1 s. An error, not
-/// `Duration::from_secs_f64`'s panic, for a value no `Duration` holds
-/// (NaN, infinite, beyond u64 seconds): `Deployment::load` refuses those,
-/// this guards any other way a deployment is built.
-fn replan_period(s: f64) -> anyhow::Result<Duration> {
-    Duration::try_from_secs_f64(s)
-        .map(|d| d.max(Duration::from_millis(100)))
-        .map_err(|_| anyhow::anyhow!("expected a finite number of seconds > 0, got {s}"))
+/// A fresh epoch: nanoseconds of the wall clock, never 0. Two starts of
+/// the planner are never the same nanosecond.
+fn fresh_epoch() -> u64 {
+    SystemTime::now()
+        .duration_since(SystemTime::UNIX_EPOCH)
+        .map_or(1, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
+        .max(1)
 }
 
 pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
     // Refused here, before any IPC: an invalid deployment never plans.
     let deployment = Deployment::load(&a.config)?;
-    if let Some(d) = a.duration_s {
-        anyhow::ensure!(
-            d.is_finite() && d >= 0.0,
-            "--duration-s: expected a non-negative number of seconds, got {d}"
-        );
-    }
+    let duration = match a.duration_s {
+        Some(d) => Some(Duration::try_from_secs_f64(d).map_err(|_| {
+            anyhow::anyhow!("--duration-s: expected a non-negative number of seconds, got {d}")
+        })?),
+        None => None,
+    };
+    anyhow::ensure!(a.epoch != Some(0), "--epoch: expected a nonzero number, got 0");
+    let epoch = a.epoch.unwrap_or_else(fresh_epoch);
     let names = ServiceNames::new(&deployment.ipc.prefix)?;
+    let deployment_name = deployment.name.clone();
+    let mut core = LivePlanner::new(deployment, Limits::default(), epoch)
+        .with_context(|| a.config.display().to_string())?;
     let cfg = domain_config(a.iox_root.as_deref(), a.iox_prefix.as_deref())?;
     let node = NodeBuilder::new()
         .config(&cfg)
@@ -135,20 +86,8 @@ pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
     let plan_notifier = event_service(&node, names.plan())?
         .notifier_builder()
         .create()?;
-    tracing::info!(deployment = %deployment.name, services = %names, "planner running");
+    tracing::info!(deployment = %deployment_name, services = %names, epoch, "planner running");
 
-    let mut limits = Limits::default();
-    if let Some(n) = deployment.planner.max_nodes {
-        limits.max_nodes = n.max(1);
-    }
-    let mut planner = Planner::new(limits);
-    let mut world = WorldModel::default();
-    let mut last: Option<planner::live::Snapshot> = None;
-    let mut last_plan_at: Option<Instant> = None;
-    let mut plan_id = 0u64;
-    let started = Instant::now();
-    let period = replan_period(deployment.planner.replan_period_s)
-        .with_context(|| format!("{}: planner.replan_period_s", a.config.display()))?;
     // Woken by the bridge's notification after each sample, so a change
     // is seen within microseconds and the subscriber buffers are drained
     // as they fill (a fixed poll lost samples of a 64-vehicle fleet at
@@ -175,12 +114,16 @@ pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
         .map(|l| waitset.attach_notification(l))
         .collect::<Result<Vec<_>, _>>()
         .context("attaching the listeners")?;
-    let mut wait = TICK;
-    let mut dirty = true;
-    let mut versions: std::collections::HashMap<(u8, u8), u64> = Default::default();
-    let mut thresholds = std::collections::HashMap::new();
-    let min_soc = deployment.planner.min_soc;
+    let started = Instant::now();
     loop {
+        let now = started.elapsed();
+        let mut wait = core
+            .poll_timeout()
+            .map_or(UPKEEP, |t| t.saturating_sub(now))
+            .min(UPKEEP);
+        if let Some(d) = duration {
+            wait = wait.min(d.saturating_sub(now));
+        }
         match waitset.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, wait) {
             Ok(WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt) => {
                 tracing::info!("termination requested");
@@ -189,95 +132,44 @@ pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
             Ok(_) => {}
             Err(e) => anyhow::bail!("waiting for samples: {e:?}"),
         }
-        wait = TICK;
         for l in &listeners {
             l.try_wait(|_| {}).ok();
         }
-        if a.duration_s
-            .is_some_and(|d| started.elapsed().as_secs_f64() >= d)
-        {
+        let now = started.elapsed();
+        if duration.is_some_and(|d| now >= d) {
             break;
         }
-        // Positions alone keep the bridge's state_version: only a new
-        // version, a mission or a swap status can make a new plan due, so
-        // the world is judged (a scenario build) only then, not on every
-        // 10 Hz sample of a large fleet.
-        // (Per sample source, and on any difference: a restarted bridge
-        // counts from 0 again.)
-        drain_state(&vehicles, |s| {
-            if deployment.vehicles.iter().any(|v| v.sysid == s.sysid) {
-                check_failsafe(min_soc, &s, &mut thresholds);
-            }
-            dirty |= versions.insert((0, s.sysid), s.state_version) != Some(s.state_version);
-            world.update_vehicle(&s);
-        });
-        drain_state(&stations, |s| {
-            dirty |= versions.insert((1, s.sysid), s.state_version) != Some(s.state_version);
-            world.update_station(&s);
-        });
-        drain_state(&swaps, |s| {
-            dirty = true;
-            world.update_swap(&s);
-        });
+        core.handle_timeout(now);
+        drain_state(&vehicles, |s| core.on_vehicle(now, &s));
+        drain_state(&stations, |s| core.on_station(now, &s));
+        drain_state(&swaps, |s| core.on_swap(now, &s));
         while let Some(m) = next_msg::<MissionMsg>(&missions) {
-            dirty = true;
-            world.update_mission(m);
+            core.on_mission(now, m);
         }
-        let periodic = last_plan_at.is_some_and(|t| t.elapsed() >= period);
-        let reason = dirty
-            .then(|| world.replan_reason(&deployment, last.as_ref()))
-            .flatten()
-            .or_else(|| periodic.then_some(ReplanReason::Periodic));
-        let Some(reason) = reason else {
-            dirty = false;
+        let Some(msg) = core.poll_plan(now) else {
             plans.update_connections().ok();
             continue;
-        };
-        if let Some(t) = last_plan_at
-            && t.elapsed() < MIN_PLAN_INTERVAL
-        {
-            wait = MIN_PLAN_INTERVAL - t.elapsed();
-            continue;
-        }
-        dirty = false;
-        let (scn, mut snap) = match world.scenario(&deployment) {
-            Ok(x) => x,
-            Err(e) => {
-                tracing::debug!("not planning: {e}");
-                continue;
-            }
-        };
-        let sol = planner.solve(&scn);
-        snap.set_predictions(&scn, &sol.swaps);
-        plan_id += 1;
-        let file = planner::report::plan_file(&scn, &sol);
-        let msg = PlanMsg {
-            plan_id,
-            based_on_state_version: snap.state_version,
-            status: sol.status,
-            energy_soc: file.objective.map_or(f64::INFINITY, |o| o.energy_soc),
-            bound: sol.bound,
-            swaps: file.swaps.iter().map(PlanSwap::from).collect(),
-            created_us: started.elapsed().as_micros() as u64,
         };
         match publish_msg(&plans, &msg) {
             Ok(_) => {
                 plan_notifier.notify().ok();
             }
-            Err(e) => tracing::error!("cannot publish plan {plan_id}: {e}"),
+            Err(e) => tracing::error!("cannot publish plan {}: {e}", msg.plan_id),
         }
-        tracing::info!(
-            plan_id,
-            ?reason,
-            status = sol.status.as_str(),
-            swaps = msg.swaps.len(),
-            energy = msg.energy_soc,
-            solve_ms = sol.stats.solve_ms,
-            state_version = snap.state_version,
-            "plan published"
-        );
-        last = Some(snap);
-        last_plan_at = Some(Instant::now());
+        if let Some(p) = core.last_plan() {
+            tracing::info!(
+                plan_id = p.plan_id,
+                epoch,
+                reason = ?p.reason,
+                status = p.status.as_str(),
+                swaps = p.swaps,
+                energy = p.energy_soc,
+                solve_ms = p.stats.solve_ms,
+                state_version = p.state_version,
+                why_not = p.why_not.as_deref().unwrap_or(""),
+                "plan published"
+            );
+        }
     }
     Ok(Outcome::Done)
 }
@@ -287,91 +179,11 @@ mod tests {
     use super::*;
 
     #[test]
-    fn replan_period_never_panics() {
-        assert_eq!(replan_period(30.0).unwrap(), Duration::from_secs(30));
-        assert_eq!(replan_period(0.0).unwrap(), Duration::from_millis(100));
-        for bad in [f64::INFINITY, f64::NAN, 1e300, -1.0] {
-            let e = replan_period(bad).unwrap_err().to_string();
-            assert!(
-                e.contains("expected a finite number of seconds"),
-                "{bad}: {e}"
-            );
-        }
-    }
-
-    #[test]
-    fn reserve_not_above_a_px4_threshold_is_a_conflict() {
-        let mut s = VehicleState::unknown(3);
-        assert!(failsafe_conflicts(0.2, &s).is_empty(), "unknown thresholds");
-        s.bat_crit_thr = 0.07;
-        s.bat_emergen_thr = 0.05;
-        assert!(failsafe_conflicts(0.2, &s).is_empty());
-        assert_eq!(
-            failsafe_conflicts(0.06, &s),
-            vec![FailsafeConflict {
-                sysid: 3,
-                param: "BAT_CRIT_THR",
-                threshold: 0.07
-            }]
-        );
-        let both = failsafe_conflicts(0.05, &s);
-        assert_eq!(
-            both.iter().map(|c| c.param).collect::<Vec<_>>(),
-            ["BAT_CRIT_THR", "BAT_EMERGEN_THR"],
-            "equal is not above"
-        );
-        s.bat_crit_thr = 0.25;
-        s.bat_emergen_thr = f32::NAN;
-        let c = failsafe_conflicts(0.2, &s);
-        assert_eq!(
-            (c.len(), c[0].param, c[0].threshold),
-            (1, "BAT_CRIT_THR", 0.25)
-        );
-    }
-
-    /// A writer the test's log goes into.
-    #[derive(Clone, Default)]
-    struct Buf(std::sync::Arc<std::sync::Mutex<Vec<u8>>>);
-
-    impl std::io::Write for Buf {
-        fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
-            self.0.lock().unwrap().extend_from_slice(b);
-            Ok(b.len())
-        }
-        fn flush(&mut self) -> std::io::Result<()> {
-            Ok(())
-        }
-    }
-
-    #[test]
-    fn thresholds_are_warned_about_when_they_arrive_or_change() {
-        let buf = Buf::default();
-        let writer = buf.clone();
-        let sub = tracing_subscriber::fmt()
-            .with_ansi(false)
-            .with_writer(move || writer.clone())
-            .finish();
-        let mut seen = std::collections::HashMap::new();
-        tracing::subscriber::with_default(sub, || {
-            let mut s = VehicleState::unknown(2);
-            check_failsafe(0.2, &s, &mut seen);
-            assert!(seen.is_empty(), "nothing known: nothing checked");
-            s.bat_crit_thr = 0.25;
-            for _ in 0..3 {
-                check_failsafe(0.2, &s, &mut seen); // every sample: one warning
-            }
-            s.bat_emergen_thr = 0.05;
-            check_failsafe(0.2, &s, &mut seen); // changed: checked again
-            s.bat_crit_thr = 0.07;
-            check_failsafe(0.2, &s, &mut seen); // fine now: no warning
-        });
-        let text = String::from_utf8(buf.0.lock().unwrap().clone()).unwrap();
-        let warns: Vec<_> = text.lines().filter(|l| l.contains(" WARN ")).collect();
-        assert_eq!(warns.len(), 2, "{text}");
-        assert!(
-            warns[0].contains("planner.min_soc 0.2 is not above vehicle 2's BAT_CRIT_THR 0.25"),
-            "{text}"
-        );
-        assert_eq!(seen[&2], [Some(0.07), Some(0.05)]);
+    fn fresh_epochs_are_nonzero_and_differ() {
+        let a = fresh_epoch();
+        std::thread::sleep(Duration::from_micros(1));
+        let b = fresh_epoch();
+        assert!(a > 0 && b > 0);
+        assert_ne!(a, b, "two starts, two epochs");
     }
 }
