@@ -138,7 +138,10 @@ fn plans_on_the_first_complete_world_only() {
     assert_eq!(plan.based_on_state_version, 13, "the newest vehicle sample");
     assert_eq!(plan.created_us, 300_000, "the caller's clock");
     assert!(
-        matches!(plan.status, shared_types::PlanStatus::Optimal | shared_types::PlanStatus::Feasible),
+        matches!(
+            plan.status,
+            shared_types::PlanStatus::Optimal | shared_types::PlanStatus::Feasible
+        ),
         "{:?}",
         plan.status
     );
@@ -240,7 +243,9 @@ fn every_plan_carries_the_epoch_and_counts_from_one() {
         ids.extend(p.poll_plan(t));
     }
     assert_eq!(
-        ids.iter().map(|p| (p.planner_epoch, p.plan_id)).collect::<Vec<_>>(),
+        ids.iter()
+            .map(|p| (p.planner_epoch, p.plan_id))
+            .collect::<Vec<_>>(),
         (1..=5).map(|i| (EPOCH, i)).collect::<Vec<_>>()
     );
     // Another process start: another epoch, plan ids from 1 again.
@@ -350,10 +355,7 @@ fn refuses_what_it_cannot_plan_with() {
     let LivePlannerError::Deployment(problems) = &e else {
         panic!("{e}");
     };
-    assert!(
-        problems.iter().any(|p| p.field == "planner.min_soc"),
-        "{e}"
-    );
+    assert!(problems.iter().any(|p| p.field == "planner.min_soc"), "{e}");
     assert!(e.to_string().contains("planner.min_soc"), "{e}");
 }
 

@@ -67,7 +67,10 @@ pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
         })?),
         None => None,
     };
-    anyhow::ensure!(a.epoch != Some(0), "--epoch: expected a nonzero number, got 0");
+    anyhow::ensure!(
+        a.epoch != Some(0),
+        "--epoch: expected a nonzero number, got 0"
+    );
     let epoch = a.epoch.unwrap_or_else(fresh_epoch);
     let names = ServiceNames::new(&deployment.ipc.prefix)?;
     let deployment_name = deployment.name.clone();
