@@ -378,3 +378,28 @@ fn run_refuses_an_invalid_deployment_before_starting() {
     assert!(!err.contains("planner running"), "{err}");
     assert!(!root.exists(), "no iceoryx2 domain was created");
 }
+
+/// Epoch 0 is "no epoch" to a plan's consumer: `planner run` refuses it
+/// before it opens any IPC.
+#[test]
+fn run_refuses_epoch_zero() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("iox");
+    let run = planner(&[
+        os("run"),
+        os("--config"),
+        committed_deployment().as_os_str(),
+        os("--iox-root"),
+        root.as_os_str(),
+        os("--iox-prefix"),
+        os("cliepoch"),
+        os("--duration-s"),
+        os("30"),
+        os("--epoch"),
+        os("0"),
+    ]);
+    assert_eq!(run.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(err.contains("--epoch: expected a nonzero number"), "{err}");
+    assert!(!root.exists(), "no iceoryx2 domain was created");
+}

@@ -136,9 +136,10 @@ pub struct PlanMsg {
     /// taken is the newest: a restarted planner counts `plan_id` from 1
     /// again), then by `plan_id` within the epoch.
     pub planner_epoch: u64,
-    /// The highest `state_version` among the vehicle and station states
-    /// the plan was computed from. A state with a higher version is newer
-    /// than the plan.
+    /// The newest `state_version` among the vehicle and station states
+    /// the planner had consumed when it solved (the latest sample of each,
+    /// used in the scenario or not). A state with a higher version is
+    /// newer than the plan.
     pub based_on_state_version: u64,
     pub status: PlanStatus,
     /// Objective: sum of the swaps' round-trip energy, in SoC.
