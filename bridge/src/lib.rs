@@ -10,9 +10,12 @@
 //! - [`swap`]: one planned battery swap on one vehicle (`SwapExecutor`,
 //!   sans IO), and [`execution`]: which swap of the latest plan each
 //!   vehicle executes next.
+//! - [`persist`]: the execution state on disk (atomic, versioned) and its
+//!   reconciliation with the vehicles after a restart.
 
 pub mod execution;
 pub mod link;
+pub mod persist;
 pub mod protocol;
 pub mod station_tracker;
 pub mod swap;

@@ -393,6 +393,14 @@ pub struct SwapExecutor {
     /// PX4 that keeps its current item over a disarm still says Pk+1, and
     /// re-sends its last MISSION_ITEM_REACHED).
     back_seen: bool,
+    /// The epoch of the planner whose plan this is (0: unknown, guard).
+    planner_epoch: u64,
+    /// SoC on leaving the mission (NaN before): a restart tells a fresh
+    /// pack by it when the landing was not recorded.
+    soc_left: f32,
+    /// Made by [`Self::resume`]: the phase's first action is still to be
+    /// taken, on the first [`Self::on_tick`].
+    resume_entry: bool,
 }
 
 impl SwapExecutor {
@@ -462,6 +470,9 @@ impl SwapExecutor {
             confirm: None,
             check: None,
             back_seen: false,
+            planner_epoch: 0,
+            soc_left: f32::NAN,
+            resume_entry: false,
         })
     }
 
@@ -605,6 +616,9 @@ impl SwapExecutor {
         out: &mut Outbox,
     ) -> Option<SwapOutcome> {
         let was_final = self.phase.is_final();
+        if std::mem::take(&mut self.resume_entry) {
+            self.on_resumed(now, view, out);
+        }
         if let Some(c) = &mut self.cmd
             && let Some(o) = c.on_tick(now, out)
         {
@@ -895,6 +909,7 @@ impl SwapExecutor {
                     alt_amsl = self.cruise_amsl,
                     "leaving the mission for the station"
                 );
+                self.soc_left = view.soc;
                 self.enter(SwapPhase::ToStation, now, Some(self.timeouts.reposition_ms));
                 self.send(now, c, out);
             }
@@ -1116,6 +1131,9 @@ impl SwapExecutor {
         });
     }
 }
+
+mod resume;
+pub use resume::ResumeError;
 
 #[cfg(test)]
 mod tests;

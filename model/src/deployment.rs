@@ -98,6 +98,11 @@ pub struct BridgeConfig {
     /// PX4 moves home to the pad on arming. `false` leaves it there.
     #[serde(default = "default_true")]
     pub restore_home: bool,
+    /// Where the bridge keeps its execution state across restarts
+    /// (`bridge-state.json`); a relative path is relative to the
+    /// deployment file's directory ([`BridgeConfig::state_dir_in`]).
+    #[serde(default = "default_state_dir")]
+    pub state_dir: PathBuf,
 }
 
 impl Default for BridgeConfig {
@@ -110,12 +115,32 @@ impl Default for BridgeConfig {
             timeouts: SwapTimeoutsConfig::default(),
             heartbeat_type: HeartbeatType::default(),
             restore_home: true,
+            state_dir: default_state_dir(),
         }
+    }
+}
+
+impl BridgeConfig {
+    /// `state_dir` resolved for the deployment file at `deployment_file`:
+    /// an absolute path as it is, a relative one joined to the file's
+    /// directory (so the state stays with its site, whatever the working
+    /// directory of the bridge).
+    pub fn state_dir_in(&self, deployment_file: &Path) -> PathBuf {
+        if self.state_dir.is_absolute() {
+            return self.state_dir.clone();
+        }
+        let base = deployment_file.parent().unwrap_or_else(|| Path::new(""));
+        base.join(&self.state_dir)
     }
 }
 
 fn default_true() -> bool {
     true
+}
+
+/// "bridge-state": next to the deployment file.
+fn default_state_dir() -> PathBuf {
+    PathBuf::from("bridge-state")
 }
 
 /// `bridge.heartbeat_type`: who the bridge says it is in its HEARTBEAT.
@@ -396,6 +421,24 @@ fn endpoint_key(s: &str) -> Result<LinkKey, String> {
     }
 }
 
+/// `bridge.state_dir` must name a directory the bridge can own: not empty,
+/// no NUL byte (no file system takes one), not a bare root.
+fn check_state_dir(p: &Path) -> Result<(), String> {
+    let s = p.as_os_str();
+    if s.is_empty() {
+        return Err("expected a directory path, got \"\"".into());
+    }
+    if s.as_encoded_bytes().contains(&0) {
+        return Err(format!("expected a path without NUL bytes, got {p:?}"));
+    }
+    if p.parent().is_none() {
+        return Err(format!(
+            "expected a directory of its own, got the root {p:?}"
+        ));
+    }
+    Ok(())
+}
+
 /// Collects every problem of a deployment instead of stopping at the first.
 #[derive(Default)]
 struct Checker {
@@ -509,6 +552,9 @@ impl Deployment {
             ("back_s", t.back_s),
         ] {
             c.number(format!("bridge.timeouts.{name}"), v, "seconds > 0", v > 0.0);
+        }
+        if let Err(e) = check_state_dir(&b.state_dir) {
+            c.push("bridge.state_dir", e);
         }
 
         if self.vehicles.is_empty() {
@@ -676,6 +722,35 @@ swap_time_s = 60.0
         let path = dir.path().join("deployment.toml");
         std::fs::write(&path, text).unwrap();
         Deployment::load(&path)
+    }
+
+    #[test]
+    fn state_dir_defaults_next_to_the_file_and_resolves() {
+        let d = load(GOOD).unwrap();
+        assert_eq!(d.bridge.state_dir, PathBuf::from("bridge-state"));
+        let file = Path::new("/site/conf/deployment.toml");
+        assert_eq!(
+            d.bridge.state_dir_in(file),
+            PathBuf::from("/site/conf/bridge-state")
+        );
+        // A bare file name: relative to the working directory, as the file.
+        assert_eq!(
+            d.bridge.state_dir_in(Path::new("deployment.toml")),
+            PathBuf::from("bridge-state")
+        );
+        let d = load(&format!("{GOOD}[bridge]\nstate_dir = \"../state\"\n")).unwrap();
+        assert_eq!(
+            d.bridge.state_dir_in(file),
+            PathBuf::from("/site/conf/../state")
+        );
+        let d = load(&format!(
+            "{GOOD}[bridge]\nstate_dir = \"/var/lib/droneport\"\n"
+        ))
+        .unwrap();
+        assert_eq!(
+            d.bridge.state_dir_in(file),
+            PathBuf::from("/var/lib/droneport")
+        );
     }
 
     #[test]
@@ -979,6 +1054,21 @@ swap_time_s = 60.0
                 "[planner]",
                 "[bridge.timeouts]\nback_s = inf\n[planner]",
                 "bridge.timeouts.back_s: expected seconds > 0, got inf",
+            ),
+            (
+                "[planner]",
+                "[bridge]\nstate_dir = \"\"\n[planner]",
+                "bridge.state_dir: expected a directory path, got \"\"",
+            ),
+            (
+                "[planner]",
+                "[bridge]\nstate_dir = \"/\"\n[planner]",
+                "bridge.state_dir: expected a directory of its own, got the root \"/\"",
+            ),
+            (
+                "[planner]",
+                "[bridge]\nstate_dir = \"a\\u0000b\"\n[planner]",
+                "bridge.state_dir: expected a path without NUL bytes",
             ),
         ] {
             let got = problems(from, to);

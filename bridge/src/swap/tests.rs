@@ -812,3 +812,6 @@ fn mission_start_denied_no_valid_mission_is_retried_others_fail() {
         (SwapPhase::Starting, SafeAction::HoldOnGround)
     );
 }
+
+/// Swaps resumed after a bridge restart.
+mod resume;
