@@ -140,7 +140,9 @@ pub fn run(cmd: GenCommand) -> anyhow::Result<Outcome> {
             }
             let text = format!(
                 "# Deployment of {}: written by `planner gen deployment`; read by the bridge\n\
-                 # and by `planner run`.\n{}",
+                 # and by `planner run`.\n\
+                 # [bridge] state_dir: where the bridge keeps its execution state across\n\
+                 # restarts (bridge-state.json); relative to this file's directory.\n{}",
                 d.name,
                 toml::to_string(&d)?
             );
