@@ -403,6 +403,14 @@ pub struct SwapExecutor {
     /// Land and wait on the pad for a pack to charge: no time limit on
     /// [`SwapPhase::Swapping`], no pack needed to leave.
     wait_for_pack: bool,
+    /// The epoch of the planner whose plan this is (0: unknown, guard).
+    planner_epoch: u64,
+    /// SoC on leaving the mission (NaN before): a restart tells a fresh
+    /// pack by it when the landing was not recorded.
+    soc_left: f32,
+    /// Made by [`Self::resume`]: the phase's first action is still to be
+    /// taken, on the first [`Self::on_tick`].
+    resume_entry: bool,
 }
 
 /// While holding for a busy pad: give up once the SoC predicted at the
@@ -523,6 +531,9 @@ impl SwapExecutor {
             pad_clear: true,
             emergency,
             wait_for_pack: false,
+            planner_epoch: 0,
+            soc_left: f32::NAN,
+            resume_entry: false,
         })
     }
 
@@ -689,6 +700,9 @@ impl SwapExecutor {
         out: &mut Outbox,
     ) -> Option<SwapOutcome> {
         let was_final = self.phase.is_final();
+        if std::mem::take(&mut self.resume_entry) {
+            self.on_resumed(now, view, out);
+        }
         if let Some(c) = &mut self.cmd
             && let Some(o) = c.on_tick(now, out)
         {
@@ -1049,6 +1063,7 @@ impl SwapExecutor {
                     alt_amsl = self.cruise_amsl,
                     "leaving the mission for the station"
                 );
+                self.soc_left = view.soc;
                 self.enter(SwapPhase::ToStation, now, Some(self.timeouts.reposition_ms));
                 self.send(now, c, out);
             }
@@ -1273,6 +1288,9 @@ impl SwapExecutor {
         });
     }
 }
+
+mod resume;
+pub use resume::ResumeError;
 
 #[cfg(test)]
 mod tests;
