@@ -5,6 +5,9 @@
 
 use std::collections::BTreeMap;
 
+mod learn;
+pub use learn::Learned;
+
 use shared_types::ipc::{MissionMsg, StationState, SwapPhase, SwapStatus, VehicleState};
 
 use crate::deployment::{Deployment, VehicleConfig};
@@ -87,6 +90,11 @@ pub struct WorldModel {
     /// Where each vehicle's RETURN_TO_LAUNCH lands: PX4 sets home where it
     /// arms, so the last position seen on the ground disarmed, or at arming.
     homes: BTreeMap<u8, [f64; 3]>,
+    /// Evidence of each vehicle's real drain and progress ([`learn`]).
+    tracks: BTreeMap<u8, learn::Track>,
+    /// Simulated seconds per second of the samples' `stamp_us` (a
+    /// simulator's speed-up; 0 means 1).
+    time_scale: f64,
 }
 
 /// The inputs a plan was made from, to tell when to plan again.
@@ -98,6 +106,9 @@ pub struct Snapshot {
     stations: Vec<(u8, u8)>,
     /// Vehicles planned from a station's pad: (sysid, station).
     at_station: Vec<(u8, u8)>,
+    /// Per planned vehicle: (sysid, planned drain factor, planned speed
+    /// factor) of what was learned ([`Learned::planned_drain`]).
+    learned: Vec<(u8, f64, f64)>,
     /// Highest state_version of the samples used.
     pub state_version: u64,
     /// Per planned vehicle: for each route point's mission seq, the lowest
@@ -150,9 +161,17 @@ pub enum ReplanReason {
     Batteries(u8),
     /// A vehicle left for a station, or got back on its mission.
     Swap(u8),
+    /// What was learned of a vehicle's drain or progress moved by
+    /// [`LEARNED_REPLAN_DELTA`] or more since the last plan.
+    Learned(u8),
     /// Nothing changed, but the last plan is older than `replan_period_s`.
     Periodic,
 }
+
+/// A relative change of a planned drain or speed factor that makes a new
+/// plan due: a vehicle draining faster or flying slower than planned is
+/// replanned before it matters.
+pub const LEARNED_REPLAN_DELTA: f64 = 0.03;
 
 /// Why no scenario can be built now.
 #[derive(Debug, thiserror::Error)]
@@ -165,7 +184,33 @@ pub enum WorldError {
 }
 
 impl WorldModel {
+    /// A world whose samples are stamped in a clock `time_scale` times
+    /// slower than the vehicles' (a simulator at `--speedup`): the learned
+    /// drain and progress are per simulated second.
+    pub fn with_time_scale(time_scale: f64) -> WorldModel {
+        WorldModel {
+            time_scale: if time_scale.is_finite() && time_scale > 0.0 {
+                time_scale
+            } else {
+                1.0
+            },
+            ..Default::default()
+        }
+    }
+
+    /// Takes a vehicle's sample: its state, its home, and evidence of how
+    /// it really drains and progresses.
     pub fn update_vehicle(&mut self, s: &VehicleState) {
+        let scale = if self.time_scale > 0.0 {
+            self.time_scale
+        } else {
+            1.0
+        };
+        let t = s.stamp_us as f64 * 1e-6 * scale;
+        self.tracks
+            .entry(s.sysid)
+            .or_default()
+            .update(self.vehicles.get(&s.sysid), s, t);
         let pos = [s.lat_deg, s.lon_deg, s.rel_alt_m];
         let on_ground =
             s.landed_state == shared_types::ipc::LandedState::ON_GROUND || !s.is_armed();
@@ -202,8 +247,40 @@ impl WorldModel {
         }
     }
 
+    /// Takes a vehicle's mission; progress learned on another route is dropped.
     pub fn update_mission(&mut self, m: MissionMsg) {
+        let same_route = self.missions.get(&m.sysid).is_some_and(|old| {
+            old.items.len() == m.items.len()
+                && old.items.iter().zip(&m.items).all(|(a, b)| {
+                    a.command == b.command && a.params == b.params && a.seq == b.seq
+                })
+        });
+        if !same_route && let Some(t) = self.tracks.get_mut(&m.sysid) {
+            t.mission_changed();
+        }
         self.missions.insert(m.sysid, m);
+    }
+
+    /// What has been learned about `sysid` (configured in `d`): its real
+    /// drain and progress against the model, with the evidence; `None`
+    /// for a vehicle not configured or never seen.
+    pub fn learned(&self, d: &Deployment, sysid: u8) -> Option<Learned> {
+        let v = d.vehicles.iter().find(|v| v.sysid == sysid)?;
+        let s = self.vehicles.get(&sysid)?;
+        let track = self.tracks.get(&sysid)?;
+        let enu = EnuFrame::new(d.origin);
+        let place = |it: &shared_types::MissionItem| {
+            let [lat, lon, alt] = item_position(it, d.origin[2]);
+            enu.to_local(lat, lon, alt)
+        };
+        let vr = VehicleRules::of(v, s);
+        let rules = RouteRules {
+            own: vr.speeds,
+            home: Point::zeros(),
+            rtl_return_alt_m: vr.rtl_return_alt_m,
+        };
+        let items = self.missions.get(&sysid).map(|m| m.items.as_slice());
+        Some(track.learned(v.max_flight_time_s, items, &rules, place))
     }
 
     pub fn update_station(&mut self, s: &StationState) {
@@ -291,12 +368,19 @@ impl WorldModel {
                 home,
                 rtl_return_alt_m: vr.rtl_return_alt_m,
             };
-            let route = mission_route(&m.items, current, p0, &rules, place);
+            let mut route = mission_route(&m.items, current, p0, &rules, place);
+            // Planned with the worse of learned and configured.
+            let (drain, speed) = self
+                .learned(d, v.sysid)
+                .map_or((1.0, 1.0), |l| (l.planned_drain(), l.planned_speed()));
+            for sp in &mut route.speeds {
+                sp.horizontal_mps *= speed;
+            }
             uavs.push(Uav {
                 id: v.sysid,
-                speed_mps: vr.speeds.horizontal_mps,
+                speed_mps: vr.speeds.horizontal_mps * speed,
                 vertical: vr.speeds.vertical,
-                max_flight_time_s: v.max_flight_time_s,
+                max_flight_time_s: v.max_flight_time_s / drain,
                 soc,
                 route,
                 home,
@@ -304,6 +388,7 @@ impl WorldModel {
                 mission: Some(m.items.clone()),
             });
             snap.vehicles.push((v.sysid, m.mission_version, soc));
+            snap.learned.push((v.sysid, drain, speed));
             snap.state_version = snap.state_version.max(s.state_version);
         }
         if uavs.is_empty() {
@@ -369,6 +454,20 @@ impl WorldModel {
             || now.stations.len() != last.stations.len()
         {
             return Some(ReplanReason::Fleet);
+        }
+        for (a, b) in now.learned.iter().zip(&last.learned) {
+            let moved = |x: f64, y: f64| (x - y).abs() >= LEARNED_REPLAN_DELTA * y;
+            if moved(a.1, b.1) || moved(a.2, b.2) {
+                tracing::info!(
+                    sysid = a.0,
+                    drain_factor = a.1,
+                    speed_factor = a.2,
+                    planned_drain = b.1,
+                    planned_speed = b.2,
+                    "learned: the vehicle drains or progresses unlike the last plan"
+                );
+                return Some(ReplanReason::Learned(a.0));
+            }
         }
         for (a, b) in now.vehicles.iter().zip(&last.vehicles) {
             if a.1 != b.1 {
@@ -759,5 +858,66 @@ mod tests {
             );
             assert!((snap.vehicles[0].2 - planned).abs() < 1e-6);
         }
+    }
+
+    #[test]
+    fn a_faster_drain_is_planned_and_replanned_for() {
+        let (d, mut w, _) = survey_world();
+        let (scn, mut snap) = w.scenario(&d).unwrap();
+        snap.set_predictions(&scn, &vec![Vec::new(); scn.uavs.len()]);
+        let configured = scn.uavs[0].max_flight_time_s;
+        // UAV 1 in the air, draining 25 % faster, whole percent at 0.5 Hz.
+        let mut s = w.vehicles[&1];
+        s.armed = 1;
+        s.landed_state = shared_types::ipc::LandedState::IN_AIR;
+        for i in 0..150u64 {
+            let t = i as f64 * 2.0;
+            let soc = 1.0 - 1.25 * t / configured;
+            s.soc = ((soc * 100.0).floor() / 100.0) as f32;
+            s.stamp_us = i * 2_000_000;
+            w.update_vehicle(&s);
+        }
+        let l = w.learned(&d, 1).unwrap();
+        let f = l.drain_factor.unwrap();
+        assert!((f - 1.25).abs() < 0.04, "{l:?}");
+        let (live, _) = w.scenario(&d).unwrap();
+        let u = &live.uavs[0];
+        assert!((u.max_flight_time_s - configured / f).abs() < 1e-6);
+        assert_eq!(live.uavs[1].max_flight_time_s, configured, "others as configured");
+        // Material for a new plan (the SoC is below the plan's prediction
+        // too: keep it on the prediction to see the learned reason).
+        let mut calm = snap.clone();
+        calm.predicted.clear();
+        assert_eq!(
+            w.replan_reason(&d, Some(&calm)),
+            Some(ReplanReason::Learned(1))
+        );
+        // Planned with it: no reason any more.
+        let (_, snap2) = w.scenario(&d).unwrap();
+        assert_eq!(w.replan_reason(&d, Some(&snap2)), None);
+    }
+
+    #[test]
+    fn a_time_scale_makes_stamps_simulated_seconds() {
+        let (d, w0, _) = survey_world();
+        let configured = d.vehicles[0].max_flight_time_s;
+        let mut w = WorldModel::with_time_scale(10.0);
+        for (id, s) in &w0.vehicles {
+            w.update_vehicle(s);
+            w.update_mission(w0.missions[id].clone());
+        }
+        let mut s = w.vehicles[&1];
+        s.armed = 1;
+        s.landed_state = shared_types::ipc::LandedState::IN_AIR;
+        // 1.25 times the configured drain in simulated time, stamped in
+        // wall time ten times faster.
+        for i in 0..150u64 {
+            let t = i as f64 * 2.0;
+            s.soc = (((1.0 - 1.25 * t / configured) * 100.0).floor() / 100.0) as f32;
+            s.stamp_us = i * 200_000;
+            w.update_vehicle(&s);
+        }
+        let f = w.learned(&d, 1).unwrap().drain_factor.unwrap();
+        assert!((f - 1.25).abs() < 0.04, "{f}");
     }
 }
