@@ -34,7 +34,10 @@
 
 mod flight;
 
-pub use flight::{FlightParams, PX4_DEFAULT_RATES, Terrain, change_speed, hold_s};
+pub use flight::{
+    Cornering, FlightParams, PX4_DEFAULT_RATES, Terrain, change_speed, hold_s,
+    max_speed_from_distance, max_speed_in_waypoint,
+};
 
 use std::collections::VecDeque;
 
@@ -190,6 +193,8 @@ pub struct Vehicle {
     /// What is left of the current motion: the mission item's in Mission
     /// mode, the reposition's in Hold, the descent's in Land, RTL's in Rtl.
     legs: VecDeque<Leg>,
+    /// Horizontal speed now (m/s): PX4's speed profile starts from it.
+    hspeed: f64,
     upload: Option<Upload>,
     /// Which request an upload pulls items with: MISSION_REQUEST_INT from
     /// seq 0 (PX4 2026); the legacy MISSION_REQUEST after an uploader
@@ -314,6 +319,7 @@ impl Vehicle {
             item_started: false,
             mission_done: false,
             legs: VecDeque::new(),
+            hspeed: 0.0,
             upload: None,
             link_uses_int: true,
             last_gcs_heartbeat: None,
@@ -712,10 +718,7 @@ impl Vehicle {
                 self.set_mode(Mode::Hold);
                 // One straight leg at the speeds in force (param1, a ground
                 // speed, is not used: the bridge sends -1, "keep").
-                self.legs.push_back(Leg::To {
-                    to: target,
-                    takeoff: false,
-                });
+                self.legs.push_back(flight::to(target));
                 MAV_RESULT_ACCEPTED
             }
             MavCmd::MAV_CMD_NAV_LAND => {

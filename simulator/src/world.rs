@@ -303,10 +303,13 @@ mod tests {
         assert_eq!(w.stations[0].slots, vec![soc_on_pad, 1.0]);
         // From 0.5: PX4's vertical take-off to 10 m at 1.5 m/s, 20 m level
         // at 5 m/s, the 10 m landing at 0.7 m/s and 2 s armed on the pad.
+        // PX4's acceleration and braking make the level leg a few seconds
+        // longer than 20 m / 5 m/s (never shorter).
         let flown = 10.0 / 1.5 + 20.0 / 5.0 + 10.0 / 0.7 + 2.0;
+        let used = (0.5 - soc_on_pad) * 600.0;
         assert!(
-            (0.5 - soc_on_pad - flown / 600.0).abs() < 1e-4,
-            "{soc_on_pad}"
+            used > flown - 0.1 && used < flown + 5.0,
+            "{used} vs {flown}"
         );
         // Sitting on the pad does not swap again.
         for _ in 0..3000 {

@@ -22,7 +22,16 @@
 //! - RETURN_TO_LAUNCH (item, mode, failsafe): straight up to max(altitude,
 //!   home + `rtl_return_alt_m`), level over home, vertical landing.
 //!
-//! There is no acceleration: PX4's slow-down at corners is not simulated.
+//! - horizontal speed as PX4 multicopters fly it in auto modes
+//!   ([`Cornering`]): accelerating at MPC_ACC_HOR, braking before a
+//!   waypoint along PX4's jerk-limited braking curve
+//!   ([`max_speed_from_distance`]) down to the speed PX4 allows at the
+//!   waypoint for the turn to the next leg ([`max_speed_in_waypoint`]:
+//!   from the turn angle, MPC_XY_TRAJP * MPC_ACC_HOR and NAV_ACC_RAD), full
+//!   speed through a straight continuation, a stop at the last waypoint,
+//!   before a hold, a landing or a reposition target. The path is the
+//!   model's (through each waypoint), only slower: a cornering route takes
+//!   longer than the model's distance / speed, as on PX4.
 
 use std::collections::VecDeque;
 
@@ -115,12 +124,75 @@ impl Terrain {
     }
 }
 
+/// PX4's horizontal trajectory limits in auto modes (its defaults in
+/// [`super::Px4Params`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Cornering {
+    /// MPC_ACC_HOR, m/s².
+    pub acc_mps2: f64,
+    /// MPC_JERK_AUTO, m/s³.
+    pub jerk_mps3: f64,
+    /// NAV_ACC_RAD, m.
+    pub acc_rad_m: f64,
+    /// MPC_XY_TRAJ_P: the share of MPC_ACC_HOR used in a turn.
+    pub traj_p: f64,
+}
+
+/// Slowest horizontal speed on a braking curve (m/s), so that a stop is
+/// reached in finite time (PX4 accepts a waypoint within its radius).
+const MIN_CREEP_MPS: f64 = 0.5;
+/// Longest integration step of the speed profile, s.
+const PROFILE_STEP_S: f64 = 0.05;
+
+/// PX4's `computeMaxSpeedFromDistance` (TrajMath.hpp): the highest speed
+/// from which `distance` suffices to brake to `final_mps` with `accel`,
+/// allowing for the jerk-limited build-up of the deceleration.
+pub fn max_speed_from_distance(jerk: f64, accel: f64, distance: f64, final_mps: f64) -> f64 {
+    let b = 4.0 * accel * accel / jerk;
+    let c = -2.0 * accel * distance.max(0.0) - final_mps * final_mps;
+    0.5 * (-b + (b * b - 4.0 * c).sqrt())
+}
+
+/// PX4's `computeMaxSpeedInWaypoint` (TrajMath.hpp): the highest speed on
+/// the circle tangent to two legs meeting at `alpha` (radians between the
+/// incoming leg reversed and the outgoing one: pi is straight on) at
+/// `d` from the waypoint, with lateral acceleration `accel`.
+pub fn max_speed_in_waypoint(alpha: f64, accel: f64, d: f64) -> f64 {
+    (accel * d * (alpha / 2.0).tan()).sqrt()
+}
+
+impl Cornering {
+    /// The horizontal speed PX4 allows at waypoint `wp` reached from
+    /// `from`, when `next` follows (PX4's `computeStartXYSpeedFromWaypoints`
+    /// for the last two points, capped at `cruise`): none (`None`: a stop
+    /// is due) or one within NAV_ACC_RAD of `wp` stops there.
+    pub fn waypoint_speed(&self, from: Point, wp: Point, next: Option<Point>, cruise: f64) -> f64 {
+        let Some(next) = next else { return 0.0 };
+        let out = next.xy() - wp.xy();
+        let back = from.xy() - wp.xy();
+        if out.norm() < self.acc_rad_m.max(1e-3) || back.norm() < 1e-3 {
+            return 0.0;
+        }
+        let cos = (back.dot(&out) / (back.norm() * out.norm())).clamp(-1.0, 1.0);
+        let alpha = cos.acos().clamp(0.0, std::f64::consts::PI - 1e-6);
+        let turn = max_speed_in_waypoint(alpha, self.traj_p * self.acc_mps2, self.acc_rad_m);
+        // And able to stop at `next` (PX4 looks that far ahead).
+        let stop = max_speed_from_distance(self.jerk_mps3, self.acc_mps2, out.norm(), 0.0);
+        turn.min(stop).min(cruise)
+    }
+}
+
 /// One piece of motion.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(super) enum Leg {
-    /// A straight line to the point at the speeds in force. `takeoff`: a
-    /// climb off the ground, reported as landed state TAKEOFF until done.
-    To { to: Point, takeoff: bool },
+    /// A straight line to the point at the speeds in force, arriving at
+    /// no more than `exit_mps` horizontally. `takeoff`: a climb off the
+    /// ground, reported as landed state TAKEOFF until done.
+    To {
+        to: Point,
+        takeoff: bool,
+        exit_mps: f64,
+    },
     /// Hover in place this many seconds.
     Hold(f64),
     /// Descend vertically to the ground and touch down.
@@ -129,10 +201,12 @@ pub(super) enum Leg {
     Forever,
 }
 
-fn to(p: Point) -> Leg {
+/// A leg to `p` that stops there.
+pub(super) fn to(p: Point) -> Leg {
     Leg::To {
         to: p,
         takeoff: false,
+        exit_mps: 0.0,
     }
 }
 
@@ -152,12 +226,57 @@ impl Vehicle {
         self.terrain.z_at(&self.pos)
     }
 
-    /// Moves straight toward `target` for at most `*budget` seconds at the
-    /// speeds in force; true on arrival. The velocity is constant along
-    /// the line, so partial progress leaves exactly the rest of the leg's
-    /// time.
-    fn advance(&mut self, target: Point, budget: &mut f64, flown: &mut f64) -> bool {
-        let need = self.speeds.leg_time(&self.pos, &target, LegShape::Straight);
+    /// Moves straight toward `target` for at most `*budget` seconds; true
+    /// on arrival. Vertical motion is at the rates in force; horizontal
+    /// motion follows PX4's speed profile ([`Cornering`]), arriving at no
+    /// more than `exit_mps`.
+    fn advance(&mut self, target: Point, exit_mps: f64, budget: &mut f64, flown: &mut f64) -> bool {
+        let c = self.px4_params.cornering();
+        loop {
+            let dh = (target.xy() - self.pos.xy()).norm();
+            if dh < 1e-6 {
+                self.hspeed = 0.0;
+                return self.advance_at(target, self.speeds, budget, flown);
+            }
+            if *budget <= 0.0 {
+                return false;
+            }
+            let h = budget.min(PROFILE_STEP_S);
+            let cruise = self.speeds.horizontal_mps;
+            let brake = max_speed_from_distance(c.jerk_mps3, c.acc_mps2, dh, exit_mps.min(cruise));
+            let v = cruise
+                .min(self.hspeed + c.acc_mps2 * h)
+                .min(brake)
+                .max(MIN_CREEP_MPS.min(cruise));
+            let speeds = Speeds {
+                horizontal_mps: v,
+                ..self.speeds
+            };
+            let before = self.pos;
+            let mut step = h;
+            let arrived = self.advance_at(target, speeds, &mut step, flown);
+            let used = h - step;
+            *budget -= used;
+            if used > 0.0 {
+                self.hspeed = (self.pos.xy() - before.xy()).norm() / used;
+            }
+            if arrived {
+                return true;
+            }
+        }
+    }
+
+    /// Moves straight toward `target` for at most `*budget` seconds at
+    /// constant `speeds`; true on arrival (partial progress leaves exactly
+    /// the rest of the leg's time).
+    fn advance_at(
+        &mut self,
+        target: Point,
+        speeds: Speeds,
+        budget: &mut f64,
+        flown: &mut f64,
+    ) -> bool {
+        let need = speeds.leg_time(&self.pos, &target, LegShape::Straight);
         // Zero (or no) distance: arrived at once.
         let need = if need.is_finite() && need > 0.0 {
             need
@@ -182,7 +301,11 @@ impl Vehicle {
     pub(super) fn fly_legs(&mut self, budget: &mut f64, flown: &mut f64, now: SimTime) -> bool {
         while let Some(leg) = self.legs.front().copied() {
             let done = match leg {
-                Leg::To { to, takeoff } => {
+                Leg::To {
+                    to,
+                    takeoff,
+                    exit_mps,
+                } => {
                     if self.on_ground() {
                         if to.z <= self.ground_z() + 1e-6 {
                             // Nothing to fly on the ground.
@@ -192,13 +315,14 @@ impl Vehicle {
                         self.landed = Landed::Takeoff;
                         self.touchdown_at = None;
                     }
-                    let arrived = self.advance(to, budget, flown);
+                    let arrived = self.advance(to, exit_mps, budget, flown);
                     if arrived && takeoff && self.landed == Landed::Takeoff {
                         self.landed = Landed::InAir;
                     }
                     arrived
                 }
                 Leg::Hold(left) => {
+                    self.hspeed = 0.0;
                     let used = left.min(*budget);
                     *budget -= used;
                     *flown += used;
@@ -211,6 +335,7 @@ impl Vehicle {
                 }
                 Leg::Land => self.on_ground() || self.descend(budget, flown, now),
                 Leg::Forever => {
+                    self.hspeed = 0.0;
                     *flown += *budget;
                     *budget = 0.0;
                     false
@@ -233,7 +358,8 @@ impl Vehicle {
     fn descend(&mut self, budget: &mut f64, flown: &mut f64, now: SimTime) -> bool {
         self.landed = Landed::Landing;
         let ground = Point::new(self.pos.x, self.pos.y, self.ground_z());
-        if self.advance(ground, budget, flown) {
+        self.hspeed = 0.0;
+        if self.advance_at(ground, self.speeds, budget, flown) {
             // Touchdown happens `budget` seconds before the end of the step.
             self.landed = Landed::OnGround;
             self.touchdown_at = Some(now - *budget);
@@ -335,27 +461,52 @@ impl Vehicle {
                     legs.push_back(Leg::To {
                         to: Point::new(self.pos.x, self.pos.y, t.z),
                         takeoff: true,
+                        exit_mps: 0.0,
                     });
                     legs.push_back(to(t));
                 } else {
                     legs.push_back(Leg::To {
                         to: t,
                         takeoff: takeoff && from_ground,
+                        exit_mps: 0.0,
                     });
                 }
+                let hold = hold_s(it, self.speeds.horizontal_mps);
                 if c == Cmd::NAV_LOITER_UNLIM {
                     legs.push_back(Leg::Forever);
-                } else {
-                    let hold = hold_s(it, self.speeds.horizontal_mps);
-                    if hold > 0.0 {
-                        legs.push_back(Leg::Hold(hold));
-                    }
+                } else if hold > 0.0 {
+                    legs.push_back(Leg::Hold(hold));
+                } else if let Some(Leg::To { exit_mps, to, .. }) = legs.back_mut() {
+                    // Flown through toward the next waypoint, as PX4 does.
+                    let from = self.pos;
+                    *exit_mps = self.px4_params.cornering().waypoint_speed(
+                        from,
+                        *to,
+                        self.next_waypoint(),
+                        self.speeds.horizontal_mps,
+                    );
                 }
             }
             // DO_* and the like: done the moment they are current.
             _ => {}
         }
         legs
+    }
+
+    /// The target of the next item flown through after the current one:
+    /// the next positional waypoint, skipping DO_* items; `None` when the
+    /// mission ends, lands or returns (PX4 stops before those).
+    fn next_waypoint(&self) -> Option<Point> {
+        let rest = self.mission.get(self.current as usize + 1..)?;
+        let it = rest.iter().find(|it| {
+            Cmd::ROUTE.contains(&it.command)
+                || is_landing(it.command)
+                || it.command == Cmd::NAV_RETURN_TO_LAUNCH
+        })?;
+        let through = Cmd::ROUTE.contains(&it.command)
+            && is_global_frame(it.frame)
+            && !matches!(it.command, Cmd::NAV_TAKEOFF | Cmd::NAV_VTOL_TAKEOFF);
+        through.then(|| self.item_target(it))
     }
 
     fn fly_mission(
@@ -399,6 +550,11 @@ impl Vehicle {
             self.set_current(self.current + 1);
         }
     }
+}
+
+/// NAV_LAND and NAV_VTOL_LAND.
+fn is_landing(command: u16) -> bool {
+    matches!(command, Cmd::NAV_LAND | Cmd::NAV_VTOL_LAND)
 }
 
 #[cfg(test)]

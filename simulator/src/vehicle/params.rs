@@ -20,7 +20,25 @@ pub struct Px4Params {
     pub rtl_return_alt: f32,
     pub bat_crit_thr: f32,
     pub bat_emergen_thr: f32,
+    /// MPC_ACC_HOR: horizontal acceleration in auto modes, m/s².
+    pub mpc_acc_hor: f32,
+    /// MPC_JERK_AUTO: jerk limit in auto modes, m/s³.
+    pub mpc_jerk_auto: f32,
+    /// NAV_ACC_RAD: waypoint acceptance radius, m (the corner's size).
+    pub nav_acc_rad: f32,
+    /// MPC_XY_TRAJ_P: share of MPC_ACC_HOR used in turns.
+    pub mpc_xy_traj_p: f32,
 }
+
+/// Reported after the contract's [`shared_types::ipc::VEHICLE_PARAMS`]:
+/// they shape the flight ([`super::flight::Cornering`]), the bridge does
+/// not carry them.
+const CORNERING_PARAMS: [&str; 4] = [
+    "MPC_ACC_HOR",
+    "MPC_JERK_AUTO",
+    "NAV_ACC_RAD",
+    "MPC_XY_TRAJ_P",
+];
 
 impl Default for Px4Params {
     fn default() -> Self {
@@ -33,6 +51,10 @@ impl Default for Px4Params {
             rtl_return_alt: 60.0,
             bat_crit_thr: super::BAT_CRITICAL as f32,
             bat_emergen_thr: super::BAT_EMERGENCY as f32,
+            mpc_acc_hor: 3.0,
+            mpc_jerk_auto: 4.0,
+            nav_acc_rad: 10.0,
+            mpc_xy_traj_p: 0.5,
         }
     }
 }
@@ -75,12 +97,32 @@ impl Px4Params {
             self.bat_crit_thr,
             self.bat_emergen_thr,
         ];
+        let cornering = [
+            self.mpc_acc_hor,
+            self.mpc_jerk_auto,
+            self.nav_acc_rad,
+            self.mpc_xy_traj_p,
+        ];
         // The contract's names, in its order: what the bridge reads.
         shared_types::ipc::VEHICLE_PARAMS
             .into_iter()
             .zip(values)
+            .chain(CORNERING_PARAMS.into_iter().zip(cornering))
             .filter(|(_, v)| !v.is_nan())
             .collect()
+    }
+
+    /// The cornering limits it flies; a missing or nonsensical value is
+    /// PX4's default.
+    pub fn cornering(&self) -> super::flight::Cornering {
+        let d = Px4Params::default();
+        let pick = |x: f32, def: f32| f64::from(if x.is_finite() && x > 0.0 { x } else { def });
+        super::flight::Cornering {
+            acc_mps2: pick(self.mpc_acc_hor, d.mpc_acc_hor),
+            jerk_mps3: pick(self.mpc_jerk_auto, d.mpc_jerk_auto),
+            acc_rad_m: pick(self.nav_acc_rad, d.nav_acc_rad),
+            traj_p: pick(self.mpc_xy_traj_p, d.mpc_xy_traj_p),
+        }
     }
 
     fn value(&self, index: usize) -> MavMessage {
@@ -165,7 +207,7 @@ mod tests {
     }
 
     fn values(out: &[MavMessage]) -> Vec<(String, f32, u16)> {
-        values_of(out, 8)
+        values_of(out, 12)
     }
 
     #[test]
@@ -177,7 +219,11 @@ mod tests {
         let out = v.handle(&read("", 6), GCS, 0.0);
         assert_eq!(values(&out), [("BAT_CRIT_THR".to_string(), 0.07, 6)]);
         assert!(v.handle(&read("NAV_DLL_ACT", -1), GCS, 0.0).is_empty());
-        assert!(v.handle(&read("", 8), GCS, 0.0).is_empty());
+        let out = v.handle(&read("NAV_ACC_RAD", -1), GCS, 0.0);
+        assert_eq!(values(&out), [("NAV_ACC_RAD".to_string(), 10.0, 10)]);
+        let out = v.handle(&read("MPC_ACC_HOR", -1), GCS, 0.0);
+        assert_eq!(values(&out), [("MPC_ACC_HOR".to_string(), 3.0, 8)]);
+        assert!(v.handle(&read("", 12), GCS, 0.0).is_empty());
         // Meant for another vehicle: no answer.
         let mut other = read("MPC_XY_CRUISE", -1);
         if let MavMessage::PARAM_REQUEST_READ(d) = &mut other {
@@ -225,7 +271,7 @@ mod tests {
         // Flying every motion in 3-D at its speed (flight-rule tests), it
         // climbs and descends vertically at that speed and says so.
         let flat = Px4Params::of(&FlightParams::at_speed(7.0));
-        assert_eq!(flat.table().len(), 8);
+        assert_eq!(flat.table().len(), 12);
         assert_eq!((flat.mpc_tko_speed, flat.mpc_land_speed), (7.0, 7.0));
     }
 
@@ -249,7 +295,7 @@ mod tests {
             target_system: 1,
             target_component: 1,
         });
-        let got = values_of(&v.handle(&list, GCS, 0.0), 8);
+        let got = values_of(&v.handle(&list, GCS, 0.0), 12);
         let vertical: Vec<(&str, f32)> =
             got[1..5].iter().map(|(n, x, _)| (n.as_str(), *x)).collect();
         assert_eq!(

@@ -3,7 +3,19 @@ use super::*;
 pub(super) const GCS: (u8, u8) = (255, 190);
 const ORIGIN: [f64; 3] = [49.7206839, 13.3680989, 300.0];
 
+/// A vehicle for the tests of the flight rules: PX4's acceleration and
+/// jerk set out of reach (MPC_ACC_HOR, MPC_JERK_AUTO), so it flies the
+/// model's constant speeds and each leg takes exactly the model's time.
+/// PX4's speed profile itself: [`px4_vehicle`] and `cornering.rs`.
 pub(super) fn vehicle() -> Vehicle {
+    let mut v = px4_vehicle();
+    v.px4_params.mpc_acc_hor = 1e9;
+    v.px4_params.mpc_jerk_auto = 1e24;
+    v
+}
+
+/// A vehicle with PX4's default speed profile.
+pub(super) fn px4_vehicle() -> Vehicle {
     let frame = EnuFrame::new(ORIGIN);
     Vehicle::new(
         1,
@@ -1162,5 +1174,117 @@ mod props {
             let armed = length / 5.0 + v.config.disarm_land_s;
             prop_assert!((1.0 - v.soc - armed / 600.0).abs() < 1e-9, "soc {}", v.soc);
         }
+    }
+}
+
+/// PX4's speed profile: slower through corners, full speed straight on.
+mod cornering {
+    use super::*;
+
+    /// Flies `pts` (east, north at 10 m) after a take-off with PX4's
+    /// defaults; returns the seconds from the take-off item reached to the
+    /// last waypoint reached, and the horizontal speeds sampled with the
+    /// distance to the first waypoint after take-off.
+    fn fly(pts: &[(f64, f64)]) -> (f64, Vec<(f64, f64)>) {
+        let mut v = px4_vehicle();
+        let mut items = vec![wp(0, MavCmd::MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, 10.0)];
+        for (i, (e, n)) in pts.iter().enumerate() {
+            items.push(wp(i as u16 + 1, MavCmd::MAV_CMD_NAV_WAYPOINT, *e, *n, 10.0));
+        }
+        let (ack, _) = upload(&mut v, &items, 0.0);
+        assert_eq!(ack.mavtype, MavMissionResult::MAV_MISSION_ACCEPTED);
+        v.handle(&hb(), GCS, 0.0);
+        v.handle(&long(MavCmd::MAV_CMD_MISSION_START, [0.0; 7]), GCS, 0.0);
+        let first = v.item_target(&v.mission()[1]);
+        let (dt, mut t) = (0.02f64, 0.0f64);
+        let (mut t_start, mut t_end) = (None, None);
+        let mut samples = Vec::new();
+        while t < 2000.0 && t_end.is_none() {
+            if (t / dt).round() as u64 % 50 == 0 {
+                v.handle(&hb(), GCS, t);
+            }
+            t += dt;
+            for seq in reached(&v.step(dt, t)) {
+                if seq == 0 {
+                    t_start = Some(t);
+                }
+                if seq as usize == pts.len() {
+                    t_end = Some(t);
+                }
+            }
+            if t_start.is_some() && v.current == 1 {
+                samples.push(((first.xy() - v.pos.xy()).norm(), v.hspeed));
+            }
+        }
+        (t_end.unwrap() - t_start.unwrap(), samples)
+    }
+
+    #[test]
+    fn px4s_formulas() {
+        let c = Px4Params::default().cornering();
+        assert_eq!(
+            (c.acc_mps2, c.jerk_mps3, c.acc_rad_m, c.traj_p),
+            (3.0, 4.0, 10.0, 0.5)
+        );
+        let (a, b) = (Point::new(0.0, 0.0, 0.0), Point::new(100.0, 0.0, 0.0));
+        let straight = c.waypoint_speed(a, b, Some(Point::new(200.0, 0.0, 0.0)), 5.0);
+        assert!((straight - 5.0).abs() < 1e-9, "{straight}");
+        let square = c.waypoint_speed(a, b, Some(Point::new(100.0, 100.0, 0.0)), 5.0);
+        assert!(
+            (square - (0.5f64 * 3.0 * 10.0).sqrt()).abs() < 1e-6,
+            "{square}"
+        );
+        let back = c.waypoint_speed(a, b, Some(Point::new(0.0, 1.0, 0.0)), 5.0);
+        assert!(back < 0.5, "a U-turn nearly stops: {back}");
+        assert_eq!(c.waypoint_speed(a, b, None, 5.0), 0.0, "the last one stops");
+        let close = c.waypoint_speed(a, b, Some(Point::new(105.0, 0.0, 0.0)), 5.0);
+        assert_eq!(close, 0.0, "next within NAV_ACC_RAD");
+        // Braking: 0 m to a stop is 0 m/s; the jerk delay costs speed.
+        assert_eq!(max_speed_from_distance(4.0, 3.0, 0.0, 0.0), 0.0);
+        assert!(max_speed_from_distance(4.0, 3.0, 10.0, 0.0) < (2.0f64 * 3.0 * 10.0).sqrt());
+    }
+
+    #[test]
+    fn a_right_angle_is_flown_slower_than_straight_on() {
+        let (straight, _) = fly(&[(100.0, 0.0), (200.0, 0.0)]);
+        let (corner, samples) = fly(&[(100.0, 0.0), (100.0, 100.0)]);
+        assert!(
+            corner > straight + 0.5,
+            "corner {corner} s, straight {straight} s"
+        );
+        // Near the corner the speed follows PX4's braking curve to the
+        // turn speed (within one integration step of acceleration).
+        let c = Px4Params::default().cornering();
+        let turn = (0.5f64 * 3.0 * 10.0).sqrt();
+        let mut checked = 0;
+        for &(d, v) in samples.iter().filter(|(d, _)| (0.5..12.0).contains(d)) {
+            let px4 = max_speed_from_distance(c.jerk_mps3, c.acc_mps2, d, turn).min(5.0);
+            assert!((v - px4).abs() < 0.25, "at {d} m: {v} m/s, PX4 {px4} m/s");
+            checked += 1;
+        }
+        assert!(checked > 20, "{checked}");
+    }
+
+    #[test]
+    fn a_lawn_mower_takes_longer_than_distance_over_cruise_speed() {
+        // Four 150 m lanes 25 m apart.
+        let mut pts = Vec::new();
+        for lane in 0..4 {
+            let n = f64::from(lane) * 25.0;
+            let (a, b) = if lane % 2 == 0 {
+                (0.0, 150.0)
+            } else {
+                (150.0, 0.0)
+            };
+            pts.push((a, n));
+            pts.push((b, n));
+        }
+        let (t, _) = fly(&pts);
+        let mut length = 0.0;
+        for w in pts.windows(2) {
+            length += ((w[1].0 - w[0].0).powi(2) + (w[1].1 - w[0].1).powi(2)).sqrt();
+        }
+        let ratio = t / (length / 5.0);
+        assert!(ratio > 1.1 && ratio < 1.6, "{t} s for {length} m: {ratio}");
     }
 }
