@@ -26,6 +26,11 @@ use mavlink::dialects::common::{
 use shared_types::{MavCmd as Cmd, MavFrame as Frame, MissionItem};
 use simulator::{Landed, Mode, Node, World, WorldConfig};
 
+/// Most time PX4's speed profile adds at one waypoint against the model's
+/// constant speed: braking along PX4's jerk-limited curve from 5 m/s to a
+/// stop (MPC_ACC_HOR 3 m/s², MPC_JERK_AUTO 4 m/s³) and accelerating again
+/// lose about 3 s; a corner at speed loses less.
+const PX4_STOP_AND_GO_S: f64 = 4.0;
 const ORIGIN: [f64; 3] = [49.7206839, 13.3680989, 300.0];
 const GCS: (u8, u8) = (255, 190);
 const DT: f64 = 0.01;
@@ -242,7 +247,10 @@ fn fly_and_compare_as(flown: &Scenario, budgeted: &Scenario) -> Run {
     let mut run = Run::new(flown);
     accepted(&mut run.w, &long(MavCmd::MAV_CMD_MISSION_START, [0.0; 7]));
     let last_seq = u.route.seqs[u.route.last()].expect("mission route");
-    run.until(u.original_time() + 10.0, |r| r.reached(last_seq).is_some());
+    let slack = u.route.points.len() as f64 * PX4_STOP_AND_GO_S;
+    run.until(u.original_time() + 10.0 + slack, |r| {
+        r.reached(last_seq).is_some()
+    });
     compare(sc, &run, &trace);
     run
 }
@@ -263,12 +271,16 @@ fn compare(sc: &Scenario, run: &Run, trace: &droneport_model::Trace) {
         let (t, soc) = run
             .reached(seq)
             .unwrap_or_else(|| panic!("item {seq} (P{k}) never reached; {:?}", run.reached));
+        // Never sooner than the model; later by at most PX4's stop-and-go
+        // at each point so far (the simulator flies PX4's speed profile).
+        let excess = k as f64 * PX4_STOP_AND_GO_S;
         assert!(
-            (t - t_model).abs() <= TOL_S,
+            t >= t_model - TOL_S && t <= t_model + TOL_S + excess,
             "P{k} (seq {seq}): simulator {t:.3} s, model {t_model:.3} s"
         );
         assert!(
-            (soc - soc_model).abs() <= TOL_S / MAX_FLIGHT_S,
+            soc <= soc_model + TOL_S / MAX_FLIGHT_S
+                && soc >= soc_model - (TOL_S + excess) / MAX_FLIGHT_S,
             "P{k} (seq {seq}): simulator SoC {soc:.6}, model {soc_model:.6}"
         );
     }

@@ -125,7 +125,10 @@ impl Track {
         match self.soc {
             None => self.soc = Some(soc),
             Some(last) if soc > last + SWAP_RISE => {
-                tracing::debug!(sysid = s.sysid, "SoC rose: a new pack, drain estimate reset");
+                tracing::debug!(
+                    sysid = s.sysid,
+                    "SoC rose: a new pack, drain estimate reset"
+                );
                 self.reset_drain();
                 self.soc = Some(soc);
             }
@@ -225,10 +228,9 @@ impl Track {
                 }
             }
         }
-        let progress_factor = (legs >= MIN_PROGRESS_LEGS
-            && model_s >= MIN_PROGRESS_MODEL_S
-            && flown_s > 0.0)
-            .then(|| (model_s / flown_s).clamp(PROGRESS_BOUNDS.0, PROGRESS_BOUNDS.1));
+        let progress_factor =
+            (legs >= MIN_PROGRESS_LEGS && model_s >= MIN_PROGRESS_MODEL_S && flown_s > 0.0)
+                .then(|| (model_s / flown_s).clamp(PROGRESS_BOUNDS.0, PROGRESS_BOUNDS.1));
         Learned {
             drain_factor,
             drain_evidence: (drop, span),
@@ -334,18 +336,38 @@ mod tests {
     fn the_drain_estimate_resets_on_a_swap_and_on_landing() {
         let mut track = Track::default();
         drain(&mut track, 1.3, 1200.0, 0.0, 300.0);
-        assert!(track.learned(1200.0, None, &rules(), |_| Point::zeros()).drain_factor.is_some());
+        assert!(
+            track
+                .learned(1200.0, None, &rules(), |_| Point::zeros())
+                .drain_factor
+                .is_some()
+        );
         // A fresh pack: SoC jumps up.
         let s = flying_state(0.99, 1);
         track.update(None, &s, 400.0);
-        assert_eq!(track.learned(1200.0, None, &rules(), |_| Point::zeros()).drain_factor, None);
+        assert_eq!(
+            track
+                .learned(1200.0, None, &rules(), |_| Point::zeros())
+                .drain_factor,
+            None
+        );
         drain(&mut track, 1.3, 1200.0, 500.0, 300.0);
-        assert!(track.learned(1200.0, None, &rules(), |_| Point::zeros()).drain_factor.is_some());
+        assert!(
+            track
+                .learned(1200.0, None, &rules(), |_| Point::zeros())
+                .drain_factor
+                .is_some()
+        );
         let mut s = flying_state(0.5, 1);
         s.landed_state = LandedState::ON_GROUND;
         s.armed = 0;
         track.update(None, &s, 900.0);
-        assert_eq!(track.learned(1200.0, None, &rules(), |_| Point::zeros()).drain_factor, None);
+        assert_eq!(
+            track
+                .learned(1200.0, None, &rules(), |_| Point::zeros())
+                .drain_factor,
+            None
+        );
     }
 
     #[test]
@@ -395,7 +417,10 @@ mod tests {
         let l = track.learned(1200.0, Some(&items), &rules(), place);
         let f = l.progress_factor.expect("7 legs of 20 s");
         assert!((f - 0.8).abs() < 0.01, "{f} {l:?}");
-        assert_eq!(l.progress_evidence.0, 7, "the first change starts the clock");
+        assert_eq!(
+            l.progress_evidence.0, 7,
+            "the first change starts the clock"
+        );
         assert!((l.planned_speed() - f).abs() < 1e-12);
         // Out of mission mode the chain breaks; a new mission forgets it.
         track.mission_changed();

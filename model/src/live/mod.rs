@@ -249,12 +249,13 @@ impl WorldModel {
 
     /// Takes a vehicle's mission; progress learned on another route is dropped.
     pub fn update_mission(&mut self, m: MissionMsg) {
-        let same_route = self.missions.get(&m.sysid).is_some_and(|old| {
-            old.items.len() == m.items.len()
-                && old.items.iter().zip(&m.items).all(|(a, b)| {
-                    a.command == b.command && a.params == b.params && a.seq == b.seq
-                })
-        });
+        let same_route =
+            self.missions.get(&m.sysid).is_some_and(|old| {
+                old.items.len() == m.items.len()
+                    && old.items.iter().zip(&m.items).all(|(a, b)| {
+                        a.command == b.command && a.params == b.params && a.seq == b.seq
+                    })
+            });
         if !same_route && let Some(t) = self.tracks.get_mut(&m.sysid) {
             t.mission_changed();
         }
@@ -883,7 +884,10 @@ mod tests {
         let (live, _) = w.scenario(&d).unwrap();
         let u = &live.uavs[0];
         assert!((u.max_flight_time_s - configured / f).abs() < 1e-6);
-        assert_eq!(live.uavs[1].max_flight_time_s, configured, "others as configured");
+        assert_eq!(
+            live.uavs[1].max_flight_time_s, configured,
+            "others as configured"
+        );
         // Material for a new plan (the SoC is below the plan's prediction
         // too: keep it on the prediction to see the learned reason).
         let mut calm = snap.clone();

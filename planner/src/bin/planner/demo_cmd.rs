@@ -251,7 +251,9 @@ fn run_in(
                 .arg("run")
                 .arg("--config")
                 .arg(&deployment_path)
-                .args(["--iox-root", &iox_root, "--iox-prefix", &iox_prefix]);
+                .args(["--iox-root", &iox_root, "--iox-prefix", &iox_prefix])
+                .arg("--time-scale")
+                .arg(a.speedup.to_string());
             children.spawn("planner", planner, &log_path("planner"))?;
             Ok(())
         })();

@@ -37,6 +37,10 @@ pub struct RunArgs {
     /// Stop after this many seconds (default: until SIGINT/SIGTERM).
     #[arg(long)]
     duration_s: Option<f64>,
+    /// Simulated seconds per wall second of the samples (a simulator's
+    /// --speedup): what the world model learns is per simulated second.
+    #[arg(long, default_value_t = 1.0)]
+    time_scale: f64,
 }
 
 /// Longest sleep when no sample wakes the loop (the periodic replan and
@@ -142,7 +146,12 @@ pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
         limits.max_nodes = n.max(1);
     }
     let mut planner = Planner::new(limits);
-    let mut world = WorldModel::default();
+    anyhow::ensure!(
+        a.time_scale.is_finite() && a.time_scale > 0.0,
+        "--time-scale: expected a number > 0, got {}",
+        a.time_scale
+    );
+    let mut world = WorldModel::with_time_scale(a.time_scale);
     let mut last: Option<planner::live::Snapshot> = None;
     let mut last_plan_at: Option<Instant> = None;
     let mut plan_id = 0u64;
