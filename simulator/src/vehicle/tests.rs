@@ -1200,7 +1200,7 @@ mod cornering {
         let (mut t_start, mut t_end) = (None, None);
         let mut samples = Vec::new();
         while t < 2000.0 && t_end.is_none() {
-            if (t / dt).round() as u64 % 50 == 0 {
+            if ((t / dt).round() as u64).is_multiple_of(50) {
                 v.handle(&hb(), GCS, t);
             }
             t += dt;
