@@ -180,6 +180,14 @@ impl LivePlanner {
         })
     }
 
+    /// Samples stamped on a clock `time_scale` times slower than the
+    /// vehicles' (a simulator's speed-up): what the world model learns is
+    /// per vehicle second. Call before any sample.
+    pub fn with_time_scale(mut self, time_scale: f64) -> Self {
+        self.world = WorldModel::with_time_scale(time_scale);
+        self
+    }
+
     /// The epoch every plan of this planner carries.
     pub fn epoch(&self) -> u64 {
         self.epoch

@@ -42,6 +42,10 @@ pub struct RunArgs {
     /// from the wall clock's nanoseconds).
     #[arg(long)]
     epoch: Option<u64>,
+    /// Simulated seconds per wall second of the samples (a simulator's
+    /// --speedup): what the world model learns is per simulated second.
+    #[arg(long, default_value_t = 1.0)]
+    time_scale: f64,
 }
 
 /// Longest sleep without a deadline or a sample: the plan publisher's
@@ -72,10 +76,16 @@ pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
         "--epoch: expected a nonzero number, got 0"
     );
     let epoch = a.epoch.unwrap_or_else(fresh_epoch);
+    anyhow::ensure!(
+        a.time_scale.is_finite() && a.time_scale > 0.0,
+        "--time-scale: expected a number > 0, got {}",
+        a.time_scale
+    );
     let names = ServiceNames::new(&deployment.ipc.prefix)?;
     let deployment_name = deployment.name.clone();
     let mut core = LivePlanner::new(deployment, Limits::default(), epoch)
-        .with_context(|| a.config.display().to_string())?;
+        .with_context(|| a.config.display().to_string())?
+        .with_time_scale(a.time_scale);
     let cfg = domain_config(a.iox_root.as_deref(), a.iox_prefix.as_deref())?;
     let node = NodeBuilder::new()
         .config(&cfg)
