@@ -295,12 +295,7 @@ pub fn check_soc(
         frame.to_local(lat, lon, alt)
     });
     let k = uav.route.last();
-    let station = Station {
-        id: 0,
-        position: frame.to_local(pad[0], pad[1], pad[2]),
-        batteries: 1,
-        swap_time_s: 0.0,
-    };
+    let station = Station::free(0, frame.to_local(pad[0], pad[1], pad[2]), 1, 0.0);
     let flight: f64 =
         (1..=k).map(|j| uav.leg_time(j)).sum::<f64>() + uav.time_to_station(k, &station);
     let predicted = uav.soc - uav.soc_use(flight);

@@ -182,6 +182,58 @@ pub struct Station {
     pub batteries: u32,
     /// Time on the station for one swap.
     pub swap_time_s: f64,
+    /// Seconds from now until the pad is free: no swap's blocking window
+    /// may start before it. A live fact only (a UAV on its way in, on the
+    /// pad or parked there, see [`live`]): 0.0 (free now) for every
+    /// scenario file; `f64::INFINITY`: not usable for now.
+    pub free_at_s: f64,
+    /// The UAV (id) whose hold sets `free_at_s`. It is planned from this
+    /// pad, so its own hold does not block its own swaps here.
+    pub held_by: Option<u8>,
+}
+
+impl Station {
+    /// A station whose pad is free now (scenario files, tests).
+    pub fn free(id: u8, position: Point, batteries: u32, swap_time_s: f64) -> Station {
+        Station {
+            id,
+            position,
+            batteries,
+            swap_time_s,
+            free_at_s: 0.0,
+            held_by: None,
+        }
+    }
+
+    /// When the pad is free for UAV `uav`: `free_at_s`, or 0 for its holder.
+    pub fn free_at_for(&self, uav: u8) -> f64 {
+        if self.held_by == Some(uav) {
+            0.0
+        } else {
+            self.free_at_s
+        }
+    }
+
+    /// Whether a swap of UAV `uav` with blocking `window` starts at or
+    /// after the pad is free (within [`TIME_EPS`]); never for a NaN time.
+    ///
+    /// ```
+    /// use droneport_model::{Point, Station};
+    /// let mut st = Station::free(201, Point::zeros(), 1, 60.0);
+    /// st.free_at_s = 100.0;
+    /// st.held_by = Some(3);
+    /// assert!(!st.pad_free_for(1, [99.0, 170.0]));
+    /// assert!(st.pad_free_for(1, [100.0, 170.0]));
+    /// assert!(st.pad_free_for(3, [0.0, 70.0]), "its own hold");
+    /// ```
+    pub fn pad_free_for(&self, uav: u8, window: [f64; 2]) -> bool {
+        window[0] >= self.free_at_for(uav) - TIME_EPS
+    }
+
+    /// Whether the pad is usable at all for UAV `uav` (not held for good).
+    pub fn usable_for(&self, uav: u8) -> bool {
+        self.free_at_for(uav) < f64::INFINITY
+    }
 }
 
 impl Uav {

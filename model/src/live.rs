@@ -2,6 +2,15 @@
 //! scenario they describe now, built directly as model types (no scenario
 //! file in between): the live planner plans on it and the bridge's reserve
 //! guard judges with it.
+//!
+//! Pads and batteries already taken are counted ([`stations`]): a station's
+//! pad held by a UAV on its way in, swapping or parked there is free only
+//! from when that UAV is expected to leave it (`Station::free_at_s`), and
+//! packs promised to UAVs ([`booked_batteries`]) are not offered to others.
+
+mod stations;
+
+pub use stations::{REPORT_LAG_US, booked_batteries, books_battery};
 
 use std::collections::BTreeMap;
 
@@ -10,7 +19,7 @@ use shared_types::ipc::{MissionMsg, StationState, SwapPhase, SwapStatus, Vehicle
 use crate::deployment::{Deployment, VehicleConfig};
 use crate::geo::{EnuFrame, valid_position};
 use crate::route::{RouteRules, is_route_point, item_position, mission_route};
-use crate::{Arrival, Point, Scenario, Speeds, Station, Uav, VerticalRates, simulate};
+use crate::{Arrival, Point, Scenario, Speeds, Uav, VerticalRates, simulate};
 
 /// PX4 reports `battery_remaining` in whole percent: 41 % may be 40.x %,
 /// so the planner starts from the reported SoC minus one step (never
@@ -87,6 +96,8 @@ pub struct WorldModel {
     /// Where each vehicle's RETURN_TO_LAUNCH lands: PX4 sets home where it
     /// arms, so the last position seen on the ground disarmed, or at arming.
     homes: BTreeMap<u8, [f64; 3]>,
+    /// When each UAV's swap left Swapping (for [`booked_batteries`]).
+    memory: stations::SwapMemory,
 }
 
 /// The inputs a plan was made from, to tell when to plan again.
@@ -98,6 +109,8 @@ pub struct Snapshot {
     stations: Vec<(u8, u8)>,
     /// Vehicles planned from a station's pad: (sysid, station).
     at_station: Vec<(u8, u8)>,
+    /// Per station: (sysid, holder of its pad, held for good).
+    pads: Vec<(u8, Option<u8>, bool)>,
     /// Highest state_version of the samples used.
     pub state_version: u64,
     /// Per planned vehicle: for each route point's mission seq, the lowest
@@ -150,6 +163,8 @@ pub enum ReplanReason {
     Batteries(u8),
     /// A vehicle left for a station, or got back on its mission.
     Swap(u8),
+    /// A station's pad was taken, freed, or given up for good.
+    Pad(u8),
     /// Nothing changed, but the last plan is older than `replan_period_s`.
     Periodic,
 }
@@ -211,6 +226,7 @@ impl WorldModel {
     }
 
     pub fn update_swap(&mut self, s: &SwapStatus) {
+        self.memory.note(s);
         self.swaps.insert(s.uav, *s);
     }
 
@@ -313,31 +329,15 @@ impl WorldModel {
             .stations
             .iter()
             .map(|st| {
-                let state = self.stations.get(&st.sysid);
-                // A pack promised to a UAV on its way in is not there for others.
-                let promised = d
-                    .vehicles
-                    .iter()
-                    .filter(|v| {
-                        self.swap_at_station(d, v.sysid).is_some_and(|(w, p)| {
-                            w.station == st.sysid
-                                && matches!(p, SwapPhase::ToStation | SwapPhase::Landing)
-                        })
-                    })
-                    .count();
-                let charged = state
-                    .map_or(0, |s| s.charged)
-                    .saturating_sub(promised as u8);
-                if let Some(s) = state {
+                let live = self.live_station(d, st, &enu, &uavs);
+                if let Some(s) = self.stations.get(&st.sysid) {
                     snap.state_version = snap.state_version.max(s.state_version);
                 }
-                snap.stations.push((st.sysid, charged));
-                Station {
-                    id: st.sysid,
-                    position: enu.to_local(st.position[0], st.position[1], st.position[2]),
-                    batteries: u32::from(charged),
-                    swap_time_s: st.swap_time_s,
-                }
+                snap.stations.push((st.sysid, live.charged));
+                let x = &live.station;
+                snap.pads
+                    .push((x.id, x.held_by, x.free_at_s == f64::INFINITY));
+                live.station
             })
             .collect();
         let scn = Scenario {
@@ -395,6 +395,11 @@ impl WorldModel {
                 return Some(ReplanReason::Batteries(a.0));
             }
         }
+        for (a, b) in now.pads.iter().zip(&last.pads) {
+            if a != b {
+                return Some(ReplanReason::Pad(a.0));
+            }
+        }
         None
     }
 }
@@ -406,7 +411,7 @@ mod tests {
     use crate::survey::{BUILTIN_SURVEY_TOML, SurveyParams, survey};
 
     /// The built-in survey as the bridge would publish it at take-off.
-    fn survey_world() -> (Deployment, WorldModel, Scenario) {
+    pub(super) fn survey_world() -> (Deployment, WorldModel, Scenario) {
         let params: SurveyParams = toml::from_str(BUILTIN_SURVEY_TOML).unwrap();
         let g = survey(&params).unwrap();
         let offline = build(
@@ -586,9 +591,12 @@ mod tests {
         s.soc = 0.98;
         w.update_vehicle(&s);
         sw.phase = SwapPhase::Starting as u8;
+        sw.stamp_us = 100_000_000;
         w.update_swap(&sw);
-        st.charged -= 1; // the station counts the pack as gone now
+        // The station's report 2 s later counts the pack as gone.
+        st.charged -= 1;
         st.slot_charge_pct[2] = 30;
+        st.stamp_us = sw.stamp_us + REPORT_LAG_US;
         w.update_station(&st);
         assert_eq!(w.replan_reason(&d, Some(&snap2)), None, "as planned");
         let (live, _) = w.scenario(&d).unwrap();

@@ -362,6 +362,9 @@ pub fn build(
             position: frame.point(&cx, &format!("{what}.position"), &st.position)?,
             batteries,
             swap_time_s: cx.non_negative(&format!("{what}.swap_time_s"), st.swap_time_s)?,
+            // A scenario file describes free pads: holds are live facts.
+            free_at_s: 0.0,
+            held_by: None,
         });
     }
 

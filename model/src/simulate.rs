@@ -1,5 +1,6 @@
 //! Flying one UAV's route with a set of swaps, and checking a whole plan
-//! against the four feasibility rules. The arithmetic runs leg after leg,
+//! against the four feasibility rules (rule 3 also against the pads held
+//! now: no window starts before its station's `free_at_s`). The arithmetic runs leg after leg,
 //! in the order an independent checker does, so reported numbers agree.
 
 use super::{SOC_EPS, Scenario, TIME_EPS, windows_overlap};
@@ -155,6 +156,15 @@ pub enum Violation {
     },
     /// Rule 4: a flight to a station longer than allowed.
     LegTooLong { uav: usize, k: usize, seconds: f64 },
+    /// Rule 3 against a live hold: a blocking window that starts before
+    /// the station's pad is free ([`Station::free_at_for`](crate::Station::free_at_for)).
+    PadBusy {
+        station: usize,
+        uav: usize,
+        k: usize,
+        window_start_s: f64,
+        free_at_s: f64,
+    },
 }
 
 impl std::fmt::Display for Violation {
@@ -185,6 +195,17 @@ impl std::fmt::Display for Violation {
             Violation::LegTooLong { uav, k, seconds } => write!(
                 f,
                 "rule 4: uav index {uav} k {k}: flight to the station takes {seconds:.3} s"
+            ),
+            Violation::PadBusy {
+                station,
+                uav,
+                k,
+                window_start_s,
+                free_at_s,
+            } => write!(
+                f,
+                "rule 3: station index {station} busy until t={free_at_s:.3} s: the window of \
+                 (uav, k) ({uav}, {k}) starts at {window_start_s:.3} s"
             ),
         }
     }
@@ -238,7 +259,18 @@ pub fn validate(
         }
         for sw in &tr.swaps {
             let st = &scn.stations[sw.station];
-            per_station[sw.station].push((scn.window(st, sw.arrive_station_s), ui, sw.k));
+            let window = scn.window(st, sw.arrive_station_s);
+            let id = scn.uavs[ui].id;
+            if !st.pad_free_for(id, window) {
+                v.push(Violation::PadBusy {
+                    station: sw.station,
+                    uav: ui,
+                    k: sw.k,
+                    window_start_s: window[0],
+                    free_at_s: st.free_at_for(id),
+                });
+            }
+            per_station[sw.station].push((window, ui, sw.k));
             if let Some(max) = scn.max_leg_to_station_s
                 && sw.to_station_s > max + TIME_EPS
             {
@@ -298,12 +330,7 @@ mod tests {
             safety_margin_s: 10.0,
             max_leg_to_station_s: None,
             uavs: vec![Uav::on_points(1, 1.0, 100.0, 1.0, points)],
-            stations: vec![Station {
-                id: 201,
-                position: Point::new(60.0, 5.0, 0.0),
-                batteries: 1,
-                swap_time_s: 20.0,
-            }],
+            stations: vec![Station::free(201, Point::new(60.0, 5.0, 0.0), 1, 20.0)],
         }
     }
 
@@ -371,6 +398,34 @@ mod tests {
         assert!(matches!(v[..], [Violation::Malformed(_)]) && t.is_none());
         let (v, _) = validate(&scn, &[vec![(2, 0), (1, 0)]]);
         assert!(matches!(v[..], [Violation::Malformed(_)]));
+    }
+
+    #[test]
+    fn a_window_before_the_pad_is_free_is_named() {
+        let mut scn = line();
+        // The swap from P2 arrives at 65 s: its window starts at 55 s.
+        scn.stations[0].free_at_s = 55.5;
+        let (v, _) = validate(&scn, &[vec![(2, 0)]]);
+        assert!(
+            matches!(
+                v[..],
+                [Violation::PadBusy {
+                    station: 0,
+                    uav: 0,
+                    k: 2,
+                    ..
+                }]
+            ),
+            "{v:?}"
+        );
+        assert!(v[0].to_string().contains("busy until t=55.500"), "{}", v[0]);
+        // Exactly at the start is fine; the holder itself is never blocked.
+        scn.stations[0].free_at_s = 55.0;
+        assert!(validate(&scn, &[vec![(2, 0)]]).0.is_empty());
+        scn.stations[0].free_at_s = f64::INFINITY;
+        assert!(!validate(&scn, &[vec![(2, 0)]]).0.is_empty());
+        scn.stations[0].held_by = Some(1);
+        assert!(validate(&scn, &[vec![(2, 0)]]).0.is_empty());
     }
 
     #[test]

@@ -184,6 +184,21 @@ fn check_stations(scn: &Scenario, flights: &[&UavFlight]) -> Result<(), String> 
             ));
         }
         let m = scn.safety_margin_s;
+        // A pad held now: no window of another UAV starts before it is free.
+        for &(arrive, ui, k) in &at {
+            let free = if st.held_by == Some(scn.uavs[ui].id) {
+                0.0
+            } else {
+                st.free_at_s
+            };
+            if arrive - m < free - EPS {
+                return Err(format!(
+                    "rule 3: station index {si} busy until t={free}: the window of uav index \
+                     {ui}, k {k} starts at {}",
+                    arrive - m
+                ));
+            }
+        }
         for i in 0..at.len() {
             for j in i + 1..at.len() {
                 let a = [at[i].0 - m, at[i].0 + st.swap_time_s + m];
@@ -319,12 +334,7 @@ fn uav(id: u8, speed: f64, tmax: f64, soc: f64, pts: &[[f64; 2]]) -> Uav {
 }
 
 fn station(id: u8, pos: [f64; 2], batteries: u32, swap_time_s: f64) -> Station {
-    Station {
-        id,
-        position: Point::new(pos[0], pos[1], 0.0),
-        batteries,
-        swap_time_s,
-    }
+    Station::free(id, Point::new(pos[0], pos[1], 0.0), batteries, swap_time_s)
 }
 
 fn scenario(
@@ -818,18 +828,86 @@ fn fly_as_px4(scn: &mut Scenario, x: &Px4) {
     trim(scn);
 }
 
+/// When a station's pad is free (a live hold, `Station::free_at_s`):
+/// now, after some multiple of 5 s, exactly when the window of some UAV's
+/// swap from some Pk (without earlier delays) starts, give or take a
+/// second (`Tie(uav, k, delta)`), or never.
+#[derive(Debug, Clone)]
+enum Pad {
+    Free,
+    Until(u32),
+    Tie(prop::sample::Index, prop::sample::Index, i32),
+    Forever,
+}
+
+/// A station's pad hold, and the UAV holding it (never blocked by it).
+#[derive(Debug, Clone)]
+struct RawPad {
+    pad: Pad,
+    holder: Option<prop::sample::Index>,
+}
+
+fn raw_pad() -> impl Strategy<Value = RawPad> {
+    (
+        prop_oneof![
+            4 => Just(Pad::Free),
+            2 => (1..=40u32).prop_map(Pad::Until),
+            2 => (index(), index(), prop_oneof![Just(0), -1..=1i32])
+                .prop_map(|(u, k, d)| Pad::Tie(u, k, d)),
+            1 => Just(Pad::Forever),
+        ],
+        prop::option::weighted(0.3, index()),
+    )
+        .prop_map(|(pad, holder)| RawPad { pad, holder })
+}
+
+/// Give the stations of a finished scenario their pad holds (after
+/// [`fly_as_px4`], so that planted ties meet the final flight times).
+fn hold_pads(scn: &mut Scenario, pads: &[RawPad]) {
+    for (si, p) in pads.iter().enumerate().take(scn.stations.len()) {
+        let free_at = match &p.pad {
+            Pad::Free => 0.0,
+            Pad::Until(t) => 5.0 * f64::from(*t),
+            Pad::Forever => f64::INFINITY,
+            Pad::Tie(u, k, delta) => {
+                let u = u.get(&scn.uavs);
+                let n = u.route.points.len() - 1;
+                if n == 0 {
+                    0.0
+                } else {
+                    let k = k.index(n);
+                    let t: f64 = (1..=k).map(|j| leg_s(u, j)).sum();
+                    let (to_s, _) = station_legs_s(u, k, &scn.stations[si]);
+                    (t + to_s - scn.safety_margin_s + f64::from(*delta)).max(0.0)
+                }
+            }
+        };
+        let holder = p.holder.as_ref().map(|i| i.get(&scn.uavs).id);
+        let st = &mut scn.stations[si];
+        st.free_at_s = free_at;
+        st.held_by = holder;
+    }
+}
+
 /// A tiny random scenario in the local frame: 1..=3 UAVs with 1..=6 route
 /// points, 1..=3 stations, on a grid of 5 m or 10 m steps in 0..=100 m or
 /// 0..=200 m (z = 0), with exact ties in SoC, leg limits and windows
-/// planted often (see [`Soc`], [`MaxLeg`], [`Follow`], [`build`]).
+/// planted often (see [`Soc`], [`MaxLeg`], [`Follow`], [`build`]), and
+/// pads held now (see [`Pad`]).
 fn tiny_scenario() -> impl Strategy<Value = Scenario> {
-    (raw(), prop::option::weighted(0.5, px4())).prop_map(|(raw, px4)| {
-        let mut scn = build(raw);
-        if let Some(x) = px4 {
-            fly_as_px4(&mut scn, &x);
-        }
-        scn
-    })
+    (
+        raw(),
+        prop::option::weighted(0.5, px4()),
+        prop::collection::vec(raw_pad(), 3),
+    )
+        .prop_map(|(raw, px4, pads)| {
+            let mut scn = build(raw);
+            if let Some(x) = px4 {
+                fly_as_px4(&mut scn, &x);
+            }
+            hold_pads(&mut scn, &pads);
+            scn
+        })
 }
 
 fn config() -> ProptestConfig {
@@ -862,8 +940,15 @@ fn describe(scn: &Scenario) -> String {
     }
     for st in &scn.stations {
         s.push_str(&format!(
-            "  station {}: at ({:?}, {:?}, {:?}) batteries {} swap {:?}\n",
-            st.id, st.position.x, st.position.y, st.position.z, st.batteries, st.swap_time_s
+            "  station {}: at ({:?}, {:?}, {:?}) batteries {} swap {:?} free_at {:?} held_by {:?}\n",
+            st.id,
+            st.position.x,
+            st.position.y,
+            st.position.z,
+            st.batteries,
+            st.swap_time_s,
+            st.free_at_s,
+            st.held_by
         ));
     }
     s
@@ -1138,6 +1223,59 @@ fn battery_count_limits_a_station() {
 }
 
 #[test]
+fn a_pad_held_now_sends_the_uav_elsewhere() {
+    // UAV 1 would be at A at 55 s (window [45, 95] with a 10 s margin), but
+    // A's pad is free only at 50 s: B (0.4) it is.
+    let mut stations = two_stations(1, 1);
+    stations[0].free_at_s = 50.0;
+    let scn = scenario(0.2, 10.0, None, vec![eastbound(1)], stations);
+    assert!(
+        check_plan(&scn, &[vec![(1, 0)]])
+            .unwrap_err()
+            .contains("busy")
+    );
+    expect_optimal(&scn, vec![vec![(1, 1)]], 0.4);
+    // Free exactly when the window starts: A again.
+    let mut at_45 = scn.clone();
+    at_45.stations[0].free_at_s = 45.0;
+    expect_optimal(&at_45, vec![vec![(1, 0)]], 0.1);
+    // The UAV holding A's pad is not blocked by its own hold.
+    let mut own = scn.clone();
+    own.stations[0].held_by = Some(1);
+    expect_optimal(&own, vec![vec![(1, 0)]], 0.1);
+}
+
+#[test]
+fn only_a_busy_pad_left_is_infeasible_with_the_reason() {
+    for free_at in [50.0, f64::INFINITY] {
+        let scn = scenario(
+            0.2,
+            10.0,
+            None,
+            vec![eastbound(4)],
+            vec![station(201, [50.0, 5.0], 1, 30.0)],
+        );
+        let scn = Scenario {
+            stations: vec![Station {
+                free_at_s: free_at,
+                ..scn.stations[0].clone()
+            }],
+            ..scn
+        };
+        assert!(oracle(&scn).is_none());
+        let sol = solve(&scn);
+        assert_eq!(sol.status, PlanStatus::Infeasible, "{sol:?}");
+        let reason = sol.reason.expect("a reason");
+        let expected = if free_at.is_finite() {
+            "station 201 busy until t=50.0"
+        } else {
+            "station 201 busy until further notice"
+        };
+        assert!(reason.contains(expected), "{reason}");
+    }
+}
+
+#[test]
 fn unreachable_station_is_infeasible() {
     // The only station is 500 m away from every route point: 5.0 SoC.
     let scn = scenario(
@@ -1294,8 +1432,13 @@ fn generator_covers_interesting_cases() {
     // Optima with swaps whose UAVs climb and descend at their own rates,
     // hold, change speed mid-route.
     let (mut vertical, mut holds, mut speed_changes) = (0, 0, 0);
+    // Scenarios whose optimum (or feasibility) a pad held now changes.
+    let mut busy = 0;
     for _ in 0..samples {
         let scn = strategy.new_tree(&mut runner).unwrap().current();
+        let mut freed = scn.clone();
+        freed.stations.iter_mut().for_each(|st| st.free_at_s = 0.0);
+        let with_free_pads = oracle(&freed).map(|b| b.0);
         // Each UAV's least energy with every station to itself.
         let alone: Vec<Option<f64>> = (0..scn.uavs.len())
             .map(|ui| {
@@ -1306,7 +1449,13 @@ fn generator_covers_interesting_cases() {
                     .reduce(f64::min)
             })
             .collect();
-        match oracle(&scn) {
+        let best = oracle(&scn);
+        busy += usize::from(match (&best, with_free_pads) {
+            (None, None) => false,
+            (Some((e, _)), Some(f)) => *e > f + EPS,
+            _ => true,
+        });
+        match best {
             None => joint_infeasible += usize::from(alone.iter().all(Option::is_some)),
             Some((e, plan)) => {
                 swaps += usize::from(e > 0.0);
@@ -1336,8 +1485,9 @@ fn generator_covers_interesting_cases() {
          {joint_infeasible} infeasible only jointly, {contended} contended, \
          {touching} with touching windows and {soc_tie} with a UAV at exactly min_soc \
          in the optimum; optima with swaps of UAVs with vertical rates {vertical}, \
-         holds {holds}, speed changes {speed_changes}"
+         holds {holds}, speed changes {speed_changes}; {busy} changed by pads held now"
     );
+    assert!(busy * 50 >= samples, "{busy}");
     assert!(vertical * 40 >= samples, "{vertical}");
     assert!(holds * 40 >= samples, "{holds}");
     assert!(speed_changes * 40 >= samples, "{speed_changes}");

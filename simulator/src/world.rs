@@ -248,12 +248,7 @@ mod tests {
                 0.5,
                 vec![Point::zeros(), Point::new(20.0, 0.0, 10.0)],
             )],
-            stations: vec![PStation {
-                id: 201,
-                position: Point::new(20.0, 0.0, 0.0),
-                batteries: 2,
-                swap_time_s: 30.0,
-            }],
+            stations: vec![PStation::free(201, Point::new(20.0, 0.0, 0.0), 2, 30.0)],
         }
     }
 

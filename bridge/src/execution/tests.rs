@@ -417,18 +417,8 @@ fn reserve_guard_acts_only_when_the_mission_cannot_finish_and_the_reserve_is_nea
             u
         }],
         stations: vec![
-            Station {
-                id: 201,
-                position: Point::new(0.0, 150.0, 0.0),
-                batteries,
-                swap_time_s: 60.0,
-            },
-            Station {
-                id: 202,
-                position: Point::new(0.0, -600.0, 0.0),
-                batteries: 1,
-                swap_time_s: 60.0,
-            },
+            Station::free(201, Point::new(0.0, 150.0, 0.0), batteries, 60.0),
+            Station::free(202, Point::new(0.0, -600.0, 0.0), 1, 60.0),
         ],
     };
     let all_free = |_| true;

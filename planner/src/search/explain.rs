@@ -114,6 +114,8 @@ fn station_reasons(scn: &Scenario, ui: usize, k: usize, soc: f64) -> String {
         let back_soc = u.soc_use(u.time_from_station(k, st));
         let why = if st.batteries == 0 {
             "no charged batteries".to_string()
+        } else if !st.usable_for(u.id) {
+            "busy until further notice (its pad is held)".to_string()
         } else if scn
             .max_leg_to_station_s
             .is_some_and(|m| to_t > m + TIME_EPS)
@@ -135,6 +137,25 @@ fn station_reasons(scn: &Scenario, ui: usize, k: usize, soc: f64) -> String {
     format!("from {}: {}", point_label(scn, ui, k), parts.join("; "))
 }
 
+/// "station 201 busy until t=84.0 s" for every pad held now.
+fn busy_pads(scn: &Scenario) -> Vec<String> {
+    scn.stations
+        .iter()
+        .filter(|st| st.free_at_s > 0.0 || st.free_at_s.is_nan())
+        .map(|st| {
+            let held = st
+                .held_by
+                .map(|u| format!(", held by uav {u}"))
+                .unwrap_or_default();
+            if st.free_at_s.is_finite() {
+                format!("station {} busy until t={:.1} s{held}", st.id, st.free_at_s)
+            } else {
+                format!("station {} busy until further notice{held}", st.id)
+            }
+        })
+        .collect()
+}
+
 /// "P12 (seq 15)" or "P12".
 pub fn point_label(scn: &Scenario, ui: usize, k: usize) -> String {
     scn.uavs[ui].point_label(k)
@@ -142,10 +163,17 @@ pub fn point_label(scn: &Scenario, ui: usize, k: usize) -> String {
 
 /// Why the joint search found no plan although every UAV could finish alone.
 pub fn after_search(scn: &Scenario, tables: &[UavTable], r: &SearchResult) -> String {
-    let mut msg = String::from(
+    let mut msg = String::from(if busy_pads(scn).is_empty() {
         "no valid plan: every UAV can finish alone, but not all together, because the stations' \
-         blocking windows and batteries do not allow the swaps they need",
-    );
+         blocking windows and batteries do not allow the swaps they need"
+    } else {
+        "no valid plan: the pads taken now, the stations' blocking windows and batteries do not \
+         allow the swaps the UAVs need"
+    });
+    let busy = busy_pads(scn);
+    if !busy.is_empty() {
+        msg.push_str(&format!(" ({})", busy.join("; ")));
+    }
     if let Some(d) = r.dead_end {
         let u = &scn.uavs[d.uav];
         let at = match d.at_k {
@@ -157,6 +185,20 @@ pub fn after_search(scn: &Scenario, tables: &[UavTable], r: &SearchResult) -> St
              {} candidate swaps clash with other UAVs' windows and {} find their station out of batteries",
             d.depth, u.id, d.refusals.window, d.refusals.no_battery
         ));
+        if d.refusals.busy > 0 {
+            msg.push_str(&format!(
+                ", and {} would start before their station's pad is free",
+                d.refusals.busy
+            ));
+            if let Some(si) = d.refusals.busy_station {
+                let st = &scn.stations[usize::from(si)];
+                msg.push_str(&format!(
+                    " (station {} busy until t={:.1} s)",
+                    st.id,
+                    st.free_at_for(u.id)
+                ));
+            }
+        }
         let _ = tables;
     }
     msg

@@ -24,6 +24,10 @@
 //! bound, since every completion makes one of those next decisions and
 //! given-out windows never go away, and it never decreases from a node to its
 //! children, so A* with it returns an optimal plan.
+//!
+//! A station's pad held now (`Station::free_at_s`, a UAV landing, swapping
+//! or parked there) is one more window given out from the start: a swap
+//! whose blocking window would start before it is refused like a clash.
 
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
@@ -125,6 +129,10 @@ struct Cand {
 pub struct Refusals {
     pub no_battery: u32,
     pub window: u32,
+    /// Candidates whose window would start before their station's pad is free.
+    pub busy: u32,
+    /// The station of the last such candidate.
+    pub busy_station: Option<u16>,
 }
 
 /// The deepest dead end met: a node at which a UAV had no valid next step.
@@ -636,6 +644,15 @@ impl Scratch {
             }
             let arrive = t.cum_t[o.k as usize] + st.delay + o.to_t;
             let win = w.scn.window(station, arrive);
+            // The UAV's delay is fixed in this state, so a window too early
+            // for the pad stays too early in every completion: refusing it
+            // keeps the lookahead a lower bound.
+            if !station.pad_free_for(w.scn.uavs[u as usize].id, win) {
+                self.refusals.busy += 1;
+                self.refusals.busy_station = Some(o.station);
+                pos += 1;
+                continue;
+            }
             let clash = self.windows.iter().any(|&(s, x)| {
                 s == o.station && x[0] < win[1] - TIME_EPS && win[0] < x[1] - TIME_EPS
             });

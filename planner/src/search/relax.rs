@@ -12,6 +12,12 @@
 //! cumulative SoC used along the route and `B = C[k_state] + soc_state -
 //! min_soc + eps`. SoC only falls in flight and C only grows, so that one
 //! comparison covers every route point on the way and the station arrival.
+//!
+//! A pad held until `free_at_s` is not part of the relaxation (whether a
+//! swap starts late enough depends on the delays of the UAV's earlier
+//! swaps, which the tables do not follow): keeping those options keeps
+//! the bound a lower bound, and the joint search refuses the early ones.
+//! Only a pad held for good (`free_at_s` infinite) drops its options.
 
 use crate::model::{SOC_EPS, Scenario, TIME_EPS};
 
@@ -136,8 +142,8 @@ pub fn relax_uav(scn: &Scenario, ui: usize) -> UavTable {
     let mut options = Vec::new();
     for (k, &c_k) in cum_soc.iter().enumerate().take(n) {
         for (si, st) in scn.stations.iter().enumerate() {
-            if st.batteries == 0 {
-                continue;
+            if st.batteries == 0 || !st.usable_for(u.id) {
+                continue; // no pack, or a pad held for good (parked UAV)
             }
             let to_t = u.time_to_station(k, st);
             if let Some(max) = scn.max_leg_to_station_s
