@@ -850,9 +850,9 @@ struct RawPad {
 fn raw_pad() -> impl Strategy<Value = RawPad> {
     (
         prop_oneof![
-            4 => Just(Pad::Free),
-            2 => (1..=40u32).prop_map(Pad::Until),
-            2 => (index(), index(), prop_oneof![Just(0), -1..=1i32])
+            6 => Just(Pad::Free),
+            2 => (1..=30u32).prop_map(Pad::Until),
+            6 => (index(), index(), prop_oneof![Just(0), -1..=1i32])
                 .prop_map(|(u, k, d)| Pad::Tie(u, k, d)),
             1 => Just(Pad::Forever),
         ],
@@ -892,20 +892,22 @@ fn hold_pads(scn: &mut Scenario, pads: &[RawPad]) {
 /// A tiny random scenario in the local frame: 1..=3 UAVs with 1..=6 route
 /// points, 1..=3 stations, on a grid of 5 m or 10 m steps in 0..=100 m or
 /// 0..=200 m (z = 0), with exact ties in SoC, leg limits and windows
-/// planted often (see [`Soc`], [`MaxLeg`], [`Follow`], [`build`]), and
-/// pads held now (see [`Pad`]).
+/// planted often (see [`Soc`], [`MaxLeg`], [`Follow`], [`build`]), and in
+/// some, pads held now (see [`Pad`]).
 fn tiny_scenario() -> impl Strategy<Value = Scenario> {
     (
         raw(),
         prop::option::weighted(0.5, px4()),
-        prop::collection::vec(raw_pad(), 3),
+        prop::option::weighted(0.5, prop::collection::vec(raw_pad(), 3)),
     )
         .prop_map(|(raw, px4, pads)| {
             let mut scn = build(raw);
             if let Some(x) = px4 {
                 fly_as_px4(&mut scn, &x);
             }
-            hold_pads(&mut scn, &pads);
+            if let Some(pads) = pads {
+                hold_pads(&mut scn, &pads);
+            }
             scn
         })
 }
