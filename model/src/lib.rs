@@ -9,7 +9,9 @@
 //! - [`geo`]: WGS84 to the local east-north-up frame.
 //! - [`simulate`] / [`validate`]: a plan flown by the rules, and checked.
 //! - [`deployment`]: the deployment file the bridge and the live planner share.
-//! - [`live`]: the scenario of now, from live IPC samples (a typed builder).
+//! - [`live`]: the scenario of now, from live IPC samples (a typed builder),
+//!   with the pads and batteries already taken ([`Station::free_at_s`],
+//!   [`live::booked_batteries`]).
 //! - [`survey`]: lawn-mower survey missions, and the built-in fleet.
 
 pub mod deployment;
