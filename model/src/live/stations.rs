@@ -478,10 +478,12 @@ mod tests {
         assert_eq!(station(&w, &d, id).batteries, 1);
         // Seen first after Swapping (a planner started late): its own
         // stamp, which counts the pack longer, never shorter.
-        let mut fresh = WorldModel::default();
-        fresh.stations = w.stations.clone();
-        fresh.vehicles = w.vehicles.clone();
-        fresh.missions = w.missions.clone();
+        let mut fresh = WorldModel {
+            stations: w.stations.clone(),
+            vehicles: w.vehicles.clone(),
+            missions: w.missions.clone(),
+            ..WorldModel::default()
+        };
         fresh.update_swap(&swap(1, id, SwapPhase::Starting, 103));
         assert_eq!(station(&fresh, &d, id).batteries, 0);
     }
