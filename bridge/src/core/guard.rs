@@ -110,12 +110,7 @@ pub fn safe_choice(
         OnFailure::Land => (SafeAction::LandInPlace, Point::new(p0.x, p0.y, u.home.z)),
         OnFailure::Rtl | OnFailure::Hold => (SafeAction::ReturnToLaunch, u.home),
     };
-    let there = Station {
-        id: 0,
-        position: target,
-        batteries: 0,
-        swap_time_s: 0.0,
-    };
+    let there = Station::free(0, target, 0, 0.0);
     let left = left_at(&there);
     near(left).then_some(SafeChoice::Abort {
         action,
@@ -141,12 +136,7 @@ mod tests {
         );
         u.route.seqs = vec![None, Some(1)];
         u.home = Point::new(-300.0, 0.0, 0.0);
-        let st = |id, y| Station {
-            id,
-            position: Point::new(0.0, y, 0.0),
-            batteries: 1,
-            swap_time_s: 60.0,
-        };
+        let st = |id, y| Station::free(id, Point::new(0.0, y, 0.0), 1, 60.0);
         Scenario {
             name: "guard".into(),
             origin: None,
