@@ -65,7 +65,7 @@ pub struct VehicleExec {
     /// lists it).
     pub finished: Option<Finished>,
     /// The plan (id) this vehicle's swap was last picked from.
-    pub picked_from: Option<u64>,
+    pub picked_from: Option<(u64, u64)>,
     /// --start-missions: started, or the command in flight / next try.
     pub started: bool,
     pub start_cmd: Option<CommandSender>,
@@ -200,9 +200,33 @@ pub struct ExecContext<'a> {
     pub local: Peer,
     pub timeouts: SwapTimeouts,
     pub time_scale: f64,
+    /// The live model with what it learned of each vehicle's drain and
+    /// progress (the SoC checks use the worse of learned and configured).
+    pub world: Option<&'a droneport_model::live::WorldModel>,
 }
 
 impl ExecContext<'_> {
+    /// The planner's rules for this vehicle: its PX4 parameters where it
+    /// reported them, the deployment's values otherwise, and what the live
+    /// model learned where it is worse than configured.
+    pub fn flight_model(
+        &self,
+        vc: &droneport_model::deployment::VehicleConfig,
+        state: &VehicleState,
+    ) -> FlightModel {
+        let rules = droneport_model::live::VehicleRules::of(vc, state);
+        let learned = self
+            .world
+            .and_then(|w| w.learned(self.deployment, vc.sysid));
+        let (drain, speed) = learned.map_or((1.0, 1.0), |l| (l.planned_drain(), l.planned_speed()));
+        FlightModel {
+            speed_mps: rules.speeds.horizontal_mps * speed,
+            vertical: rules.speeds.vertical,
+            max_flight_time_s: vc.max_flight_time_s / drain,
+            min_soc: self.deployment.planner.min_soc,
+        }
+    }
+
     /// Picks (or keeps) the vehicle's next swap from `plan`.
     pub fn pick(&self, plan: &PlanMsg, v: &VehicleInput, ex: &mut VehicleExec) {
         let sysid = v.state.sysid;
@@ -211,7 +235,7 @@ impl ExecContext<'_> {
             // again when it ends.
             return;
         }
-        if ex.picked_from == Some(plan.plan_id) {
+        if ex.picked_from == Some((plan.planner_epoch, plan.plan_id)) {
             return;
         }
         let Some(mission) = v.mission else {
@@ -229,7 +253,7 @@ impl ExecContext<'_> {
             // Not fully known yet: try again on the next pass.
             return;
         }
-        ex.picked_from = Some(plan.plan_id);
+        ex.picked_from = Some((plan.planner_epoch, plan.plan_id));
         if !matches!(plan.status, PlanStatus::Optimal | PlanStatus::Feasible) {
             return;
         }
@@ -360,15 +384,7 @@ impl ExecContext<'_> {
             swap_time_s: st.swap_time_s / self.time_scale.max(1e-3),
             mission_seq,
         };
-        // The planner's rules for this vehicle: its PX4 parameters where it
-        // reported them, the deployment's values otherwise.
-        let rules = droneport_model::live::VehicleRules::of(vc, v.state);
-        let model = FlightModel {
-            speed_mps: rules.speeds.horizontal_mps,
-            vertical: rules.speeds.vertical,
-            max_flight_time_s: vc.max_flight_time_s,
-            min_soc: self.deployment.planner.min_soc,
-        };
+        let model = self.flight_model(vc, v.state);
         let build = if emergency {
             SwapExecutor::new_emergency
         } else {

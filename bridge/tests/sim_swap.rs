@@ -29,7 +29,7 @@ fn wpl(seq: u16, frame: u8, cmd: u16, p: [f64; 4], pos: [f64; 3]) -> String {
     )
 }
 
-/// One UAV (5 m/s, 150 s battery) flying a 20 m high lawn-mower of about
+/// One UAV (5 m/s, 170 s battery) flying a 20 m high lawn-mower of about
 /// 800 m that ends with a landing at home: too long for one battery. One
 /// station 5 m beside W3 (seq 4), so the optimal swap is there.
 fn write_scenario(dir: &FsPath) -> PathBuf {
@@ -61,7 +61,7 @@ safety_margin_s = 10.0
 [[uav]]
 id = 1
 speed_mps = 5.0
-max_flight_time_s = 150.0
+max_flight_time_s = 170.0
 # PX4-like: the simulator takes off and lands vertically (PX4's 1.5 / 0.7
 # m/s without rates of the UAV's own), so the plan budgets it.
 climb_mps = 1.5
@@ -226,7 +226,7 @@ fn run(power_cycle: bool, port_offset: u16, with_plan: bool) {
             bridge.assert_running();
             while let Some(w) = receive_state(&swap_sub).unwrap() {
                 let plan_id = if with_plan { 1 } else { GUARD_PLAN_ID };
-                assert_eq!((w.uav, w.station, w.plan_id), (1, 201, plan_id), "{w:?}");
+                assert_eq!((w.uav, w.station, w.plan_id), (1, 201, plan_id), "{w:?} {}\n{}", w.reason(), log());
                 let p = w.phase().expect("a known phase");
                 if seen.phases.last() != Some(&p) {
                     seen.phases.push(p);

@@ -68,6 +68,11 @@ struct Args {
     /// Only log plans, never execute them.
     #[arg(long)]
     no_execute: bool,
+    /// Start without the execution state a previous run left in
+    /// `[bridge] state_dir` (it is overwritten): a new day of flights, or a
+    /// state file that cannot be read.
+    #[arg(long)]
+    discard_state: bool,
 }
 
 const CONNECTIONS_PERIOD_MS: Millis = 1000;

@@ -14,6 +14,7 @@
 
 pub mod guard;
 pub mod reservations;
+pub mod restart;
 
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
 
@@ -121,7 +122,16 @@ pub struct Bridge {
     world: WorldModel,
     handovers: Vec<Handover>,
     now: Millis,
+    /// The state file, when the bridge persists its execution state.
+    persist: Option<restart::Persistence>,
+    /// What was last saved of each UAV: (sysid, phase, station, plan id,
+    /// started); a difference means a save is due.
+    saved: Vec<SavedKey>,
 }
+
+/// What a save is keyed on per UAV: (sysid, (phase, station, plan id) of
+/// its swap, mission started).
+type SavedKey = (u8, Option<(SwapPhase, u8, u64)>, bool);
 
 impl Bridge {
     /// A bridge for `deployment`'s vehicles and stations.
@@ -202,10 +212,80 @@ impl Bridge {
             next_mission: MISSION_PERIOD_MS,
             latest_plan: None,
             unknown: BTreeSet::new(),
-            world: WorldModel::default(),
+            world: WorldModel::with_time_scale(opts.time_scale),
             handovers: Vec::new(),
             now: 0,
+            persist: None,
+            saved: Vec::new(),
         })
+    }
+
+    /// Persists the execution state in `file` on every change, and
+    /// reconciles `record` (what the file held at start-up) UAV by UAV
+    /// before commanding anything to them (see [`restart`]).
+    pub fn with_state_file(
+        mut self,
+        file: crate::persist::StateFile,
+        record: Option<crate::persist::BridgeRecord>,
+    ) -> Self {
+        let mut p = restart::Persistence::new(file, record);
+        p.keep_only(|id| self.vehicles.contains_key(&id));
+        self.persist = Some(p);
+        self
+    }
+
+    /// Whether `sysid` still waits for its reconciliation after a restart
+    /// (nothing is commanded to it meanwhile).
+    pub fn is_reconciling(&self, sysid: u8) -> bool {
+        self.persist.as_ref().is_some_and(|p| p.is_pending(sysid))
+    }
+
+    /// Reconciles every UAV of the start-up record whose vehicle now
+    /// reports enough.
+    fn reconcile_pending(&mut self, now: Millis) {
+        let Some(p) = self.persist.as_mut() else {
+            return;
+        };
+        let ctx = ExecContext {
+            deployment: &self.deployment,
+            local: self.opts.local,
+            timeouts: self.timeouts,
+            time_scale: self.opts.time_scale,
+            world: Some(&self.world),
+        };
+        for (id, v) in &self.vehicles {
+            if !p.is_pending(*id) {
+                continue;
+            }
+            let ex = self.execs.get_mut(id).expect("configured");
+            p.try_reconcile(now, v, &self.pads, &ctx, ex);
+        }
+    }
+
+    /// Saves the record when any UAV's swap phase, station, plan or
+    /// start changed since the last save.
+    fn save_state(&mut self) {
+        let Some(p) = self.persist.as_mut() else {
+            return;
+        };
+        let now: Vec<_> = self
+            .execs
+            .iter()
+            .map(|(id, ex)| {
+                let swap = ex
+                    .swap
+                    .as_ref()
+                    .map(|s| (s.phase(), s.order().station, s.order().plan_id));
+                (*id, swap, ex.started)
+            })
+            .collect();
+        if now != self.saved {
+            p.dirty = true;
+        }
+        p.save_if_dirty(&self.execs);
+        if !p.dirty {
+            self.saved = now;
+        }
     }
 
     /// The deployment it runs.
@@ -325,6 +405,7 @@ impl Bridge {
         }
         self.publish_changes(now, false, false);
         self.drain_out();
+        self.save_state();
     }
 
     /// Takes a plan from the planner. The newest counts; older or repeated
@@ -351,21 +432,38 @@ impl Bridge {
                 "  swap"
             );
         }
-        if let Some(last) = &self.latest_plan
-            && plan.plan_id == last.plan_id
-        {
-            tracing::debug!(plan_id = plan.plan_id, "plan already held: ignored");
-            return;
+        if let Some(last) = &self.latest_plan {
+            if plan.planner_epoch == last.planner_epoch && plan.plan_id <= last.plan_id {
+                tracing::warn!(
+                    plan_id = plan.plan_id,
+                    epoch = plan.planner_epoch,
+                    latest = last.plan_id,
+                    "plan not newer than the one held (same planner): ignored"
+                );
+                return;
+            }
+            if plan.planner_epoch != last.planner_epoch {
+                tracing::info!(
+                    epoch = plan.planner_epoch,
+                    was = last.planner_epoch,
+                    plan_id = plan.plan_id,
+                    "plan of a new planner (restarted): it supersedes every earlier plan"
+                );
+            }
         }
         self.latest_plan = Some(plan);
         self.pick_all(now);
         self.drain_out();
+        self.save_state();
     }
 
     /// Acts on everything due at `now`; call it at [`Self::poll_timeout`]
     /// (earlier is harmless).
     pub fn handle_timeout(&mut self, now: Millis) {
         self.now = now;
+        if self.opts.execute {
+            self.reconcile_pending(now);
+        }
         let ids: Vec<u8> = self.vehicles.keys().copied().collect();
         for sysid in &ids {
             let sysid = *sysid;
@@ -384,7 +482,8 @@ impl Bridge {
                 tracing::warn!(uav = sysid, ?o, "safe action command not answered");
                 ex.safe_cmd = None;
             }
-            if self.opts.start_missions && self.opts.execute && v.is_seen() {
+            let reconciling = self.persist.as_ref().is_some_and(|p| p.is_pending(sysid));
+            if self.opts.start_missions && self.opts.execute && v.is_seen() && !reconciling {
                 maybe_start(
                     now,
                     &VehicleInput::of(v),
@@ -441,6 +540,7 @@ impl Bridge {
         }
         self.pick_all(now);
         self.drain_out();
+        self.save_state();
     }
 
     /// The next message to send.
@@ -587,7 +687,7 @@ impl Bridge {
         let ids: Vec<u8> = self.vehicles.keys().copied().collect();
         for id in ids {
             let v = &self.vehicles[&id];
-            if !v.is_seen() {
+            if !v.is_seen() || self.is_reconciling(id) {
                 continue;
             }
             let ctx = ExecContext {
@@ -595,6 +695,7 @@ impl Bridge {
                 local: self.opts.local,
                 timeouts: self.timeouts,
                 time_scale: self.opts.time_scale,
+                world: Some(&self.world),
             };
             ctx.pick(
                 &plan,
@@ -616,7 +717,9 @@ impl Bridge {
                 let s = v.current();
                 let ex = &self.execs[id];
                 let mode = AutoMode::from_custom_mode(s.custom_mode);
+                let reconciling = self.persist.as_ref().is_some_and(|p| p.is_pending(*id));
                 let eligible = ex.swap.is_none()
+                    && !reconciling
                     && ex.safe_cmd.is_none()
                     && now >= ex.guard_at
                     && s.armed != 0
@@ -643,11 +746,25 @@ impl Bridge {
             };
             let soc = f64::from(self.vehicles[&id].current().soc);
             let reason = choice.reason(soc, self.deployment.planner.min_soc);
+            if let Some(u) = scn.uav_index(id).map(|i| &scn.uavs[i]) {
+                tracing::info!(
+                    uav = id,
+                    in_mission,
+                    planned_soc = u.soc,
+                    mission_left_s = u.original_time(),
+                    soc_at_mission_end = u.soc - u.soc_use(u.original_time()),
+                    max_flight_time_s = u.max_flight_time_s,
+                    speed_mps = u.speed_mps,
+                    learned = ?self.world.learned(&self.deployment, id),
+                    "reserve guard: the UAV as judged"
+                );
+            }
             let ctx = ExecContext {
                 deployment: &self.deployment,
                 local: self.opts.local,
                 timeouts: self.timeouts,
                 time_scale: self.opts.time_scale,
+                world: Some(&self.world),
             };
             let v = &self.vehicles[&id];
             let ex = self.execs.get_mut(&id).expect("configured");

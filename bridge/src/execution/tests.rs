@@ -124,6 +124,7 @@ impl T {
             local: GCS,
             timeouts: SwapTimeouts::default(),
             time_scale: 1.0,
+            world: None,
         };
         let input = VehicleInput {
             state: s,
