@@ -6,13 +6,18 @@
 //! `Uav::original_time()`; a station detour is compared with the model's
 //! `time_to_station` / `time_from_station`.
 //!
-//! Tolerance: the simulator has no acceleration and flies each leg within
-//! a step's budget, so only two things separate it from the model: events
-//! are observed at step ends (up to one `DT` late) and degE7 coordinates
-//! quantise positions to about a centimetre (a few ms at these speeds).
-//! [`TOL_S`] = 5 * `DT` = 0.05 s, and SoC within `TOL_S / max_flight_time`.
-//! Any rule the simulator got wrong (a leg at the wrong speed, a missing
-//! hold, an RTL without its climb) is off by seconds and fails.
+//! Tolerance: the simulator flies PX4's horizontal speed profile
+//! (acceleration, braking before stops, slowing for corners), which the
+//! model's constant speed does not: a time is never sooner than the
+//! model's and later by at most what that profile explains
+//! ([`PX4_STOP_AND_GO_S`] per route point so far, [`px4_brake_loss_s`] for
+//! the stop over a pad), and SoC likewise never higher, lower by at most
+//! that time's drain. Beyond that, events are observed at step ends (up to
+//! one `DT` late) and degE7 coordinates quantise positions to about a
+//! centimetre: [`TOL_S`] = 5 * `DT` = 0.05 s, SoC within
+//! `TOL_S / max_flight_time`. Any rule the simulator got wrong (a leg at
+//! the wrong speed, a missing hold, an RTL without its climb) is off by
+//! more and fails.
 
 use droneport_model::geo::EnuFrame;
 use droneport_model::scenario::{
@@ -31,6 +36,26 @@ use simulator::{Landed, Mode, Node, World, WorldConfig};
 /// stop (MPC_ACC_HOR 3 m/s², MPC_JERK_AUTO 4 m/s³) and accelerating again
 /// lose about 3 s; a corner at speed loses less.
 const PX4_STOP_AND_GO_S: f64 = 4.0;
+/// The time PX4's braking from `cruise` to a stop at a point loses against
+/// flying there at constant `cruise` (the model's leg): the jerk-limited
+/// braking curve of PX4's `computeMaxSpeedFromDistance` (MPC_ACC_HOR 3
+/// m/s², MPC_JERK_AUTO 4 m/s³), crept at no less than 0.5 m/s, integrated
+/// here independently of the simulator; plus 0.25 s for the simulator
+/// sampling its speed once per profile step (about 4.45 s from 5 m/s).
+fn px4_brake_loss_s(cruise: f64) -> f64 {
+    let (a, j) = (3.0, 4.0);
+    let b = 4.0 * a * a / j;
+    let speed = |d: f64| (0.5 * (-b + (b * b + 8.0 * a * d).sqrt())).clamp(0.5, cruise);
+    // From far enough away that the whole curve is flown.
+    let (start, h) = (100.0, 1e-4);
+    let (mut d, mut t) = (start, 0.0);
+    while d > 0.0 {
+        d -= speed(d) * h;
+        t += h;
+    }
+    t - start / cruise + 0.25
+}
+
 const ORIGIN: [f64; 3] = [49.7206839, 13.3680989, 300.0];
 const GCS: (u8, u8) = (255, 190);
 const DT: f64 = 0.01;
@@ -386,11 +411,14 @@ fn holds_and_loiters_take_the_models_time() {
     let mut run = Run::new(&sc);
     accepted(&mut run.w, &long(MavCmd::MAV_CMD_MISSION_START, [0.0; 7]));
     let loiter = u.route.points[u.route.last()];
-    let t = run.until(u.original_time() + 10.0, |r| {
+    // Never sooner than the model, later by at most PX4's stop-and-go at
+    // each route point before the loiter (as `compare`).
+    let excess = u.route.last() as f64 * PX4_STOP_AND_GO_S;
+    let t = run.until(u.original_time() + 10.0 + excess, |r| {
         (r.w.vehicles[0].pos - loiter).norm() < 1e-3
     });
     assert!(
-        (t - u.original_time()).abs() <= TOL_S,
+        t >= u.original_time() - TOL_S && t <= u.original_time() + TOL_S + excess,
         "at the loiter after {t:.3} s, model {:.3} s",
         u.original_time()
     );
@@ -401,7 +429,11 @@ fn holds_and_loiters_take_the_models_time() {
     compare(&sc, &run, &trace_without_end);
     let soc_at_loiter = run.w.vehicles[0].soc;
     let model_soc = trace.arrivals.last().unwrap().2;
-    assert!((soc_at_loiter - model_soc).abs() <= TOL_S / MAX_FLIGHT_S);
+    assert!(
+        soc_at_loiter <= model_soc + TOL_S / MAX_FLIGHT_S
+            && soc_at_loiter >= model_soc - (TOL_S + excess) / MAX_FLIGHT_S,
+        "SoC at the loiter {soc_at_loiter:.6}, model {model_soc:.6}"
+    );
     // Ten minutes later it still loiters there, using the battery.
     run.until(600.0 + DT / 2.0, |r| r.w.now() >= t + 600.0);
     let v = &run.w.vehicles[0];
@@ -532,8 +564,16 @@ fn station_detour_takes_the_models_time_to_and_from_station() {
 
     let mut run = Run::new(&sc);
     accepted(&mut run.w, &long(MavCmd::MAV_CMD_MISSION_START, [0.0; 7]));
+    // PX4's speed profile: never sooner than the model, later by at most
+    // its stop-and-go at each point flown (as `compare`), on the way out,
+    // to the pad (one more stop) and back up (one start).
+    let excess = k as f64 * PX4_STOP_AND_GO_S;
     let t_dep = run.until(200.0, |r| r.reached(1).is_some());
-    assert!((t_dep - swap.depart_s).abs() <= TOL_S, "left P2 at {t_dep}");
+    assert!(
+        t_dep >= swap.depart_s - TOL_S && t_dep <= swap.depart_s + TOL_S + excess,
+        "left P2 at {t_dep}, model {}",
+        swap.depart_s
+    );
 
     let g = EnuFrame::new(ORIGIN).to_geodetic(&st.position);
     let reposition = MavMessage::COMMAND_INT(COMMAND_INT_DATA {
@@ -561,13 +601,17 @@ fn station_detour_takes_the_models_time_to_and_from_station() {
     let v = &run.w.vehicles[0];
     assert!((v.pos - pad).norm() < 0.05, "on the pad: {:?}", v.pos);
     // The reposition starts after the step that reached P2 (one DT more).
+    // Later by at most PX4's braking to a stop over the pad.
+    let stop = px4_brake_loss_s(5.0);
+    let to_sim = t_land - t_dep;
     assert!(
-        (t_land - t_dep - to_s).abs() <= TOL_S + DT,
-        "to the station {:.3} s, model {to_s:.3} s",
-        t_land - t_dep
+        to_sim >= to_s - TOL_S - DT && to_sim <= to_s + TOL_S + DT + stop,
+        "to the station {to_sim:.3} s, model {to_s:.3} s (PX4's stop: {stop:.3} s)"
     );
+    let late = excess + stop;
     assert!(
-        (v.soc - swap.soc_at_station).abs() <= (TOL_S + DT) / MAX_FLIGHT_S,
+        v.soc <= swap.soc_at_station + (TOL_S + DT) / MAX_FLIGHT_S
+            && v.soc >= swap.soc_at_station - (TOL_S + DT + late) / MAX_FLIGHT_S,
         "SoC on the pad {}, model {}",
         v.soc,
         swap.soc_at_station
@@ -596,13 +640,18 @@ fn station_detour_takes_the_models_time_to_and_from_station() {
         drift_in_climb < 0.05,
         "climbs vertically first: {drift_in_climb} m"
     );
+    let back_sim = t_back - t_start;
     assert!(
-        (t_back - t_start - back_s).abs() <= TOL_S,
-        "back from the station {:.3} s, model {back_s:.3} s",
-        t_back - t_start
+        back_sim >= back_s - TOL_S && back_sim <= back_s + TOL_S + PX4_STOP_AND_GO_S,
+        "back from the station {back_sim:.3} s, model {back_s:.3} s"
     );
     let back_soc = 1.0 - back_s / MAX_FLIGHT_S;
-    assert!((run.w.vehicles[0].soc - back_soc).abs() <= TOL_S / MAX_FLIGHT_S);
+    let soc = run.w.vehicles[0].soc;
+    assert!(
+        soc <= back_soc + TOL_S / MAX_FLIGHT_S
+            && soc >= back_soc - (TOL_S + PX4_STOP_AND_GO_S) / MAX_FLIGHT_S,
+        "SoC back at P2 {soc:.6}, model {back_soc:.6}"
+    );
 
     // The RTL at the end returns to where it last armed: the pad.
     run.until(300.0, |r| !r.w.vehicles[0].armed);
