@@ -33,6 +33,8 @@
 #![allow(deprecated)]
 
 mod flight;
+mod landing;
+pub use landing::LandingProfile;
 
 pub use flight::{
     Cornering, FlightParams, PX4_DEFAULT_RATES, Terrain, change_speed, hold_s,

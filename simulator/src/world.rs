@@ -97,6 +97,7 @@ impl World {
                     u.soc,
                 );
                 v.home = u.home;
+                v.px4_params = crate::vehicle::Px4Params::of_uav(u);
                 v.terrain.pads = pads.clone();
                 v.terrain.pad_radius_m = config.pad_radius_m;
                 let mission = match &u.mission {
@@ -233,6 +234,11 @@ mod tests {
         })
     }
 
+    /// PX4's landing from 10 m at its defaults (see the test below).
+    fn px4_landing_from_10m() -> f64 {
+        (1.5f64 / 0.7).ln() / (0.8 / 5.0) + 5.0 / 0.7
+    }
+
     /// One UAV at the origin with one waypoint 10 m above a station 20 m east.
     fn pad_scenario() -> Scenario {
         Scenario {
@@ -277,8 +283,12 @@ mod tests {
                 assert!(
                     matches!(&out[..], [MavMessage::COMMAND_ACK(a)] if a.result == MavResult::MAV_RESULT_ACCEPTED)
                 );
-                // 10 m at PX4's 0.7 m/s (the UAV has no rates of its own).
-                landed_at = Some(w.now() + 10.0 / 0.7);
+                // 10 m on PX4's landing profile (the UAV has no rates of
+                // its own): from MPC_LAND_ALT1 (10 m) slowing linearly
+                // from 1.5 m/s to 0.7 m/s at MPC_LAND_ALT2 (5 m), where the
+                // speed is linear in height (v = v0 e^(-kt), k = 0.8 / 5),
+                // then 5 m at 0.7 m/s.
+                landed_at = Some(w.now() + px4_landing_from_10m());
             }
             let before = w.vehicles[0].soc;
             w.step(dt);
@@ -297,10 +307,10 @@ mod tests {
         assert_eq!(w.vehicles[0].soc, 1.0);
         assert_eq!(w.stations[0].slots, vec![soc_on_pad, 1.0]);
         // From 0.5: PX4's vertical take-off to 10 m at 1.5 m/s, 20 m level
-        // at 5 m/s, the 10 m landing at 0.7 m/s and 2 s armed on the pad.
+        // at 5 m/s, the 10 m landing and 2 s armed on the pad.
         // PX4's acceleration and braking make the level leg a few seconds
         // longer than 20 m / 5 m/s (never shorter).
-        let flown = 10.0 / 1.5 + 20.0 / 5.0 + 10.0 / 0.7 + 2.0;
+        let flown = 10.0 / 1.5 + 20.0 / 5.0 + px4_landing_from_10m() + 2.0;
         let used = (0.5 - soc_on_pad) * 600.0;
         assert!(
             used > flown - 0.1 && used < flown + 5.0,

@@ -276,15 +276,58 @@ fn fly_and_compare_as(flown: &Scenario, budgeted: &Scenario) -> Run {
     run.until(u.original_time() + 10.0 + slack, |r| {
         r.reached(last_seq).is_some()
     });
-    compare(sc, &run, &trace);
+    compare(sc, &run, &trace, flown.uavs[0].vertical.is_none());
     run
+}
+
+/// PX4's landing from `h` m at its defaults, computed here apart from the
+/// simulator: 1.5 m/s (MPC_Z_V_AUTO_DN) down to MPC_LAND_ALT1 (10 m), then
+/// a speed linear in height down to 0.7 m/s (MPC_LAND_SPEED) at
+/// MPC_LAND_ALT2 (5 m), i.e. v = v0 e^(-kt) with k = 0.8 / 5, then 0.7 m/s.
+fn px4_landing_s(h: f64) -> f64 {
+    let k = 0.8 / 5.0;
+    let low = h.min(5.0) / 0.7;
+    let mid = if h > 5.0 {
+        let v = 0.7 + k * (h.min(10.0) - 5.0);
+        (v / 0.7).ln() / k
+    } else {
+        0.0
+    };
+    low + mid + (h - 10.0).max(0.0) / 1.5
+}
+
+/// What PX4's landing profile saves against the model's budget for a UAV
+/// without rates (the whole drop at MPC_LAND_SPEED).
+fn px4_landing_saving_s(h: f64) -> f64 {
+    h / simulator::PX4_DEFAULT_RATES.descent_mps - px4_landing_s(h)
 }
 
 /// Every route point that ends its item (the last of its seq: RTL's three
 /// points share one seq, reported once on landing) against the model.
-fn compare(sc: &Scenario, run: &Run, trace: &droneport_model::Trace) {
+/// `px4_landing`: the UAV flown has no rates of its own, so it lands on
+/// PX4's profile, sooner than the model budgets (which stays on the safe
+/// side with MPC_LAND_SPEED all the way): each landing so far may make it
+/// earlier by [`px4_landing_saving_s`] of its drop, and no more.
+fn compare(sc: &Scenario, run: &Run, trace: &droneport_model::Trace, px4_landing: bool) {
     let u = &sc.uavs[0];
     let r = &u.route;
+    let items = u.mission.as_deref().unwrap_or_default();
+    let is_landing = |k: usize| {
+        let seq = r.seqs[k];
+        let landing_item = seq
+            .and_then(|q| items.get(q as usize))
+            .is_some_and(|it| matches!(it.command, Cmd::NAV_LAND | Cmd::NAV_RETURN_TO_LAUNCH));
+        k > 0 && landing_item && r.seqs.get(k + 1) != Some(&seq)
+    };
+    let early_by = |k: usize| -> f64 {
+        if !px4_landing {
+            return 0.0;
+        }
+        (1..=k)
+            .filter(|&i| is_landing(i))
+            .map(|i| px4_landing_saving_s(r.points[i - 1].z - r.points[i].z))
+            .sum()
+    };
     for (arrival, t_model, soc_model) in &trace.arrivals {
         let Arrival::Point { k } = *arrival else {
             continue;
@@ -299,12 +342,13 @@ fn compare(sc: &Scenario, run: &Run, trace: &droneport_model::Trace) {
         // Never sooner than the model; later by at most PX4's stop-and-go
         // at each point so far (the simulator flies PX4's speed profile).
         let excess = k as f64 * PX4_STOP_AND_GO_S;
+        let early = early_by(k);
         assert!(
-            t >= t_model - TOL_S && t <= t_model + TOL_S + excess,
-            "P{k} (seq {seq}): simulator {t:.3} s, model {t_model:.3} s"
+            t >= t_model - TOL_S - early && t <= t_model + TOL_S + excess,
+            "P{k} (seq {seq}): simulator {t:.3} s, model {t_model:.3} s (landings {early:.3} s sooner)"
         );
         assert!(
-            soc <= soc_model + TOL_S / MAX_FLIGHT_S
+            soc <= soc_model + (TOL_S + early) / MAX_FLIGHT_S
                 && soc >= soc_model - (TOL_S + excess) / MAX_FLIGHT_S,
             "P{k} (seq {seq}): simulator SoC {soc:.6}, model {soc_model:.6}"
         );
@@ -357,14 +401,23 @@ fn no_vertical_rates_fly_px4s_defaults() {
     let items = numbered(vec![
         at(Cmd::NAV_TAKEOFF, 0.0, 0.0, 20.0, [0.0; 4]), // 20 m at 1.5 m/s
         wp(60.0, 80.0, 50.0),
-        // Right below: 50 m at 0.7 m/s. (An offset NAV_LAND is flown level,
+        // Right below: 50 m on PX4's landing profile, budgeted at 0.7 m/s.
+        // (An offset NAV_LAND is flown level,
         // then down, which the model's diagonal leg does not budget.)
         at(Cmd::NAV_LAND, 60.0, 80.0, 0.0, [0.0; 4]),
     ]);
     let plain = scenario((0.0, 0.0), 4.0, None, &items, &[]);
     let px4 = scenario((0.0, 0.0), 4.0, PX4, &items, &[]);
     assert!(px4.uavs[0].original_time() > plain.uavs[0].original_time() + 60.0);
-    fly_and_compare_as(&plain, &px4);
+    let run = fly_and_compare_as(&plain, &px4);
+    // The landing right below the waypoint is PX4's profile, to the step:
+    // 50 m in about 38.6 s, not 50 m / 0.7 m/s = 71.4 s.
+    let landing = run.reached(2).unwrap().0 - run.reached(1).unwrap().0;
+    assert!(
+        (landing - px4_landing_s(50.0)).abs() <= TOL_S,
+        "landed in {landing:.3} s, PX4's profile {:.3} s",
+        px4_landing_s(50.0)
+    );
 }
 
 /// NAV_WAYPOINT and NAV_LOITER_TIME hold param1 s, NAV_LOITER_TURNS flies
@@ -426,7 +479,7 @@ fn holds_and_loiters_take_the_models_time() {
         arrivals: trace.arrivals[..trace.arrivals.len() - 1].to_vec(),
         ..trace.clone()
     };
-    compare(&sc, &run, &trace_without_end);
+    compare(&sc, &run, &trace_without_end, false);
     let soc_at_loiter = run.w.vehicles[0].soc;
     let model_soc = trace.arrivals.last().unwrap().2;
     assert!(

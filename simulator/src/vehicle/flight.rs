@@ -315,7 +315,13 @@ impl Vehicle {
                         self.landed = Landed::Takeoff;
                         self.touchdown_at = None;
                     }
+                    // PX4 takes off at MPC_TKO_SPEED.
+                    let own = self.speeds;
+                    if takeoff && let Some(r) = &mut self.speeds.vertical {
+                        r.climb_mps = self.px4_params.takeoff_mps(r.climb_mps);
+                    }
                     let arrived = self.advance(to, exit_mps, budget, flown);
+                    self.speeds = own;
                     if arrived && takeoff && self.landed == Landed::Takeoff {
                         self.landed = Landed::InAir;
                     }
@@ -354,12 +360,26 @@ impl Vehicle {
         matches!(self.legs.front(), Some(Leg::To { takeoff: true, .. }))
     }
 
-    /// Descends vertically to the ground; true on touchdown.
+    /// Descends vertically to the ground; true on touchdown. With vertical
+    /// rates on PX4's landing profile ([`super::LandingProfile`] from its
+    /// parameters), without them (flight-rule tests) at its speed.
     fn descend(&mut self, budget: &mut f64, flown: &mut f64, now: SimTime) -> bool {
         self.landed = Landed::Landing;
         let ground = Point::new(self.pos.x, self.pos.y, self.ground_z());
         self.hspeed = 0.0;
-        if self.advance_at(ground, self.speeds, budget, flown) {
+        let touched = if self.speeds.vertical.is_some() {
+            let (h, used) = self
+                .px4_params
+                .landing()
+                .descend(self.pos.z - ground.z, *budget);
+            self.pos = Point::new(ground.x, ground.y, ground.z + h);
+            *budget -= used;
+            *flown += used;
+            h <= 0.0
+        } else {
+            self.advance_at(ground, self.speeds, budget, flown)
+        };
+        if touched {
             // Touchdown happens `budget` seconds before the end of the step.
             self.landed = Landed::OnGround;
             self.touchdown_at = Some(now - *budget);

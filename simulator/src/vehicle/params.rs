@@ -28,6 +28,10 @@ pub struct Px4Params {
     pub nav_acc_rad: f32,
     /// MPC_XY_TRAJ_P: share of MPC_ACC_HOR used in turns.
     pub mpc_xy_traj_p: f32,
+    /// MPC_LAND_ALT1: a landing slows down below this height, m.
+    pub mpc_land_alt1: f32,
+    /// MPC_LAND_ALT2: a landing descends at MPC_LAND_SPEED below this, m.
+    pub mpc_land_alt2: f32,
 }
 
 /// Reported after the contract's [`shared_types::ipc::VEHICLE_PARAMS`]:
@@ -39,6 +43,10 @@ const CORNERING_PARAMS: [&str; 4] = [
     "NAV_ACC_RAD",
     "MPC_XY_TRAJ_P",
 ];
+
+/// Reported after the cornering ones: they shape the landing
+/// ([`super::landing::LandingProfile`]).
+const LANDING_PARAMS: [&str; 2] = ["MPC_LAND_ALT1", "MPC_LAND_ALT2"];
 
 impl Default for Px4Params {
     fn default() -> Self {
@@ -55,6 +63,8 @@ impl Default for Px4Params {
             mpc_jerk_auto: 4.0,
             nav_acc_rad: 10.0,
             mpc_xy_traj_p: 0.5,
+            mpc_land_alt1: 10.0,
+            mpc_land_alt2: 5.0,
         }
     }
 }
@@ -84,6 +94,51 @@ impl Px4Params {
         }
     }
 
+    /// The parameters of a scenario UAV. With vertical rates of its own it
+    /// flies and reports those ([`Self::of`]: one descent rate all the
+    /// way down). Without, it is a PX4 at its defaults: take-off and
+    /// mission climbs at MPC_TKO_SPEED 1.5 m/s (reported as
+    /// MPC_Z_V_AUTO_UP too: the simulator flies mission climbs at it),
+    /// landings on PX4's profile (MPC_Z_V_AUTO_DN 1.5 m/s, slowing from
+    /// MPC_LAND_ALT1 10 m to MPC_LAND_SPEED 0.7 m/s at MPC_LAND_ALT2 5 m),
+    /// other descents at MPC_LAND_SPEED ([`super::PX4_DEFAULT_RATES`]).
+    pub fn of_uav(u: &droneport_model::Uav) -> Self {
+        let f = FlightParams::of_uav(u);
+        let own = Px4Params::of(&f);
+        match u.vertical {
+            Some(_) => own,
+            None => Px4Params {
+                mpc_z_v_auto_dn: Px4Params::default().mpc_z_v_auto_dn,
+                ..own
+            },
+        }
+    }
+
+    /// The landing descent it flies: PX4's profile from MPC_Z_V_AUTO_DN,
+    /// MPC_LAND_SPEED, MPC_LAND_ALT1 and MPC_LAND_ALT2; a missing or
+    /// nonsensical value is PX4's default.
+    pub fn landing(&self) -> super::landing::LandingProfile {
+        let d = Px4Params::default();
+        let speed = |x: f32, def: f32| f64::from(if x.is_finite() && x > 0.0 { x } else { def });
+        let alt = |x: f32, def: f32| f64::from(if x.is_finite() && x >= 0.0 { x } else { def });
+        super::landing::LandingProfile {
+            fast_mps: speed(self.mpc_z_v_auto_dn, d.mpc_z_v_auto_dn),
+            land_mps: speed(self.mpc_land_speed, d.mpc_land_speed),
+            alt1_m: alt(self.mpc_land_alt1, d.mpc_land_alt1),
+            alt2_m: alt(self.mpc_land_alt2, d.mpc_land_alt2),
+        }
+    }
+
+    /// The take-off climb rate (MPC_TKO_SPEED); `fallback` when missing.
+    pub fn takeoff_mps(&self, fallback: f64) -> f64 {
+        let x = f64::from(self.mpc_tko_speed);
+        if x.is_finite() && x > 0.0 {
+            x
+        } else {
+            fallback
+        }
+    }
+
     /// (PX4 name, value) of every parameter it reports, in the order of
     /// their parameter index.
     pub fn table(&self) -> Vec<(&'static str, f32)> {
@@ -103,11 +158,13 @@ impl Px4Params {
             self.nav_acc_rad,
             self.mpc_xy_traj_p,
         ];
+        let landing = [self.mpc_land_alt1, self.mpc_land_alt2];
         // The contract's names, in its order: what the bridge reads.
         shared_types::ipc::VEHICLE_PARAMS
             .into_iter()
             .zip(values)
             .chain(CORNERING_PARAMS.into_iter().zip(cornering))
+            .chain(LANDING_PARAMS.into_iter().zip(landing))
             .filter(|(_, v)| !v.is_nan())
             .collect()
     }
@@ -207,7 +264,7 @@ mod tests {
     }
 
     fn values(out: &[MavMessage]) -> Vec<(String, f32, u16)> {
-        values_of(out, 12)
+        values_of(out, 14)
     }
 
     #[test]
@@ -223,7 +280,11 @@ mod tests {
         assert_eq!(values(&out), [("NAV_ACC_RAD".to_string(), 10.0, 10)]);
         let out = v.handle(&read("MPC_ACC_HOR", -1), GCS, 0.0);
         assert_eq!(values(&out), [("MPC_ACC_HOR".to_string(), 3.0, 8)]);
-        assert!(v.handle(&read("", 12), GCS, 0.0).is_empty());
+        let out = v.handle(&read("MPC_LAND_ALT1", -1), GCS, 0.0);
+        assert_eq!(values(&out), [("MPC_LAND_ALT1".to_string(), 10.0, 12)]);
+        let out = v.handle(&read("", 13), GCS, 0.0);
+        assert_eq!(values(&out), [("MPC_LAND_ALT2".to_string(), 5.0, 13)]);
+        assert!(v.handle(&read("", 14), GCS, 0.0).is_empty());
         // Meant for another vehicle: no answer.
         let mut other = read("MPC_XY_CRUISE", -1);
         if let MavMessage::PARAM_REQUEST_READ(d) = &mut other {
@@ -271,7 +332,7 @@ mod tests {
         // Flying every motion in 3-D at its speed (flight-rule tests), it
         // climbs and descends vertically at that speed and says so.
         let flat = Px4Params::of(&FlightParams::at_speed(7.0));
-        assert_eq!(flat.table().len(), 12);
+        assert_eq!(flat.table().len(), 14);
         assert_eq!((flat.mpc_tko_speed, flat.mpc_land_speed), (7.0, 7.0));
     }
 
@@ -290,12 +351,12 @@ mod tests {
         let f = FlightParams::of_uav(&u);
         assert_eq!(f.vertical, Some(crate::vehicle::PX4_DEFAULT_RATES));
         let mut v = vehicle();
-        v.px4_params = Px4Params::of(&f);
+        v.px4_params = Px4Params::of_uav(&u);
         let list = MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA {
             target_system: 1,
             target_component: 1,
         });
-        let got = values_of(&v.handle(&list, GCS, 0.0), 12);
+        let got = values_of(&v.handle(&list, GCS, 0.0), 14);
         let vertical: Vec<(&str, f32)> =
             got[1..5].iter().map(|(n, x, _)| (n.as_str(), *x)).collect();
         assert_eq!(
@@ -303,16 +364,30 @@ mod tests {
             [
                 ("MPC_TKO_SPEED", 1.5),
                 ("MPC_Z_V_AUTO_UP", 1.5),
-                ("MPC_Z_V_AUTO_DN", 0.7),
+                ("MPC_Z_V_AUTO_DN", 1.5),
                 ("MPC_LAND_SPEED", 0.7)
             ]
         );
+        // It lands on PX4's profile, and its other descents are at 0.7.
+        let landing = v.px4_params.landing();
+        assert_eq!(
+            (
+                landing.fast_mps,
+                landing.land_mps,
+                landing.alt1_m,
+                landing.alt2_m
+            ),
+            (1.5, f64::from(0.7f32), 10.0, 5.0)
+        );
+        assert_eq!(f.own_speeds().vertical.unwrap().descent_mps, 0.7);
         u.vertical = Some(droneport_model::VerticalRates {
             climb_mps: 2.0,
             descent_mps: 1.0,
         });
-        let p = Px4Params::of(&FlightParams::of_uav(&u));
+        let p = Px4Params::of_uav(&u);
         assert_eq!((p.mpc_tko_speed, p.mpc_z_v_auto_dn), (2.0, 1.0));
+        // One descent rate all the way down.
+        assert!((p.landing().time_to_ground(20.0) - 20.0).abs() < 1e-9);
     }
 
     #[test]

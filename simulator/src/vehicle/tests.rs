@@ -847,6 +847,12 @@ fn rtl_command_climbs_returns_level_and_descends_at_the_rates() {
         climb_mps: 1.5,
         descent_mps: 1.0,
     });
+    // It reports (and takes off and lands at) the rates it now has.
+    v.px4_params = Px4Params {
+        mpc_acc_hor: v.px4_params.mpc_acc_hor,
+        mpc_jerk_auto: v.px4_params.mpc_jerk_auto,
+        ..Px4Params::of(&v.params)
+    };
     upload(&mut v, &short_mission(), 0.0);
     v.handle(&hb(), GCS, 0.0);
     v.handle(&long(MavCmd::MAV_CMD_MISSION_START, [0.0; 7]), GCS, 0.0);
