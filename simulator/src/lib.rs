@@ -2,12 +2,14 @@
 //! ([`vehicle`], [`station`], [`world`]) driven by the `droneport-sim`
 //! binary's UDP shell, so the behaviour is unit-tested without sockets.
 
+pub mod faults;
 pub mod mav;
 pub mod station;
 pub mod vehicle;
 pub mod world;
 
-pub use station::{Station, SwapDone};
+pub use faults::{FaultError, Faults};
+pub use station::{DEFAULT_CHARGED_SOC, Station, SwapDone};
 pub use vehicle::{
     FlightParams, Landed, Mode, PX4_DEFAULT_RATES, SimTime, Terrain, Vehicle, VehicleConfig,
 };

@@ -1,10 +1,18 @@
 //! A Droneport battery-swap station, sans IO: slots with charge, reported
-//! like the real station (one BATTERY_STATUS per slot per second), and a swap
-//! that takes `swap_time_s` once a disarmed UAV sits on the pad.
+//! like the real station (one BATTERY_STATUS per slot per second, nothing
+//! for an empty slot: the bridge empties a slot after 1.5 s of silence),
+//! and a swap that takes `swap_time_s` once a disarmed UAV sits on the pad
+//! and a pack is charged. A pack put in a slot charges linearly from its
+//! SoC to full in `charge_time_s`; a UAV landing while no pack is at
+//! `charged_soc` or more waits on the pad (disarmed) until one is.
 
 use crate::vehicle::SimTime;
 use droneport_model::Point;
 use mavlink::dialects::common::*;
+
+/// The SoC from which a pack counts as charged unless told otherwise (the
+/// bridge's default `charged_pct`, 95 %).
+pub const DEFAULT_CHARGED_SOC: f64 = 0.95;
 
 /// What a finished swap does to the vehicle.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -31,10 +39,17 @@ pub struct Station {
     /// Charge of each slot's pack, 0..=1.
     pub slots: Vec<f64>,
     pub swap_time_s: f64,
-    /// SoC per second a slot charges (0: no charging, the planner's model of
-    /// "batteries" as the number of swaps).
-    pub charge_rate_per_s: f64,
+    /// Seconds a pack takes from the SoC it was put in with to full (0: no
+    /// charging, the planner's model of "batteries" as the number of swaps).
+    charge_time_s: f64,
+    /// A pack at this SoC or more is charged: only such a pack is swapped
+    /// in (the bridge's `charged_pct`, 95 % by default).
+    pub charged_soc: f64,
+    /// Per slot: SoC per second it charges (set when a pack is put in).
+    charge_rates: Vec<f64>,
     swap: Option<Swap>,
+    /// The vehicle waiting on the pad for a charged pack.
+    waiting: Option<u8>,
     /// The vehicle that was served and has not left the pad yet.
     served: Option<u8>,
     next_report: SimTime,
@@ -44,15 +59,22 @@ pub struct Station {
 }
 
 impl Station {
+    /// A station with one slot per pack in `slots` (SoC 0..=1 each; no
+    /// slots: a station without batteries, which still sends its
+    /// heartbeat), no charging, [`DEFAULT_CHARGED_SOC`].
     pub fn new(sysid: u8, position: Point, slots: Vec<f64>, swap_time_s: f64) -> Self {
+        let n = slots.len();
         Station {
             sysid,
             compid: 1,
             position,
             slots,
             swap_time_s,
-            charge_rate_per_s: 0.0,
+            charge_time_s: 0.0,
+            charged_soc: DEFAULT_CHARGED_SOC,
+            charge_rates: vec![0.0; n],
             swap: None,
+            waiting: None,
             served: None,
             next_report: 0.0,
             swaps_done: 0,
@@ -65,8 +87,50 @@ impl Station {
         self.swap.map(|s| s.vehicle)
     }
 
+    /// Swaps finished so far.
     pub fn swaps_done(&self) -> u32 {
         self.swaps_done
+    }
+
+    /// Charging: every pack goes from its SoC now (and every pack put in
+    /// later from its SoC then) to full linearly in `seconds`; 0 or less:
+    /// no charging.
+    pub fn set_charge_time_s(&mut self, seconds: f64) {
+        self.charge_time_s = seconds.max(0.0);
+        for (rate, soc) in self.charge_rates.iter_mut().zip(&self.slots) {
+            *rate = if self.charge_time_s > 0.0 {
+                (1.0 - soc).max(0.0) / self.charge_time_s
+            } else {
+                0.0
+            };
+        }
+    }
+
+    /// The charge time in force (0: no charging).
+    pub fn charge_time_s(&self) -> f64 {
+        self.charge_time_s
+    }
+
+    /// The vehicle on the pad waiting for a charged pack, if any.
+    pub fn waiting(&self) -> Option<u8> {
+        self.waiting
+    }
+
+    /// Packs at [`Self::charged_soc`] or more.
+    pub fn charged(&self) -> usize {
+        self.slots
+            .iter()
+            .filter(|&&c| c + 1e-9 >= self.charged_soc)
+            .count()
+    }
+
+    /// The slot with the fullest pack and its SoC.
+    fn fullest(&self) -> Option<(usize, f64)> {
+        self.slots
+            .iter()
+            .copied()
+            .enumerate()
+            .reduce(|a, b| if b.1 > a.1 { b } else { a })
     }
 
     /// Answers PARAM_SET / PARAM_REQUEST_READ of `cover` with PARAM_VALUE.
@@ -115,13 +179,27 @@ impl Station {
                 self.swap = None;
                 self.served = None;
             }
-            (None, None) => self.served = None,
-            (Some(v), None) if self.served != Some(v) && !self.slots.is_empty() => {
-                tracing::info!(station = self.sysid, vehicle = v, "swap started");
-                self.swap = Some(Swap {
-                    vehicle: v,
-                    ends: now + self.swap_time_s,
-                });
+            (None, None) => {
+                self.served = None;
+                self.waiting = None;
+            }
+            (Some(v), None) if self.served != Some(v) => {
+                if self.charged() > 0 {
+                    tracing::info!(station = self.sysid, vehicle = v, "swap started");
+                    self.waiting = None;
+                    self.swap = Some(Swap {
+                        vehicle: v,
+                        ends: now + self.swap_time_s,
+                    });
+                } else if self.waiting != Some(v) {
+                    tracing::info!(
+                        station = self.sysid,
+                        vehicle = v,
+                        fullest = self.fullest().map(|f| f.1),
+                        "no charged pack: vehicle waits on the pad"
+                    );
+                    self.waiting = Some(v);
+                }
             }
             _ => {}
         }
@@ -135,8 +213,8 @@ impl Station {
         now: SimTime,
         vehicle_soc: impl Fn(u8) -> Option<f64>,
     ) -> (Vec<MavMessage>, Option<SwapDone>) {
-        for s in &mut self.slots {
-            *s = (*s + self.charge_rate_per_s * dt_s).min(1.0);
+        for (s, rate) in self.slots.iter_mut().zip(&self.charge_rates) {
+            *s = (*s + rate * dt_s).min(1.0);
         }
         let mut done = None;
         if let Some(sw) = self.swap
@@ -144,14 +222,17 @@ impl Station {
         {
             self.swap = None;
             if let Some(old) = vehicle_soc(sw.vehicle) {
-                let (i, fresh) = self
-                    .slots
-                    .iter()
-                    .copied()
-                    .enumerate()
-                    .reduce(|a, b| if b.1 > a.1 { b } else { a })
-                    .expect("a swap starts only with slots");
+                let Some((i, fresh)) = self.fullest() else {
+                    // A swap starts only with a charged pack; slots do not vanish.
+                    return (Vec::new(), None);
+                };
                 self.slots[i] = old;
+                // From its SoC to full in charge_time_s.
+                self.charge_rates[i] = if self.charge_time_s > 0.0 {
+                    (1.0 - old).max(0.0) / self.charge_time_s
+                } else {
+                    0.0
+                };
                 self.served = Some(sw.vehicle);
                 self.swaps_done += 1;
                 tracing::info!(
@@ -327,7 +408,7 @@ mod tests {
     #[test]
     fn leaving_aborts_and_charging_fills() {
         let mut s = station();
-        s.charge_rate_per_s = 0.01;
+        s.set_charge_time_s(100.0);
         s.pad(Some(1), 0.0);
         s.pad(None, 10.0);
         assert_eq!(s.swapping(), None);
@@ -335,5 +416,108 @@ mod tests {
             s.step(1.0, i as f64, |_| None);
         }
         assert!(s.slots.iter().all(|&c| c == 1.0));
+    }
+
+    /// A pack charges linearly from the SoC it was put in with to full in
+    /// the charge time, and BATTERY_STATUS reports it.
+    #[test]
+    fn charging_is_linear_from_the_packs_soc_in_charge_time() {
+        let mut s = Station::new(201, Point::zeros(), vec![0.2, 1.0], 30.0);
+        s.set_charge_time_s(100.0);
+        let mut t = 0.0;
+        let mut reported = Vec::new();
+        while t < 120.0 - 1e-9 {
+            t += 0.5;
+            let (out, _) = s.step(0.5, t, |_| None);
+            for m in out {
+                if let MavMessage::BATTERY_STATUS(b) = m
+                    && b.id == 0
+                {
+                    reported.push((t, b.battery_remaining));
+                }
+            }
+            if (t - 50.0).abs() < 1e-9 {
+                assert!((s.slots[0] - 0.6).abs() < 1e-9, "{}", s.slots[0]);
+            }
+        }
+        assert_eq!(s.slots, vec![1.0, 1.0]);
+        // Reported as it charges: 60 % at 50 s, full from 100 s.
+        let at = |x: f64| {
+            reported
+                .iter()
+                .find(|r| (r.0 - x).abs() < 1e-9)
+                .map(|r| r.1)
+        };
+        assert_eq!(at(50.0), Some(60));
+        assert_eq!(at(100.0), Some(100));
+        assert!(reported.windows(2).all(|w| w[0].1 <= w[1].1));
+    }
+
+    /// A UAV landing while no pack is charged waits on the pad until one
+    /// is at the threshold, then the swap runs its swap time.
+    #[test]
+    fn a_uav_waits_on_the_pad_for_a_charged_pack() {
+        let mut s = Station::new(201, Point::zeros(), vec![0.5, 0.3], 20.0);
+        s.set_charge_time_s(100.0);
+        assert_eq!(s.charged_soc, DEFAULT_CHARGED_SOC);
+        let dt = 0.1;
+        let mut t = 0.0;
+        let mut started = None;
+        let mut finished = None;
+        while t < 200.0 && finished.is_none() {
+            s.pad(Some(4), t);
+            if started.is_none() {
+                if s.swapping().is_some() {
+                    started = Some(t);
+                } else {
+                    assert_eq!(s.waiting(), Some(4));
+                }
+            }
+            t += dt;
+            let (_, done) = s.step(dt, t, |v| (v == 4).then_some(0.1));
+            if let Some(d) = done {
+                finished = Some((t, d));
+            }
+        }
+        // Slot 0 reaches 95 % at 0.45 / (0.5 / 100 s) = 90 s.
+        let started = started.expect("swap started");
+        assert!((started - 90.0).abs() <= dt + 1e-9, "started at {started}");
+        let (at, d) = finished.expect("swap finished");
+        assert!((at - started - 20.0).abs() <= dt + 1e-9, "done at {at}");
+        assert!(d.soc >= 0.95 && d.soc <= 1.0, "{}", d.soc);
+        assert_eq!(s.slots[0], 0.1);
+        assert_eq!(s.waiting(), None);
+        // A higher threshold makes it wait longer; leaving ends the wait.
+        let mut s = Station::new(201, Point::zeros(), vec![0.5], 20.0);
+        s.charged_soc = 1.0;
+        s.pad(Some(4), 0.0);
+        assert_eq!((s.swapping(), s.waiting()), (None, Some(4)));
+        s.pad(None, 1.0);
+        assert_eq!(s.waiting(), None);
+    }
+
+    /// No batteries: heartbeats, no slot reports (the real station is
+    /// silent about empty slots), and a UAV on the pad is never swapped.
+    #[test]
+    fn a_station_without_batteries_still_sends_its_heartbeat() {
+        let mut s = Station::new(203, Point::zeros(), Vec::new(), 20.0);
+        s.set_charge_time_s(100.0);
+        let mut heartbeats = 0;
+        let mut t = 0.0;
+        while t < 10.0 {
+            s.pad(Some(2), t);
+            t += 0.1;
+            let (out, done) = s.step(0.1, t, |_| Some(0.3));
+            assert!(done.is_none());
+            for m in out {
+                match m {
+                    MavMessage::HEARTBEAT(_) => heartbeats += 1,
+                    MavMessage::BATTERY_STATUS(_) => panic!("an empty slot reported"),
+                    _ => {}
+                }
+            }
+        }
+        assert!((10..=11).contains(&heartbeats), "{heartbeats}");
+        assert_eq!((s.swapping(), s.waiting(), s.charged()), (None, Some(2), 0));
     }
 }

@@ -117,10 +117,11 @@ pub struct VehicleConfig {
 }
 
 impl VehicleConfig {
-    /// PX4 SITL's start-up timing (`../shared/notes/px4-mavlink.md`).
+    /// PX4 SITL's start-up timing (`../shared/notes/px4-mavlink.md`),
+    /// after any power-on delay already set (`--join-at`).
     pub fn with_px4_boot(mut self) -> Self {
-        self.boot_heartbeat_s = 1.5;
-        self.boot_position_s = 3.0;
+        self.boot_heartbeat_s += 1.5;
+        self.boot_position_s += 3.0;
         self
     }
 }
@@ -178,6 +179,9 @@ pub struct Vehicle {
     pub speeds: Speeds,
     pub terrain: Terrain,
     pub max_flight_time_s: f64,
+    /// The battery drains this many times faster than `max_flight_time_s`
+    /// says (fault injection, `--drain-factor`; 1: as configured).
+    pub drain_factor: f64,
     /// PX4 parameters it reports ([`params`]): its flight parameters and
     /// PX4's battery failsafe thresholds.
     pub px4_params: params::Px4Params,
@@ -310,6 +314,7 @@ impl Vehicle {
                 ..Terrain::default()
             },
             max_flight_time_s,
+            drain_factor: 1.0,
             px4_params: params::Px4Params::of(&params),
             soc,
             armed: false,
@@ -1000,6 +1005,10 @@ impl Vehicle {
     /// events (MISSION_ITEM_REACHED, MISSION_CURRENT, acks of timeouts).
     pub fn step(&mut self, dt_s: f64, now: SimTime) -> Vec<MavMessage> {
         let mut out = Vec::new();
+        if now + 1e-9 < self.config.boot_heartbeat_s {
+            // Not powered on yet (booting, or `--join-at`): nothing at all.
+            return out;
+        }
         self.upload_timeouts(now, &mut out);
         self.failsafes(now);
         let armed_before = self.armed;
@@ -1031,7 +1040,8 @@ impl Vehicle {
         let disarmed_at = self.auto_disarm(now, &mut out);
         if armed_before {
             let armed_s = disarmed_at.map_or(dt_s, |t| (dt_s - (now - t)).clamp(0.0, dt_s));
-            self.soc = (self.soc - armed_s / self.max_flight_time_s).max(0.0);
+            let drained = armed_s * self.drain_factor / self.max_flight_time_s;
+            self.soc = (self.soc - drained).max(0.0);
         }
         if self.last_sent_current != Some(self.current) {
             out.push(self.mission_current_msg());

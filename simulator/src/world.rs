@@ -1,6 +1,7 @@
 //! Vehicles and stations of one scenario on a common clock: fixed-dt steps,
 //! and the landing-on-pad detection that connects a vehicle to a station.
 
+use crate::faults::Faults;
 use crate::station::Station;
 use crate::vehicle::{FlightParams, Landed, SimTime, Vehicle};
 use droneport_model::Scenario;
@@ -18,8 +19,15 @@ pub struct WorldConfig {
     pub pad_radius_m: f64,
     /// A swap reboots the flight controller (mission kept, current item 0).
     pub power_cycle_on_swap: bool,
-    /// Slot charging, SoC per second.
-    pub charge_rate_per_s: f64,
+    /// Seconds a station takes to charge a pack from its SoC to full
+    /// (0: no charging), unless `station_charge_time_s` names the station.
+    pub charge_time_s: f64,
+    /// (station sysid, seconds): that station's charge time.
+    pub station_charge_time_s: Vec<(u8, f64)>,
+    /// A pack at this SoC or more is charged (swapped in); 0.95.
+    pub charged_soc: f64,
+    /// Fault injection ([`Faults`]).
+    pub faults: Faults,
 }
 
 impl Default for WorldConfig {
@@ -27,7 +35,10 @@ impl Default for WorldConfig {
         WorldConfig {
             pad_radius_m: 3.0,
             power_cycle_on_swap: false,
-            charge_rate_per_s: 0.0,
+            charge_time_s: 0.0,
+            station_charge_time_s: Vec::new(),
+            charged_soc: crate::station::DEFAULT_CHARGED_SOC,
+            faults: Faults::default(),
         }
     }
 }
@@ -77,7 +88,10 @@ impl World {
     /// its own flight parameters (speed, vertical rates; see
     /// [`FlightParams::of_uav`]); its home is the scenario's until it arms
     /// (PX4 then sets home where it is). The stations' pads are terrain at
-    /// their own altitude. Each station has `batteries` full slots.
+    /// their own altitude. Each station has `batteries` full slots. The
+    /// config's charge times, charged threshold and [`Faults`] apply
+    /// (sysids not in the scenario are ignored here: see
+    /// [`Faults::check`]).
     pub fn from_scenario(sc: &Scenario, config: WorldConfig) -> World {
         let origin = sc.origin.unwrap_or(DEFAULT_ORIGIN);
         let frame = EnuFrame::new(origin);
@@ -109,6 +123,14 @@ impl World {
                     ),
                 };
                 v.set_mission(mission);
+                if let Some(f) = Faults::of(&config.faults.drain_factor, u.id) {
+                    v.drain_factor = f;
+                }
+                if let Some(t) = Faults::of(&config.faults.join_at, u.id) {
+                    // Powered on at t: silent and deaf until its boot is over.
+                    v.config.boot_heartbeat_s += t;
+                    v.config.boot_position_s += t;
+                }
                 v
             })
             .collect();
@@ -116,13 +138,18 @@ impl World {
             .stations
             .iter()
             .map(|s| {
+                let packs =
+                    Faults::of(&config.faults.batteries, s.id).unwrap_or(s.batteries as usize);
                 let mut st = Station::new(
                     s.id,
                     s.position,
-                    vec![1.0; s.batteries as usize],
-                    s.swap_time_s,
+                    vec![1.0; packs],
+                    s.swap_time_s * config.faults.swap_time_factor,
                 );
-                st.charge_rate_per_s = config.charge_rate_per_s;
+                st.set_charge_time_s(
+                    Faults::of(&config.station_charge_time_s, s.id).unwrap_or(config.charge_time_s),
+                );
+                st.charged_soc = config.charged_soc;
                 st
             })
             .collect();
@@ -339,5 +366,85 @@ mod tests {
             out.iter()
                 .any(|(n, m)| *n == Node::Station(0) && matches!(m, MavMessage::BATTERY_STATUS(_)))
         );
+    }
+
+    /// Fault injection: a faster drain, a late power-on, a station's packs
+    /// and a slower swap, each as configured.
+    #[test]
+    fn faults_change_the_world_as_asked() {
+        let faults = Faults {
+            drain_factor: vec![(1, 2.5)],
+            swap_time_factor: 2.0,
+            join_at: vec![(1, 5.0)],
+            batteries: vec![(201, 0)],
+        };
+        let mut w = World::from_scenario(
+            &pad_scenario(),
+            WorldConfig {
+                faults,
+                ..WorldConfig::default()
+            },
+        );
+        assert_eq!(w.stations[0].slots, Vec::<f64>::new());
+        assert_eq!(w.stations[0].swap_time_s, 60.0);
+        // Powered on at 5 s: nothing from the vehicle and no answer before.
+        let v = Node::Vehicle(0);
+        let mut first = None;
+        while w.now() < 6.0 {
+            assert!(w.handle(v, &gcs_heartbeat(), GCS).is_empty() || w.now() >= 5.0);
+            let out = w.step(0.02);
+            if first.is_none() && out.iter().any(|(n, _)| *n == v) {
+                first = Some(w.now());
+            }
+        }
+        let first = first.expect("heartbeat after power-on");
+        assert!((first - 5.0).abs() < 0.03, "first message at {first}");
+        // Armed, it drains 2.5 times its rate: 10 s of 600 s flight time.
+        w.handle(v, &gcs_heartbeat(), GCS);
+        let out = w.handle(v, &long(MavCmd::MAV_CMD_MISSION_START, 0.0), GCS);
+        assert!(out.iter().any(|m| matches!(m, MavMessage::COMMAND_ACK(a) if a.result == MavResult::MAV_RESULT_ACCEPTED)));
+        let soc0 = w.vehicles[0].soc;
+        for _ in 0..500 {
+            w.step(0.02);
+        }
+        let used = soc0 - w.vehicles[0].soc;
+        assert!((used - 2.5 * 10.0 / 600.0).abs() < 1e-6, "{used}");
+    }
+
+    /// Charging from the config, per station: a UAV landing on a station
+    /// whose only pack is depleted waits on the pad, disarmed, until the
+    /// pack is charged, then is swapped.
+    #[test]
+    fn a_uav_waits_on_the_pad_until_a_pack_is_charged() {
+        let mut sc = pad_scenario();
+        sc.uavs[0].route.points[0] = Point::new(20.0, 0.0, 0.0);
+        let mut w = World::from_scenario(
+            &sc,
+            WorldConfig {
+                charge_time_s: 1000.0,
+                station_charge_time_s: vec![(201, 100.0)],
+                ..WorldConfig::default()
+            },
+        );
+        assert_eq!(w.stations[0].charge_time_s(), 100.0);
+        // Both packs depleted; the vehicle arrives (as if it had landed).
+        w.stations[0].slots = vec![0.5, 0.2];
+        w.stations[0].set_charge_time_s(100.0);
+        w.stations[0].pad(None, 0.0);
+        let mut swapped_at = None;
+        while w.now() < 150.0 && swapped_at.is_none() {
+            let before = w.vehicles[0].soc;
+            w.step(0.1);
+            assert!(!w.vehicles[0].armed);
+            if w.vehicles[0].soc > before {
+                swapped_at = Some(w.now());
+            } else if w.now() < 89.0 {
+                assert_eq!(w.stations[0].waiting(), Some(1), "at {}", w.now());
+            }
+        }
+        // 0.5 reaches 95 % after 90 s, then the 30 s swap.
+        let t = swapped_at.expect("swapped");
+        assert!((t - 120.0).abs() < 0.25, "swapped at {t}");
+        assert!(w.vehicles[0].soc >= 0.95);
     }
 }

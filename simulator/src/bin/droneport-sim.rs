@@ -9,8 +9,8 @@
 use anyhow::{Context, Result, bail};
 use clap::Parser;
 use mavlink::dialects::common::MavMessage;
-use simulator::mav;
 use simulator::world::{Node, World, WorldConfig};
+use simulator::{Faults, faults, mav};
 use std::net::{SocketAddr, UdpSocket};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -52,10 +52,34 @@ struct Args {
     /// A battery swap reboots the flight controller (current item reset).
     #[arg(long)]
     power_cycle: bool,
-    /// Time for a station slot to charge from empty to full, simulated
-    /// seconds; 0 disables charging (the planner's battery model).
+    /// Time a station takes to charge a pack from its SoC to full
+    /// (linearly), simulated seconds, for every station not named by
+    /// --station-charge-time; 0 disables charging (the planner's battery
+    /// model: packs are the number of swaps).
     #[arg(long, default_value_t = 0.0)]
     charge_time_s: f64,
+    /// STATION=S: that station's charge time (repeatable).
+    #[arg(long = "station-charge-time", value_name = "STATION=S", value_parser = faults::parse_station_charge_time)]
+    station_charge_time: Vec<(u8, f64)>,
+    /// A station swaps in only a pack at this % or more (the bridge's
+    /// charged_pct); a UAV landing when none is waits on the pad.
+    #[arg(long, default_value = "95", value_parser = faults::parse_charged_pct)]
+    charged_pct: f64,
+    /// Fault: SYSID=F, that vehicle's battery drains F times its
+    /// configured rate (repeatable).
+    #[arg(long = "drain-factor", value_name = "SYSID=F", value_parser = faults::parse_drain_factor)]
+    drain_factor: Vec<(u8, f64)>,
+    /// Fault: every station takes F times its swap time.
+    #[arg(long, value_name = "F", default_value = "1", value_parser = faults::parse_swap_time_factor)]
+    swap_time_factor: f64,
+    /// Fault: SYSID=T, that vehicle is powered on only T simulated seconds
+    /// after start (no heartbeat, no answer before; repeatable).
+    #[arg(long = "join-at", value_name = "SYSID=T", value_parser = faults::parse_join_at)]
+    join_at: Vec<(u8, f64)>,
+    /// Fault: STATION=N, that station has N charged packs instead of the
+    /// scenario's (0 allowed; repeatable).
+    #[arg(long = "batteries", value_name = "STATION=N", value_parser = faults::parse_batteries)]
+    batteries: Vec<(u8, usize)>,
     /// PX4 SITL start-up timing: first heartbeat at 1.5 s, position and
     /// arming from 3 s (simulated).
     #[arg(long)]
@@ -118,12 +142,30 @@ fn main() -> Result<()> {
             .with_context(|| format!("loading {}", p.display()))?,
         None => droneport_model::survey::builtin_survey().context("built-in survey")?,
     };
+    if !(args.charge_time_s >= 0.0 && args.charge_time_s.is_finite()) {
+        bail!("--charge-time-s must be a number >= 0");
+    }
+    let faults = Faults {
+        drain_factor: args.drain_factor.clone(),
+        swap_time_factor: args.swap_time_factor,
+        join_at: args.join_at.clone(),
+        batteries: args.batteries.clone(),
+    };
+    let vehicle_ids: Vec<u8> = scenario.uavs.iter().map(|u| u.id).collect();
+    let station_ids: Vec<u8> = scenario.stations.iter().map(|s| s.id).collect();
+    faults.check(&vehicle_ids, &station_ids)?;
+    if let Some((id, _)) = args
+        .station_charge_time
+        .iter()
+        .find(|(id, _)| !station_ids.contains(id))
+    {
+        bail!("--station-charge-time: no station with sysid {id}");
+    }
     let config = WorldConfig {
-        charge_rate_per_s: if args.charge_time_s > 0.0 {
-            1.0 / args.charge_time_s
-        } else {
-            0.0
-        },
+        charge_time_s: args.charge_time_s,
+        station_charge_time_s: args.station_charge_time.clone(),
+        charged_soc: args.charged_pct / 100.0,
+        faults,
         power_cycle_on_swap: args.power_cycle,
         ..WorldConfig::default()
     };
