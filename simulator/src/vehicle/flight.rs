@@ -50,9 +50,10 @@ const DO_CHANGE_SPEED: u16 = 178;
 /// PX4's defaults, each the slower figure of its pair, since the model has
 /// one climb and one descent rate: climb MPC_TKO_SPEED 1.5 m/s (mission
 /// climbs, MPC_Z_V_AUTO_UP 3 m/s on PX4, are flown at it too), descent
-/// MPC_LAND_SPEED 0.7 m/s (PX4 descends at MPC_Z_V_AUTO_DN 1.5 m/s down to
-/// MPC_LAND_ALT2, 5 m, and slower below; the simulator flies all of it at
-/// 0.7 m/s, so a 20 m landing takes 29 s here against PX4's 23-24 s).
+/// MPC_LAND_SPEED 0.7 m/s, for mission descents (PX4: MPC_Z_V_AUTO_DN 1.5
+/// m/s). Landings fly PX4's profile instead ([`super::LandingProfile`]:
+/// 1.5 m/s above MPC_LAND_ALT1, 0.7 m/s below MPC_LAND_ALT2), sooner than
+/// the model's 0.7 m/s all the way.
 pub const PX4_DEFAULT_RATES: VerticalRates = VerticalRates {
     climb_mps: 1.5,
     descent_mps: 0.7,
