@@ -50,9 +50,10 @@ const DO_CHANGE_SPEED: u16 = 178;
 /// PX4's defaults, each the slower figure of its pair, since the model has
 /// one climb and one descent rate: climb MPC_TKO_SPEED 1.5 m/s (mission
 /// climbs, MPC_Z_V_AUTO_UP 3 m/s on PX4, are flown at it too), descent
-/// MPC_LAND_SPEED 0.7 m/s (PX4 descends at MPC_Z_V_AUTO_DN 1.5 m/s down to
-/// MPC_LAND_ALT2, 5 m, and slower below; the simulator flies all of it at
-/// 0.7 m/s, so a 20 m landing takes 29 s here against PX4's 23-24 s).
+/// MPC_LAND_SPEED 0.7 m/s, for mission descents (PX4: MPC_Z_V_AUTO_DN 1.5
+/// m/s). Landings fly PX4's profile instead ([`super::LandingProfile`]:
+/// 1.5 m/s above MPC_LAND_ALT1, 0.7 m/s below MPC_LAND_ALT2), sooner than
+/// the model's 0.7 m/s all the way.
 pub const PX4_DEFAULT_RATES: VerticalRates = VerticalRates {
     climb_mps: 1.5,
     descent_mps: 0.7,
@@ -315,7 +316,13 @@ impl Vehicle {
                         self.landed = Landed::Takeoff;
                         self.touchdown_at = None;
                     }
+                    // PX4 takes off at MPC_TKO_SPEED.
+                    let own = self.speeds;
+                    if takeoff && let Some(r) = &mut self.speeds.vertical {
+                        r.climb_mps = self.px4_params.takeoff_mps(r.climb_mps);
+                    }
                     let arrived = self.advance(to, exit_mps, budget, flown);
+                    self.speeds = own;
                     if arrived && takeoff && self.landed == Landed::Takeoff {
                         self.landed = Landed::InAir;
                     }
@@ -354,12 +361,26 @@ impl Vehicle {
         matches!(self.legs.front(), Some(Leg::To { takeoff: true, .. }))
     }
 
-    /// Descends vertically to the ground; true on touchdown.
+    /// Descends vertically to the ground; true on touchdown. With vertical
+    /// rates on PX4's landing profile ([`super::LandingProfile`] from its
+    /// parameters), without them (flight-rule tests) at its speed.
     fn descend(&mut self, budget: &mut f64, flown: &mut f64, now: SimTime) -> bool {
         self.landed = Landed::Landing;
         let ground = Point::new(self.pos.x, self.pos.y, self.ground_z());
         self.hspeed = 0.0;
-        if self.advance_at(ground, self.speeds, budget, flown) {
+        let touched = if self.speeds.vertical.is_some() {
+            let (h, used) = self
+                .px4_params
+                .landing()
+                .descend(self.pos.z - ground.z, *budget);
+            self.pos = Point::new(ground.x, ground.y, ground.z + h);
+            *budget -= used;
+            *flown += used;
+            h <= 0.0
+        } else {
+            self.advance_at(ground, self.speeds, budget, flown)
+        };
+        if touched {
             // Touchdown happens `budget` seconds before the end of the step.
             self.landed = Landed::OnGround;
             self.touchdown_at = Some(now - *budget);
