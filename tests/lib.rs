@@ -1,6 +1,8 @@
 //! Helpers for the end-to-end tests in `tests/tests/`: where the shared data
 //! and the `planner` binary are, and running the independent checker.
 
+pub mod pair;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 

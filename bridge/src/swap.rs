@@ -409,9 +409,9 @@ pub struct SwapExecutor {
 }
 
 /// While holding for a busy pad: give up once the SoC predicted at the
-/// pad falls to min_soc plus this (the reserve guard acts at
-/// `RESERVE_MARGIN` and needs room to choose another station).
-pub const WAIT_PAD_MARGIN: f64 = 0.06;
+/// pad falls below min_soc plus this: then the reserve guard chooses, from
+/// where the UAV holds (its choice already counted the wait).
+pub const WAIT_PAD_MARGIN: f64 = 0.0;
 
 impl SwapExecutor {
     /// Takes on `order` for the vehicle in `view`, with the bridge's copy
@@ -909,7 +909,7 @@ impl SwapExecutor {
                             format!("pad of station {} still not free; {r}", self.order.station)
                         }
                     };
-                    self.give_up_waiting(now, reason, out);
+                    self.give_up_waiting(reason);
                 }
             }
             SwapPhase::WaitPk => {
@@ -996,26 +996,22 @@ impl SwapExecutor {
         self.send(now, Command::set_mode_auto_loiter(), out);
     }
 
-    /// Gives up holding for the pad before the reserve: back to the mission
-    /// (AUTO.MISSION goes on from the current item), where the plan or the
-    /// reserve guard decides again.
-    fn give_up_waiting(&mut self, now: Millis, reason: String, out: &mut Outbox) {
+    /// Gives up holding for the pad at the reserve: the UAV goes on holding
+    /// (AUTO.LOITER, where it is) and the reserve guard, which sees no swap
+    /// covering it, decides at once among the stations left (or RTL).
+    fn give_up_waiting(&mut self, reason: String) {
         warn!(
             uav = self.order.uav,
             station = self.order.station,
-            "stopped holding for the pad: {reason}"
+            "stopped waiting for the pad: {reason}"
         );
         self.outcome = Some(SwapOutcome::Failed {
             phase: SwapPhase::WaitPad,
             reason,
-            action: SafeAction::ContinueMission,
+            action: SafeAction::HoldInAir,
         });
         self.set_phase(SwapPhase::Failed);
         self.deadline = None;
-        self.cmd = Some(
-            CommandSender::new(self.vehicle, Command::set_mode_auto_mission(), now, out)
-                .with_local(self.local),
-        );
     }
 
     fn leave(&mut self, now: Millis, view: &VehicleView, out: &mut Outbox) {

@@ -253,7 +253,13 @@ pub const BUILTIN_SURVEY_TOML: &str = include_str!("../../config/survey.toml");
 pub fn builtin_survey() -> Result<Scenario, BuiltinError> {
     let params: SurveyParams =
         toml::from_str(BUILTIN_SURVEY_TOML).map_err(|e| BuiltinError::Params(e.to_string()))?;
-    let g = survey(&params).map_err(BuiltinError::Params)?;
+    survey_scenario(&params)
+}
+
+/// The scenario of a survey fleet, missions in memory (as loaded from
+/// files): tests and campaigns make fleets of any size this way.
+pub fn survey_scenario(params: &SurveyParams) -> Result<Scenario, BuiltinError> {
+    let g = survey(params).map_err(BuiltinError::Params)?;
     build(
         &g.scenario,
         "config/survey.toml".as_ref(),

@@ -367,6 +367,12 @@ impl Vehicle {
         self.mission_id
     }
 
+    /// Whether the mission was flown to its end (and not started again).
+    pub fn mission_done(&self) -> bool {
+        self.mission_done
+    }
+
+    /// The current mission item.
     pub fn current(&self) -> u16 {
         self.current
     }

@@ -6,16 +6,23 @@
 //! still finish its mission above min SoC, or has margin left, nothing
 //! happens; near the reserve it is sent, in this order of preference:
 //! 1. to the station it reaches with the most charge left among those with
-//!    a free pad and a pack for it ([`SafeChoice::Swap`]);
-//! 2. else to the free pad it reaches best, to land and wait there for a
-//!    pack to charge ([`SafeChoice::WaitForPack`]);
+//!    a pack for it ([`SafeChoice::Swap`]); a pad another UAV holds counts
+//!    with the wait until the holder has left (the live scenario's
+//!    `free_at_s`), held where the UAV is ([`SwapPhase::WaitPad`]);
+//! 2. else to the pad it reaches best, to land and wait there for a pack
+//!    to charge ([`SafeChoice::WaitForPack`]);
 //! 3. else home or down ([`SafeChoice::Abort`]: the deployment's
 //!    `bridge.on_failure`, RTL when that is "hold"), before the vehicle's own
 //!    battery failsafe.
+//!
+//! The first of these it reaches above min SoC is taken once the reserve
+//! is near; when none is, the least bad one is taken at once.
 
 use droneport_model::deployment::OnFailure;
 use droneport_model::{Point, Scenario, Station};
 use shared_types::ipc::SafeAction;
+#[cfg(doc)]
+use shared_types::ipc::SwapPhase;
 
 use super::reservations::PadAvailability;
 
@@ -40,6 +47,15 @@ pub enum SafeChoice {
 }
 
 impl SafeChoice {
+    /// The SoC predicted where it ends up.
+    pub fn predicted_soc(&self) -> f64 {
+        match self {
+            SafeChoice::Swap { predicted_soc, .. }
+            | SafeChoice::WaitForPack { predicted_soc, .. }
+            | SafeChoice::Abort { predicted_soc, .. } => *predicted_soc,
+        }
+    }
+
     /// The reason logged and published with the decision.
     pub fn reason(&self, soc: f64, min_soc: f64) -> String {
         match self {
@@ -85,37 +101,51 @@ pub fn safe_choice(
         return None; // it finishes its mission without a swap
     }
     let near = |left: f64| left <= scn.min_soc + RESERVE_MARGIN;
+    // Flying there at once, or holding where it is until the pad is free
+    // (`free_at_s` of the live scenario: the holder's swap and take-off)
+    // and then flying: airborne for the longer of the two.
     let left_at = |st: &Station| u.soc - u.soc_use(u.time_to_station(0, st));
+    let left_via = |st: &Station, a: PadAvailability| {
+        let travel = u.time_to_station(0, st);
+        let wait = if a.pad_free { 0.0 } else { st.free_at_for(uav) };
+        wait.is_finite()
+            .then(|| u.soc - u.soc_use(travel.max(wait)))
+    };
     let best = |ok: &dyn Fn(PadAvailability) -> bool| {
         scn.stations
             .iter()
-            .filter(|st| ok(avail(st.id)))
-            .map(|st| (st.id, left_at(st)))
+            .filter_map(|st| {
+                let a = avail(st.id);
+                ok(a).then(|| left_via(st, a)).flatten().map(|l| (st.id, l))
+            })
             .max_by(|a, b| a.1.total_cmp(&b.1))
     };
-    if let Some((station, left)) = best(&|a| a.can_swap()) {
-        return near(left).then_some(SafeChoice::Swap {
-            station,
-            predicted_soc: left,
-        });
-    }
-    if let Some((station, left)) = best(&|a| a.pad_free) {
-        return near(left).then_some(SafeChoice::WaitForPack {
-            station,
-            predicted_soc: left,
-        });
-    }
+    let swap = best(&|a| a.packs > 0).map(|(station, left)| SafeChoice::Swap {
+        station,
+        predicted_soc: left,
+    });
+    let wait = best(&|_| true).map(|(station, left)| SafeChoice::WaitForPack {
+        station,
+        predicted_soc: left,
+    });
     let p0 = u.route.points[0];
     let (action, target) = match on_failure {
         OnFailure::Land => (SafeAction::LandInPlace, Point::new(p0.x, p0.y, u.home.z)),
         OnFailure::Rtl | OnFailure::Hold => (SafeAction::ReturnToLaunch, u.home),
     };
-    let there = Station::free(0, target, 0, 0.0);
-    let left = left_at(&there);
-    near(left).then_some(SafeChoice::Abort {
+    let abort = SafeChoice::Abort {
         action,
-        predicted_soc: left,
-    })
+        predicted_soc: left_at(&Station::free(0, target, 0, 0.0)),
+    };
+    // The first of these the UAV reaches above min SoC, once it is near;
+    // none: the least bad at once.
+    let options: Vec<SafeChoice> = [swap, wait, Some(abort)].into_iter().flatten().collect();
+    match options.iter().find(|c| c.predicted_soc() >= scn.min_soc) {
+        Some(c) => near(c.predicted_soc()).then(|| c.clone()),
+        None => options
+            .into_iter()
+            .max_by(|a, b| a.predicted_soc().total_cmp(&b.predicted_soc())),
+    }
 }
 
 #[cfg(test)]
@@ -161,8 +191,19 @@ mod tests {
         packs: 1,
     };
 
+    /// A station `f` says is busy is held for good (`free_at_s` infinite).
+    fn held(mut s: Scenario, f: &impl Fn(u8) -> PadAvailability) -> Scenario {
+        for st in &mut s.stations {
+            if !f(st.id).pad_free {
+                st.free_at_s = f64::INFINITY;
+                st.held_by = Some(9);
+            }
+        }
+        s
+    }
+
     fn choice(soc: f64, in_mission: bool, f: impl Fn(u8) -> PadAvailability) -> Option<SafeChoice> {
-        safe_choice(&scn(soc), 1, in_mission, f, OnFailure::Rtl)
+        safe_choice(&held(scn(soc), &f), 1, in_mission, f, OnFailure::Rtl)
     }
 
     fn station(c: Option<SafeChoice>) -> Option<u8> {
@@ -178,23 +219,52 @@ mod tests {
         assert_eq!(choice(0.6, true, |_| ALL), None, "far from the reserve");
         // 0.27 - 0.05 = 0.22 at station 201: within the margin.
         assert_eq!(station(choice(0.27, true, |_| ALL)), Some(201));
-        // No pack there: the other one, the best it can do.
-        assert_eq!(
-            station(choice(0.27, true, |id| if id == 201 {
-                NO_PACK
-            } else {
-                ALL
-            })),
-            Some(202)
+        // No pack there, and the other station (0.07 on arrival) is below
+        // the reserve: land on 201's free pad and wait for a charge.
+        assert!(matches!(
+            choice(0.27, true, |id| if id == 201 { NO_PACK } else { ALL }),
+            Some(SafeChoice::WaitForPack { station: 201, .. })
+        ));
+        // 201's pad held for good, 202 below the reserve (0.07), home
+        // (0.17) neither: the least bad, at once: home.
+        let c = choice(0.27, true, |id| if id == 201 { BUSY } else { ALL });
+        assert!(
+            matches!(c, Some(SafeChoice::Abort { action: SafeAction::ReturnToLaunch, .. })),
+            "{c:?}"
         );
-        // A pad held by another UAV is no option either.
+        // With more charge, 202 is reached above the reserve: it goes there
+        // once near (0.45 - 0.2 = 0.25: not yet; 0.42: 0.22, near).
+        assert_eq!(choice(0.45, true, |id| if id == 201 { BUSY } else { ALL }), None);
         assert_eq!(
-            station(choice(0.27, true, |id| if id == 201 { BUSY } else { ALL })),
+            station(choice(0.42, true, |id| if id == 201 { BUSY } else { ALL })),
             Some(202)
         );
         assert_eq!(
             safe_choice(&scn(0.27), 9, true, |_| ALL, OnFailure::Rtl),
             None
+        );
+    }
+
+    #[test]
+    fn waiting_for_a_near_pad_counts_its_wait() {
+        // 201 (150 m, 30 s) is held for another 60 s: waiting there costs
+        // 60 s (0.1), still better than 202 (600 m, 0.2).
+        let mut s = scn(0.32);
+        s.stations[0].free_at_s = 60.0;
+        s.stations[0].held_by = Some(2);
+        let busy_201 = |id| if id == 201 { BUSY } else { ALL };
+        let c = safe_choice(&s, 1, true, busy_201, OnFailure::Rtl);
+        assert!(
+            matches!(c, Some(SafeChoice::Swap { station: 201, predicted_soc }) if (predicted_soc - 0.22).abs() < 1e-6),
+            "{c:?}"
+        );
+        // Held for 200 s: 201 would be -0.01, 202 0.12; home (0.22) is the
+        // one safe option left.
+        s.stations[0].free_at_s = 200.0;
+        let c = safe_choice(&s, 1, true, busy_201, OnFailure::Rtl);
+        assert!(
+            matches!(c, Some(SafeChoice::Abort { action: SafeAction::ReturnToLaunch, .. })),
+            "{c:?}"
         );
     }
 
@@ -224,7 +294,7 @@ mod tests {
             ),
             "{c:?}"
         );
-        let land = safe_choice(&scn(0.23), 1, true, |_| BUSY, OnFailure::Land);
+        let land = safe_choice(&held(scn(0.23), &|_| BUSY), 1, true, |_| BUSY, OnFailure::Land);
         assert!(
             matches!(
                 land,

@@ -139,7 +139,9 @@ impl Bridge {
     /// ```
     /// use bridge::core::{Bridge, BridgeOptions, Publication};
     /// use bridge::protocol::Peer;
-    /// let d = droneport_model::survey::deployment();
+    /// use droneport_model::deployment::Deployment;
+    /// let scn = droneport_model::survey::builtin_survey().unwrap();
+    /// let d = Deployment::for_scenario(&scn, 14540, 14600).unwrap();
     /// let opts = BridgeOptions {
     ///     local: Peer { system_id: 190, component_id: 191 },
     ///     charged_pct: 95,

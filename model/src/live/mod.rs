@@ -29,6 +29,32 @@ use crate::{Arrival, Point, Scenario, Speeds, Uav, VerticalRates, simulate};
 /// above the truth, at the cost of one percent of reserve).
 pub const SOC_REPORT_STEP: f64 = 0.01;
 
+/// Flight PX4 spends on a station approach that the planning model does
+/// not count: the jerk-limited stop over the pad (about 4 s from 5 m/s),
+/// the hover before NAV_LAND engages, the slower landing below
+/// MPC_LAND_ALT2. The live plans keep this much flight in hand at every
+/// station arrival: their reserve is min_soc plus this over the shortest
+/// battery of the fleet (the seeded campaign found arrivals up to 2 %
+/// below a reserve planned to the last second, `tests/tests/campaign.rs`).
+pub const APPROACH_ALLOWANCE_S: f64 = 12.0;
+
+/// The reserve the live plans keep: `min_soc` plus
+/// [`APPROACH_ALLOWANCE_S`] of the fleet's shortest battery.
+pub fn live_reserve(d: &Deployment) -> f64 {
+    let shortest = d
+        .vehicles
+        .iter()
+        .map(|v| v.max_flight_time_s)
+        .filter(|t| t.is_finite() && *t > 0.0)
+        .fold(f64::INFINITY, f64::min);
+    let extra = if shortest.is_finite() {
+        APPROACH_ALLOWANCE_S / shortest
+    } else {
+        0.0
+    };
+    d.planner.min_soc + extra
+}
+
 /// How a vehicle is flown in the model: its own PX4 parameters where it
 /// reported them (`VehicleState`), the deployment's values otherwise.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -429,7 +455,7 @@ impl WorldModel {
         let scn = Scenario {
             name: d.name.clone(),
             origin: Some(d.origin),
-            min_soc: d.planner.min_soc,
+            min_soc: live_reserve(d),
             safety_margin_s: d.planner.safety_margin_s,
             max_leg_to_station_s: d.planner.max_leg_to_station_s,
             uavs,

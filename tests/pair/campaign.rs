@@ -1,0 +1,122 @@
+//! Seeded randomized fault campaigns on the [`Pair`](super::Pair): each
+//! seed draws a small survey fleet, its stations' packs, a drain and swap
+//! time fault of the hardware, and faults of the software (planner and
+//! bridge killed and restarted, telemetry links lost) at random moments.
+//! A seed replays exactly: the whole run is a function of it.
+
+use droneport_model::survey::{SurveyParams, survey_scenario};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use simulator::{Faults, WorldConfig};
+
+use super::{Fault, Outcome, Pair};
+
+/// One seed's draw.
+#[derive(Debug, Clone)]
+pub struct Case {
+    pub seed: u64,
+    pub params: SurveyParams,
+    pub world_faults: Faults,
+    pub charge_time_s: f64,
+    pub faults: Vec<Fault>,
+    pub with_planner: bool,
+}
+
+/// The case of `seed`: the first draw of its generator whose fleet the
+/// offline planner can plan (the go / no-go an operator gets from
+/// `planner demo`: a fleet with no plan is not flown).
+pub fn case(seed: u64) -> Case {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    loop {
+        let c = draw(seed, &mut rng);
+        let Ok(scn) = survey_scenario(&c.params) else {
+            continue;
+        };
+        let sol = planner::search::Planner::new(planner::search::Limits::default()).solve(&scn);
+        if matches!(sol.status, shared_types::PlanStatus::Optimal | shared_types::PlanStatus::Feasible) {
+            return c;
+        }
+    }
+}
+
+fn draw(seed: u64, rng: &mut ChaCha8Rng) -> Case {
+    let uavs = rng.random_range(1..=3usize);
+    let stations = rng.random_range(1..=2usize);
+    let params = SurveyParams {
+        name: format!("campaign-{seed}"),
+        uavs,
+        stations,
+        width_m: rng.random_range(120.0..220.0),
+        height_m: rng.random_range(60.0..120.0),
+        spacing_m: 20.0,
+        altitude_m: 30.0,
+        max_flight_time_s: rng.random_range(200.0..320.0),
+        // Too few packs now and then: someone waits for a charge.
+        batteries: rng.random_range(1..=3u32),
+        swap_time_s: 30.0,
+        safety_margin_s: 10.0,
+        ..SurveyParams::default()
+    };
+    let mut world_faults = Faults::default();
+    if rng.random_bool(0.3) {
+        // One UAV's pack drains up to 30 % faster than configured.
+        world_faults.drain_factor = vec![(1, rng.random_range(1.0..1.3))];
+    }
+    if rng.random_bool(0.2) {
+        world_faults.swap_time_factor = rng.random_range(1.0..3.0);
+    }
+    let mut faults = Vec::new();
+    let horizon = 600.0;
+    for _ in 0..rng.random_range(0..=3) {
+        let at_s = rng.random_range(5.0..horizon);
+        faults.push(match rng.random_range(0..3) {
+            0 => Fault::KillPlanner {
+                at_s,
+                down_s: rng.random_range(1.0..120.0),
+            },
+            1 => Fault::KillBridge {
+                at_s,
+                down_s: rng.random_range(0.5..8.0),
+            },
+            _ => Fault::LinkLoss {
+                uav: rng.random_range(1..=uavs as u8),
+                at_s,
+                for_s: rng.random_range(0.5..4.0),
+            },
+        });
+    }
+    Case {
+        seed,
+        params,
+        world_faults,
+        charge_time_s: 240.0,
+        faults,
+        with_planner: rng.random_bool(0.9),
+    }
+}
+
+/// Runs `seed`'s case to its end.
+pub fn run(seed: u64) -> (Case, Outcome) {
+    let (c, mut pair) = pair_of(seed);
+    let out = pair.run(LIMIT_S);
+    (c, out)
+}
+
+/// Simulated time a case may take.
+pub const LIMIT_S: f64 = 4000.0;
+
+/// `seed`'s case, set up at time 0.
+pub fn pair_of(seed: u64) -> (Case, Pair) {
+    let c = case(seed);
+    let scn = survey_scenario(&c.params).expect("a valid survey");
+    let config = WorldConfig {
+        charge_time_s: c.charge_time_s,
+        faults: c.world_faults.clone(),
+        ..WorldConfig::default()
+    };
+    let mut pair = Pair::new(&scn, config).with_faults(c.faults.clone());
+    if !c.with_planner {
+        pair = pair.without_planner();
+    }
+    (c, pair)
+}
