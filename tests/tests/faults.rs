@@ -53,7 +53,10 @@ fn no_fault_repeated_runs_share_no_pad() {
             .count();
         let r = rig.finish();
         assert!(plans > 0, "{}: no plan at all", r.name);
-        r.assert_safe(&format!("first plan at {}, {swaps} swaps done", secs(first)));
+        r.assert_safe(&format!(
+            "first plan at {}, {swaps} swaps done",
+            secs(first)
+        ));
         assert!(
             r.ends.iter().all(|(_, e)| *e == fault_rig::End::Completed),
             "{}: {:?}",
@@ -91,7 +94,10 @@ fn planner_killed_and_restarted() {
         secs(new_plan),
         secs(guard)
     ));
-    assert!(new_plan.is_some(), "the restarted planner published no plan");
+    assert!(
+        new_plan.is_some(),
+        "the restarted planner published no plan"
+    );
 }
 
 /// 3. No planner at all: the bridge's guard alone sends each UAV to a
@@ -139,7 +145,9 @@ fn bridge_killed_in(phase: SwapPhase) {
     rig.run_to_end();
     let resumed = rig
         .mon
-        .first_status_after(killed, Some(uav), |w: &SeenStatus| w.bridge_start == restarts)
+        .first_status_after(killed, Some(uav), |w: &SeenStatus| {
+            w.bridge_start == restarts
+        })
         .map(|w| (w.t_s - killed, w.status.phase()));
     let r = rig.finish();
     r.assert_safe(&format!(
@@ -177,9 +185,16 @@ fn stations_with_too_few_batteries() {
     let mut setup = Setup::survey("too few batteries");
     setup.fleet = survey_params(|p| p.uavs = 3);
     if sim_has("--batteries") {
-        setup.sim_args = ["--batteries", "201=1", "--batteries", "202=1", "--batteries", "203=1"]
-            .map(String::from)
-            .to_vec();
+        setup.sim_args = [
+            "--batteries",
+            "201=1",
+            "--batteries",
+            "202=1",
+            "--batteries",
+            "203=1",
+        ]
+        .map(String::from)
+        .to_vec();
     } else {
         // What the deployment says and the simulator has: one each.
         setup.fleet.batteries = 1;
@@ -228,7 +243,11 @@ fn station_with_no_battery() {
     let first_plan = rig.mon.plans.first().map(|p| p.t_s);
     let r = rig.finish();
     r.assert_safe(&format!("first plan at {}", secs(first_plan)));
-    assert_eq!(seen, Some(0), "station {empty} not published with 0 charged");
+    assert_eq!(
+        seen,
+        Some(0),
+        "station {empty} not published with 0 charged"
+    );
 }
 
 /// 6. UAV 1 drains 30 % faster than its deployment says: the live planner
@@ -245,22 +264,43 @@ fn one_uav_draining_faster() {
     }
     let mut rig = Rig::start(setup);
     rig.run_to_end();
-    let took_off = rig
-        .mon
-        .uavs
-        .get(&1)
-        .and_then(|u| u.first_seen_s)
-        .unwrap_or(0.0);
-    let r = rig.finish();
-    // The first replan for what was learned, from the planner's log.
-    let learned = r
-        .planner_log
+    let took_off = rig.mon.uavs.get(&1).and_then(|u| u.armed_s);
+    // The first plan the planner published for what it learned of UAV 1
+    // (its log: "plan published plan_id=N epoch=E reason=Learned(1)").
+    let learned: Vec<(u64, u64)> = rig
+        .planner
+        .log()
         .lines()
-        .filter(|l| l.contains("Learned"))
-        .count();
+        .filter(|l| l.contains("plan published") && l.contains("reason=Learned(1)"))
+        .filter_map(|l| Some((field(l, "plan_id=")?, field(l, "epoch=")?)))
+        .collect();
+    let replanned = learned.first().and_then(|(id, epoch)| {
+        let p = rig
+            .mon
+            .plans
+            .iter()
+            .find(|p| p.plan_id == *id && p.epoch == *epoch)?;
+        Some(p.t_s - took_off?)
+    });
+    let r = rig.finish();
     r.assert_safe(&format!(
-        "{learned} replans on learned drain/progress (UAV 1 seen at {took_off:.0} s)"
+        "take-off to the first plan on UAV 1's learned drain {} ({} such plans)",
+        secs(replanned),
+        learned.len()
     ));
+    assert!(
+        replanned.is_some(),
+        "the planner never replanned on UAV 1's drain"
+    );
+}
+
+/// The number after `key` in a log line.
+fn field(line: &str, key: &str) -> Option<u64> {
+    let rest = &line[line.find(key)? + key.len()..];
+    rest.split(|c: char| !c.is_ascii_digit())
+        .next()?
+        .parse()
+        .ok()
 }
 
 /// 7. UAV 4 joins 300 s into the run (its telemetry appears then): the
@@ -280,18 +320,23 @@ fn uav_joining_mid_flight() {
     rig.run_to_end();
     let joined = rig.mon.uavs.get(&4).and_then(|u| u.first_seen_s);
     // The first plan based on a state that has UAV 4 in it.
-    let covered = joined.zip(rig.mon.uavs[&4].first_version).and_then(|(t, v)| {
-        rig.mon
-            .first_plan_after(t, |p| p.based_on >= v)
-            .map(|p| p.t_s - t)
-    });
+    let covered = joined
+        .zip(rig.mon.uavs[&4].first_version)
+        .and_then(|(t, v)| {
+            rig.mon
+                .first_plan_after(t, |p| p.based_on >= v)
+                .map(|p| p.t_s - t)
+        });
     let r = rig.finish();
     r.assert_safe(&format!(
         "UAV 4 seen at {}, first plan based on its state {} later",
         secs(joined),
         secs(covered)
     ));
-    assert!(joined.is_some_and(|t| t >= 250.0), "UAV 4 seen at {joined:?}");
+    assert!(
+        joined.is_some_and(|t| t >= 250.0),
+        "UAV 4 seen at {joined:?}"
+    );
 }
 
 /// 8. Every swap takes three times the station's `swap_time_s`: the
@@ -320,5 +365,9 @@ fn swap_taking_three_times_as_long() {
         .map(|w| w.t_s + nominal);
     let replan = overran.and_then(|t| rig.mon.first_plan_after(t, |_| true).map(|p| p.t_s - t));
     let r = rig.finish();
-    r.assert_safe(&format!("swap overran at {}, first plan {} later", secs(overran), secs(replan)));
+    r.assert_safe(&format!(
+        "swap overran at {}, first plan {} later",
+        secs(overran),
+        secs(replan)
+    ));
 }

@@ -135,7 +135,11 @@ impl Rig {
         let dir = tempfile::tempdir().unwrap();
         let g = survey(&s.fleet).unwrap_or_else(|e| panic!("{}: survey: {e}", s.name));
         for (name, items) in &g.missions {
-            std::fs::write(dir.path().join(name), planner::mission::wpl::write_wpl(items)).unwrap();
+            std::fs::write(
+                dir.path().join(name),
+                planner::mission::wpl::write_wpl(items),
+            )
+            .unwrap();
         }
         let nominal = dir.path().join("nominal.toml");
         std::fs::write(&nominal, planner::scenario::to_toml(&g.scenario)).unwrap();
@@ -189,7 +193,11 @@ impl Rig {
         ];
         let mut bridge_args = vec!["--config".into(), str_of(&config)];
         bridge_args.extend(iox.iter().cloned());
-        bridge_args.extend(["--start-missions".into(), "--time-scale".into(), speed.clone()]);
+        bridge_args.extend([
+            "--start-missions".into(),
+            "--time-scale".into(),
+            speed.clone(),
+        ]);
         let mut planner_args = vec!["run".into(), "--config".into(), str_of(&config)];
         planner_args.extend(iox.iter().cloned());
         planner_args.extend(["--time-scale".into(), speed]);
@@ -219,10 +227,16 @@ impl Rig {
             .unwrap();
         let n = &rig.names;
         rig.subs = Some(Subs {
-            vehicles: subscriber(&vehicle_state_service(&node, n).unwrap(), &VEHICLE_STATE_QOS)
-                .unwrap(),
-            stations: subscriber(&station_state_service(&node, n).unwrap(), &STATION_STATE_QOS)
-                .unwrap(),
+            vehicles: subscriber(
+                &vehicle_state_service(&node, n).unwrap(),
+                &VEHICLE_STATE_QOS,
+            )
+            .unwrap(),
+            stations: subscriber(
+                &station_state_service(&node, n).unwrap(),
+                &STATION_STATE_QOS,
+            )
+            .unwrap(),
             swaps: subscriber(&swap_status_service(&node, n).unwrap(), &SWAP_STATUS_QOS).unwrap(),
             plans: subscriber(&plan_service(&node, n).unwrap(), &PLAN_QOS).unwrap(),
         });
@@ -367,7 +381,12 @@ impl Rig {
         if !left.is_empty() {
             problems.push(format!("left in /dev/shm or the iox root: {left:?}"));
         }
-        let ends = self.mon.uavs.keys().map(|id| (*id, self.mon.end_of(*id))).collect();
+        let ends = self
+            .mon
+            .uavs
+            .keys()
+            .map(|id| (*id, self.mon.end_of(*id)))
+            .collect();
         let logs = format!(
             "--- bridge.log (tail)\n{}\n--- planner.log (tail)\n{}\n--- sim.log (tail)\n{}",
             tail(&self.bridge.log(), 60),
@@ -382,7 +401,6 @@ impl Rig {
             ends,
             violations: self.mon.violation_lines(),
             problems,
-            planner_log: self.planner.log(),
             logs,
             keep: self.dir.keep(),
         }
@@ -418,7 +436,6 @@ pub struct Report {
     pub ends: Vec<(u8, End)>,
     pub violations: Vec<String>,
     pub problems: Vec<String>,
-    pub planner_log: String,
     logs: String,
     /// The run directory (logs, scenarios, deployment), removed when the
     /// run passes.

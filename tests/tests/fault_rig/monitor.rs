@@ -19,6 +19,7 @@ pub const SOC_STEP: f64 = 0.01;
 pub struct SeenPlan {
     pub t_s: f64,
     pub epoch: u64,
+    pub plan_id: u64,
     pub based_on: u64,
     pub status: shared_types::PlanStatus,
 }
@@ -45,6 +46,8 @@ pub struct UavSeen {
     /// The latest non-empty reason on swap_status.
     pub reason: Option<String>,
     pub first_seen_s: Option<f64>,
+    /// When it was first seen armed.
+    pub armed_s: Option<f64>,
     /// The state version of its first sample.
     pub first_version: Option<u64>,
 }
@@ -52,9 +55,9 @@ pub struct UavSeen {
 impl UavSeen {
     /// Whether it is on the ground, disarmed, on station `st`'s pad.
     fn on_pad(&self, st: &planner::model::Station) -> bool {
-        self.last.as_ref().is_some_and(|v| {
-            v.landed_state == ON_GROUND && dist_xy(v, st) <= PAD_RADIUS_M
-        })
+        self.last
+            .as_ref()
+            .is_some_and(|v| v.landed_state == ON_GROUND && dist_xy(v, st) <= PAD_RADIUS_M)
     }
 
     /// The swap phase it holds a pad in, with the station: ToStation to
@@ -75,7 +78,10 @@ fn dist_xy(v: &VehicleState, st: &planner::model::Station) -> f64 {
 pub enum End {
     Completed,
     /// Landed and disarmed on the station's pad, with this reason on swap_status.
-    WaitsOnPad { station: u8, reason: String },
+    WaitsOnPad {
+        station: u8,
+        reason: String,
+    },
     /// Anything else, described.
     Unsafe(String),
 }
@@ -97,7 +103,11 @@ pub struct Monitor {
 impl Monitor {
     /// A monitor of the fleet of `scn` (the deployment's scenario).
     pub fn new(scn: Scenario) -> Self {
-        let uavs = scn.uavs.iter().map(|u| (u.id, UavSeen::default())).collect();
+        let uavs = scn
+            .uavs
+            .iter()
+            .map(|u| (u.id, UavSeen::default()))
+            .collect();
         Monitor {
             min_soc: scn.min_soc,
             scn,
@@ -128,7 +138,10 @@ impl Monitor {
             .collect();
         for (id, u) in &self.uavs {
             if let Some(q) = u.min_soc.filter(|q| *q < self.min_soc - SOC_STEP - 1e-4) {
-                out.push(format!("UAV {id}: lowest SoC {q:.2} (min {})", self.min_soc));
+                out.push(format!(
+                    "UAV {id}: lowest SoC {q:.2} (min {})",
+                    self.min_soc
+                ));
             }
         }
         out
@@ -142,6 +155,9 @@ impl Monitor {
         };
         u.first_seen_s.get_or_insert(t_s);
         u.first_version.get_or_insert(s.state_version);
+        if s.is_armed() {
+            u.armed_s.get_or_insert(t_s);
+        }
         let mut low = None::<f64>;
         if s.is_armed()
             && let Some(q) = s.soc()
@@ -157,9 +173,7 @@ impl Monitor {
             u.reached_last = true;
         }
         let on_ground = !s.is_armed() && s.landed_state <= ON_GROUND;
-        let loiter_at_end = s.is_armed()
-            && at_last
-            && droneport_mav_mode_is_loiter(s.custom_mode);
+        let loiter_at_end = s.is_armed() && at_last && droneport_mav_mode_is_loiter(s.custom_mode);
         if u.reached_last && (on_ground || loiter_at_end) {
             u.completed = true;
         }
@@ -167,7 +181,10 @@ impl Monitor {
         if low.is_some() {
             self.violation(
                 t_s,
-                format!("UAV {} below min SoC {min_soc} by more than one step", s.sysid),
+                format!(
+                    "UAV {} below min SoC {min_soc} by more than one step",
+                    s.sysid
+                ),
             );
         }
         self.check_pads(t_s);
@@ -201,6 +218,7 @@ impl Monitor {
         self.plans.push(SeenPlan {
             t_s,
             epoch: p.planner_epoch,
+            plan_id: p.plan_id,
             based_on: p.based_on_state_version,
             status: p.status,
         });
@@ -220,7 +238,10 @@ impl Monitor {
                 .map(|(id, _)| *id)
                 .collect();
             if on.len() > 1 {
-                found.push(format!("UAVs {on:?} on the ground on the pad of station {}", st.id));
+                found.push(format!(
+                    "UAVs {on:?} on the ground on the pad of station {}",
+                    st.id
+                ));
             }
             let booked: Vec<(u8, SwapPhase)> = self
                 .uavs
@@ -233,7 +254,10 @@ impl Monitor {
                 })
                 .collect();
             if booked.len() > 1 {
-                found.push(format!("swaps {booked:?} hold the pad of station {} at once", st.id));
+                found.push(format!(
+                    "swaps {booked:?} hold the pad of station {} at once",
+                    st.id
+                ));
             }
             if let Some(ss) = self.stations.get(&st.id)
                 && ss.busy != 0
@@ -276,7 +300,9 @@ impl Monitor {
                 v.mission_count,
                 v.soc,
                 pad.map(|s| s.id),
-                u.swap.as_ref().map(|w| (w.status.station, w.status.phase())),
+                u.swap
+                    .as_ref()
+                    .map(|w| (w.status.station, w.status.phase())),
                 u.reason
             )),
         }
@@ -284,7 +310,9 @@ impl Monitor {
 
     /// Whether every UAV has ended safely (completed or waiting on a pad).
     pub fn all_settled(&self) -> bool {
-        self.uavs.keys().all(|id| !matches!(self.end_of(*id), End::Unsafe(_)))
+        self.uavs
+            .keys()
+            .all(|id| !matches!(self.end_of(*id), End::Unsafe(_)))
     }
 
     /// Whether every UAV has flown and is now disarmed on the ground
@@ -329,7 +357,9 @@ impl Monitor {
             .iter()
             .filter(|w| {
                 w.status.plan_id == bridge_guard_plan_id()
-                    && w.status.safe_action().is_some_and(|a| a != SafeAction::None)
+                    && w.status
+                        .safe_action()
+                        .is_some_and(|a| a != SafeAction::None)
             })
             .collect()
     }

@@ -142,7 +142,8 @@ pub fn free_ports(slot: u32, n_uav: usize, n_station: usize) -> (u16, u16) {
     let mut k = (std::process::id() * 31 + slot * 7) % 1000;
     for _ in 0..50 {
         let base = 30000 + k * STRIDE;
-        let free = (0..span).all(|i| std::net::UdpSocket::bind(("127.0.0.1", (base + i) as u16)).is_ok());
+        let free =
+            (0..span).all(|i| std::net::UdpSocket::bind(("127.0.0.1", (base + i) as u16)).is_ok());
         if free {
             return (base as u16, (base + n_uav as u32) as u16);
         }
