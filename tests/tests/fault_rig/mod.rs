@@ -71,13 +71,16 @@ pub fn survey_params(edit: impl FnOnce(&mut SurveyParams)) -> SurveyParams {
     p
 }
 
+/// A change to the scenario the simulator flies (the fault).
+pub type SimEdit = Box<dyn Fn(&mut ScenarioFile)>;
+
 /// How a fault run is set up.
 pub struct Setup {
     pub name: String,
     /// The fleet as the deployment (bridge, planner) knows it.
     pub fleet: SurveyParams,
     /// What the simulator flies instead (the same when `None`).
-    pub sim_edit: Option<Box<dyn Fn(&mut ScenarioFile)>>,
+    pub sim_edit: Option<SimEdit>,
     /// Options for the simulator (fault injection).
     pub sim_args: Vec<String>,
     /// Start the live planner.
