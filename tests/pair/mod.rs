@@ -65,8 +65,10 @@ impl Fault {
 pub struct Invariants {
     /// Lowest true SoC per UAV.
     pub lowest_soc: BTreeMap<u8, f64>,
-    /// The first violation: (simulated second, what).
-    pub violation: Option<(f64, String)>,
+    /// The first SoC below the reserve: (simulated second, what).
+    pub soc_violation: Option<(f64, String)>,
+    /// The first pad held or stood on by two UAVs: (simulated second, what).
+    pub pad_violation: Option<(f64, String)>,
     /// Swaps the stations performed.
     pub swaps: u32,
     /// Decisions the bridge published with a reason (safe actions).
@@ -91,7 +93,9 @@ pub struct Outcome {
 impl Outcome {
     /// Every invariant held and every UAV finished or waits safely.
     pub fn safe(&self) -> bool {
-        self.invariants.violation.is_none() && self.unfinished.is_empty()
+        self.invariants.soc_violation.is_none()
+            && self.invariants.pad_violation.is_none()
+            && self.unfinished.is_empty()
     }
 }
 
@@ -416,8 +420,8 @@ impl Pair {
         for v in &self.world.vehicles {
             let low = inv.lowest_soc.entry(v.sysid).or_insert(f64::INFINITY);
             *low = low.min(v.soc);
-            if v.soc < self.min_soc - SOC_TOLERANCE - 1e-9 && inv.violation.is_none() {
-                inv.violation = Some((
+            if v.soc < self.min_soc - SOC_TOLERANCE - 1e-9 && inv.soc_violation.is_none() {
+                inv.soc_violation = Some((
                     now_s,
                     format!(
                         "UAV {} at SoC {:.4}, below min {:.2} (landed {:?}, armed {})",
@@ -438,8 +442,8 @@ impl Pair {
                 })
                 .map(|v| v.sysid)
                 .collect();
-            if on.len() > 1 && inv.violation.is_none() {
-                inv.violation = Some((
+            if on.len() > 1 && inv.pad_violation.is_none() {
+                inv.pad_violation = Some((
                     now_s,
                     format!("UAVs {on:?} on the pad of station {} at once", st.sysid),
                 ));
@@ -461,8 +465,8 @@ impl Pair {
                     })
                     .map(|v| v.sysid)
                     .collect();
-                if expecting.len() > 1 && inv.violation.is_none() {
-                    inv.violation = Some((
+                if expecting.len() > 1 && inv.pad_violation.is_none() {
+                    inv.pad_violation = Some((
                         now_s,
                         format!(
                             "UAVs {expecting:?} hold the pad of station {} at once",
