@@ -726,7 +726,22 @@ impl SwapExecutor {
         }
         self.on_view(now, view, out);
         if !self.phase.is_final() && self.deadline.is_some_and(|d| now >= d) {
-            self.fail(now, format!("timed out in {:?}", self.phase), view, out);
+            if self.phase == SwapPhase::Swapping
+                && view.landed_state == LANDED_ON_GROUND
+                && !view.armed
+            {
+                // Disarmed on the pad the UAV uses nothing and is safe: a
+                // slow station is waited for (the pad stays held), never
+                // abandoned with the pack half exchanged.
+                warn!(
+                    uav = self.order.uav,
+                    station = self.order.station,
+                    "swap overdue: still waiting on the pad for the station"
+                );
+                self.deadline = None;
+            } else {
+                self.fail(now, format!("timed out in {:?}", self.phase), view, out);
+            }
         }
         self.report(was_final)
     }

@@ -39,3 +39,49 @@ fn invalid_deployment_is_refused_with_every_problem() {
     }
     assert!(!err.contains("link open"), "a link was opened:\n{err}");
 }
+
+/// A state file it cannot read stops the bridge before any link opens,
+/// naming the file and the position; `--discard-state` starts afresh.
+#[test]
+fn unreadable_state_file_is_refused_unless_discarded() {
+    let committed =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/deployment.toml");
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("site.toml");
+    // Ports of its own: the --discard-state run opens its links.
+    let text = std::fs::read_to_string(committed).unwrap();
+    std::fs::write(&path, text.replace("127.0.0.1:14", "127.0.0.1:37")).unwrap();
+    let state = dir.path().join("bridge-state");
+    std::fs::create_dir_all(&state).unwrap();
+    std::fs::write(
+        state.join("bridge-state.json"),
+        "{\"format_version\": 1,\n  oops",
+    )
+    .unwrap();
+    let run = |extra: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_bridge"))
+            .arg("--config")
+            .arg(&path)
+            .arg("--iox-root")
+            .arg(dir.path().join("iox"))
+            .args(["--iox-prefix", "bridgestate", "--duration-s", "0.3"])
+            .args(extra)
+            .env("RUST_LOG", "info")
+            .env("RUST_BACKTRACE", "0")
+            .output()
+            .expect("run the bridge")
+    };
+    let out = run(&[]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "it started:\n{err}");
+    assert!(
+        err.contains("bridge-state.json:2:3: corrupt bridge state"),
+        "{err}"
+    );
+    assert!(err.contains("--discard-state"), "{err}");
+    assert!(!err.contains("link open"), "a link was opened:\n{err}");
+    let out = run(&["--discard-state"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("previous execution state is ignored"), "{err}");
+}

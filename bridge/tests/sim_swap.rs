@@ -226,7 +226,13 @@ fn run(power_cycle: bool, port_offset: u16, with_plan: bool) {
             bridge.assert_running();
             while let Some(w) = receive_state(&swap_sub).unwrap() {
                 let plan_id = if with_plan { 1 } else { GUARD_PLAN_ID };
-                assert_eq!((w.uav, w.station, w.plan_id), (1, 201, plan_id), "{w:?} {}\n{}", w.reason(), log());
+                assert_eq!(
+                    (w.uav, w.station, w.plan_id),
+                    (1, 201, plan_id),
+                    "{w:?} {}\n{}",
+                    w.reason(),
+                    log()
+                );
                 let p = w.phase().expect("a known phase");
                 if seen.phases.last() != Some(&p) {
                     seen.phases.push(p);

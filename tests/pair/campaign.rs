@@ -33,7 +33,10 @@ pub fn case(seed: u64) -> Case {
             continue;
         };
         let sol = planner::search::Planner::new(planner::search::Limits::default()).solve(&scn);
-        if matches!(sol.status, shared_types::PlanStatus::Optimal | shared_types::PlanStatus::Feasible) {
+        if matches!(
+            sol.status,
+            shared_types::PlanStatus::Optimal | shared_types::PlanStatus::Feasible
+        ) {
             return c;
         }
     }

@@ -142,8 +142,7 @@ impl Pair {
     /// `scn`'s fleet in the simulator (with `config`), a bridge with
     /// `--start-missions` and a live planner, all at time 0.
     pub fn new(scn: &Scenario, config: WorldConfig) -> Pair {
-        let deployment =
-            Deployment::for_scenario(scn, 14540, 14600).expect("a geodetic scenario");
+        let deployment = Deployment::for_scenario(scn, 14540, 14600).expect("a geodetic scenario");
         let world = World::from_scenario(scn, config);
         let opts = BridgeOptions {
             local: Peer {
@@ -245,7 +244,7 @@ impl Pair {
 
     /// A world message as the bridge receives it: encoded by its sender,
     /// framed and decoded by the bridge's link layer.
-    fn to_bridge(&mut self, node: Node, msg: &MavMessage) {
+    fn deliver_to_bridge(&mut self, node: Node, msg: &MavMessage) {
         let (sysid, compid) = self.world.ids(node);
         if !self.link_up(sysid) {
             return;
@@ -262,7 +261,7 @@ impl Pair {
     }
 
     /// A bridge message as the world receives it, and its replies.
-    fn to_world(&mut self, target: Node, msg: &MavMessage) {
+    fn deliver_to_world(&mut self, target: Node, msg: &MavMessage) {
         let (sysid, _) = self.world.ids(target);
         if !self.link_up(sysid) {
             return;
@@ -270,9 +269,9 @@ impl Pair {
         let (own, comp) = (self.opts.local.system_id, self.opts.local.component_id);
         let bytes = droneport_mav::encode(own, comp, 0, msg);
         for (h, m) in simulator::mav::decode_all(&bytes) {
-            let from = (h.system_id as u8, h.component_id as u8);
+            let from = (h.system_id as u8, h.component_id);
             for reply in self.world.handle(target, &m, from) {
-                self.to_bridge(target, &reply);
+                self.deliver_to_bridge(target, &reply);
             }
         }
     }
@@ -283,7 +282,7 @@ impl Pair {
         let now_s = self.now_ms as f64 / 1000.0;
         self.inject(now_s);
         for (node, msg) in self.world.step(DT_S) {
-            self.to_bridge(node, &msg);
+            self.deliver_to_bridge(node, &msg);
         }
         if let Some(b) = self.bridge.as_mut()
             && self.now_ms >= b.poll_timeout()
@@ -303,7 +302,7 @@ impl Pair {
                 match t {
                     Transmit::To { system, msg } => {
                         if let Some(n) = self.node_of(system) {
-                            self.to_world(n, &msg);
+                            self.deliver_to_world(n, &msg);
                         }
                     }
                     Transmit::Broadcast(msg) => {
@@ -312,7 +311,7 @@ impl Pair {
                             .chain((0..self.world.stations.len()).map(Node::Station))
                             .collect();
                         for n in nodes {
-                            self.to_world(n, &msg);
+                            self.deliver_to_world(n, &msg);
                         }
                     }
                 }
@@ -437,8 +436,7 @@ impl Pair {
                 .iter()
                 .filter(|v| {
                     v.landed == Landed::OnGround
-                        && (v.pos.x - st.position.x).hypot(v.pos.y - st.position.y)
-                            <= PAD_RADIUS_M
+                        && (v.pos.x - st.position.x).hypot(v.pos.y - st.position.y) <= PAD_RADIUS_M
                 })
                 .map(|v| v.sysid)
                 .collect();

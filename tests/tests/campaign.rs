@@ -92,12 +92,20 @@ fn campaign_keeps_every_uav_above_min_soc() {
         .filter(|(_, _, out)| !out.safe())
         .map(|(seed, c, out)| describe(*seed, c, out))
         .collect();
-    assert!(failures.is_empty(), "{} seeds:\n{}", failures.len(), failures.join("\n"));
+    assert!(
+        failures.is_empty(),
+        "{} seeds:\n{}",
+        failures.len(),
+        failures.join("\n")
+    );
 }
 
 #[test]
 fn replay() {
-    let Some(seed) = std::env::var("CAMPAIGN_SEED").ok().and_then(|s| s.parse().ok()) else {
+    let Some(seed) = std::env::var("CAMPAIGN_SEED")
+        .ok()
+        .and_then(|s| s.parse().ok())
+    else {
         return; // only on demand
     };
     // RUST_LOG=info shows every decision of the bridge and the planner.
@@ -140,7 +148,10 @@ fn a_seed_replays_exactly() {
     assert_eq!(a.t_s, b.t_s);
     assert_eq!(a.invariants.lowest_soc, b.invariants.lowest_soc);
     assert_eq!(a.invariants.decisions, b.invariants.decisions);
-    assert_eq!((a.done, a.waiting, a.unfinished), (b.done, b.waiting, b.unfinished));
+    assert_eq!(
+        (a.done, a.waiting, a.unfinished),
+        (b.done, b.waiting, b.unfinished)
+    );
 }
 
 /// The bridge killed the moment UAV 1 enters `phase`, back 3 s later
@@ -165,7 +176,10 @@ fn bridge_killed_in(phase: shared_types::ipc::SwapPhase) -> Outcome {
         .iter()
         .filter(|(t, uav, _)| *uav == 1 && *t > at_s)
         .count();
-    eprintln!("{phase:?}: lowest SoC {:?}, {resumed} decisions of UAV 1 after", out.invariants.lowest_soc);
+    eprintln!(
+        "{phase:?}: lowest SoC {:?}, {resumed} decisions of UAV 1 after",
+        out.invariants.lowest_soc
+    );
     out
 }
 

@@ -229,6 +229,45 @@ fn main() -> Result<()> {
         execute: !args.no_execute,
     };
 
+    // The execution state of a previous run, before any link opens.
+    let state_dir = deployment.bridge.state_dir_in(&args.config);
+    let (state_file, record) = match bridge::persist::StateFile::open(&state_dir) {
+        Ok((f, r)) if args.discard_state => {
+            if r.is_some() {
+                tracing::warn!(
+                    path = %f.path().display(),
+                    "--discard-state: the previous execution state is ignored"
+                );
+            }
+            (f, None)
+        }
+        Ok(x) => x,
+        Err(e) if args.discard_state => {
+            // Kept beside for whoever looks into it, never read again.
+            let path = state_dir.join(bridge::persist::FILE_NAME);
+            let aside = state_dir.join(format!("{}.discarded", bridge::persist::FILE_NAME));
+            tracing::warn!(path = %path.display(), aside = %aside.display(), "--discard-state: {e}");
+            std::fs::rename(&path, &aside)
+                .with_context(|| format!("{}: cannot move it aside", path.display()))?;
+            let (f, _) = bridge::persist::StateFile::open(&state_dir)?;
+            tracing::warn!(path = %f.path().display(), "--discard-state: the previous execution state is ignored");
+            (f, None)
+        }
+        Err(e) => bail!(
+            "{e}\n(the bridge commands no vehicle whose execution state it cannot read; \
+             fix or move the file, or start with --discard-state)"
+        ),
+    };
+    match &record {
+        Some(r) => tracing::warn!(
+            path = %state_file.path().display(),
+            uavs = r.uavs.len(),
+            saved_at_unix_ms = r.saved_at_unix_ms,
+            "execution state of a previous run found: each UAV is reconciled with what it \
+             reports before anything is commanded to it"
+        ),
+        None => tracing::info!(path = %state_file.path().display(), "execution state kept in"),
+    }
     // Links, and which link reaches which system.
     let mut links = Vec::new();
     let mut route: HashMap<u8, usize> = HashMap::new();
@@ -255,8 +294,9 @@ fn main() -> Result<()> {
     let vehicles = deployment.vehicles.len();
     let stations = deployment.stations.len();
     tracing::info!(heartbeat_type = ?deployment.bridge.heartbeat_type, "own heartbeat");
-    let mut core =
-        Bridge::new(deployment, opts).with_context(|| args.config.display().to_string())?;
+    let mut core = Bridge::new(deployment, opts)
+        .with_context(|| args.config.display().to_string())?
+        .with_state_file(state_file, record);
 
     let cfg = domain_config(args.iox_root.as_deref(), args.iox_prefix.as_deref())?;
     let node = NodeBuilder::new()

@@ -229,12 +229,21 @@ mod tests {
         // (0.17) neither: the least bad, at once: home.
         let c = choice(0.27, true, |id| if id == 201 { BUSY } else { ALL });
         assert!(
-            matches!(c, Some(SafeChoice::Abort { action: SafeAction::ReturnToLaunch, .. })),
+            matches!(
+                c,
+                Some(SafeChoice::Abort {
+                    action: SafeAction::ReturnToLaunch,
+                    ..
+                })
+            ),
             "{c:?}"
         );
         // With more charge, 202 is reached above the reserve: it goes there
         // once near (0.45 - 0.2 = 0.25: not yet; 0.42: 0.22, near).
-        assert_eq!(choice(0.45, true, |id| if id == 201 { BUSY } else { ALL }), None);
+        assert_eq!(
+            choice(0.45, true, |id| if id == 201 { BUSY } else { ALL }),
+            None
+        );
         assert_eq!(
             station(choice(0.42, true, |id| if id == 201 { BUSY } else { ALL })),
             Some(202)
@@ -263,7 +272,13 @@ mod tests {
         s.stations[0].free_at_s = 200.0;
         let c = safe_choice(&s, 1, true, busy_201, OnFailure::Rtl);
         assert!(
-            matches!(c, Some(SafeChoice::Abort { action: SafeAction::ReturnToLaunch, .. })),
+            matches!(
+                c,
+                Some(SafeChoice::Abort {
+                    action: SafeAction::ReturnToLaunch,
+                    ..
+                })
+            ),
             "{c:?}"
         );
     }
@@ -294,7 +309,13 @@ mod tests {
             ),
             "{c:?}"
         );
-        let land = safe_choice(&held(scn(0.23), &|_| BUSY), 1, true, |_| BUSY, OnFailure::Land);
+        let land = safe_choice(
+            &held(scn(0.23), &|_| BUSY),
+            1,
+            true,
+            |_| BUSY,
+            OnFailure::Land,
+        );
         assert!(
             matches!(
                 land,

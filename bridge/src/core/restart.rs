@@ -4,13 +4,13 @@
 
 use std::collections::BTreeMap;
 
+use crate::VehicleTracker;
 use crate::execution::{ExecContext, VehicleExec};
 use crate::persist::{
     BridgeRecord, Observed, Reconciled, StateFile, UavRecord, pad_under, reconcile,
 };
 use crate::protocol::Millis;
 use crate::swap::{SwapExecutor, VehicleView};
-use crate::VehicleTracker;
 
 use super::reservations::{books_pack, holds_pad};
 
@@ -51,7 +51,10 @@ impl Persistence {
         self.pending.retain(|id, _| {
             let keep = configured(*id);
             if !keep {
-                tracing::warn!(uav = id, "state file names a UAV not in the deployment: ignored");
+                tracing::warn!(
+                    uav = id,
+                    "state file names a UAV not in the deployment: ignored"
+                );
             }
             keep
         });
@@ -120,7 +123,10 @@ impl Persistence {
                 tracing::warn!(uav, "restart: swap not resumed: {reason}");
             }
             Reconciled::Resume { at, reason } => {
-                let swap = rec.swap.as_ref().expect("reconcile resumes a recorded swap");
+                let swap = rec
+                    .swap
+                    .as_ref()
+                    .expect("reconcile resumes a recorded swap");
                 let vc = ctx.deployment.vehicles.iter().find(|c| c.sysid == uav);
                 let view = VehicleView::new(s, v.home());
                 let resumed = vc.ok_or("vehicle not configured").and_then(|vc| {

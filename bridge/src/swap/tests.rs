@@ -353,7 +353,7 @@ fn failure_action_follows_the_config() {
 }
 
 #[test]
-fn swap_timeout_holds_on_ground() {
+fn an_overdue_swap_is_waited_for_on_the_pad() {
     let mut h = Harness::new(flying(3, 0.6));
     h.feed(reached(3));
     h.view.lat_deg = PAD[0];
@@ -363,12 +363,20 @@ fn swap_timeout_holds_on_ground() {
     h.view.armed = false;
     h.tick(100);
     assert_eq!(h.ex.phase(), SwapPhase::Swapping);
+    // Past swap_time_s + swap_extra_s: disarmed on the pad it is safe, the
+    // station is slow, not gone: no failure, the pad stays held.
     h.tick(181_000);
-    let Some(SwapOutcome::Failed { action, .. }) = &h.outcome else {
-        panic!("{:?}", h.outcome)
-    };
-    assert_eq!(*action, SafeAction::HoldOnGround);
-    assert_eq!(h.commands().last(), Some(&M::MAV_CMD_NAV_LAND), "no RTL");
+    assert_eq!(h.outcome, None);
+    assert_eq!(h.ex.phase(), SwapPhase::Swapping);
+    assert_eq!(
+        h.commands().last(),
+        Some(&M::MAV_CMD_NAV_LAND),
+        "nothing sent"
+    );
+    // The pack comes three times late: the swap goes on.
+    h.view.soc = 1.0;
+    h.tick(1000);
+    assert_eq!(h.ex.phase(), SwapPhase::CheckMission);
 }
 
 #[test]

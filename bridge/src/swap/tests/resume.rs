@@ -145,21 +145,17 @@ fn resumed_swapping_goes_on_when_the_soc_jumps() {
 }
 
 #[test]
-fn resumed_swapping_times_out_from_the_restart_on_the_ground() {
+fn resumed_swapping_waits_on_the_ground_past_its_limit() {
     let old = swapping(0.6);
     let t0 = old.now + 3000;
     let mut h = restart(&old.ex, old.view, Some(201), t0);
     let limit = 60_000 + SwapTimeouts::default().swap_extra_ms;
-    h.tick(limit - 1);
+    h.tick(limit + 2000);
+    assert_eq!(h.outcome, None, "safe on the pad: waited for");
     assert_eq!(h.ex.phase(), SwapPhase::Swapping);
-    h.tick(2000);
-    let Some(SwapOutcome::Failed { phase, action, .. }) = &h.outcome else {
-        panic!("{:?}", h.outcome)
-    };
-    assert_eq!(
-        (*phase, *action),
-        (SwapPhase::Swapping, SafeAction::HoldOnGround)
-    );
+    h.view.soc = 1.0;
+    h.tick(1000);
+    assert_eq!(h.ex.phase(), SwapPhase::CheckMission);
 }
 
 #[test]
