@@ -74,6 +74,9 @@ pub struct VehicleExec {
     pub start_refused: bool,
     /// The reserve guard looks at this vehicle again from then on.
     pub guard_at: Millis,
+    /// Holding in the air where the bridge put it (it gave up waiting for
+    /// a pad): the guard sends it on, to a station or back to its mission.
+    pub bridge_hold: bool,
     /// The bridge's own safe action in flight (RTL or land when no
     /// station is left), kept to drive its retries.
     pub safe_cmd: Option<CommandSender>,

@@ -601,6 +601,11 @@ impl Bridge {
     fn after_swap_step(&mut self, now: Millis, sysid: u8, before: Option<SwapPhase>) {
         let ex = self.execs.get_mut(&sysid).expect("configured");
         let after = ex.swap.as_ref().map(|s| s.phase());
+        if before == Some(SwapPhase::WaitPad) && after.is_none() {
+            // It gave up waiting and holds where it is, for the guard.
+            ex.bridge_hold = true;
+            ex.guard_at = now;
+        }
         if before == Some(SwapPhase::Swapping) && after != Some(SwapPhase::Swapping) {
             // Still there and past Swapping: the pack was handed over (a
             // swap that failed in Swapping has ended, its pack not taken).
@@ -727,7 +732,9 @@ impl Bridge {
                     && s.armed != 0
                     && s.landed_state == LANDED_IN_AIR
                     && !matches!(mode, Some(AutoMode::Rtl | AutoMode::Land));
-                eligible.then_some((*id, mode == Some(AutoMode::Mission)))
+                // A UAV the bridge itself put on hold is judged as if on
+                // its mission: that is where it goes when nothing is near.
+                eligible.then_some((*id, mode == Some(AutoMode::Mission) || ex.bridge_hold))
             })
             .collect();
         if candidates.is_empty() {
@@ -744,8 +751,30 @@ impl Bridge {
                 |st| self.availability(st, id),
                 self.deployment.bridge.on_failure,
             ) else {
+                let ex = self.execs.get_mut(&id).expect("configured");
+                if ex.bridge_hold {
+                    // Held by the bridge after waiting for a pad, with no
+                    // need to act now: back to the mission, where the plan
+                    // or this guard decides again.
+                    ex.bridge_hold = false;
+                    let reason = "stopped waiting for the pad and nothing is near the reserve: \
+                                  back to the mission";
+                    tracing::warn!(uav = id, "reserve guard: {reason}");
+                    ex.safe_cmd = Some(
+                        CommandSender::new(
+                            Peer::autopilot(id),
+                            Command::set_mode_auto_mission(),
+                            now,
+                            &mut self.out,
+                        )
+                        .with_local(self.opts.local),
+                    );
+                    ex.report_decision(id, shared_types::ipc::SafeAction::ContinueMission, reason);
+                    self.swap_changes(now, id);
+                }
                 continue;
             };
+            self.execs.get_mut(&id).expect("configured").bridge_hold = false;
             let soc = f64::from(self.vehicles[&id].current().soc);
             let reason = choice.reason(soc, self.deployment.planner.min_soc);
             if let Some(u) = scn.uav_index(id).map(|i| &scn.uavs[i]) {
