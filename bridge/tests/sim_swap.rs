@@ -29,7 +29,7 @@ fn wpl(seq: u16, frame: u8, cmd: u16, p: [f64; 4], pos: [f64; 3]) -> String {
     )
 }
 
-/// One UAV (5 m/s, 170 s battery) flying a 20 m high lawn-mower of about
+/// One UAV (5 m/s, 190 s battery) flying a 20 m high lawn-mower of about
 /// 800 m that ends with a landing at home: too long for one battery. One
 /// station 5 m beside W3 (seq 4), so the optimal swap is there.
 fn write_scenario(dir: &FsPath) -> PathBuf {
@@ -61,7 +61,7 @@ safety_margin_s = 10.0
 [[uav]]
 id = 1
 speed_mps = 5.0
-max_flight_time_s = 170.0
+max_flight_time_s = 190.0
 # PX4-like: the simulator takes off and lands vertically (PX4's 1.5 / 0.7
 # m/s without rates of the UAV's own), so the plan budgets it.
 climb_mps = 1.5

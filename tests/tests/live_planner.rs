@@ -26,11 +26,17 @@ fn planner_process_plans_from_published_state() {
         "survey",
     )
     .unwrap();
+    let deployment = Deployment::for_scenario(&offline, 14540, 14600).unwrap();
+    // The live plans keep PX4's approach allowance on top of min_soc
+    // (`live::APPROACH_ALLOWANCE_S`): the offline plan of the same fleet
+    // with that reserve is what the live planner must find.
+    let mut offline = offline;
+    offline.min_soc = droneport_model::live::live_reserve(&deployment);
+    assert!(offline.min_soc > deployment.planner.min_soc);
     let expected = solve(&offline, Limits::default());
     assert_eq!(expected.status, PlanStatus::Optimal);
 
     let dir = tempfile::tempdir().unwrap();
-    let deployment = Deployment::for_scenario(&offline, 14540, 14600).unwrap();
     let config = dir.path().join("deployment.toml");
     std::fs::write(&config, toml::to_string(&deployment).unwrap()).unwrap();
     let root = dir.path().join("iox");

@@ -289,9 +289,16 @@ fn check_flight(s: &Value, ctx: &str, items: u64, max_alt_m: f64) {
     );
     let airborne = num(s, "/position/airborne_sim_s", ctx);
     let expected = num(s, "/mission/model_flight_s", ctx);
+    // The simulator flies PX4's profile, the model straight legs at cruise
+    // speed: each waypoint costs at most a stop and a start (v / a at
+    // MPC_ACC_HOR 3 m/s², 2.7 s at 8 m/s, plus the jerk limit), the landing
+    // profile (1.5 m/s above 10 m) is at most a few seconds faster than
+    // the model's descent rate.
+    let items = num(s, "/mission/items", ctx);
     assert!(
-        (airborne - expected).abs() < 0.1 + 0.005 * expected,
-        "airborne {airborne} s of simulated time, the model budgets {expected} s\n{ctx}"
+        airborne >= expected - 5.0 && airborne <= expected + 4.5 * items,
+        "airborne {airborne} s of simulated time, the model budgets {expected} s \
+         ({items} items)\n{ctx}"
     );
 
     let start = num(s, "/battery/start_pct", ctx);
