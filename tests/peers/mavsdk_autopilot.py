@@ -236,25 +236,39 @@ class Loader:
     def upload(self, target: tuple[int, int], items: list[Item]) -> None:
         sysid, compid = target
         mav = self.conn.mav
-        deadline = time.monotonic() + self.timeout_s
+        # Restarts need room: a 6-item transfer takes milliseconds when it
+        # goes well, seconds only when MAVSDK is starved of CPU.
+        deadline = time.monotonic() + 3 * self.timeout_s
         # Drain stale messages.
         while self.conn.recv_match(blocking=False) is not None:
             pass
         mav.mission_count_send(sysid, compid, len(items), MAV_MISSION_TYPE_MISSION)
-        last_count = time.monotonic()
+        # The transfer starts again from MISSION_COUNT whenever the server
+        # has been silent for a second: before its first request (it may
+        # not be listening yet) and after one (a request or item lost, or
+        # the server gave the transfer up under load).
+        last_progress = time.monotonic()
         got_request = False
+        restarts = 0
+        seen: list[str] = []
         while True:
-            if time.monotonic() > deadline:
-                raise Failure(f"mission upload of {len(items)} items timed out")
+            now = time.monotonic()
+            if now > deadline:
+                raise Failure(
+                    f"mission upload of {len(items)} items timed out after {restarts} restarts "
+                    f"(last requests seen: {seen[-8:]})"
+                )
             msg = self.conn.recv_match(
                 type=["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"],
                 blocking=True,
                 timeout=0.2,
             )
+            if now - last_progress > 1.0:
+                mav.mission_count_send(sysid, compid, len(items), MAV_MISSION_TYPE_MISSION)
+                last_progress = now
+                got_request = False
+                restarts += 1
             if msg is None:
-                if not got_request and time.monotonic() - last_count > 1.0:
-                    mav.mission_count_send(sysid, compid, len(items), MAV_MISSION_TYPE_MISSION)
-                    last_count = time.monotonic()
                 continue
             if msg.get_srcSystem() != sysid or msg.target_system != LOADER_SYSID:
                 continue
@@ -262,11 +276,15 @@ class Loader:
                 continue
             if msg.get_type() == "MISSION_ACK":
                 if msg.type != MAV_MISSION_ACCEPTED:
+                    if restarts > 0:
+                        continue  # the server ending a transfer we restarted
                     raise Failure(f"mission upload refused: MISSION_ACK type {msg.type}")
                 if len(items) == 0 or got_request:
                     return
                 continue  # an ACK of something older
             got_request = True
+            last_progress = time.monotonic()
+            seen.append(f"{msg.get_type()}:{msg.seq}")
             if not 0 <= msg.seq < len(items):
                 raise Failure(f"mission upload: server asked for seq {msg.seq} of {len(items)}")
             it = items[msg.seq]
