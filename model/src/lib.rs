@@ -350,6 +350,33 @@ impl Uav {
             .collect()
     }
 
+    /// Whether Pk is flown by an item that ends the mission on its own
+    /// (the points of a RETURN_TO_LAUNCH, a NAV_LAND or NAV_VTOL_LAND): PX4
+    /// flies these in its own RTL or landing, which the bridge does not
+    /// divert, so a decision to leave the mission must come before.
+    ///
+    /// ```
+    /// use droneport_model::{Point, Uav};
+    /// use shared_types::MissionItem;
+    /// let mut u = Uav::on_points(1, 5.0, 600.0, 1.0, vec![Point::zeros(); 4]);
+    /// let rtl = MissionItem { seq: 7, current: false, frame: 2, command: 20,
+    ///     params: [0.0; 7], autocontinue: true };
+    /// u.mission = Some(vec![rtl]);
+    /// u.route.seqs = vec![None, Some(6), Some(7), Some(7)];
+    /// assert!(!u.ends_mission_at(1) && u.ends_mission_at(2) && u.ends_mission_at(3));
+    /// ```
+    pub fn ends_mission_at(&self, k: usize) -> bool {
+        let (Some(items), Some(Some(seq))) = (&self.mission, self.route.seqs.get(k)) else {
+            return false;
+        };
+        items.iter().find(|it| it.seq == *seq).is_some_and(|it| {
+            matches!(
+                it.command,
+                MavCmd::NAV_LAND | MavCmd::NAV_VTOL_LAND | MavCmd::NAV_RETURN_TO_LAUNCH
+            )
+        })
+    }
+
     /// Arrival time at Pn without swaps.
     pub fn original_time(&self) -> f64 {
         (1..=self.route.last()).map(|k| self.leg_time(k)).sum()

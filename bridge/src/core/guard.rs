@@ -19,7 +19,7 @@
 //! is near; when none is, the least bad one is taken at once.
 
 use droneport_model::deployment::OnFailure;
-use droneport_model::{Point, Scenario, Station};
+use droneport_model::{Point, Scenario, Station, Uav};
 use shared_types::ipc::SafeAction;
 #[cfg(doc)]
 use shared_types::ipc::SwapPhase;
@@ -53,6 +53,19 @@ impl SafeChoice {
             SafeChoice::Swap { predicted_soc, .. }
             | SafeChoice::WaitForPack { predicted_soc, .. }
             | SafeChoice::Abort { predicted_soc, .. } => *predicted_soc,
+        }
+    }
+
+    /// The same station, or the same abort.
+    fn same_target(&self, other: &SafeChoice) -> bool {
+        match (self, other) {
+            (SafeChoice::Swap { station: a, .. }, SafeChoice::Swap { station: b, .. })
+            | (
+                SafeChoice::WaitForPack { station: a, .. },
+                SafeChoice::WaitForPack { station: b, .. },
+            ) => a == b,
+            (SafeChoice::Abort { action: a, .. }, SafeChoice::Abort { action: b, .. }) => a == b,
+            _ => false,
         }
     }
 
@@ -101,13 +114,49 @@ pub fn safe_choice(
         return None; // it finishes its mission without a swap
     }
     let near = |left: f64| left <= scn.min_soc + RESERVE_MARGIN;
-    // Flying there at once, or holding where it is until the pad is free
-    // (`free_at_s` of the live scenario: the holder's swap and take-off)
-    // and then flying: airborne for the longer of the two.
-    let left_at = |st: &Station| u.soc - u.soc_use(u.time_to_station(0, st));
+    let now = options(scn, u, 0, 0.0, &avail, on_failure);
+    // The first of these the UAV reaches above min SoC, once it is near;
+    // none: the least bad at once.
+    let Some(first) = now.iter().find(|c| c.predicted_soc() >= scn.min_soc) else {
+        return now
+            .into_iter()
+            .max_by(|a, b| a.predicted_soc().total_cmp(&b.predicted_soc()));
+    };
+    if near(first.predicted_soc()) || !in_mission {
+        return near(first.predicted_soc()).then(|| first.clone());
+    }
+    // Far from the reserve on its mission: it flies on only while the same
+    // choice is still there, with margin, from its next route point (the
+    // mission may lead away from the station, or into its own RTL, which
+    // the bridge no longer diverts). Along one straight leg the charge left
+    // at the end of a choice is concave in time, lowest at an end: the two
+    // ends are all there is to check.
+    if u.route.last() == 0 || u.ends_mission_at(1) {
+        return Some(first.clone());
+    }
+    let later = options(scn, u, 1, u.leg_time(1), &avail, on_failure);
+    match later.iter().find(|c| c.same_target(first)) {
+        Some(c) if !near(c.predicted_soc()) => None,
+        _ => Some(first.clone()),
+    }
+}
+
+/// What the UAV may do from Pk, reached `t_k` s from now, in order of
+/// preference, each with the SoC predicted where it ends up.
+fn options(
+    scn: &Scenario,
+    u: &Uav,
+    k: usize,
+    t_k: f64,
+    avail: &impl Fn(u8) -> PadAvailability,
+    on_failure: OnFailure,
+) -> Vec<SafeChoice> {
+    // Flying there from Pk, or holding there until the pad is free
+    // (`free_at_s` of the live scenario: the holder's swap and take-off,
+    // counted from now) and then flying: airborne for the longer of the two.
     let left_via = |st: &Station, a: PadAvailability| {
-        let travel = u.time_to_station(0, st);
-        let wait = if a.pad_free { 0.0 } else { st.free_at_for(uav) };
+        let travel = t_k + u.time_to_station(k, st);
+        let wait = if a.pad_free { 0.0 } else { st.free_at_for(u.id) };
         wait.is_finite()
             .then(|| u.soc - u.soc_use(travel.max(wait)))
     };
@@ -128,43 +177,32 @@ pub fn safe_choice(
         station,
         predicted_soc: left,
     });
-    let p0 = u.route.points[0];
+    let pk = u.route.points[k];
     let (action, target) = match on_failure {
-        OnFailure::Land => (SafeAction::LandInPlace, Point::new(p0.x, p0.y, u.home.z)),
+        OnFailure::Land => (SafeAction::LandInPlace, Point::new(pk.x, pk.y, u.home.z)),
         OnFailure::Rtl | OnFailure::Hold => (SafeAction::ReturnToLaunch, u.home),
     };
     let abort = SafeChoice::Abort {
         action,
-        predicted_soc: left_at(&Station::free(0, target, 0, 0.0)),
+        predicted_soc: u.soc - u.soc_use(t_k + u.time_to_station(k, &Station::free(0, target, 0, 0.0))),
     };
-    // The first of these the UAV reaches above min SoC, once it is near;
-    // none: the least bad at once.
-    let options: Vec<SafeChoice> = [swap, wait, Some(abort)].into_iter().flatten().collect();
-    match options.iter().find(|c| c.predicted_soc() >= scn.min_soc) {
-        Some(c) => near(c.predicted_soc()).then(|| c.clone()),
-        None => options
-            .into_iter()
-            .max_by(|a, b| a.predicted_soc().total_cmp(&b.predicted_soc())),
-    }
+    [swap, wait, Some(abort)].into_iter().flatten().collect()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use droneport_model::Uav;
 
     /// 5 m/s, 600 s a pack: 0.1 SoC per 300 m. A 1500 m mission left
-    /// (0.5 SoC); stations 150 m (0.05) and 600 m (0.2) away; home at the
-    /// start, 30 m below.
-    fn scn(soc: f64) -> Scenario {
-        let mut u = Uav::on_points(
-            1,
-            5.0,
-            600.0,
-            soc,
-            vec![Point::new(0.0, 0.0, 30.0), Point::new(1500.0, 0.0, 30.0)],
-        );
-        u.route.seqs = vec![None, Some(1)];
+    /// (0.5 SoC) in legs of `step` m; stations 150 m (0.05) and 600 m
+    /// (0.2) away; home 300 m behind, 30 m below.
+    fn scn_legs(soc: f64, step: f64) -> Scenario {
+        let n = (1500.0 / step).round() as usize;
+        let points = (0..=n)
+            .map(|i| Point::new(i as f64 * step, 0.0, 30.0))
+            .collect();
+        let mut u = Uav::on_points(1, 5.0, 600.0, soc, points);
+        u.route.seqs = (0..=n as u16).map(|i| (i > 0).then_some(i)).collect();
         u.home = Point::new(-300.0, 0.0, 0.0);
         let st = |id, y| Station::free(id, Point::new(0.0, y, 0.0), 1, 60.0);
         Scenario {
@@ -176,6 +214,11 @@ mod tests {
             uavs: vec![u],
             stations: vec![st(201, 150.0), st(202, -600.0)],
         }
+    }
+
+    /// Waypoints every 30 m (6 s, 0.01 SoC), as a survey's.
+    fn scn(soc: f64) -> Scenario {
+        scn_legs(soc, 30.0)
     }
 
     const ALL: PadAvailability = PadAvailability {
@@ -281,6 +324,30 @@ mod tests {
             ),
             "{c:?}"
         );
+    }
+
+    #[test]
+    fn it_leaves_before_the_mission_leads_out_of_reach() {
+        // Far from the reserve at P0 (0.40: home 0.1 away), but the next
+        // waypoint is 1500 m on: from there nothing is in reach. It acts now.
+        let busy = |_| BUSY;
+        let c = safe_choice(&held(scn_legs(0.40, 1500.0), &busy), 1, true, busy, OnFailure::Rtl);
+        assert!(matches!(c, Some(SafeChoice::Abort { .. })), "{c:?}");
+        assert_eq!(choice(0.40, true, busy), None, "30 m legs: later will do");
+        // Its next item is its own RTL (which the bridge does not divert)
+        // and the mission does not end above the reserve: it acts now too.
+        let mut s = scn(0.40);
+        let rtl = shared_types::MissionItem {
+            seq: 1,
+            current: false,
+            frame: 2,
+            command: shared_types::MavCmd::NAV_RETURN_TO_LAUNCH,
+            params: [0.0; 7],
+            autocontinue: true,
+        };
+        s.uavs[0].mission = Some(vec![rtl]);
+        let c = safe_choice(&held(s, &busy), 1, true, busy, OnFailure::Rtl);
+        assert!(matches!(c, Some(SafeChoice::Abort { .. })), "{c:?}");
     }
 
     #[test]

@@ -740,8 +740,12 @@ impl Bridge {
         if candidates.is_empty() {
             return;
         }
-        let Ok((scn, _)) = self.world.scenario(&self.deployment) else {
-            return;
+        let scn = match self.world.scenario(&self.deployment) {
+            Ok((scn, _)) => scn,
+            Err(e) => {
+                tracing::debug!(error = %e, "reserve guard: no live scenario");
+                return;
+            }
         };
         for (id, in_mission) in candidates {
             let Some(choice) = safe_choice(
@@ -751,6 +755,16 @@ impl Bridge {
                 |st| self.availability(st, id),
                 self.deployment.bridge.on_failure,
             ) else {
+                if let Some(u) = scn.uav_index(id).map(|i| &scn.uavs[i]) {
+                    tracing::debug!(
+                        uav = id,
+                        in_mission,
+                        planned_soc = u.soc,
+                        soc_at_mission_end = u.soc - u.soc_use(u.original_time()),
+                        reserve = scn.min_soc,
+                        "reserve guard: nothing to do"
+                    );
+                }
                 let ex = self.execs.get_mut(&id).expect("configured");
                 if ex.bridge_hold {
                     // Held by the bridge after waiting for a pad, with no

@@ -396,10 +396,15 @@ impl WorldModel {
                 snap.at_station.push((v.sysid, w.station));
             }
             let last_seq = m.items.last().map_or(0, |it| it.seq);
-            let has_route = m
-                .items
-                .iter()
-                .any(|it| it.seq >= current && is_route_point(it));
+            // A UAV in the air past its last waypoint still flies its RTL
+            // (climb, return, landing: route points of the model); on the
+            // ground after it, nothing is left.
+            let airborne = s.is_armed() && s.landed_state == shared_types::ipc::LandedState::IN_AIR;
+            let has_route = m.items.iter().any(|it| {
+                it.seq >= current
+                    && (is_route_point(it)
+                        || airborne && it.command == shared_types::MavCmd::NAV_RETURN_TO_LAUNCH)
+            });
             if !has_route || current > last_seq {
                 continue; // nothing left to fly
             }
