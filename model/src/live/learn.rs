@@ -8,7 +8,11 @@
 //!   percent at 0.5 Hz, so a value is only known to fall at its change
 //!   instants), fitted with a least-squares line while the vehicle is armed
 //!   and in the air. A landing, a disarm or a SoC jump up (a new pack)
-//!   starts a new estimate.
+//!   starts a new estimate; until it has evidence of its own, the last
+//!   flight's estimate stands (the airframe, payload and wind that made
+//!   one pack drain fast are still there with the next: forgetting it at
+//!   every swap planned each new pack as configured, and it landed below
+//!   min SoC).
 //! - Progress: the time between successive changes of the current mission
 //!   item in AUTO.MISSION against the model's time for the same legs
 //!   ([`crate::Speeds::leg_time`] and the holds), summed over the last
@@ -92,6 +96,8 @@ pub(super) struct Track {
     /// Last reported SoC of this estimate and the change instants (s, SoC).
     soc: Option<f32>,
     steps: Vec<(f64, f64)>,
+    /// SoC use per second measured over the last flight with evidence.
+    prior_rate: Option<f64>,
     /// Last current-item change seen in AUTO.MISSION, in the air: (seq, s).
     change: Option<(u16, f64)>,
     legs: VecDeque<FlownLeg>,
@@ -141,6 +147,9 @@ impl Track {
     }
 
     fn reset_drain(&mut self) {
+        if let (Some(rate), _, _) = self.drain_per_s() {
+            self.prior_rate = Some(rate);
+        }
         self.soc = None;
         self.steps.clear();
     }
@@ -214,6 +223,7 @@ impl Track {
         place: impl Fn(&MissionItem) -> Point,
     ) -> Learned {
         let (rate, drop, span) = self.drain_per_s();
+        let rate = rate.or(self.prior_rate);
         let drain_factor =
             rate.map(|r| (r * max_flight_time_s).clamp(DRAIN_BOUNDS.0, DRAIN_BOUNDS.1));
         let (mut legs, mut model_s, mut flown_s) = (0, 0.0, 0.0);
@@ -333,7 +343,7 @@ mod tests {
     }
 
     #[test]
-    fn the_drain_estimate_resets_on_a_swap_and_on_landing() {
+    fn a_new_estimate_starts_on_a_swap_and_on_landing_the_last_one_standing_until_then() {
         let mut track = Track::default();
         drain(&mut track, 1.3, 1200.0, 0.0, 300.0);
         assert!(
@@ -342,32 +352,28 @@ mod tests {
                 .drain_factor
                 .is_some()
         );
-        // A fresh pack: SoC jumps up.
+        let learned = |t: &Track| t.learned(1200.0, None, &rules(), |_| Point::zeros());
+        let first = learned(&track).drain_factor.unwrap();
+        // A fresh pack: SoC jumps up. No evidence of its own yet: the last
+        // pack's estimate stands.
         let s = flying_state(0.99, 1);
         track.update(None, &s, 400.0);
-        assert_eq!(
-            track
-                .learned(1200.0, None, &rules(), |_| Point::zeros())
-                .drain_factor,
-            None
-        );
-        drain(&mut track, 1.3, 1200.0, 500.0, 300.0);
-        assert!(
-            track
-                .learned(1200.0, None, &rules(), |_| Point::zeros())
-                .drain_factor
-                .is_some()
-        );
+        let l = learned(&track);
+        assert_eq!(l.drain_evidence, (0.0, 0.0), "a new estimate: {l:?}");
+        assert_eq!(l.drain_factor, Some(first));
+        // The new pack drains as configured: once it has evidence, that is
+        // what is planned.
+        drain(&mut track, 1.0, 1200.0, 500.0, 300.0);
+        let l = learned(&track).drain_factor.unwrap();
+        assert!((l - 1.0).abs() < 0.1, "{l}");
+        // Landed and disarmed: this flight's estimate stands for the next.
         let mut s = flying_state(0.5, 1);
         s.landed_state = LandedState::ON_GROUND;
         s.armed = 0;
         track.update(None, &s, 900.0);
-        assert_eq!(
-            track
-                .learned(1200.0, None, &rules(), |_| Point::zeros())
-                .drain_factor,
-            None
-        );
+        let after = learned(&track);
+        assert_eq!(after.drain_evidence, (0.0, 0.0));
+        assert_eq!(after.drain_factor, Some(l));
     }
 
     #[test]
