@@ -227,6 +227,7 @@ impl ExecContext<'_> {
             vertical: rules.speeds.vertical,
             max_flight_time_s: vc.max_flight_time_s / drain,
             min_soc: self.deployment.planner.min_soc,
+            reserve: droneport_model::live::live_reserve(self.deployment),
         }
     }
 

@@ -228,6 +228,10 @@ pub struct FlightModel {
     pub vertical: Option<droneport_model::VerticalRates>,
     pub max_flight_time_s: f64,
     pub min_soc: f64,
+    /// What the live plans keep at a station arrival
+    /// (`droneport_model::live::live_reserve`): a swap whose Pk no longer
+    /// leaves this much leaves early.
+    pub reserve: f64,
 }
 
 /// Whether a plan may be executed: its state version must not be older than
@@ -255,6 +259,26 @@ pub fn cruise_alt_amsl(it: &MissionItem, home_amsl: f64) -> f64 {
 /// (`droneport_model::route::mission_route`, `Uav::time_to_station`), in a
 /// local frame at the vehicle with altitudes above home.
 pub fn check_soc(
+    view: &VehicleView,
+    mission: &[MissionItem],
+    pk: Option<u16>,
+    pad: [f64; 3],
+    model: FlightModel,
+) -> Result<f64, Refusal> {
+    let predicted = predict_soc(view, mission, pk, pad, model)?;
+    if predicted.is_finite() && predicted >= model.min_soc - 1e-9 {
+        Ok(predicted)
+    } else {
+        Err(Refusal::Soc {
+            soc: view.soc,
+            predicted,
+            min_soc: model.min_soc,
+        })
+    }
+}
+
+/// The SoC [`check_soc`] predicts on reaching the pad, whatever it is.
+pub fn predict_soc(
     view: &VehicleView,
     mission: &[MissionItem],
     pk: Option<u16>,
@@ -298,16 +322,7 @@ pub fn check_soc(
     let station = Station::free(0, frame.to_local(pad[0], pad[1], pad[2]), 1, 0.0);
     let flight: f64 =
         (1..=k).map(|j| uav.leg_time(j)).sum::<f64>() + uav.time_to_station(k, &station);
-    let predicted = uav.soc - uav.soc_use(flight);
-    if predicted.is_finite() && predicted >= model.min_soc - 1e-9 {
-        Ok(predicted)
-    } else {
-        Err(Refusal::Soc {
-            soc: view.soc,
-            predicted,
-            min_soc: model.min_soc,
-        })
-    }
+    Ok(uav.soc - uav.soc_use(flight))
 }
 
 /// Kinds of DO_* state a mission sets for the legs after it, as groups of
@@ -932,7 +947,7 @@ impl SwapExecutor {
                     Some(pk) => view.armed && view.in_mission_mode() && view.mission_seq > pk,
                     None => true,
                 };
-                if passed {
+                if passed || self.pk_too_late(view) {
                     self.leave(now, view, out);
                 }
             }
@@ -1027,6 +1042,40 @@ impl SwapExecutor {
         });
         self.set_phase(SwapPhase::Failed);
         self.deadline = None;
+    }
+
+    /// Pk was chosen with the drain known then. Once the vehicle is seen
+    /// to drain faster (or fly slower), Pk may no longer leave the reserve
+    /// the plan kept; then leaving now is better than flying on to it.
+    fn pk_too_late(&self, view: &VehicleView) -> bool {
+        let Some(pk) = self.order.mission_seq else {
+            return false;
+        };
+        if !(view.armed && view.in_mission_mode() && view.landed_state == LANDED_IN_AIR) {
+            return false;
+        }
+        let at_pk = predict_soc(view, &self.mission, Some(pk), self.order.pad, self.model);
+        let now = predict_soc(view, &[], None, self.order.pad, self.model);
+        match (at_pk, now) {
+            (Ok(at_pk), Ok(now)) if at_pk < self.model.reserve && now > at_pk => {
+                info!(
+                    uav = self.order.uav,
+                    station = self.order.station,
+                    at_pk,
+                    now,
+                    reserve = self.model.reserve,
+                    "leaving before Pk: from Pk the reserve would not be kept"
+                );
+                true
+            }
+            _ => false,
+        }
+    }
+
+    /// The flight model with what the live model has learned since the
+    /// swap was taken on (set by the bridge core before every feed).
+    pub fn set_model(&mut self, model: FlightModel) {
+        self.model = model;
     }
 
     fn leave(&mut self, now: Millis, view: &VehicleView, out: &mut Outbox) {

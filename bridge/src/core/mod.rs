@@ -248,13 +248,7 @@ impl Bridge {
         let Some(p) = self.persist.as_mut() else {
             return;
         };
-        let ctx = ExecContext {
-            deployment: &self.deployment,
-            local: self.opts.local,
-            timeouts: self.timeouts,
-            time_scale: self.opts.time_scale,
-            world: Some(&self.world),
-        };
+        let ctx = context(&self.deployment, &self.opts, self.timeouts, &self.world);
         for (id, v) in &self.vehicles {
             if !p.is_pending(*id) {
                 continue;
@@ -591,8 +585,20 @@ impl Bridge {
         } else {
             a.can_swap()
         };
+        let model = self
+            .deployment
+            .vehicles
+            .iter()
+            .find(|vc| vc.sysid == sysid)
+            .map(|vc| {
+                context(&self.deployment, &self.opts, self.timeouts, &self.world)
+                    .flight_model(vc, &self.vehicles[&sysid].current())
+            });
         if let Some(s) = self.execs.get_mut(&sysid).and_then(|ex| ex.swap.as_mut()) {
             s.set_pad_clear(clear);
+            if let Some(model) = model {
+                s.set_model(model);
+            }
         }
     }
 
@@ -697,13 +703,7 @@ impl Bridge {
             if !v.is_seen() || self.is_reconciling(id) {
                 continue;
             }
-            let ctx = ExecContext {
-                deployment: &self.deployment,
-                local: self.opts.local,
-                timeouts: self.timeouts,
-                time_scale: self.opts.time_scale,
-                world: Some(&self.world),
-            };
+            let ctx = context(&self.deployment, &self.opts, self.timeouts, &self.world);
             ctx.pick(
                 &plan,
                 &VehicleInput::of(v),
@@ -804,13 +804,7 @@ impl Bridge {
                     "reserve guard: the UAV as judged"
                 );
             }
-            let ctx = ExecContext {
-                deployment: &self.deployment,
-                local: self.opts.local,
-                timeouts: self.timeouts,
-                time_scale: self.opts.time_scale,
-                world: Some(&self.world),
-            };
+            let ctx = context(&self.deployment, &self.opts, self.timeouts, &self.world);
             let v = &self.vehicles[&id];
             let ex = self.execs.get_mut(&id).expect("configured");
             ex.guard_at = now.saturating_add(GUARD_RETRY_MS);
@@ -848,5 +842,21 @@ impl Bridge {
                 msg: o.msg,
             });
         }
+    }
+}
+
+/// The context swaps are picked and built in.
+fn context<'a>(
+    deployment: &'a Deployment,
+    opts: &BridgeOptions,
+    timeouts: SwapTimeouts,
+    world: &'a WorldModel,
+) -> ExecContext<'a> {
+    ExecContext {
+        deployment,
+        local: opts.local,
+        timeouts,
+        time_scale: opts.time_scale,
+        world: Some(world),
     }
 }

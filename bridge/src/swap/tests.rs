@@ -28,6 +28,7 @@ fn model() -> FlightModel {
         vertical: None,
         max_flight_time_s: 600.0,
         min_soc: 0.2,
+        reserve: 0.2,
     }
 }
 
