@@ -56,16 +56,12 @@ impl SafeChoice {
         }
     }
 
-    /// The same station, or the same abort.
-    fn same_target(&self, other: &SafeChoice) -> bool {
-        match (self, other) {
-            (SafeChoice::Swap { station: a, .. }, SafeChoice::Swap { station: b, .. })
-            | (
-                SafeChoice::WaitForPack { station: a, .. },
-                SafeChoice::WaitForPack { station: b, .. },
-            ) => a == b,
-            (SafeChoice::Abort { action: a, .. }, SafeChoice::Abort { action: b, .. }) => a == b,
-            _ => false,
+    /// Preference: a swap, then waiting for a pack, then abort.
+    fn rank(&self) -> u8 {
+        match self {
+            SafeChoice::Swap { .. } => 0,
+            SafeChoice::WaitForPack { .. } => 1,
+            SafeChoice::Abort { .. } => 2,
         }
     }
 
@@ -76,7 +72,8 @@ impl SafeChoice {
                 station,
                 predicted_soc,
             } => format!(
-                "no plan covers the UAV and the reserve is near (SoC {soc:.2}, min {min_soc:.2}): \
+                "no plan covers the UAV and the reserve is near, or out of reach from its next \
+                 waypoint (SoC {soc:.2}, min {min_soc:.2}): \
                  station {station} has a free pad and a pack, {predicted_soc:.2} SoC on arrival"
             ),
             SafeChoice::WaitForPack {
@@ -125,9 +122,9 @@ pub fn safe_choice(
     if near(first.predicted_soc()) || !in_mission {
         return near(first.predicted_soc()).then(|| first.clone());
     }
-    // Far from the reserve on its mission: it flies on only while the same
-    // choice is still there, with margin, from its next route point (the
-    // mission may lead away from the station, or into its own RTL, which
+    // Far from the reserve on its mission: it flies on only while a choice
+    // as good is still there, with margin, from its next route point (the
+    // mission may lead away from the stations, or into its own RTL, which
     // the bridge no longer diverts). Along one straight leg the charge left
     // at the end of a choice is concave in time, lowest at an end: the two
     // ends are all there is to check.
@@ -135,10 +132,10 @@ pub fn safe_choice(
         return Some(first.clone());
     }
     let later = options(scn, u, 1, u.leg_time(1), &avail, on_failure);
-    match later.iter().find(|c| c.same_target(first)) {
-        Some(c) if !near(c.predicted_soc()) => None,
-        _ => Some(first.clone()),
-    }
+    let still = later
+        .iter()
+        .any(|c| c.rank() <= first.rank() && !near(c.predicted_soc()));
+    (!still).then(|| first.clone())
 }
 
 /// What the UAV may do from Pk, reached `t_k` s from now, in order of
@@ -348,6 +345,16 @@ mod tests {
         s.uavs[0].mission = Some(vec![rtl]);
         let c = safe_choice(&held(s, &busy), 1, true, busy, OnFailure::Rtl);
         assert!(matches!(c, Some(SafeChoice::Abort { .. })), "{c:?}");
+    }
+
+    #[test]
+    fn another_station_as_good_ahead_lets_it_fly_on() {
+        // 201 is nearest now, 203 (beside the route) from the next waypoint
+        // on: a swap is still there later, so nothing is decided yet.
+        let mut s = scn_legs(0.6, 60.0);
+        s.stations
+            .push(Station::free(203, Point::new(90.0, 150.0, 0.0), 1, 60.0));
+        assert_eq!(safe_choice(&s, 1, true, |_| ALL, OnFailure::Rtl), None);
     }
 
     #[test]
