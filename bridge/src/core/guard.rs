@@ -107,9 +107,30 @@ pub fn safe_choice(
     on_failure: OnFailure,
 ) -> Option<SafeChoice> {
     let u = &scn.uavs[scn.uav_index(uav)?];
-    if in_mission && u.soc - u.soc_use(u.original_time()) >= scn.min_soc {
+    let mission_end = u.soc - u.soc_use(u.original_time());
+    if in_mission && mission_end >= scn.min_soc {
         return None; // it finishes its mission without a swap
     }
+    let choice = choose(scn, u, in_mission, avail, on_failure)?;
+    // Going home or down leaves no more charge than the rest of the
+    // mission (its own RTL, say) would: the mission is finished instead.
+    let no_better = matches!(choice, SafeChoice::Abort { .. })
+        && in_mission
+        && mission_end >= choice.predicted_soc() - ABORT_NO_BETTER;
+    (!no_better).then_some(choice)
+}
+
+/// How much more charge an abort must leave than finishing the mission to
+/// be taken instead of it (SoC).
+const ABORT_NO_BETTER: f64 = 0.005;
+
+fn choose(
+    scn: &Scenario,
+    u: &Uav,
+    in_mission: bool,
+    avail: impl Fn(u8) -> PadAvailability,
+    on_failure: OnFailure,
+) -> Option<SafeChoice> {
     let near = |left: f64| left <= scn.min_soc + RESERVE_MARGIN;
     let now = options(scn, u, 0, 0.0, &avail, on_failure);
     // The first of these the UAV reaches above min SoC, once it is near;
@@ -344,6 +365,19 @@ mod tests {
         };
         s.uavs[0].mission = Some(vec![rtl]);
         let c = safe_choice(&held(s, &busy), 1, true, busy, OnFailure::Rtl);
+        assert!(matches!(c, Some(SafeChoice::Abort { .. })), "{c:?}");
+    }
+
+    #[test]
+    fn a_mission_that_ends_at_home_is_finished_rather_than_aborted() {
+        // All that is left is the flight home (as its RTL): going home
+        // instead gains nothing, the mission is finished.
+        let mut s = scn_legs(0.29, 1500.0);
+        s.uavs[0].route.points[1] = s.uavs[0].home;
+        let busy = |_| BUSY;
+        assert_eq!(safe_choice(&held(s, &busy), 1, true, busy, OnFailure::Rtl), None);
+        // The mission ends elsewhere: home it is.
+        let c = safe_choice(&held(scn_legs(0.40, 1500.0), &busy), 1, true, busy, OnFailure::Rtl);
         assert!(matches!(c, Some(SafeChoice::Abort { .. })), "{c:?}");
     }
 

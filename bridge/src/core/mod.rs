@@ -801,6 +801,11 @@ impl Bridge {
                     max_flight_time_s = u.max_flight_time_s,
                     speed_mps = u.speed_mps,
                     learned = ?self.world.learned(&self.deployment, id),
+                    pads = ?scn
+                        .stations
+                        .iter()
+                        .map(|st| (st.id, st.free_at_s, st.held_by, self.availability(st.id, id)))
+                        .collect::<Vec<_>>(),
                     "reserve guard: the UAV as judged"
                 );
             }
