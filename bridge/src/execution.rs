@@ -148,6 +148,15 @@ impl VehicleExec {
         self.backlog.pop_front()
     }
 
+    /// The safe action of the status not yet published last, if it is a
+    /// swap's failure.
+    pub fn pending_failure_action(&self) -> Option<SafeAction> {
+        self.backlog
+            .back()
+            .filter(|st| st.phase() == Some(SwapPhase::Failed))
+            .and_then(|st| st.safe_action())
+    }
+
     /// Queues a status of the bridge's own decision that is no swap (RTL
     /// or land when no station is left): `uav`, station 0, phase Failed,
     /// with the action and the reason.
@@ -318,6 +327,7 @@ impl ExecContext<'_> {
         &self,
         station: u8,
         wait_for_pack: bool,
+        predicted_soc: f64,
         reason: &str,
         v: &VehicleInput,
         ex: &mut VehicleExec,
@@ -338,6 +348,7 @@ impl ExecContext<'_> {
             if wait_for_pack {
                 s.set_wait_for_pack();
             }
+            s.set_emergency_floor(predicted_soc - crate::swap::EMERGENCY_WAIT_SLIP);
             ex.note = Some((SafeAction::DivertToStation, reason.to_string()));
         }
     }

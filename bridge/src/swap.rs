@@ -410,6 +410,8 @@ pub struct SwapExecutor {
     /// The reserve guard's swap: the SoC checks only warn (it is the least
     /// bad choice left, refusing it leaves the UAV to its failsafe).
     emergency: bool,
+    /// See [`SwapExecutor::set_emergency_floor`].
+    emergency_floor: f64,
     /// Land and wait on the pad for a pack to charge: no time limit on
     /// [`SwapPhase::Swapping`], no pack needed to leave.
     wait_for_pack: bool,
@@ -427,6 +429,14 @@ pub struct SwapExecutor {
 /// pad falls below min_soc plus this: then the reserve guard chooses, from
 /// where the UAV holds (its choice already counted the wait).
 pub const WAIT_PAD_MARGIN: f64 = 0.0;
+
+/// The reserve guard's own swap holds for its pad whatever the SoC (the
+/// guard chose the wait as the best there is, and judging it again would
+/// only choose it again) until the SoC predicted at the pad is this much
+/// below what the guard counted on (or below min_soc, when it counted on
+/// more): the holder has taken longer than counted, and the UAV goes home
+/// or down (`bridge.on_failure`) before it is worse.
+pub const EMERGENCY_WAIT_SLIP: f64 = 0.05;
 
 impl SwapExecutor {
     /// Takes on `order` for the vehicle in `view`, with the bridge's copy
@@ -540,6 +550,7 @@ impl SwapExecutor {
             back_seen: false,
             pad_clear: true,
             emergency,
+            emergency_floor: f64::INFINITY,
             wait_for_pack: false,
             planner_epoch: 0,
             soc_left: f32::NAN,
@@ -923,6 +934,20 @@ impl SwapExecutor {
     fn on_view(&mut self, now: Millis, view: &VehicleView, out: &mut Outbox) {
         match self.phase {
             SwapPhase::WaitPad if self.pad_clear => self.leave(now, view, out),
+            SwapPhase::WaitPad if self.emergency => {
+                let left = predict_soc(view, &[], None, self.order.pad, self.model);
+                let floor = self
+                    .emergency_floor
+                    .min(self.model.min_soc - EMERGENCY_WAIT_SLIP);
+                if left.as_ref().map_or(true, |p| *p < floor) {
+                    let reason = format!(
+                        "the reserve guard's wait for the pad of station {} took longer than \
+                         counted ({left:.3?} SoC predicted at it)",
+                        self.order.station
+                    );
+                    self.fail(now, reason, view, out);
+                }
+            }
             SwapPhase::WaitPad => {
                 let left = check_soc(view, &[], None, self.order.pad, self.model);
                 let low = left
@@ -1070,6 +1095,12 @@ impl SwapExecutor {
             }
             _ => false,
         }
+    }
+
+    /// The reserve guard's swap: below this SoC predicted at the pad, its
+    /// wait there took longer than the guard counted.
+    pub fn set_emergency_floor(&mut self, soc: f64) {
+        self.emergency_floor = soc;
     }
 
     /// The flight model with what the live model has learned since the
@@ -1295,7 +1326,8 @@ impl SwapExecutor {
         } else if airborne
             && matches!(
                 phase,
-                SwapPhase::ToStation
+                SwapPhase::WaitPad
+                    | SwapPhase::ToStation
                     | SwapPhase::Landing
                     | SwapPhase::Starting
                     | SwapPhase::BackToPk

@@ -174,7 +174,11 @@ fn options(
     // counted from now) and then flying: airborne for the longer of the two.
     let left_via = |st: &Station, a: PadAvailability| {
         let travel = t_k + u.time_to_station(k, st);
-        let wait = if a.pad_free { 0.0 } else { st.free_at_for(u.id) };
+        let wait = if a.pad_free {
+            0.0
+        } else {
+            st.free_at_for(u.id)
+        };
         wait.is_finite()
             .then(|| u.soc - u.soc_use(travel.max(wait)))
     };
@@ -202,7 +206,8 @@ fn options(
     };
     let abort = SafeChoice::Abort {
         action,
-        predicted_soc: u.soc - u.soc_use(t_k + u.time_to_station(k, &Station::free(0, target, 0, 0.0))),
+        predicted_soc: u.soc
+            - u.soc_use(t_k + u.time_to_station(k, &Station::free(0, target, 0, 0.0))),
     };
     [swap, wait, Some(abort)].into_iter().flatten().collect()
 }
@@ -349,7 +354,13 @@ mod tests {
         // Far from the reserve at P0 (0.40: home 0.1 away), but the next
         // waypoint is 1500 m on: from there nothing is in reach. It acts now.
         let busy = |_| BUSY;
-        let c = safe_choice(&held(scn_legs(0.40, 1500.0), &busy), 1, true, busy, OnFailure::Rtl);
+        let c = safe_choice(
+            &held(scn_legs(0.40, 1500.0), &busy),
+            1,
+            true,
+            busy,
+            OnFailure::Rtl,
+        );
         assert!(matches!(c, Some(SafeChoice::Abort { .. })), "{c:?}");
         assert_eq!(choice(0.40, true, busy), None, "30 m legs: later will do");
         // Its next item is its own RTL (which the bridge does not divert)
@@ -375,9 +386,18 @@ mod tests {
         let mut s = scn_legs(0.29, 1500.0);
         s.uavs[0].route.points[1] = s.uavs[0].home;
         let busy = |_| BUSY;
-        assert_eq!(safe_choice(&held(s, &busy), 1, true, busy, OnFailure::Rtl), None);
+        assert_eq!(
+            safe_choice(&held(s, &busy), 1, true, busy, OnFailure::Rtl),
+            None
+        );
         // The mission ends elsewhere: home it is.
-        let c = safe_choice(&held(scn_legs(0.40, 1500.0), &busy), 1, true, busy, OnFailure::Rtl);
+        let c = safe_choice(
+            &held(scn_legs(0.40, 1500.0), &busy),
+            1,
+            true,
+            busy,
+            OnFailure::Rtl,
+        );
         assert!(matches!(c, Some(SafeChoice::Abort { .. })), "{c:?}");
     }
 

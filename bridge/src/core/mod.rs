@@ -608,9 +608,19 @@ impl Bridge {
         let ex = self.execs.get_mut(&sysid).expect("configured");
         let after = ex.swap.as_ref().map(|s| s.phase());
         if before == Some(SwapPhase::WaitPad) && after.is_none() {
-            // It gave up waiting and holds where it is, for the guard.
-            ex.bridge_hold = true;
-            ex.guard_at = now;
+            use shared_types::ipc::SafeAction;
+            if matches!(
+                ex.pending_failure_action(),
+                Some(SafeAction::ReturnToLaunch | SafeAction::LandInPlace)
+            ) {
+                // The guard's own wait gave up: sent home or down, which
+                // the guard leaves alone (as after its own abort).
+                ex.guard_at = now.saturating_add(ABORT_RETRY_MS);
+            } else {
+                // It gave up waiting and holds where it is, for the guard.
+                ex.bridge_hold = true;
+                ex.guard_at = now;
+            }
         }
         if before == Some(SwapPhase::Swapping) && after != Some(SwapPhase::Swapping) {
             // Still there and past Swapping: the pack was handed over (a
@@ -814,12 +824,28 @@ impl Bridge {
             let ex = self.execs.get_mut(&id).expect("configured");
             ex.guard_at = now.saturating_add(GUARD_RETRY_MS);
             match choice {
-                SafeChoice::Swap { station, .. } => {
-                    ctx.guard(station, false, &reason, &VehicleInput::of(v), ex)
-                }
-                SafeChoice::WaitForPack { station, .. } => {
-                    ctx.guard(station, true, &reason, &VehicleInput::of(v), ex)
-                }
+                SafeChoice::Swap {
+                    station,
+                    predicted_soc,
+                } => ctx.guard(
+                    station,
+                    false,
+                    predicted_soc,
+                    &reason,
+                    &VehicleInput::of(v),
+                    ex,
+                ),
+                SafeChoice::WaitForPack {
+                    station,
+                    predicted_soc,
+                } => ctx.guard(
+                    station,
+                    true,
+                    predicted_soc,
+                    &reason,
+                    &VehicleInput::of(v),
+                    ex,
+                ),
                 SafeChoice::Abort { action, .. } => {
                     tracing::warn!(uav = id, ?action, "reserve guard: {reason}");
                     let cmd = if action == shared_types::ipc::SafeAction::LandInPlace {

@@ -254,6 +254,12 @@ impl WorldModel {
         };
         let swap_left = match phase {
             SwapPhase::ToStation | SwapPhase::Landing => st.swap_time_s,
+            // On the pad with no charged pack at the station: it waits
+            // for one to charge, for as long as that takes (the deployment
+            // knows no charge rate): the pad is not counted on.
+            SwapPhase::Swapping if report.is_some_and(|r| r.charged == 0) => {
+                return f64::INFINITY;
+            }
             SwapPhase::Swapping => {
                 let now_us = report.map_or(0, |r| r.stamp_us).max(s.stamp_us);
                 let elapsed = now_us.saturating_sub(w.stamp_us) as f64 / 1e6;
@@ -414,6 +420,23 @@ mod tests {
         w.update_swap(&swap(2, id, SwapPhase::BackToPk, 200));
         assert_eq!(station(&w, &d, id).free_at_s, 0.0);
         assert_eq!(station(&w, &d, id).held_by, None);
+    }
+
+    #[test]
+    fn a_uav_waiting_on_the_pad_for_a_charge_is_not_counted_to_leave() {
+        let (d, mut w, _) = survey_world();
+        let id = d.stations[2].sysid;
+        let full = w.stations[&id].charged;
+        w.update_swap(&swap(3, id, SwapPhase::Swapping, 50));
+        report(&mut w, id, full, Some(3), 60 * S);
+        assert!(
+            station(&w, &d, id).free_at_s.is_finite(),
+            "a swap under way"
+        );
+        // No charged pack left: it waits for one, as long as that takes.
+        report(&mut w, id, 0, Some(3), 61 * S);
+        let pad = station(&w, &d, id);
+        assert_eq!((pad.free_at_s, pad.held_by), (f64::INFINITY, Some(3)));
     }
 
     #[test]
