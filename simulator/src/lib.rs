@@ -11,6 +11,7 @@ pub mod world;
 pub use faults::{FaultError, Faults};
 pub use station::{DEFAULT_CHARGED_SOC, Station, SwapDone};
 pub use vehicle::{
-    FlightParams, Landed, Mode, PX4_DEFAULT_RATES, SimTime, Terrain, Vehicle, VehicleConfig,
+    FlightParams, Landed, Mode, PX4_AUTO_RATES, PX4_DEFAULT_RATES, Param, Px4Params, SimTime,
+    Terrain, Vehicle, VehicleConfig,
 };
 pub use world::{Node, World, WorldConfig};

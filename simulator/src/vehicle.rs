@@ -21,7 +21,8 @@
 //! - the current item survives a disarm (PX4 2026); a finished mission
 //!   restarts from its first item;
 //! - camera commands sent as commands get no COMMAND_ACK at all;
-//! - battery failsafe: warning at 15 %, Return at 7 %, Land at 5 %;
+//! - battery failsafe: warning at 15 %, Return at 7 %, Land at 5 %
+//!   (BAT_LOW_THR, BAT_CRIT_THR, BAT_EMERGEN_THR: settable, [`params`]);
 //! - auto-disarm 2 s after touchdown (`COM_DISARM_LAND`) and 10 s after arming
 //!   without taking off (`COM_DISARM_PRFLT`);
 //! - MISSION_ITEM_REACHED is sent for every item, DO_* items included (they
@@ -142,11 +143,6 @@ impl Default for VehicleConfig {
         }
     }
 }
-
-/// Battery failsafe thresholds (SoC).
-pub const BAT_LOW: f64 = 0.15;
-pub const BAT_CRITICAL: f64 = 0.07;
-pub const BAT_EMERGENCY: f64 = 0.05;
 
 /// A mission upload in progress (the vehicle pulls items).
 #[derive(Debug, Clone)]
@@ -420,9 +416,9 @@ impl Vehicle {
         let mut out = Vec::new();
         let was_armed = self.armed;
         match msg {
-            MavMessage::PARAM_REQUEST_READ(_) | MavMessage::PARAM_REQUEST_LIST(_) => {
-                self.on_param_request(msg, &mut out)
-            }
+            MavMessage::PARAM_REQUEST_READ(_)
+            | MavMessage::PARAM_REQUEST_LIST(_)
+            | MavMessage::PARAM_SET(_) => self.on_param_msg(msg, &mut out),
             // PX4 counts a ground station only from GCS heartbeats.
             MavMessage::HEARTBEAT(h) if h.mavtype == MavType::MAV_TYPE_GCS => {
                 self.last_gcs_heartbeat = Some(now);
@@ -567,7 +563,7 @@ impl Vehicle {
             tracing::info!(sysid = self.sysid, "arming denied: no GCS heartbeat");
             return Err(MavResult::MAV_RESULT_DENIED);
         }
-        if self.soc <= BAT_CRITICAL {
+        if self.battery_level() >= 2 {
             return Err(MavResult::MAV_RESULT_DENIED);
         }
         self.armed = true;
@@ -1057,6 +1053,21 @@ impl Vehicle {
         out
     }
 
+    /// 0 ok, 1 low, 2 critical, 3 emergency, at the vehicle's BAT_LOW_THR,
+    /// BAT_CRIT_THR and BAT_EMERGEN_THR.
+    fn battery_level(&self) -> u8 {
+        let [low, critical, emergency] = self.px4_params.battery_thresholds();
+        if self.soc <= emergency {
+            3
+        } else if self.soc <= critical {
+            2
+        } else if self.soc <= low {
+            1
+        } else {
+            0
+        }
+    }
+
     fn failsafes(&mut self, now: SimTime) {
         let flying = self.armed && !self.on_ground();
         if flying
@@ -1075,15 +1086,7 @@ impl Vehicle {
         if !self.config.battery_failsafe || !flying {
             return;
         }
-        let level = if self.soc <= BAT_EMERGENCY {
-            3
-        } else if self.soc <= BAT_CRITICAL {
-            2
-        } else if self.soc <= BAT_LOW {
-            1
-        } else {
-            0
-        };
+        let level = self.battery_level();
         if level > self.bat_level {
             self.bat_level = level;
             match level {
@@ -1221,14 +1224,11 @@ impl Vehicle {
     fn battery_msg(&self) -> MavMessage {
         let mut voltages = [u16::MAX; 10];
         voltages[0] = self.voltage_mv();
-        let charge_state = if self.soc <= BAT_EMERGENCY {
-            MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_EMERGENCY
-        } else if self.soc <= BAT_CRITICAL {
-            MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_CRITICAL
-        } else if self.soc <= BAT_LOW {
-            MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_LOW
-        } else {
-            MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_OK
+        let charge_state = match self.battery_level() {
+            3 => MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_EMERGENCY,
+            2 => MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_CRITICAL,
+            1 => MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_LOW,
+            _ => MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_OK,
         };
         MavMessage::BATTERY_STATUS(BATTERY_STATUS_DATA {
             current_consumed: -1,
@@ -1309,8 +1309,9 @@ fn next_tick(prev: SimTime, period: f64, now: SimTime) -> SimTime {
     if n + 1e-9 < now { now + period } else { n }
 }
 
+mod param_msgs;
 mod params;
-pub use params::Px4Params;
+pub use params::{PARAM_COUNT, PX4_AUTO_RATES, Param, Px4Params, Range};
 
 #[cfg(test)]
 mod tests;

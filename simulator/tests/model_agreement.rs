@@ -302,12 +302,27 @@ fn px4_landing_saving_s(h: f64) -> f64 {
     h / simulator::PX4_DEFAULT_RATES.descent_mps - px4_landing_s(h)
 }
 
+/// What PX4's mission rates (MPC_Z_V_AUTO_UP 3 m/s, MPC_Z_V_AUTO_DN 1.5
+/// m/s) save on a leg rising `dz` against the budget for a UAV without
+/// rates (PX4_DEFAULT_RATES: 1.5 up, 0.7 down): at most the vertical
+/// time's difference.
+fn px4_vertical_saving_s(dz: f64) -> f64 {
+    let budget = simulator::PX4_DEFAULT_RATES;
+    if dz >= 0.0 {
+        dz / budget.climb_mps - dz / 3.0
+    } else {
+        -dz / budget.descent_mps + dz / 1.5
+    }
+}
+
 /// Every route point that ends its item (the last of its seq: RTL's three
 /// points share one seq, reported once on landing) against the model.
 /// `px4_landing`: the UAV flown has no rates of its own, so it lands on
-/// PX4's profile, sooner than the model budgets (which stays on the safe
-/// side with MPC_LAND_SPEED all the way): each landing so far may make it
-/// earlier by [`px4_landing_saving_s`] of its drop, and no more.
+/// PX4's profile and climbs and descends between waypoints at PX4's mission
+/// rates, sooner than the model budgets (which stays on the safe side with
+/// MPC_TKO_SPEED and MPC_LAND_SPEED): each landing so far may make it
+/// earlier by [`px4_landing_saving_s`] of its drop, each leg in the air by
+/// [`px4_vertical_saving_s`], and no more.
 fn compare(sc: &Scenario, run: &Run, trace: &droneport_model::Trace, px4_landing: bool) {
     let u = &sc.uavs[0];
     let r = &u.route;
@@ -323,10 +338,16 @@ fn compare(sc: &Scenario, run: &Run, trace: &droneport_model::Trace, px4_landing
         if !px4_landing {
             return 0.0;
         }
-        (1..=k)
+        let landings: f64 = (1..=k)
             .filter(|&i| is_landing(i))
             .map(|i| px4_landing_saving_s(r.points[i - 1].z - r.points[i].z))
-            .sum()
+            .sum();
+        // Legs in the air (the first takes off at the budgeted rate).
+        let climbs: f64 = (2..=k)
+            .filter(|&i| !is_landing(i))
+            .map(|i| px4_vertical_saving_s(r.points[i].z - r.points[i - 1].z))
+            .sum();
+        landings + climbs
     };
     for (arrival, t_model, soc_model) in &trace.arrivals {
         let Arrival::Point { k } = *arrival else {
@@ -417,6 +438,34 @@ fn no_vertical_rates_fly_px4s_defaults() {
         (landing - px4_landing_s(50.0)).abs() <= TOL_S,
         "landed in {landing:.3} s, PX4's profile {:.3} s",
         px4_landing_s(50.0)
+    );
+}
+
+/// A UAV without rates climbs and descends between waypoints as PX4 does
+/// in AUTO.MISSION, at MPC_Z_V_AUTO_UP 3 m/s and MPC_Z_V_AUTO_DN 1.5 m/s
+/// (its take-off at MPC_TKO_SPEED 1.5 m/s): sooner than the budget of
+/// PX4_DEFAULT_RATES, never later.
+#[test]
+fn no_vertical_rates_climb_and_descend_at_px4s_mission_rates() {
+    let items = numbered(vec![
+        at(Cmd::NAV_TAKEOFF, 0.0, 0.0, 10.0, [0.0; 4]), // 10 m at 1.5 m/s
+        wp(10.0, 0.0, 40.0),                            // +30 m: 10 s, budget 20 s
+        wp(20.0, 0.0, 10.0),                            // -30 m: 20 s, budget 42.9 s
+        at(Cmd::NAV_LAND, 20.0, 0.0, 0.0, [0.0; 4]),
+    ]);
+    let plain = scenario((0.0, 0.0), 5.0, None, &items, &[]);
+    let px4 = scenario((0.0, 0.0), 5.0, PX4, &items, &[]);
+    let run = fly_and_compare_as(&plain, &px4);
+    let t = |seq| run.reached(seq).unwrap().0;
+    assert!((t(0) - 10.0 / 1.5).abs() <= TOL_S, "take-off {:.3} s", t(0));
+    let (climb, descent) = (t(1) - t(0), t(2) - t(1));
+    assert!(
+        (10.0 - TOL_S..=10.0 + PX4_STOP_AND_GO_S).contains(&climb),
+        "climb {climb:.3} s"
+    );
+    assert!(
+        (20.0 - TOL_S..=20.0 + PX4_STOP_AND_GO_S).contains(&descent),
+        "descent {descent:.3} s"
     );
 }
 

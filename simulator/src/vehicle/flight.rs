@@ -46,14 +46,13 @@ use crate::mav::is_global_frame;
 /// DO_CHANGE_SPEED (MAV_CMD 178).
 const DO_CHANGE_SPEED: u16 = 178;
 
-/// The vertical rates a vehicle flies when its scenario UAV gives none:
-/// PX4's defaults, each the slower figure of its pair, since the model has
-/// one climb and one descent rate: climb MPC_TKO_SPEED 1.5 m/s (mission
-/// climbs, MPC_Z_V_AUTO_UP 3 m/s on PX4, are flown at it too), descent
-/// MPC_LAND_SPEED 0.7 m/s, for mission descents (PX4: MPC_Z_V_AUTO_DN 1.5
-/// m/s). Landings fly PX4's profile instead ([`super::LandingProfile`]:
-/// 1.5 m/s above MPC_LAND_ALT1, 0.7 m/s below MPC_LAND_ALT2), sooner than
-/// the model's 0.7 m/s all the way.
+/// What a planner on the safe side budgets for a PX4 at its defaults, the
+/// slower figure of each pair, since the model has one climb and one
+/// descent rate: climb MPC_TKO_SPEED 1.5 m/s (mission climbs are
+/// MPC_Z_V_AUTO_UP 3 m/s), descent MPC_LAND_SPEED 0.7 m/s (mission
+/// descents are MPC_Z_V_AUTO_DN 1.5 m/s, landings PX4's profile). The
+/// simulator flies PX4's figures ([`super::PX4_AUTO_RATES`]), so it is
+/// never later than this budget on a vertical leg.
 pub const PX4_DEFAULT_RATES: VerticalRates = VerticalRates {
     climb_mps: 1.5,
     descent_mps: 0.7,
@@ -84,12 +83,13 @@ impl FlightParams {
     }
 
     /// The parameters of a scenario UAV: its speed, RTL altitude and
-    /// vertical rates, or PX4's ([`PX4_DEFAULT_RATES`]) when it has none,
-    /// since PX4 takes off and lands vertically whatever the plan assumed.
+    /// vertical rates, or PX4's mission rates ([`super::PX4_AUTO_RATES`])
+    /// when it has none, since PX4 climbs and descends at its own rates
+    /// whatever the plan assumed.
     pub fn of_uav(u: &Uav) -> Self {
         FlightParams {
             speed_mps: u.speed_mps,
-            vertical: Some(u.vertical.unwrap_or(PX4_DEFAULT_RATES)),
+            vertical: Some(u.vertical.unwrap_or(super::PX4_AUTO_RATES)),
             rtl_return_alt_m: u.rtl_return_alt_m,
         }
     }
@@ -316,10 +316,11 @@ impl Vehicle {
                         self.landed = Landed::Takeoff;
                         self.touchdown_at = None;
                     }
-                    // PX4 takes off at MPC_TKO_SPEED.
+                    // PX4 takes off at MPC_TKO_SPEED (mission climbs are
+                    // at the rates in force: MPC_Z_V_AUTO_UP).
                     let own = self.speeds;
                     if takeoff && let Some(r) = &mut self.speeds.vertical {
-                        r.climb_mps = self.px4_params.takeoff_mps(r.climb_mps);
+                        r.climb_mps = self.px4_params.takeoff_mps();
                     }
                     let arrived = self.advance(to, exit_mps, budget, flown);
                     self.speeds = own;

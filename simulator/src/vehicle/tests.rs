@@ -9,8 +9,8 @@ const ORIGIN: [f64; 3] = [49.7206839, 13.3680989, 300.0];
 /// PX4's speed profile itself: [`px4_vehicle`] and `cornering.rs`.
 pub(super) fn vehicle() -> Vehicle {
     let mut v = px4_vehicle();
-    v.px4_params.mpc_acc_hor = 1e9;
-    v.px4_params.mpc_jerk_auto = 1e24;
+    v.px4_params[Param::MpcAccHor] = 1e9;
+    v.px4_params[Param::MpcJerkAuto] = 1e24;
     v
 }
 
@@ -52,7 +52,7 @@ pub(super) fn long(command: MavCmd, p: [f32; 7]) -> MavMessage {
     })
 }
 
-fn ack_result(out: &[MavMessage]) -> Option<MavResult> {
+pub(super) fn ack_result(out: &[MavMessage]) -> Option<MavResult> {
     out.iter().find_map(|m| match m {
         MavMessage::COMMAND_ACK(a) => Some(a.result),
         _ => None,
@@ -60,7 +60,13 @@ fn ack_result(out: &[MavMessage]) -> Option<MavResult> {
 }
 
 /// A MISSION_ITEM_INT at local point (east, north) with altitude above home.
-fn wp(seq: u16, command: MavCmd, east: f64, north: f64, alt: f32) -> MISSION_ITEM_INT_DATA {
+pub(super) fn wp(
+    seq: u16,
+    command: MavCmd,
+    east: f64,
+    north: f64,
+    alt: f32,
+) -> MISSION_ITEM_INT_DATA {
     let g = EnuFrame::new(ORIGIN).to_geodetic(&Point::new(east, north, 0.0));
     MISSION_ITEM_INT_DATA {
         x: deg_e7(g[0]),
@@ -77,7 +83,7 @@ fn wp(seq: u16, command: MavCmd, east: f64, north: f64, alt: f32) -> MISSION_ITE
     }
 }
 
-fn non_positional(seq: u16, command: MavCmd, p1: f32) -> MISSION_ITEM_INT_DATA {
+pub(super) fn non_positional(seq: u16, command: MavCmd, p1: f32) -> MISSION_ITEM_INT_DATA {
     MISSION_ITEM_INT_DATA {
         param1: p1,
         seq,
@@ -92,7 +98,7 @@ fn non_positional(seq: u16, command: MavCmd, p1: f32) -> MISSION_ITEM_INT_DATA {
 }
 
 /// Takeoff to 10 m, east 50 m, set camera distance, north 50 m, RTL.
-fn short_mission() -> Vec<MISSION_ITEM_INT_DATA> {
+pub(super) fn short_mission() -> Vec<MISSION_ITEM_INT_DATA> {
     vec![
         wp(0, MavCmd::MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, 10.0),
         wp(1, MavCmd::MAV_CMD_NAV_WAYPOINT, 50.0, 0.0, 10.0),
@@ -104,7 +110,7 @@ fn short_mission() -> Vec<MISSION_ITEM_INT_DATA> {
 
 /// Uploads like a GCS, answering whatever the vehicle requests; returns the
 /// final MISSION_ACK and the request kinds seen (true = MISSION_REQUEST_INT).
-fn upload(
+pub(super) fn upload(
     v: &mut Vehicle,
     items: &[MISSION_ITEM_INT_DATA],
     now: f64,
@@ -151,7 +157,7 @@ fn upload(
 }
 
 /// Steps `secs` at `dt`, a GCS heartbeat every second; returns all output.
-fn run(v: &mut Vehicle, t0: f64, secs: f64, dt: f64) -> (f64, Vec<MavMessage>) {
+pub(super) fn run(v: &mut Vehicle, t0: f64, secs: f64, dt: f64) -> (f64, Vec<MavMessage>) {
     let mut out = Vec::new();
     let n = (secs / dt).round() as usize;
     let mut t = t0;
@@ -165,7 +171,7 @@ fn run(v: &mut Vehicle, t0: f64, secs: f64, dt: f64) -> (f64, Vec<MavMessage>) {
     (t, out)
 }
 
-fn reached(out: &[MavMessage]) -> Vec<u16> {
+pub(super) fn reached(out: &[MavMessage]) -> Vec<u16> {
     out.iter()
         .filter_map(|m| match m {
             MavMessage::MISSION_ITEM_REACHED(r) => Some(r.seq),
@@ -848,11 +854,11 @@ fn rtl_command_climbs_returns_level_and_descends_at_the_rates() {
         descent_mps: 1.0,
     });
     // It reports (and takes off and lands at) the rates it now has.
-    v.px4_params = Px4Params {
-        mpc_acc_hor: v.px4_params.mpc_acc_hor,
-        mpc_jerk_auto: v.px4_params.mpc_jerk_auto,
-        ..Px4Params::of(&v.params)
-    };
+    let flat = v.px4_params;
+    v.px4_params = Px4Params::of(&v.params);
+    for p in [Param::MpcAccHor, Param::MpcJerkAuto] {
+        v.px4_params[p] = flat[p];
+    }
     upload(&mut v, &short_mission(), 0.0);
     v.handle(&hb(), GCS, 0.0);
     v.handle(&long(MavCmd::MAV_CMD_MISSION_START, [0.0; 7]), GCS, 0.0);
