@@ -4,6 +4,7 @@
 
 pub mod faults;
 pub mod mav;
+pub mod param_flag;
 pub mod station;
 pub mod vehicle;
 pub mod world;

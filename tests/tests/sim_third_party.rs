@@ -71,6 +71,11 @@ struct Sim {
 
 impl Sim {
     fn start(dir: &Path) -> Sim {
+        Sim::start_with(dir, &[])
+    }
+
+    /// With `extra` arguments (`--param`, ...).
+    fn start_with(dir: &Path, extra: &[&str]) -> Sim {
         let scenario = write_scenario(dir);
         let log = dir.join("sim.log");
         for _ in 0..5 {
@@ -86,6 +91,7 @@ impl Sim {
                 .args(["--station-base-port", &free_udp_port().to_string()])
                 // Ends by itself (simulated seconds) should the guard not run.
                 .args(["--duration-s", "1200"])
+                .args(extra)
                 .env("RUST_LOG", "info")
                 .env("NO_COLOR", "1")
                 .stdout(Stdio::null())
@@ -363,6 +369,80 @@ fn pymavlink_flies_a_mission_on_the_simulator() {
     let reached = s["position"]["reached_sim_s"].as_array().unwrap();
     assert_eq!(reached[1], reached[2], "{ctx}");
     assert_eq!(num(s, "/battery/before_pct", ctx), 90.0, "{ctx}");
+}
+
+/// pymavlink and PX4's parameter protocol: the vehicle lists every
+/// parameter it simulates (the contract's VEHICLE_PARAMS first) with the
+/// values it flies (its scenario rates, and a `--param` given at start),
+/// echoes a PARAM_SET with the new value and keeps it, answers nothing to
+/// an unknown name and ignores a set of the wrong type, as PX4 does.
+#[test]
+fn pymavlink_sets_and_reads_parameters_on_the_simulator() {
+    let dir = tempfile::tempdir().unwrap();
+    let sim = Sim::start_with(
+        dir.path(),
+        &[
+            "--param",
+            "0:MPC_LAND_CRWL=0.4",
+            "--param",
+            "all:MPC_Z_VEL_MAX_UP=4",
+        ],
+    );
+    let args: Vec<String> = [
+        "--port",
+        &sim.port.to_string(),
+        "--set",
+        "MPC_Z_V_AUTO_UP=2.5",
+        "--set",
+        "NAV_ACC_RAD=4",
+        "--int-set",
+        "MPC_TKO_SPEED",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let run = run_peer(dir.path(), "pymavlink_params.py", &args, Some(&sim));
+    let (s, ctx) = (&run.summary, run.context.as_str());
+    assert_eq!(run.code, Some(0), "{ctx}");
+    assert_eq!(s["ok"], true, "{ctx}");
+    let names: Vec<&str> = s["names"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|n| n.as_str().unwrap())
+        .collect();
+    assert_eq!(names.len() as f64, num(s, "/count", ctx), "{ctx}");
+    assert_eq!(
+        names[..8],
+        shared_types::ipc::VEHICLE_PARAMS,
+        "the contract's first\n{ctx}"
+    );
+    for n in [
+        "MPC_Z_VEL_MAX_UP",
+        "MPC_Z_VEL_MAX_DN",
+        "MPC_LAND_CRWL",
+        "MPC_ACC_HOR",
+        "MPC_JERK_AUTO",
+        "NAV_ACC_RAD",
+        "MPC_XY_TRAJ_P",
+    ] {
+        assert!(names.contains(&n), "{n} listed\n{ctx}");
+    }
+    // What it flies: the scenario's speed and rates, the flags'.
+    let value = |n: &str| num(s, &format!("/values/{n}"), ctx);
+    assert_eq!(value("MPC_XY_CRUISE"), SPEED_MPS, "{ctx}");
+    assert_eq!(value("MPC_TKO_SPEED"), CLIMB_MPS, "{ctx}");
+    assert_eq!(value("MPC_Z_V_AUTO_DN"), DESCENT_MPS, "{ctx}");
+    assert_eq!(value("MPC_LAND_CRWL"), f64::from(0.4f32), "{ctx}");
+    assert_eq!(value("MPC_Z_VEL_MAX_UP"), 4.0, "{ctx}");
+    // Sets echoed and kept (read back by index).
+    assert_eq!(num(s, "/echoes/MPC_Z_V_AUTO_UP", ctx), 2.5, "{ctx}");
+    assert_eq!(num(s, "/by_index/MPC_Z_V_AUTO_UP", ctx), 2.5, "{ctx}");
+    assert_eq!(num(s, "/by_index/NAV_ACC_RAD", ctx), 4.0, "{ctx}");
+    // No answer to an unknown name; an INT32 set changes nothing.
+    assert_eq!(s["after_unknown"], "MPC_XY_CRUISE", "{ctx}");
+    assert_eq!(s["after_int"]["name"], "MPC_TKO_SPEED", "{ctx}");
+    assert_eq!(num(s, "/after_int/value", ctx), CLIMB_MPS, "{ctx}");
 }
 
 /// MAVSDK 4 (its C++ core) as the ground station: MissionRaw upload and

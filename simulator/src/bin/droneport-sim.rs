@@ -10,7 +10,7 @@ use anyhow::{Context, Result, bail};
 use clap::Parser;
 use mavlink::dialects::common::MavMessage;
 use simulator::world::{Node, World, WorldConfig};
-use simulator::{Faults, faults, mav};
+use simulator::{Faults, faults, mav, param_flag};
 use std::net::{SocketAddr, UdpSocket};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -80,6 +80,11 @@ struct Args {
     /// scenario's (0 allowed; repeatable).
     #[arg(long = "batteries", value_name = "STATION=N", value_parser = faults::parse_batteries)]
     batteries: Vec<(u8, usize)>,
+    /// VEHICLE:NAME=VALUE: set PX4 parameter NAME of vehicle VEHICLE (its
+    /// index, scenario order from 0, the SITL instance; or `all`) at start,
+    /// as PARAM_SET would (repeatable; in order, the last wins).
+    #[arg(long = "param", value_name = "VEHICLE:NAME=VALUE", value_parser = param_flag::parse)]
+    param: Vec<param_flag::ParamFlag>,
     /// PX4 SITL start-up timing: first heartbeat at 1.5 s, position and
     /// arming from 3 s (simulated).
     #[arg(long)]
@@ -173,6 +178,7 @@ fn main() -> Result<()> {
     if args.stations_only {
         world.vehicles.clear();
     }
+    param_flag::apply(&mut world, &args.param)?;
     for v in &mut world.vehicles {
         if args.no_gcs_required {
             v.config.require_gcs = false;
