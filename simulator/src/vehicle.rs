@@ -5,9 +5,10 @@
 //!
 //! Behaviour follows `../shared/notes/px4-mavlink.md`. Choices where PX4 has
 //! parameters (documented so the bridge can rely on them):
-//! - motion follows the planner's model exactly ([`flight`]): the scenario
-//!   UAV's speed, vertical rates, holds, DO_CHANGE_SPEED and RTL, so a
-//!   flight takes the time the planner budgeted;
+//! - motion follows the planner's model ([`flight`]): the scenario UAV's
+//!   speed, vertical rates, holds, DO_CHANGE_SPEED and RTL, flown as PX4
+//!   flies them with its parameters ([`Px4Params`]: speed profile, take-off,
+//!   AUTO climb and descent rates, landing profile), settable per vehicle;
 //! - home is where the vehicle last armed (PX4 resets it at every arming);
 //! - terrain is flat at the altitude the vehicle started on, station pads
 //!   at their own altitude ([`flight::Terrain`]);
@@ -22,7 +23,7 @@
 //!   restarts from its first item;
 //! - camera commands sent as commands get no COMMAND_ACK at all;
 //! - battery failsafe: warning at 15 %, Return at 7 %, Land at 5 %
-//!   (BAT_LOW_THR, BAT_CRIT_THR, BAT_EMERGEN_THR: settable, [`params`]);
+//!   (BAT_LOW_THR, BAT_CRIT_THR, BAT_EMERGEN_THR: settable, [`Px4Params`]);
 //! - auto-disarm 2 s after touchdown (`COM_DISARM_LAND`) and 10 s after arming
 //!   without taking off (`COM_DISARM_PRFLT`);
 //! - MISSION_ITEM_REACHED is sent for every item, DO_* items included (they
@@ -169,7 +170,8 @@ pub struct Vehicle {
     /// Where RTL returns to: the position at the last arming (before the
     /// first, the scenario's home).
     pub home: Point,
-    /// The vehicle's own speeds and RTL altitude.
+    /// The vehicle's own speeds and RTL altitude: its scenario UAV's, then
+    /// as its parameters are set.
     pub params: FlightParams,
     /// Speeds in force (DO_CHANGE_SPEED changes them).
     pub speeds: Speeds,
@@ -178,8 +180,8 @@ pub struct Vehicle {
     /// The battery drains this many times faster than `max_flight_time_s`
     /// says (fault injection, `--drain-factor`; 1: as configured).
     pub drain_factor: f64,
-    /// PX4 parameters it reports ([`params`]): its flight parameters and
-    /// PX4's battery failsafe thresholds.
+    /// Its PX4 parameters ([`Px4Params`]): reported, settable (PARAM_SET,
+    /// [`Vehicle::set_param`]) and flown.
     pub px4_params: params::Px4Params,
     /// State of charge 0..=1.
     pub soc: f64,

@@ -10,11 +10,12 @@
 //!   capped ([`Speeds::leg_time`] with [`LegShape::Straight`]): with
 //!   vertical rates it takes max(horizontal / v, rise / climb, drop /
 //!   descent), without them the 3-D distance / v, as the model's legs;
-//! - with vertical rates (PX4-like) a start from the ground climbs
-//!   vertically to the item's altitude first and then flies level (the
-//!   model's leg back from a station), a NAV_LAND item flies level over its
-//!   point and descends vertically, and every landing descends at the
-//!   descent rate; without them (the model's plain rule) a start from the
+//! - with vertical rates (PX4-like: MPC_Z_V_AUTO_UP/DN between waypoints)
+//!   a start from the ground climbs vertically at MPC_TKO_SPEED to the
+//!   item's altitude first and then flies level (the model's leg back from
+//!   a station), a NAV_LAND item flies level over its point and descends
+//!   vertically, and every landing descends on PX4's landing profile
+//!   ([`super::LandingProfile`]); without them (the model's plain rule) a start from the
 //!   ground and a NAV_LAND item are straight legs too;
 //! - holds (NAV_WAYPOINT / NAV_LOITER_TIME param1 seconds, NAV_LOITER_TURNS
 //!   turns * 2 pi |radius| / v, hovering in place) and DO_CHANGE_SPEED as

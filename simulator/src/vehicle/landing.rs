@@ -4,8 +4,9 @@
 //! MPC_LAND_SPEED, <fast descent>)`, i.e. the fast rate above
 //! MPC_LAND_ALT1 (10 m), slowing linearly with height to MPC_LAND_SPEED
 //! (0.7 m/s) at MPC_LAND_ALT2 (5 m), and MPC_LAND_SPEED down to touchdown.
-//! The fast rate is MPC_Z_V_AUTO_DN here (PX4 main reads
-//! MPC_Z_VEL_MAX_DN there; both default to 1.5 m/s). PX4's crawl below
+//! The fast rate is the lower of MPC_Z_V_AUTO_DN and MPC_Z_VEL_MAX_DN
+//! (PX4 main reads the latter there, older PX4 the former, and the
+//! trajectory is capped at the former; both default to 1.5 m/s). PX4's crawl below
 //! MPC_LAND_ALT3 needs a distance sensor, which SITL's SIH has not: not
 //! simulated. Vertical acceleration is not simulated either.
 //!
