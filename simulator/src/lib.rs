@@ -4,6 +4,7 @@
 
 pub mod faults;
 pub mod mav;
+pub mod param_flag;
 pub mod station;
 pub mod vehicle;
 pub mod world;
@@ -11,6 +12,7 @@ pub mod world;
 pub use faults::{FaultError, Faults};
 pub use station::{DEFAULT_CHARGED_SOC, Station, SwapDone};
 pub use vehicle::{
-    FlightParams, Landed, Mode, PX4_DEFAULT_RATES, SimTime, Terrain, Vehicle, VehicleConfig,
+    FlightParams, Landed, Mode, PX4_AUTO_RATES, PX4_DEFAULT_RATES, Param, Px4Params, SimTime,
+    Terrain, Vehicle, VehicleConfig,
 };
 pub use world::{Node, World, WorldConfig};

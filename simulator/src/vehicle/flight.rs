@@ -10,11 +10,12 @@
 //!   capped ([`Speeds::leg_time`] with [`LegShape::Straight`]): with
 //!   vertical rates it takes max(horizontal / v, rise / climb, drop /
 //!   descent), without them the 3-D distance / v, as the model's legs;
-//! - with vertical rates (PX4-like) a start from the ground climbs
-//!   vertically to the item's altitude first and then flies level (the
-//!   model's leg back from a station), a NAV_LAND item flies level over its
-//!   point and descends vertically, and every landing descends at the
-//!   descent rate; without them (the model's plain rule) a start from the
+//! - with vertical rates (PX4-like: MPC_Z_V_AUTO_UP/DN between waypoints)
+//!   a start from the ground climbs vertically at MPC_TKO_SPEED to the
+//!   item's altitude first and then flies level (the model's leg back from
+//!   a station), a NAV_LAND item flies level over its point and descends
+//!   vertically, and every landing descends on PX4's landing profile
+//!   ([`super::LandingProfile`]); without them (the model's plain rule) a start from the
 //!   ground and a NAV_LAND item are straight legs too;
 //! - holds (NAV_WAYPOINT / NAV_LOITER_TIME param1 seconds, NAV_LOITER_TURNS
 //!   turns * 2 pi |radius| / v, hovering in place) and DO_CHANGE_SPEED as
@@ -46,14 +47,13 @@ use crate::mav::is_global_frame;
 /// DO_CHANGE_SPEED (MAV_CMD 178).
 const DO_CHANGE_SPEED: u16 = 178;
 
-/// The vertical rates a vehicle flies when its scenario UAV gives none:
-/// PX4's defaults, each the slower figure of its pair, since the model has
-/// one climb and one descent rate: climb MPC_TKO_SPEED 1.5 m/s (mission
-/// climbs, MPC_Z_V_AUTO_UP 3 m/s on PX4, are flown at it too), descent
-/// MPC_LAND_SPEED 0.7 m/s, for mission descents (PX4: MPC_Z_V_AUTO_DN 1.5
-/// m/s). Landings fly PX4's profile instead ([`super::LandingProfile`]:
-/// 1.5 m/s above MPC_LAND_ALT1, 0.7 m/s below MPC_LAND_ALT2), sooner than
-/// the model's 0.7 m/s all the way.
+/// What a planner on the safe side budgets for a PX4 at its defaults, the
+/// slower figure of each pair, since the model has one climb and one
+/// descent rate: climb MPC_TKO_SPEED 1.5 m/s (mission climbs are
+/// MPC_Z_V_AUTO_UP 3 m/s), descent MPC_LAND_SPEED 0.7 m/s (mission
+/// descents are MPC_Z_V_AUTO_DN 1.5 m/s, landings PX4's profile). The
+/// simulator flies PX4's figures ([`super::PX4_AUTO_RATES`]), so it is
+/// never later than this budget on a vertical leg.
 pub const PX4_DEFAULT_RATES: VerticalRates = VerticalRates {
     climb_mps: 1.5,
     descent_mps: 0.7,
@@ -84,12 +84,13 @@ impl FlightParams {
     }
 
     /// The parameters of a scenario UAV: its speed, RTL altitude and
-    /// vertical rates, or PX4's ([`PX4_DEFAULT_RATES`]) when it has none,
-    /// since PX4 takes off and lands vertically whatever the plan assumed.
+    /// vertical rates, or PX4's mission rates ([`super::PX4_AUTO_RATES`])
+    /// when it has none, since PX4 climbs and descends at its own rates
+    /// whatever the plan assumed.
     pub fn of_uav(u: &Uav) -> Self {
         FlightParams {
             speed_mps: u.speed_mps,
-            vertical: Some(u.vertical.unwrap_or(PX4_DEFAULT_RATES)),
+            vertical: Some(u.vertical.unwrap_or(super::PX4_AUTO_RATES)),
             rtl_return_alt_m: u.rtl_return_alt_m,
         }
     }
@@ -316,10 +317,11 @@ impl Vehicle {
                         self.landed = Landed::Takeoff;
                         self.touchdown_at = None;
                     }
-                    // PX4 takes off at MPC_TKO_SPEED.
+                    // PX4 takes off at MPC_TKO_SPEED (mission climbs are
+                    // at the rates in force: MPC_Z_V_AUTO_UP).
                     let own = self.speeds;
                     if takeoff && let Some(r) = &mut self.speeds.vertical {
-                        r.climb_mps = self.px4_params.takeoff_mps(r.climb_mps);
+                        r.climb_mps = self.px4_params.takeoff_mps();
                     }
                     let arrived = self.advance(to, exit_mps, budget, flown);
                     self.speeds = own;
