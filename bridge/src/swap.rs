@@ -624,6 +624,14 @@ impl SwapExecutor {
         &self.order
     }
 
+    /// Whether it holds its station's pad: the rule of
+    /// `shared_types::ipc::SwapStatus::holds_pad`, a swap leaving at once
+    /// from being taken on.
+    pub fn holds_pad(&self) -> bool {
+        self.phase.holds_pad()
+            || self.phase == SwapPhase::WaitPk && self.order.mission_seq.is_none()
+    }
+
     pub fn phase(&self) -> SwapPhase {
         self.phase
     }

@@ -315,9 +315,14 @@ fn check_flight(s: &Value, ctx: &str, items: u64, max_alt_m: f64) {
         (0.0..=1.0).contains(&(SOC * 100.0 - start)),
         "battery at take-off {start} %, SoC {SOC}\n{ctx}"
     );
+    // Whole percent at both ends: within 1 % of the airborne drain; more
+    // only by the armed seconds on the ground (before take-off, which a
+    // loaded machine stretches at 8x, and before the auto-disarm), up to
+    // 6 s of simulated time (2 %).
     let drop = 100.0 * airborne / MAX_FLIGHT_TIME_S;
+    let fell = start - end;
     assert!(
-        (start - end - drop).abs() <= 1.0,
+        fell >= drop - 1.0 && fell <= drop + 1.0 + 100.0 * 6.0 / MAX_FLIGHT_TIME_S,
         "battery {start} -> {end} %, expected a {drop:.2} % drop\n{ctx}"
     );
     assert_eq!(s["landed"], true, "{ctx}");

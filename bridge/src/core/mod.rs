@@ -750,14 +750,16 @@ impl Bridge {
         if candidates.is_empty() {
             return;
         }
-        let scn = match self.world.scenario(&self.deployment) {
-            Ok((scn, _)) => scn,
-            Err(e) => {
-                tracing::debug!(error = %e, "reserve guard: no live scenario");
-                return;
-            }
-        };
         for (id, in_mission) in candidates {
+            // Judged on the scenario of now, made again for each UAV: a
+            // decision for the one before reserves a pad and a pack.
+            let scn = match self.world.scenario(&self.deployment) {
+                Ok((scn, _)) => scn,
+                Err(e) => {
+                    tracing::debug!(error = %e, "reserve guard: no live scenario");
+                    return;
+                }
+            };
             let Some(choice) = safe_choice(
                 &scn,
                 id,

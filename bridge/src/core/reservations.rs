@@ -21,7 +21,7 @@ pub const HANDOVER_LAG_MS: Millis = 3000;
 
 /// Whether `phase` of a swap at a station holds that station's pad.
 pub fn holds_pad(phase: SwapPhase) -> bool {
-    phase == SwapPhase::ToStation || phase.on_pad()
+    phase.holds_pad()
 }
 
 /// Whether `phase` of a swap at a station books one of its packs (not yet
@@ -64,16 +64,23 @@ pub fn pad_holder<'a>(
     vehicles: impl IntoIterator<Item = (&'a VehicleState, &'a VehicleExec)>,
 ) -> Option<PadHolder> {
     let mut parked = None;
+    // A swap leaving at once holds the pad only if no swap under way does.
+    let mut claim = None;
     for (v, ex) in vehicles {
         if let Some(s) = &ex.swap
             && s.order().station == station
-            && holds_pad(s.phase())
+            && s.holds_pad()
         {
-            return Some(PadHolder {
+            let holder = PadHolder {
                 uav: v.sysid,
                 swapping: s.phase() == SwapPhase::Swapping,
                 parked: false,
-            });
+            };
+            if holds_pad(s.phase()) {
+                return Some(holder);
+            }
+            claim = claim.or(Some(holder));
+            continue;
         }
         let [e, n, _] = v.local_enu_m;
         if parked.is_none()
@@ -87,7 +94,7 @@ pub fn pad_holder<'a>(
             });
         }
     }
-    parked
+    claim.or(parked)
 }
 
 /// Packs of `station` booked and not yet gone from its reports: swaps on

@@ -132,11 +132,6 @@ pub(super) struct LiveStation {
     pub charged: u8,
 }
 
-/// Whether a UAV in phase `p` of a swap at a station holds that pad.
-fn holds_pad(p: SwapPhase) -> bool {
-    p == SwapPhase::ToStation || p.on_pad()
-}
-
 impl WorldModel {
     /// Station `st` now: its charged packs less those booked, and when its
     /// pad is free. `uavs`: the UAVs of the scenario being built (for the
@@ -202,7 +197,7 @@ impl WorldModel {
             }
         }
         for w in self.swaps.values() {
-            if w.station == st.sysid && w.phase().is_some_and(holds_pad) {
+            if w.station == st.sysid && w.holds_pad() {
                 holders.insert(w.uav);
             }
         }
@@ -228,7 +223,7 @@ impl WorldModel {
         uavs: &[Uav],
     ) -> f64 {
         let swap = self.swaps.get(&h).filter(|w| w.station == st.sysid);
-        let Some((w, phase)) = swap.and_then(|w| Some((w, w.phase().filter(|&p| holds_pad(p))?)))
+        let Some((w, phase)) = swap.and_then(|w| Some((w, w.phase().filter(|_| w.holds_pad())?)))
         else {
             return f64::INFINITY; // parked: no swap will take it away
         };
@@ -241,7 +236,7 @@ impl WorldModel {
         let rules = VehicleRules::of(v, s);
         let enu = EnuFrame::new(d.origin);
         let to_pad = match phase {
-            SwapPhase::ToStation | SwapPhase::Landing => {
+            SwapPhase::WaitPk | SwapPhase::ToStation | SwapPhase::Landing => {
                 if !valid_position(s.lat_deg, s.lon_deg, s.rel_alt_m) {
                     return f64::INFINITY;
                 }
@@ -253,7 +248,7 @@ impl WorldModel {
             _ => 0.0,
         };
         let swap_left = match phase {
-            SwapPhase::ToStation | SwapPhase::Landing => st.swap_time_s,
+            SwapPhase::WaitPk | SwapPhase::ToStation | SwapPhase::Landing => st.swap_time_s,
             // On the pad with no charged pack at the station: it waits
             // for one to charge, for as long as that takes (the deployment
             // knows no charge rate): the pad is not counted on.

@@ -75,6 +75,13 @@ impl SwapPhase {
         )
     }
 
+    /// Whether a swap in this phase holds its station's pad: from leaving
+    /// for it until it has taken off again. (A swap that leaves at once,
+    /// with no Pk, holds it from being taken on: [`SwapStatus::holds_pad`].)
+    pub fn holds_pad(self) -> bool {
+        self == SwapPhase::ToStation || self.on_pad()
+    }
+
     /// Whether the vehicle has left its mission for this swap (a new plan
     /// no longer replaces it).
     pub fn is_started(self) -> bool {
@@ -189,6 +196,17 @@ impl SwapStatus {
             plan_id,
             state_version: 0,
             reason: [0; 64],
+        }
+    }
+
+    /// Whether this swap holds its station's pad: [`SwapPhase::holds_pad`],
+    /// or taken on to leave at once (no Pk: the reserve guard's), which
+    /// two guard decisions in one pass must not both count as free.
+    pub fn holds_pad(&self) -> bool {
+        match self.phase() {
+            Some(SwapPhase::WaitPk) => self.has_pk == 0,
+            Some(p) => p.holds_pad(),
+            None => false,
         }
     }
 
