@@ -23,8 +23,8 @@ pub struct Case {
 }
 
 /// The case of `seed`: the first draw of its generator whose fleet the
-/// offline planner can plan (the go / no-go an operator gets from
-/// `planner demo`: a fleet with no plan is not flown).
+/// offline planner can plan with the live reserve (the go / no-go an
+/// operator gets from `planner demo`: a fleet with no plan is not flown).
 pub fn case(seed: u64) -> Case {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     loop {
@@ -32,6 +32,10 @@ pub fn case(seed: u64) -> Case {
         let Ok(scn) = survey_scenario(&c.params) else {
             continue;
         };
+        let Some(d) = droneport_model::deployment::Deployment::for_scenario(&scn, 0, 0) else {
+            continue;
+        };
+        let scn = droneport_model::live::with_live_reserve(&scn, &d);
         let sol = planner::search::Planner::new(planner::search::Limits::default()).solve(&scn);
         if matches!(
             sol.status,

@@ -55,6 +55,25 @@ pub fn live_reserve(d: &Deployment) -> f64 {
     d.planner.min_soc + extra
 }
 
+/// `scn` as the live planner of its deployment would plan it from the
+/// start: with the live reserve ([`live_reserve`]). The go / no-go of a
+/// fleet asks for a plan of this one: a fleet that is only feasible
+/// without the approach allowance has no live plan, and flies on the
+/// reserve guard alone.
+///
+/// ```
+/// use droneport_model::{deployment::Deployment, live, survey};
+/// let scn = survey::builtin_survey().unwrap();
+/// let d = Deployment::for_scenario(&scn, 14540, 14600).unwrap();
+/// assert!(live::with_live_reserve(&scn, &d).min_soc > scn.min_soc);
+/// ```
+pub fn with_live_reserve(scn: &Scenario, d: &Deployment) -> Scenario {
+    Scenario {
+        min_soc: live_reserve(d),
+        ..scn.clone()
+    }
+}
+
 /// How a vehicle is flown in the model: its own PX4 parameters where it
 /// reported them (`VehicleState`), the deployment's values otherwise.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -289,10 +289,14 @@ fn run_in(
 /// the plan's status, and the planner's reason when there is none.
 fn go_no_go(a: &DemoArgs, scn: &Scenario) -> anyhow::Result<bool> {
     let mut limits = Limits::default();
-    // What `planner run` reads from the deployment the demo writes.
-    if let Some(n) = Deployment::for_scenario(scn, 0, 0).and_then(|d| d.planner.max_nodes) {
+    // What `planner run` reads from the deployment the demo writes, and
+    // the reserve it keeps.
+    let deployment = Deployment::for_scenario(scn, 0, 0);
+    if let Some(n) = deployment.as_ref().and_then(|d| d.planner.max_nodes) {
         limits.max_nodes = n.max(1);
     }
+    let live = deployment.map(|d| droneport_model::live::with_live_reserve(scn, &d));
+    let scn = live.as_ref().unwrap_or(scn);
     let sol = Planner::new(limits).solve(scn);
     let plan = report::plan_file(scn, &sol);
     match sol.status {
