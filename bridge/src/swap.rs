@@ -430,6 +430,10 @@ pub struct SwapExecutor {
 /// where the UAV holds (its choice already counted the wait).
 pub const WAIT_PAD_MARGIN: f64 = 0.0;
 
+/// Where a UAV waits for a pad another holds: this far from it (m), on its
+/// way there, clear of the pad the holder lands on and climbs off.
+pub const HOLD_STANDOFF_M: f64 = 25.0;
+
 /// The reserve guard's own swap holds for its pad whatever the SoC (the
 /// guard chose the wait as the best there is, and judging it again would
 /// only choose it again) until the SoC predicted at the pad is this much
@@ -980,7 +984,9 @@ impl SwapExecutor {
                     Some(pk) => view.armed && view.in_mission_mode() && view.mission_seq > pk,
                     None => true,
                 };
-                if passed || self.pk_too_late(view) {
+                // Early only to a clear pad: holding in the air for it
+                // would cost more than flying on to Pk.
+                if passed || self.pad_clear && self.pk_too_late(view) {
                     self.leave(now, view, out);
                 }
             }
@@ -1048,15 +1054,27 @@ impl SwapExecutor {
         }
     }
 
-    /// Holds where the UAV is (PX4 AUTO.LOITER) until the pad is clear.
-    fn hold_for_pad(&mut self, now: Millis, out: &mut Outbox) {
+    /// Waits for the pad at [`HOLD_STANDOFF_M`] from it, on the way there
+    /// at cruise altitude (where it is, when nearer already), until it is
+    /// clear: the approach left once the holder has taken off is short.
+    fn hold_for_pad(&mut self, now: Millis, view: &VehicleView, out: &mut Outbox) {
         info!(
             uav = self.order.uav,
             station = self.order.station,
-            "pad reserved by another UAV or no pack for this one: holding until it is free"
+            "pad reserved by another UAV or no pack for this one: holding near it until it is free"
         );
         self.enter(SwapPhase::WaitPad, now, None);
-        self.send(now, Command::set_mode_auto_loiter(), out);
+        let frame = EnuFrame::new([self.order.pad[0], self.order.pad[1], 0.0]);
+        let p = frame.to_local(view.lat_deg, view.lon_deg, 0.0);
+        let d = p.x.hypot(p.y);
+        let hold = (d > HOLD_STANDOFF_M + 1.0).then(|| {
+            let k = HOLD_STANDOFF_M / d;
+            frame.to_geodetic(&droneport_model::Point::new(p.x * k, p.y * k, 0.0))
+        });
+        match hold.map(|g| Command::reposition(g[0], g[1], self.cruise_amsl as f32, None)) {
+            Some(Ok(c)) => self.send(now, c, out),
+            _ => self.send(now, Command::set_mode_auto_loiter(), out),
+        }
     }
 
     /// Gives up holding for the pad at the reserve: the UAV goes on holding
@@ -1120,7 +1138,7 @@ impl SwapExecutor {
     fn leave(&mut self, now: Millis, view: &VehicleView, out: &mut Outbox) {
         if !self.pad_clear {
             if self.phase != SwapPhase::WaitPad {
-                self.hold_for_pad(now, out);
+                self.hold_for_pad(now, view, out);
             }
             return;
         }
