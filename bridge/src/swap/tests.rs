@@ -824,3 +824,35 @@ fn mission_start_denied_no_valid_mission_is_retried_others_fail() {
 
 /// Swaps resumed after a bridge restart.
 mod resume;
+
+#[test]
+fn a_held_pad_is_waited_for_near_it_then_approached() {
+    let mut h = Harness::new(flying(3, 0.6));
+    h.ex.set_pad_clear(false);
+    h.feed(reached(3));
+    assert_eq!(h.ex.phase(), SwapPhase::WaitPad);
+    // The hold: a reposition at cruise altitude, HOLD_STANDOFF_M from the
+    // pad on the line from the UAV to it (not where the UAV is).
+    let MavMessage::COMMAND_INT(r) = h.sent.last().expect("a command") else {
+        panic!("{:?}", h.sent)
+    };
+    assert_eq!(r.command, M::MAV_CMD_DO_REPOSITION);
+    let frame = EnuFrame::new([PAD[0], PAD[1], 0.0]);
+    let hold = frame.to_local(f64::from(r.x) / 1e7, f64::from(r.y) / 1e7, 0.0);
+    assert!(
+        (hold.x.hypot(hold.y) - HOLD_STANDOFF_M).abs() < 0.5,
+        "{hold:?}"
+    );
+    let uav = frame.to_local(49.7201, 13.3601, 0.0);
+    let cos = (hold.x * uav.x + hold.y * uav.y) / (hold.x.hypot(hold.y) * uav.x.hypot(uav.y));
+    assert!(cos > 0.999, "on the way from the UAV: {cos}");
+    // Clear: on to the pad itself.
+    h.ex.set_pad_clear(true);
+    h.tick(100);
+    assert_eq!(h.ex.phase(), SwapPhase::ToStation);
+    let MavMessage::COMMAND_INT(r) = h.sent.last().expect("a command") else {
+        panic!("{:?}", h.sent)
+    };
+    let pad = frame.to_local(f64::from(r.x) / 1e7, f64::from(r.y) / 1e7, 0.0);
+    assert!(pad.x.hypot(pad.y) < 0.5, "{pad:?}");
+}
