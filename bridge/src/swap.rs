@@ -430,9 +430,7 @@ pub struct SwapExecutor {
 /// where the UAV holds (its choice already counted the wait).
 pub const WAIT_PAD_MARGIN: f64 = 0.0;
 
-/// Where a UAV waits for a pad another holds: this far from it (m), on its
-/// way there, clear of the pad the holder lands on and climbs off.
-pub const HOLD_STANDOFF_M: f64 = 25.0;
+pub use droneport_model::live::HOLD_STANDOFF_M;
 
 /// The reserve guard's own swap holds for its pad whatever the SoC (the
 /// guard chose the wait as the best there is, and judging it again would

@@ -55,8 +55,37 @@ pub fn live_reserve(d: &Deployment) -> f64 {
     d.planner.min_soc + extra
 }
 
+/// Where a UAV waits for a pad another UAV holds: this far from it (m), on
+/// its way there at cruise altitude, clear of the pad the holder lands on
+/// and climbs off (the bridge's WaitPad).
+pub const HOLD_STANDOFF_M: f64 = 25.0;
+
+/// The blocking margin the live plans keep around each swap at a station:
+/// at least the deployment's `safety_margin_s`, and enough that one UAV's
+/// take-off from the pad and the next one's approach from its holding
+/// point fit between two swaps (the bridge reserves a pad from leaving
+/// for it until the take-off: the next UAV starts its approach only then,
+/// and FORMAT.md's windows count neither). Two margins separate two
+/// swaps, so each is half of the slowest UAV's take-off to its highest
+/// route point plus its approach from [`HOLD_STANDOFF_M`].
+pub fn live_margin(uavs: &[Uav], safety_margin_s: f64) -> f64 {
+    let gap = uavs
+        .iter()
+        .map(|u| {
+            let top = u.route.points.iter().map(|p| p.z).fold(0.0, f64::max);
+            let (up, down) = u
+                .vertical
+                .map_or((u.speed_mps, u.speed_mps), |r| (r.climb_mps, r.descent_mps));
+            top / up + HOLD_STANDOFF_M / u.speed_mps + top / down
+        })
+        .filter(|t| t.is_finite())
+        .fold(0.0, f64::max);
+    safety_margin_s.max(gap / 2.0)
+}
+
 /// `scn` as the live planner of its deployment would plan it from the
-/// start: with the live reserve ([`live_reserve`]). The go / no-go of a
+/// start: with the live reserve ([`live_reserve`]) and margin
+/// ([`live_margin`]). The go / no-go of a
 /// fleet asks for a plan of this one: a fleet that is only feasible
 /// without the approach allowance has no live plan, and flies on the
 /// reserve guard alone.
@@ -70,6 +99,7 @@ pub fn live_reserve(d: &Deployment) -> f64 {
 pub fn with_live_reserve(scn: &Scenario, d: &Deployment) -> Scenario {
     Scenario {
         min_soc: live_reserve(d),
+        safety_margin_s: live_margin(&scn.uavs, scn.safety_margin_s),
         ..scn.clone()
     }
 }
@@ -480,7 +510,7 @@ impl WorldModel {
             name: d.name.clone(),
             origin: Some(d.origin),
             min_soc: live_reserve(d),
-            safety_margin_s: d.planner.safety_margin_s,
+            safety_margin_s: live_margin(&uavs, d.planner.safety_margin_s),
             max_leg_to_station_s: d.planner.max_leg_to_station_s,
             uavs,
             stations,
