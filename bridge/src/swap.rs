@@ -1141,7 +1141,8 @@ impl SwapExecutor {
             return;
         }
         // Own last check, from here straight to the pad.
-        if let Err(r) = check_soc(view, &[], None, self.order.pad, self.model)
+        let check = check_soc(view, &[], None, self.order.pad, self.model);
+        if let Err(r) = &check
             && self.emergency
         {
             warn!(
@@ -1149,7 +1150,7 @@ impl SwapExecutor {
                 station = self.order.station,
                 "reserve guard's swap leaves despite the SoC check: {r}"
             );
-        } else if let Err(r) = check_soc(view, &[], None, self.order.pad, self.model) {
+        } else if let Err(r) = check {
             warn!(uav = self.order.uav, "swap refused at Pk: {r}");
             self.outcome = Some(SwapOutcome::Failed {
                 phase: SwapPhase::WaitPk,

@@ -78,14 +78,14 @@ fn seeded_fault_campaign_never_puts_two_uavs_on_one_pad() {
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 
-/// The SoC invariant and completion, every seed. Known to fail today (about
-/// a quarter of the seeds end up to 2 % below the reserve, on the last
-/// approach or landing: PX4's approach and landing take longer than the
-/// planning model says and the campaign's short batteries magnify it; the
-/// live plans' approach allowance does not cover it all). Issue 9 stays
-/// open for it; run it with `--ignored`.
+/// The SoC invariant and completion, every seed. Known to fail today: 9 of
+/// 200 seeds end 1 % below min SoC, 4 more leave a mission unfinished
+/// (mostly 3 UAVs on 2 stations whose packs run short: a plan that has a
+/// UAV swap at once while still on the ground, which the bridge refuses,
+/// leaves it to the guard, whose choices by then are held pads). Issue 9
+/// stays open for it; run it with `--ignored`.
 #[test]
-#[ignore = "known failure, issue 9: about 1 in 4 seeds lands up to 2 % below min SoC"]
+#[ignore = "known failure, issue 9: 9 of 200 seeds end 1 % below min SoC"]
 fn campaign_keeps_every_uav_above_min_soc() {
     let failures: Vec<String> = campaign_runs()
         .iter()
