@@ -196,6 +196,9 @@ fn status_of(s: &SwapExecutor, phase: SwapPhase) -> SwapStatus {
     let mut st = SwapStatus::new(o.uav, o.station, o.plan_id, o.mission_seq);
     st.phase = phase as u8;
     st.resume_seq = s.resume_seq();
+    if let Some(n) = s.note().filter(|_| phase == s.phase()) {
+        st.set_reason(n);
+    }
     st
 }
 

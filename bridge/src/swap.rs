@@ -412,6 +412,8 @@ pub struct SwapExecutor {
     emergency: bool,
     /// See [`SwapExecutor::set_emergency_floor`].
     emergency_floor: f64,
+    /// Why the swap waits where it is (published with its phase).
+    note: Option<String>,
     /// Land and wait on the pad for a pack to charge: no time limit on
     /// [`SwapPhase::Swapping`], no pack needed to leave.
     wait_for_pack: bool,
@@ -553,6 +555,7 @@ impl SwapExecutor {
             pad_clear: true,
             emergency,
             emergency_floor: f64::INFINITY,
+            note: None,
             wait_for_pack: false,
             planner_epoch: 0,
             soc_left: f32::NAN,
@@ -769,11 +772,10 @@ impl SwapExecutor {
                 // Disarmed on the pad the UAV uses nothing and is safe: a
                 // slow station is waited for (the pad stays held), never
                 // abandoned with the pack half exchanged.
-                warn!(
-                    uav = self.order.uav,
-                    station = self.order.station,
-                    "swap overdue: still waiting on the pad for the station"
-                );
+                let note = "swap overdue: waiting on the pad, disarmed, for the station \
+                            (a charged pack, the exchange)";
+                warn!(uav = self.order.uav, station = self.order.station, "{note}");
+                self.wait_on_pad(note);
                 self.deadline = None;
             } else {
                 self.fail(now, format!("timed out in {:?}", self.phase), view, out);
@@ -797,6 +799,9 @@ impl SwapExecutor {
     }
 
     fn set_phase(&mut self, phase: SwapPhase) {
+        if phase != self.phase {
+            self.note = None;
+        }
         self.phase = phase;
         self.entered.push(phase);
     }
@@ -1021,6 +1026,11 @@ impl SwapExecutor {
                 // UAV is safe on the pad meanwhile.
                 let limit = (!self.wait_for_pack).then_some(limit);
                 self.enter(SwapPhase::Swapping, now, limit);
+                if self.wait_for_pack {
+                    self.note = Some(
+                        "waiting on the pad, disarmed, for the station to charge a pack".into(),
+                    );
+                }
             }
             SwapPhase::Swapping
                 if view.soc.is_finite()
@@ -1119,6 +1129,17 @@ impl SwapExecutor {
             }
             _ => false,
         }
+    }
+
+    /// Why the swap waits where it is, if it does.
+    pub fn note(&self) -> Option<&str> {
+        self.note.as_deref()
+    }
+
+    /// Waits on the pad, safe: said again on swap_status with the reason.
+    fn wait_on_pad(&mut self, note: &str) {
+        self.note = Some(note.to_string());
+        self.entered.push(self.phase);
     }
 
     /// The reserve guard's swap: below this SoC predicted at the pad, its

@@ -142,6 +142,7 @@ impl SwapExecutor {
             pad_clear: true,
             emergency: rec.emergency,
             emergency_floor: f64::INFINITY,
+            note: None,
             wait_for_pack: rec.wait_for_pack,
         };
         ex.entered.push(phase);

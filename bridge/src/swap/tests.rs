@@ -369,6 +369,12 @@ fn an_overdue_swap_is_waited_for_on_the_pad() {
     h.tick(181_000);
     assert_eq!(h.outcome, None);
     assert_eq!(h.ex.phase(), SwapPhase::Swapping);
+    // Said again on swap_status, with why it waits.
+    assert_eq!(h.ex.take_entered().last(), Some(&SwapPhase::Swapping));
+    assert!(
+        h.ex.note()
+            .is_some_and(|n| n.contains("waiting on the pad"))
+    );
     assert_eq!(
         h.commands().last(),
         Some(&M::MAV_CMD_NAV_LAND),
