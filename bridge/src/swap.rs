@@ -325,6 +325,48 @@ pub fn predict_soc(
     Ok(uav.soc - uav.soc_use(flight))
 }
 
+/// Where a swap that leaves from wherever the UAV is (no Pk) resumes: at
+/// its current item, unless no waypoint is left before the mission's own
+/// RTL or landing: then at the last waypoint before it. PX4 started on the
+/// ground at an RTL (or at DO_* items before one) flies nothing: the UAV
+/// would stay on the pad, holding it for good; re-flying one waypoint
+/// takes it home.
+///
+/// ```
+/// use bridge::swap::resume_point;
+/// use shared_types::MissionItem;
+/// let it = |seq, command, lat: f64| MissionItem { seq, current: false, frame: 3, command,
+///     params: [0.0, 0.0, 0.0, 0.0, lat, 13.36, 30.0], autocontinue: true };
+/// let m = vec![it(0, 22, 49.72), it(1, 16, 49.72), it(2, 206, f64::NAN), it(3, 20, f64::NAN)];
+/// assert_eq!(resume_point(&m, 1), 1);
+/// assert_eq!(resume_point(&m, 2), 1, "only a DO_* item and the RTL left");
+/// assert_eq!(resume_point(&m, 3), 1);
+/// ```
+pub fn resume_point(mission: &[MissionItem], current: u16) -> u16 {
+    use droneport_model::route::is_route_point;
+    use shared_types::MavCmd;
+    let ends = |it: &MissionItem| {
+        matches!(
+            it.command,
+            MavCmd::NAV_RETURN_TO_LAUNCH | MavCmd::NAV_LAND | MavCmd::NAV_VTOL_LAND
+        )
+    };
+    let ahead = mission
+        .iter()
+        .filter(|it| it.seq >= current)
+        .take_while(|it| !ends(it))
+        .any(|it| is_route_point(it));
+    if ahead {
+        return current;
+    }
+    mission
+        .iter()
+        .filter(|it| it.seq < current && is_route_point(it) && !ends(it))
+        .map(|it| it.seq)
+        .next_back()
+        .unwrap_or(current)
+}
+
 /// Kinds of DO_* state a mission sets for the legs after it, as groups of
 /// commands of which the latest wins.
 pub const STATE_GROUPS: &[&[u16]] = &[
@@ -510,7 +552,7 @@ impl SwapExecutor {
                 if view.landed_state != LANDED_IN_AIR || !view.armed {
                     return Err(Refusal::NotAirborne);
                 }
-                (view.mission_seq, view.alt_amsl_m)
+                (resume_point(&mission, view.mission_seq), view.alt_amsl_m)
             }
         };
         if let Err(r) = check_soc(view, &mission, order.mission_seq, order.pad, model) {

@@ -75,6 +75,12 @@ pub struct Uav {
     /// The whole mission as loaded (route points and DO_* items alike), kept
     /// because executing a plan must resume with the mission's own items.
     pub mission: Option<Vec<MissionItem>>,
+    /// Standing on the ground now (the live model's vehicle not yet in the
+    /// air): it leaves for a station only from a route point it has flown
+    /// to (k >= 1), never from where it stands (the bridge diverts only an
+    /// airborne UAV, and a leg from the ground is no station leg). Scenario
+    /// files leave it false, as FORMAT.md.
+    pub grounded: bool,
 }
 
 /// Vertical rates of a multicopter: PX4 climbs and descends at its own
@@ -271,6 +277,7 @@ impl Uav {
             home,
             rtl_return_alt_m: route::RTL_RETURN_ALT_M,
             mission: None,
+            grounded: false,
         }
     }
 

@@ -506,6 +506,7 @@ pub fn build(
             home,
             rtl_return_alt_m,
             mission,
+            grounded: false,
         });
     }
 

@@ -234,6 +234,10 @@ pub fn validate(
                 v.push(Violation::Malformed(format!(
                     "uav index {ui}: swap (k {k}, station index {s}) with route last index {n}"
                 )));
+            } else if k == 0 && scn.uavs[ui].grounded {
+                v.push(Violation::Malformed(format!(
+                    "uav index {ui}: swap at k 0 while it stands on the ground"
+                )));
             }
             prev = Some(k);
         }
@@ -393,6 +397,17 @@ mod tests {
                 .any(|x| matches!(x, Violation::LegTooLong { k: 2, .. })),
             "{v:?}"
         );
+        // A UAV standing on the ground leaves only from the air.
+        scn.max_leg_to_station_s = None;
+        scn.uavs[0].grounded = true;
+        let (v, _) = validate(&scn, &[vec![(0, 0)]]);
+        assert!(matches!(v[..], [Violation::Malformed(_)]), "{v:?}");
+        let (v, _) = validate(&scn, &[vec![(1, 0)]]);
+        assert!(
+            !v.iter().any(|x| matches!(x, Violation::Malformed(_))),
+            "{v:?}"
+        );
+        scn.uavs[0].grounded = false;
         // Malformed: k at the last point, and ks not increasing.
         let (v, t) = validate(&scn, &[vec![(3, 0)]]);
         assert!(matches!(v[..], [Violation::Malformed(_)]) && t.is_none());

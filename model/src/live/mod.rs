@@ -483,6 +483,7 @@ impl WorldModel {
                 home,
                 rtl_return_alt_m: vr.rtl_return_alt_m,
                 mission: Some(m.items.clone()),
+                grounded: !airborne,
             });
             snap.vehicles.push((v.sysid, m.mission_version, soc));
             snap.learned.push((v.sysid, drain, speed));

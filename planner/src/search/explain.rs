@@ -112,7 +112,9 @@ fn station_reasons(scn: &Scenario, ui: usize, k: usize, soc: f64) -> String {
         let to_t = u.time_to_station(k, st);
         let to_soc = u.soc_use(to_t);
         let back_soc = u.soc_use(u.time_from_station(k, st));
-        let why = if st.batteries == 0 {
+        let why = if k == 0 && u.grounded {
+            "not from the ground: it leaves for a station only from the air".to_string()
+        } else if st.batteries == 0 {
             "no charged batteries".to_string()
         } else if !st.usable_for(u.id) {
             "busy until further notice (its pad is held)".to_string()

@@ -141,6 +141,9 @@ pub fn relax_uav(scn: &Scenario, ui: usize) -> UavTable {
     let lim = scn.min_soc - SOC_EPS;
     let mut options = Vec::new();
     for (k, &c_k) in cum_soc.iter().enumerate().take(n) {
+        if k == 0 && u.grounded {
+            continue; // it leaves for a station only from the air
+        }
         for (si, st) in scn.stations.iter().enumerate() {
             if st.batteries == 0 || !st.usable_for(u.id) {
                 continue; // no pack, or a pad held for good (parked UAV)
@@ -321,5 +324,14 @@ mod tests {
             !t.start_h.is_finite(),
             "only the 1 m leg at P4 is allowed: not enough"
         );
+    }
+
+    #[test]
+    fn a_grounded_uav_leaves_only_from_the_air() {
+        let mut s = scn(LINE);
+        assert!(relax_uav(&s, 0).options.iter().any(|o| o.k == 0));
+        s.uavs[0].grounded = true;
+        let t = relax_uav(&s, 0);
+        assert!(!t.options.is_empty() && t.options.iter().all(|o| o.k >= 1));
     }
 }
