@@ -487,7 +487,13 @@ impl Deployment {
             path: path.to_path_buf(),
             source,
         })?;
-        let d: Deployment = toml::from_str(&text).map_err(|e| DeploymentError::Syntax {
+        Deployment::from_toml(&text, path)
+    }
+
+    /// Parse and check deployment TOML text; `path` is only used in
+    /// error messages.
+    pub fn from_toml(text: &str, path: &Path) -> Result<Deployment, DeploymentError> {
+        let d: Deployment = toml::from_str(text).map_err(|e| DeploymentError::Syntax {
             path: path.to_path_buf(),
             message: e.to_string().trim_end().to_string(),
         })?;

@@ -1,0 +1,56 @@
+#!/usr/bin/env bash
+# Coverage-guided fuzzing of the loaders, the IPC decoders and the bridge
+# core (FUZZING.md). Usage: scripts/fuzz.sh [SECONDS_PER_TARGET] [TARGET...]
+# (default 15 s, every target). Installs cargo-fuzz into target/tools if
+# absent; seeds come from $DRONEPORT_SHARED at run time (fuzz/seeds.py).
+# Exits non-zero on the first target that finds a crash, a hang (a run
+# over 10 s) or an allocation over 512 MB; the input is in fuzz/artifacts/.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+SECONDS_PER_TARGET="${1:-15}"
+shift || true
+TARGETS=("$@")
+if [ ${#TARGETS[@]} -eq 0 ]; then
+    TARGETS=(scenario wpl qgc_plan deployment ipc_msg ipc_state bridge_core)
+fi
+export DRONEPORT_SHARED="${DRONEPORT_SHARED:-$(cd .. && pwd)/shared}"
+# cargo-fuzz needs nightly flags (-Zsanitizer, sancov); the stable
+# toolchain accepts them this way.
+export RUSTC_BOOTSTRAP=1
+
+TOOLS="$PWD/target/tools"
+if [ ! -x "$TOOLS/bin/cargo-fuzz" ]; then
+    echo "== installing cargo-fuzz into $TOOLS"
+    CARGO_INSTALL_ROOT="$TOOLS" cargo install cargo-fuzz --locked --version 0.13.2 --quiet
+fi
+export PATH="$TOOLS/bin:$PATH"
+
+python3 fuzz/seeds.py
+cd fuzz
+# No sanitizer: the fuzzed code has no unsafe (libFuzzer still catches
+# panics, hangs, leaks of RSS and large allocations); debug assertions on,
+# so arithmetic overflow is a finding too.
+FLAGS=(--sanitizer none --debug-assertions)
+LOGS="$PWD/../target/fuzz-logs"
+mkdir -p "$LOGS"
+echo "== cargo fuzz build (log: target/fuzz-logs/build.log)"
+if ! cargo fuzz build "${FLAGS[@]}" >"$LOGS/build.log" 2>&1; then
+    tail -n 40 "$LOGS/build.log" >&2
+    exit 1
+fi
+for t in "${TARGETS[@]}"; do
+    echo "== fuzz $t (${SECONDS_PER_TARGET} s, log: target/fuzz-logs/$t.log)"
+    mkdir -p "corpus/$t" "artifacts/$t"
+    rc=0
+    cargo fuzz run "${FLAGS[@]}" "$t" "corpus/$t" -- \
+        -max_total_time="$SECONDS_PER_TARGET" -timeout=10 -rss_limit_mb=2048 \
+        -malloc_limit_mb=512 -max_len=65536 -print_final_stats=1 \
+        -artifact_prefix="artifacts/$t/" >"$LOGS/$t.log" 2>&1 || rc=$?
+    grep -E '^#[0-9]+[[:space:]]+(INITED|DONE)|^stat::(number_of_executed_units|peak_rss_mb)' "$LOGS/$t.log" || true
+    if [ "$rc" -ne 0 ]; then
+        grep -E -A 30 'panicked|ERROR: libFuzzer|SUMMARY' "$LOGS/$t.log" | head -n 60 >&2 || tail -n 40 "$LOGS/$t.log" >&2
+        echo "error: fuzz target $t failed; input in fuzz/artifacts/$t/" >&2
+        exit 1
+    fi
+done
