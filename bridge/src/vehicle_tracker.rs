@@ -494,7 +494,8 @@ impl VehicleTracker {
         let link = self
             .last_heartbeat
             .filter(|_| self.state.link_ok != 0)
-            .map(|t| t + LINK_TIMEOUT_MS);
+            // The link drops once the silence exceeds the timeout.
+            .map(|t| t + LINK_TIMEOUT_MS + 1);
         let dl = self.download.as_ref().and_then(|d| d.deadline());
         let poll = self.next_poll.filter(|_| self.key_unsupported);
         let heard = self.last_heartbeat.is_some();
@@ -830,6 +831,32 @@ mod tests {
         let s = t.state(4100, &mut c);
         assert_eq!((s.mission_seq, s.state_version), (3, 8));
         assert_eq!(c.current(), 8);
+    }
+
+    /// Found by fuzzing (bridge_core): the link deadline was the last
+    /// millisecond the link still counts as up, so handling it changed
+    /// nothing and `poll_timeout` stayed there (a busy loop).
+    #[test]
+    fn every_deadline_moves_on_once_handled() {
+        let mut out = Outbox::new();
+        let mut t = VehicleTracker::new(1, ORIGIN, ME);
+        t.on_frame(0, &frame(1, heartbeat(true, 0x0404_0000)), &mut out);
+        let mut last = 0;
+        while let Some(d) = t.deadline().filter(|&d| d < 20_000) {
+            assert!(
+                d >= last,
+                "deadline {d} ms before the last handled {last} ms"
+            );
+            t.on_tick(d, &mut out);
+            out.drain().for_each(drop);
+            assert_ne!(
+                t.deadline(),
+                Some(d),
+                "deadline {d} ms still due once handled"
+            );
+            last = d;
+        }
+        assert_eq!(t.state.link_ok, 0, "the link drops after the timeout");
     }
 
     #[test]
