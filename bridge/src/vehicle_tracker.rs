@@ -497,7 +497,10 @@ impl VehicleTracker {
             // The link drops once the silence exceeds the timeout.
             .map(|t| t + LINK_TIMEOUT_MS + 1);
         let dl = self.download.as_ref().and_then(|d| d.deadline());
-        let poll = self.next_poll.filter(|_| self.key_unsupported);
+        // A poll falls due only between downloads (one that runs is the poll).
+        let poll = self
+            .next_poll
+            .filter(|_| self.key_unsupported && self.download.is_none());
         let heard = self.last_heartbeat.is_some();
         let home = (heard && self.home.is_none()).then_some(self.home_request_at);
         let params = match &self.params {
@@ -544,6 +547,9 @@ impl VehicleTracker {
         if self.retry_at.is_some_and(|t| now < t) {
             return;
         }
+        // The wait is over, whether or not a download is still needed (a
+        // retry time left in the past would keep the deadline due).
+        self.retry_at = None;
         let poll = self.key_unsupported && self.next_poll.is_none_or(|t| now >= t);
         let needed = self.mission.is_none()
             || (self.current_key.is_some() && self.current_key != self.synced_key)
@@ -857,6 +863,60 @@ mod tests {
             last = d;
         }
         assert_eq!(t.state.link_ok, 0, "the link drops after the timeout");
+    }
+
+    fn assert_not_due(t: &VehicleTracker, now: Millis) {
+        if let Some(d) = t.deadline() {
+            assert!(d > now, "deadline {d} ms still due after on_tick({now})");
+        }
+    }
+
+    /// Found by fuzzing (bridge_core): the mission poll of a vehicle
+    /// without a mission count fell due while a download still ran, and
+    /// stayed due until it ended (a busy loop).
+    #[test]
+    fn mission_poll_is_not_due_while_a_download_runs() {
+        let mut out = Outbox::new();
+        let mut t = VehicleTracker::new(1, ORIGIN, ME);
+        t.on_frame(0, &frame(1, heartbeat(true, 0x0404_0000)), &mut out);
+        t.on_frame(10, &frame(1, mission_current(0, 0, 0)), &mut out);
+        assert!(t.is_downloading());
+        // The process stalls past the poll time; the download retries.
+        let now = MISSION_POLL_MS + 500;
+        t.on_frame(now, &frame(1, heartbeat(true, 0x0404_0000)), &mut out);
+        t.on_tick(now, &mut out);
+        assert!(t.is_downloading());
+        assert_not_due(&t, now);
+    }
+
+    /// A failed download's retry time, once passed with no download
+    /// needed any more, no longer counts as a deadline.
+    #[test]
+    fn passed_retry_time_is_not_a_deadline() {
+        let mut out = Outbox::new();
+        let mut fake = FakeVehicle::new();
+        fake.gcs = ME;
+        fake.mission = fake_mission(5);
+        let mut t = VehicleTracker::new(1, ORIGIN, ME);
+        let mut now = 1000;
+        t.on_frame(now, &frame(1, heartbeat(false, 0)), &mut out);
+        assert_eq!(exchange(&mut t, &mut fake, &mut now, &mut out).len(), 1);
+        let id = fake.opaque_id;
+        // Another mission is announced, and its download fails unanswered.
+        t.on_frame(now, &frame(1, mission_current(0, 7, id + 1)), &mut out);
+        while t.is_downloading() {
+            now = t.deadline().expect("a download has a deadline");
+            t.on_frame(now, &frame(1, heartbeat(false, 0)), &mut out);
+            t.on_tick(now, &mut out);
+            out.drain().for_each(drop);
+        }
+        // Back to the mission it has: nothing to download.
+        t.on_frame(now, &frame(1, mission_current(0, 5, id)), &mut out);
+        now += DOWNLOAD_RETRY_MS;
+        t.on_frame(now, &frame(1, heartbeat(false, 0)), &mut out);
+        t.on_tick(now, &mut out);
+        assert!(!t.is_downloading());
+        assert_not_due(&t, now);
     }
 
     #[test]

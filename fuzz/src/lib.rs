@@ -243,7 +243,8 @@ pub fn run_until(b: &mut Bridge, now: &mut u64, until: u64) {
             stuck += 1;
             assert!(
                 stuck < 1000,
-                "poll_timeout stays at {t} ms after handle_timeout"
+                "poll_timeout stays at {t} ms after handle_timeout: {}",
+                deadlines(b)
             );
         } else {
             stuck = 0;
@@ -251,6 +252,25 @@ pub fn run_until(b: &mut Bridge, now: &mut u64, until: u64) {
         *now = t;
     }
     *now = until;
+}
+
+/// Every deadline of the bridge's parts, for a stuck-timer report.
+fn deadlines(b: &Bridge) -> String {
+    let mut out = Vec::new();
+    for id in &deployment().vehicles {
+        let id = id.sysid;
+        let v = b.vehicle(id).and_then(|v| v.deadline());
+        let ex = b.exec(id);
+        let swap = ex
+            .and_then(|e| e.swap.as_ref())
+            .map(|s| (s.phase(), s.deadline()));
+        let start = ex.and_then(|e| e.start_cmd.as_ref()).map(|c| c.deadline());
+        let safe = ex.and_then(|e| e.safe_cmd.as_ref()).map(|c| c.deadline());
+        out.push(format!(
+            "uav {id}: tracker {v:?} swap {swap:?} start {start:?} safe {safe:?}"
+        ));
+    }
+    out.join("; ")
 }
 
 /// Takes everything the bridge has to send and publish.
