@@ -498,9 +498,11 @@ impl VehicleTracker {
             .map(|t| t + LINK_TIMEOUT_MS + 1);
         let dl = self.download.as_ref().and_then(|d| d.deadline());
         // A poll falls due only between downloads (one that runs is the poll).
+        // ... and not before a failed download's retry time.
         let poll = self
             .next_poll
-            .filter(|_| self.key_unsupported && self.download.is_none());
+            .filter(|_| self.key_unsupported && self.download.is_none())
+            .map(|p| self.retry_at.map_or(p, |r| p.max(r)));
         let heard = self.last_heartbeat.is_some();
         let home = (heard && self.home.is_none()).then_some(self.home_request_at);
         let params = match &self.params {
@@ -887,6 +889,35 @@ mod tests {
         t.on_tick(now, &mut out);
         assert!(t.is_downloading());
         assert_not_due(&t, now);
+    }
+
+    /// Found by fuzzing (bridge_core): a poll that fell due before a
+    /// failed download's retry time stayed due until then (a busy loop).
+    #[test]
+    fn mission_poll_waits_for_the_retry_time() {
+        let mut out = Outbox::new();
+        let mut t = VehicleTracker::new(1, ORIGIN, ME);
+        t.on_frame(0, &frame(1, heartbeat(true, 0x0404_0000)), &mut out);
+        t.on_frame(10, &frame(1, mission_current(0, 0, 0)), &mut out);
+        // Unanswered, the download ends close before the poll time.
+        let mut now = MISSION_POLL_MS - 1000;
+        t.on_tick(now, &mut out);
+        while t.is_downloading() {
+            now = t.deadline().expect("a download has a deadline");
+            t.on_frame(now, &frame(1, heartbeat(true, 0x0404_0000)), &mut out);
+            t.on_tick(now, &mut out);
+            out.drain().for_each(drop);
+        }
+        assert!(
+            now + DOWNLOAD_RETRY_MS > MISSION_POLL_MS,
+            "set-up: retry after the poll time"
+        );
+        for _ in 0..3 {
+            now = t.deadline().expect("the retry");
+            t.on_frame(now, &frame(1, heartbeat(true, 0x0404_0000)), &mut out);
+            t.on_tick(now, &mut out);
+            assert_not_due(&t, now);
+        }
     }
 
     /// A failed download's retry time, once passed with no download
