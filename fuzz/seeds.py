@@ -113,4 +113,21 @@ plan_step = b"\x02\x00\x01\x01" + bytes([0, 4, 1]) + struct.pack("<HHHH", 1, 100
 put("bridge_core", "fleet-plan", b"\x00" + vehicle_run + plan_step + wait(60000) + b"\x03\x10\x00")
 put("bridge_core", "start", b"\x01" + vehicle_run + wait(5000))
 
+# Bridge state file (bridge/src/persist/record.rs): an idle UAV and one
+# waiting on a station's pad.
+import json
+item = {"seq": 0, "current": True, "frame": 3, "command": 16,
+        "params": [0, None, 0, None, 49.72, 13.36, 20.0], "autocontinue": True}
+swap_rec = {"phase": "WaitPad", "plan_id": 3, "planner_epoch": 7, "station": 201,
+            "pad": [10.0, -20.0, 0.0], "swap_time_s": 60.0, "mission_seq": 2, "resume_seq": 2,
+            "cruise_amsl_m": 370.0, "home": [49.72, 13.36, 350.0], "soc_landed": None,
+            "soc_left": 0.4, "mission": {"opaque_id": 5, "items": [item, item]}}
+state = {"format_version": 1, "saved_at_unix_ms": 1, "uavs": [
+    {"sysid": 1, "swap": None, "reserved_pad": None, "reserved_battery": None, "mission_started": True},
+    {"sysid": 2, "swap": swap_rec, "reserved_pad": 201, "reserved_battery": 1, "mission_started": True}]}
+put("bridge_state", "state.json", json.dumps(state, indent=1))
+for phase in ("Swapping", "ToStation", "Resuming"):
+    swap_rec["phase"] = phase
+    put("bridge_state", f"state-{phase}.json", json.dumps(state))
+
 print(f"seeds in {CORPUS} (shared data from {SHARED})", file=sys.stderr)

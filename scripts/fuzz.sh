@@ -12,7 +12,7 @@ SECONDS_PER_TARGET="${1:-15}"
 shift || true
 TARGETS=("$@")
 if [ ${#TARGETS[@]} -eq 0 ]; then
-    TARGETS=(scenario wpl qgc_plan deployment ipc_msg ipc_state bridge_core)
+    TARGETS=(scenario wpl qgc_plan deployment ipc_msg ipc_state bridge_core bridge_state)
 fi
 export DRONEPORT_SHARED="${DRONEPORT_SHARED:-$(cd .. && pwd)/shared}"
 # cargo-fuzz needs nightly flags (-Zsanitizer, sancov); the stable

@@ -38,3 +38,9 @@ echo "== planner bench --quick (smoke)"
 cargo run --release --locked -q -p planner -- bench --quick > target/bench-quick.md
 cat target/bench-quick.md
 cargo run --release --locked -q -p planner -- bench-ipc --quick
+# Coverage-guided fuzzing, briefly (FUZZING.md): every target for
+# FUZZ_SECONDS (default 10) from the seeds; FUZZ_SECONDS=0 skips it.
+if [ "${FUZZ_SECONDS:-10}" != 0 ]; then
+    echo "== fuzz (${FUZZ_SECONDS:-10} s per target)"
+    bash scripts/fuzz.sh "${FUZZ_SECONDS:-10}"
+fi

@@ -154,9 +154,10 @@ fn write_synced(path: &Path, bytes: &[u8]) -> io::Result<()> {
     f.sync_all()
 }
 
-/// The version is checked before the shape, so a newer bridge's file is
+/// Parses state-file text (`path` for messages only). The version is
+/// checked before the shape, so a newer bridge's file is
 /// reported as such, not as "unknown field".
-fn parse(path: &Path, text: &str) -> Result<BridgeRecord, LoadError> {
+pub fn parse(path: &Path, text: &str) -> Result<BridgeRecord, LoadError> {
     let corrupt = |e: serde_json::Error| LoadError::Corrupt {
         path: path.to_path_buf(),
         line: e.line(),

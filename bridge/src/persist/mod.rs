@@ -19,7 +19,7 @@ pub mod file;
 pub mod reconcile;
 pub mod record;
 
-pub use file::{FILE_NAME, LoadError, SaveError, StateFile};
+pub use file::{FILE_NAME, LoadError, SaveError, StateFile, parse as parse_record};
 pub use reconcile::{Observed, Reconciled, ResumeAt, pad_under, reconcile};
 pub use record::{BridgeRecord, FORMAT_VERSION, MissionCopy, UavRecord, UavSwapRecord};
 
