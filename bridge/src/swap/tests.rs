@@ -862,3 +862,28 @@ fn a_held_pad_is_waited_for_near_it_then_approached() {
     let pad = frame.to_local(f64::from(r.x) / 1e7, f64::from(r.y) / 1e7, 0.0);
     assert!(pad.x.hypot(pad.y) < 0.5, "{pad:?}");
 }
+
+#[test]
+fn a_swap_leaves_before_pk_once_pk_no_longer_keeps_the_reserve() {
+    // At seq 2, Pk 4: with the configured drain it goes on to Pk.
+    let view = flying(2, 0.6);
+    let mut h = Harness::with(view, executor(&view, mission(), 4), 4);
+    h.tick(100);
+    assert_eq!(h.ex.phase(), SwapPhase::WaitPk);
+    // Learned: it drains so much faster that from Pk the reserve is gone,
+    // while from here it is not: it leaves now.
+    let now = predict_soc(&h.view, &[], None, PAD, model()).unwrap();
+    let at_pk = predict_soc(&h.view, &mission(), Some(4), PAD, model()).unwrap();
+    assert!(at_pk < now, "Pk is further from the pad than here");
+    h.ex.set_model(FlightModel {
+        reserve: (now + at_pk) / 2.0,
+        ..model()
+    });
+    // Not while its pad is held: flying on to Pk beats holding for it.
+    h.ex.set_pad_clear(false);
+    h.tick(100);
+    assert_eq!(h.ex.phase(), SwapPhase::WaitPk);
+    h.ex.set_pad_clear(true);
+    h.tick(100);
+    assert_eq!(h.ex.phase(), SwapPhase::ToStation);
+}
