@@ -351,7 +351,7 @@ impl ExecContext<'_> {
             if wait_for_pack {
                 s.set_wait_for_pack();
             }
-            s.set_emergency_floor(predicted_soc - crate::swap::EMERGENCY_WAIT_SLIP);
+            s.set_emergency_counted(predicted_soc);
             ex.note = Some((SafeAction::DivertToStation, reason.to_string()));
         }
     }

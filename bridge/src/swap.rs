@@ -452,8 +452,8 @@ pub struct SwapExecutor {
     /// The reserve guard's swap: the SoC checks only warn (it is the least
     /// bad choice left, refusing it leaves the UAV to its failsafe).
     emergency: bool,
-    /// See [`SwapExecutor::set_emergency_floor`].
-    emergency_floor: f64,
+    /// See [`SwapExecutor::set_emergency_counted`].
+    emergency_counted: f64,
     /// Why the swap waits where it is (published with its phase).
     note: Option<String>,
     /// Land and wait on the pad for a pack to charge: no time limit on
@@ -478,10 +478,11 @@ pub use droneport_model::live::HOLD_STANDOFF_M;
 
 /// The reserve guard's own swap holds for its pad whatever the SoC (the
 /// guard chose the wait as the best there is, and judging it again would
-/// only choose it again) until the SoC predicted at the pad is this much
-/// below what the guard counted on (or below min_soc, when it counted on
-/// more): the holder has taken longer than counted, and the UAV goes home
-/// or down (`bridge.on_failure`) before it is worse.
+/// only choose it again) until the SoC predicted at the pad falls below
+/// min_soc (when the guard counted on at least that) or this much below
+/// what the guard counted on: the holder has taken longer than counted,
+/// and the UAV lands where it is before it is worse (the guard chose the
+/// wait over going home: home is no nearer now).
 pub const EMERGENCY_WAIT_SLIP: f64 = 0.05;
 
 impl SwapExecutor {
@@ -596,7 +597,7 @@ impl SwapExecutor {
             back_seen: false,
             pad_clear: true,
             emergency,
-            emergency_floor: f64::INFINITY,
+            emergency_counted: f64::INFINITY,
             note: None,
             wait_for_pack: false,
             planner_epoch: 0,
@@ -993,15 +994,23 @@ impl SwapExecutor {
             SwapPhase::WaitPad if self.pad_clear => self.leave(now, view, out),
             SwapPhase::WaitPad if self.emergency => {
                 let left = predict_soc(view, &[], None, self.order.pad, self.model);
-                let floor = self
-                    .emergency_floor
-                    .min(self.model.min_soc - EMERGENCY_WAIT_SLIP);
+                // Counted on min SoC or more: not below it. Counted on less
+                // (the least bad there was): not much below that.
+                let floor = if self.emergency_counted >= self.model.min_soc {
+                    self.model.min_soc
+                } else {
+                    self.emergency_counted - EMERGENCY_WAIT_SLIP
+                };
                 if left.as_ref().map_or(true, |p| *p < floor) {
                     let reason = format!(
                         "the reserve guard's wait for the pad of station {} took longer than \
                          counted ({left:.3?} SoC predicted at it)",
                         self.order.station
                     );
+                    // The guard chose this wait as the best there was:
+                    // home is no better now. Down where it is, above the
+                    // battery's floor, rather than drained in the air.
+                    self.on_failure = OnFailure::Land;
                     self.fail(now, reason, view, out);
                 }
             }
@@ -1184,10 +1193,10 @@ impl SwapExecutor {
         self.entered.push(self.phase);
     }
 
-    /// The reserve guard's swap: below this SoC predicted at the pad, its
-    /// wait there took longer than the guard counted.
-    pub fn set_emergency_floor(&mut self, soc: f64) {
-        self.emergency_floor = soc;
+    /// The reserve guard's swap: the SoC it counted on at the pad (a wait
+    /// there that takes longer gives up, [`EMERGENCY_WAIT_SLIP`]).
+    pub fn set_emergency_counted(&mut self, soc: f64) {
+        self.emergency_counted = soc;
     }
 
     /// The flight model with what the live model has learned since the

@@ -141,7 +141,7 @@ impl SwapExecutor {
             // Resumed only in a phase that holds its pad already.
             pad_clear: true,
             emergency: rec.emergency,
-            emergency_floor: f64::INFINITY,
+            emergency_counted: f64::INFINITY,
             note: None,
             wait_for_pack: rec.wait_for_pack,
         };
