@@ -16,7 +16,8 @@
 //!    battery failsafe.
 //!
 //! The first of these it reaches above min SoC is taken once the reserve
-//! is near; when none is, the least bad one is taken at once.
+//! is near (or would be out of reach from its next waypoint); when none
+//! is, the least bad one is taken at once, landing where it is among them.
 
 use droneport_model::deployment::OnFailure;
 use droneport_model::{Point, Scenario, Station, Uav};
@@ -134,10 +135,18 @@ fn choose(
     let near = |left: f64| left <= scn.min_soc + RESERVE_MARGIN;
     let now = options(scn, u, 0, 0.0, &avail, on_failure);
     // The first of these the UAV reaches above min SoC, once it is near;
-    // none: the least bad at once.
+    // none: the least bad at once, landing where it is among them (RTL
+    // that cannot make it home drains the pack in the air).
     let Some(first) = now.iter().find(|c| c.predicted_soc() >= scn.min_soc) else {
+        let p0 = u.route.points[0];
+        let below = Station::free(0, Point::new(p0.x, p0.y, u.home.z), 0, 0.0);
+        let land = SafeChoice::Abort {
+            action: SafeAction::LandInPlace,
+            predicted_soc: u.soc - u.soc_use(u.time_to_station(0, &below)),
+        };
         return now
             .into_iter()
+            .chain([land])
             .max_by(|a, b| a.predicted_soc().total_cmp(&b.predicted_soc()));
     };
     if near(first.predicted_soc()) || !in_mission {
@@ -292,13 +301,13 @@ mod tests {
             Some(SafeChoice::WaitForPack { station: 201, .. })
         ));
         // 201's pad held for good, 202 below the reserve (0.07), home
-        // (0.17) neither: the least bad, at once: home.
+        // (0.17) neither: the least bad, at once: down where it is (0.26).
         let c = choice(0.27, true, |id| if id == 201 { BUSY } else { ALL });
         assert!(
             matches!(
                 c,
                 Some(SafeChoice::Abort {
-                    action: SafeAction::ReturnToLaunch,
+                    action: SafeAction::LandInPlace,
                     ..
                 })
             ),
@@ -381,10 +390,16 @@ mod tests {
 
     #[test]
     fn a_mission_that_ends_at_home_is_finished_rather_than_aborted() {
-        // All that is left is the flight home (as its RTL): going home
+        // All that is left is the flight home (as its RTL, by a point just
+        // off the straight line: 0.0002 more than RTL, 0.1005): going home
         // instead gains nothing, the mission is finished.
-        let mut s = scn_legs(0.29, 1500.0);
-        s.uavs[0].route.points[1] = s.uavs[0].home;
+        let mut s = scn_legs(0.3006, 1500.0);
+        let home = s.uavs[0].home;
+        let u = &mut s.uavs[0];
+        u.route.points = vec![u.route.points[0], Point::new(-150.0, 10.0, 15.0), home];
+        u.route.seqs = vec![None, Some(1), Some(2)];
+        u.route.holds = vec![0.0; 3];
+        u.route.speeds = vec![u.route.speeds[0]; 3];
         let busy = |_| BUSY;
         assert_eq!(
             safe_choice(&held(s, &busy), 1, true, busy, OnFailure::Rtl),
