@@ -355,7 +355,7 @@ pub fn resume_point(mission: &[MissionItem], current: u16) -> u16 {
         .iter()
         .filter(|it| it.seq >= current)
         .take_while(|it| !ends(it))
-        .any(|it| is_route_point(it));
+        .any(is_route_point);
     if ahead {
         return current;
     }

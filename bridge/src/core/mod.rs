@@ -592,7 +592,7 @@ impl Bridge {
             .find(|vc| vc.sysid == sysid)
             .map(|vc| {
                 context(&self.deployment, &self.opts, self.timeouts, &self.world)
-                    .flight_model(vc, &self.vehicles[&sysid].current())
+                    .flight_model(vc, self.vehicles[&sysid].current())
             });
         if let Some(s) = self.execs.get_mut(&sysid).and_then(|ex| ex.swap.as_mut()) {
             s.set_pad_clear(clear);
