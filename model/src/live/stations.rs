@@ -328,7 +328,8 @@ mod tests {
     ) -> Option<Vec<Vec<(usize, usize)>>> {
         let ui = scn.uav_index(2)?;
         let n = scn.uavs[ui].route.last();
-        (0..n).find_map(|k| {
+        // From the air: a grounded UAV never swaps from where it stands.
+        (usize::from(scn.uavs[ui].grounded)..n).find_map(|k| {
             let mut plan = vec![Vec::new(); scn.uavs.len()];
             plan[ui] = vec![(k, station)];
             let tr = crate::simulate(scn, ui, &plan[ui]);
