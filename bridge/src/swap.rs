@@ -343,14 +343,7 @@ pub fn predict_soc(
 /// assert_eq!(resume_point(&m, 3), 1);
 /// ```
 pub fn resume_point(mission: &[MissionItem], current: u16) -> u16 {
-    use droneport_model::route::is_route_point;
-    use shared_types::MavCmd;
-    let ends = |it: &MissionItem| {
-        matches!(
-            it.command,
-            MavCmd::NAV_RETURN_TO_LAUNCH | MavCmd::NAV_LAND | MavCmd::NAV_VTOL_LAND
-        )
-    };
+    use droneport_model::route::{ends_mission as ends, is_route_point};
     let ahead = mission
         .iter()
         .filter(|it| it.seq >= current)
@@ -676,8 +669,7 @@ impl SwapExecutor {
     /// `shared_types::ipc::SwapStatus::holds_pad`, a swap leaving at once
     /// from being taken on.
     pub fn holds_pad(&self) -> bool {
-        self.phase.holds_pad()
-            || self.phase == SwapPhase::WaitPk && self.order.mission_seq.is_none()
+        self.phase.holds_pad_of(self.order.mission_seq.is_some())
     }
 
     pub fn phase(&self) -> SwapPhase {

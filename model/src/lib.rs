@@ -376,12 +376,10 @@ impl Uav {
         let (Some(items), Some(Some(seq))) = (&self.mission, self.route.seqs.get(k)) else {
             return false;
         };
-        items.iter().find(|it| it.seq == *seq).is_some_and(|it| {
-            matches!(
-                it.command,
-                MavCmd::NAV_LAND | MavCmd::NAV_VTOL_LAND | MavCmd::NAV_RETURN_TO_LAUNCH
-            )
-        })
+        items
+            .iter()
+            .find(|it| it.seq == *seq)
+            .is_some_and(route::ends_mission)
     }
 
     /// Arrival time at Pn without swaps.

@@ -15,6 +15,15 @@ pub const RTL_RETURN_ALT_M: f64 = 60.0;
 /// DO_CHANGE_SPEED (MAV_CMD 178).
 const DO_CHANGE_SPEED: u16 = 178;
 
+/// Items after which PX4 ends the mission on its own: RETURN_TO_LAUNCH,
+/// NAV_LAND, NAV_VTOL_LAND (flown in its own RTL or landing).
+pub fn ends_mission(it: &MissionItem) -> bool {
+    matches!(
+        it.command,
+        MavCmd::NAV_LAND | MavCmd::NAV_VTOL_LAND | MavCmd::NAV_RETURN_TO_LAUNCH
+    )
+}
+
 /// FORMAT.md's route rule, apart from `seq >= mission_current`.
 pub fn is_route_point(it: &MissionItem) -> bool {
     MavCmd::ROUTE.contains(&it.command)

@@ -829,20 +829,13 @@ impl Bridge {
                 SafeChoice::Swap {
                     station,
                     predicted_soc,
-                } => ctx.guard(
-                    station,
-                    false,
-                    predicted_soc,
-                    &reason,
-                    &VehicleInput::of(v),
-                    ex,
-                ),
-                SafeChoice::WaitForPack {
+                }
+                | SafeChoice::WaitForPack {
                     station,
                     predicted_soc,
                 } => ctx.guard(
                     station,
-                    true,
+                    matches!(choice, SafeChoice::WaitForPack { .. }),
                     predicted_soc,
                     &reason,
                     &VehicleInput::of(v),

@@ -82,6 +82,12 @@ impl SwapPhase {
         self == SwapPhase::ToStation || self.on_pad()
     }
 
+    /// [`SwapPhase::holds_pad`] for a swap with or without a Pk: one that
+    /// leaves at once (no Pk) holds its pad from being taken on.
+    pub fn holds_pad_of(self, has_pk: bool) -> bool {
+        self.holds_pad() || self == SwapPhase::WaitPk && !has_pk
+    }
+
     /// Whether the vehicle has left its mission for this swap (a new plan
     /// no longer replaces it).
     pub fn is_started(self) -> bool {
@@ -203,11 +209,8 @@ impl SwapStatus {
     /// or taken on to leave at once (no Pk: the reserve guard's), which
     /// two guard decisions in one pass must not both count as free.
     pub fn holds_pad(&self) -> bool {
-        match self.phase() {
-            Some(SwapPhase::WaitPk) => self.has_pk == 0,
-            Some(p) => p.holds_pad(),
-            None => false,
-        }
+        self.phase()
+            .is_some_and(|p| p.holds_pad_of(self.has_pk != 0))
     }
 
     /// The phase; `None` for a code this process does not know.
