@@ -48,6 +48,9 @@ pub struct Finished {
     /// The bridge's state counter when it ended: a plan based on a later
     /// state was computed after it.
     pub at_state_version: u64,
+    /// The item it resumed the mission at, when it ended with the UAV
+    /// back on its mission (a swap done).
+    pub resumed_at: Option<u16>,
 }
 
 /// Wait before re-sending a refused MISSION_START of --start-missions.
@@ -99,6 +102,11 @@ impl VehicleExec {
         state_version: u64,
     ) {
         let pk = self.swap.as_ref().and_then(|s| s.order().mission_seq);
+        let resumed_at = self
+            .swap
+            .as_ref()
+            .filter(|_| matches!(o, SwapOutcome::Done))
+            .map(|s| s.resume_seq());
         self.collect_status();
         if let Some(s) = &self.swap {
             self.backlog.push_back(match &o {
@@ -128,6 +136,7 @@ impl VehicleExec {
                 mission_version,
                 pk,
                 at_state_version: state_version,
+                resumed_at,
             });
         }
         self.swap = None;

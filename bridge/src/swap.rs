@@ -812,6 +812,28 @@ impl SwapExecutor {
                 warn!(uav = self.order.uav, station = self.order.station, "{note}");
                 self.wait_on_pad(note);
                 self.deadline = None;
+            } else if matches!(
+                self.phase,
+                SwapPhase::CheckMission | SwapPhase::Uploading | SwapPhase::Starting
+            ) && view.landed_state == LANDED_ON_GROUND
+            {
+                // Fresh pack, on the pad: the safest place there is. A
+                // slow or lost answer is retried from the mission check,
+                // the pad kept; failing here sent an RTL that took off and
+                // landed back on the pad (home moves there at arming)
+                // while the pad counted as free.
+                let note = format!(
+                    "resume overdue in {:?}: retrying from the mission check, on the pad",
+                    self.phase
+                );
+                warn!(uav = self.order.uav, station = self.order.station, "{note}");
+                self.upload = None;
+                self.check = None;
+                self.confirm = None;
+                self.cmd = None;
+                self.start_retry_at = None;
+                self.enter(SwapPhase::CheckMission, now, Some(self.timeouts.resume_ms));
+                self.note = Some(note);
             } else {
                 self.fail(now, format!("timed out in {:?}", self.phase), view, out);
             }
@@ -1036,6 +1058,9 @@ impl SwapExecutor {
                     self.leave(now, view, out);
                 }
             }
+            // Another UAV on or over the pad (one flying its RTL back to
+            // it, one still climbing out): never descend onto it.
+            SwapPhase::ToStation if !self.pad_clear => self.hold_for_pad(now, view, out),
             SwapPhase::ToStation if self.cmd_accepted => {
                 let frame = EnuFrame::new([self.order.pad[0], self.order.pad[1], 0.0]);
                 let p = frame.to_local(view.lat_deg, view.lon_deg, 0.0);
@@ -1087,7 +1112,9 @@ impl SwapExecutor {
                 );
                 self.enter(SwapPhase::CheckMission, now, Some(self.timeouts.resume_ms));
             }
-            SwapPhase::Starting if self.cmd_accepted && view.armed && view.in_mission_mode() => {
+            // Disarmed on the pad before MISSION_START, armed in AUTO.MISSION
+            // after it: started, whether or not its ACK got through.
+            SwapPhase::Starting if view.armed && view.in_mission_mode() => {
                 self.enter(SwapPhase::BackToPk, now, Some(self.timeouts.back_ms));
                 self.back_seen = view.mission_seq <= self.resume_seq;
                 self.restore_home(now, out);
@@ -1117,10 +1144,17 @@ impl SwapExecutor {
         self.enter(SwapPhase::WaitPad, now, None);
         let frame = EnuFrame::new([self.order.pad[0], self.order.pad[1], 0.0]);
         let p = frame.to_local(view.lat_deg, view.lon_deg, 0.0);
+        // At the stand-off on the side it comes from; one already closer
+        // backs out to it (never hovering over a pad another UAV uses).
         let d = p.x.hypot(p.y);
-        let hold = (d > HOLD_STANDOFF_M + 1.0).then(|| {
-            let k = HOLD_STANDOFF_M / d;
-            frame.to_geodetic(&droneport_model::Point::new(p.x * k, p.y * k, 0.0))
+        let (ux, uy) = if d > 1.0 {
+            (p.x / d, p.y / d)
+        } else {
+            (1.0, 0.0)
+        };
+        let hold = ((d - HOLD_STANDOFF_M).abs() > 1.0).then(|| {
+            let at = droneport_model::Point::new(ux * HOLD_STANDOFF_M, uy * HOLD_STANDOFF_M, 0.0);
+            frame.to_geodetic(&at)
         });
         match hold.map(|g| Command::reposition(g[0], g[1], self.cruise_amsl as f32, None)) {
             Some(Ok(c)) => self.send(now, c, out),

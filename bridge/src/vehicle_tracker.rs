@@ -158,6 +158,14 @@ impl VehicleTracker {
         self.home
     }
 
+    /// Home in the deployment's local frame (as `local_enu_m`), once
+    /// reported.
+    pub fn home_enu(&self) -> Option<[f64; 3]> {
+        let [lat, lon, alt] = self.home?;
+        let p = self.frame.to_local(lat, lon, alt - self.origin_alt_m);
+        Some([p.x, p.y, p.z])
+    }
+
     /// Seq of the last MISSION_ITEM_REACHED.
     pub fn last_reached(&self) -> Option<u16> {
         self.last_reached

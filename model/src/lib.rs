@@ -78,8 +78,9 @@ pub struct Uav {
     /// Standing on the ground now (the live model's vehicle not yet in the
     /// air): it leaves for a station only from a route point it has flown
     /// to (k >= 1), never from where it stands (the bridge diverts only an
-    /// airborne UAV, and a leg from the ground is no station leg). Scenario
-    /// files leave it false, as FORMAT.md.
+    /// airborne UAV, and a leg from the ground is no station leg); its
+    /// first leg is a take-off, flown up first and then level, as PX4
+    /// flies it from a pad. Scenario files leave it false, as FORMAT.md.
     pub grounded: bool,
 }
 
@@ -295,13 +296,21 @@ impl Uav {
     }
 
     /// Time from leaving P(k-1) to leaving Pk: the leg and the hold at Pk;
-    /// 0 for k = 0.
+    /// 0 for k = 0. A [`Self::grounded`] UAV's first leg climbs first
+    /// (PX4 takes off vertically from a pad, then flies to the resume
+    /// waypoint: budgeted as one straight leg, a resume from a pad 30 m
+    /// below and 170 m away came 20 s short).
     pub fn leg_time(&self, k: usize) -> f64 {
         if k == 0 {
             return 0.0;
         }
         let r = &self.route;
-        r.speeds[k].leg_time(&r.points[k - 1], &r.points[k], LegShape::Straight) + r.holds[k]
+        let shape = if k == 1 && self.grounded {
+            LegShape::VerticalThenLevel
+        } else {
+            LegShape::Straight
+        };
+        r.speeds[k].leg_time(&r.points[k - 1], &r.points[k], shape) + r.holds[k]
     }
 
     /// One-way flight time from Pk (after its hold) to a station.

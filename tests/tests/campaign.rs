@@ -78,14 +78,14 @@ fn seeded_fault_campaign_never_puts_two_uavs_on_one_pad() {
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 
-/// The SoC invariant and completion, every seed. Known to fail today: 9 of
-/// 200 seeds end 1 % below min SoC, 4 more leave a mission unfinished
-/// (mostly 3 UAVs on 2 stations whose packs run short: a plan that has a
-/// UAV swap at once while still on the ground, which the bridge refuses,
-/// leaves it to the guard, whose choices by then are held pads). Issue 9
-/// stays open for it; run it with `--ignored`.
+/// The SoC invariant and completion, every seed. Known to fail today: 2 of
+/// 200 seeds end 1 % below min SoC, 11 more leave a mission unfinished
+/// (mostly fleets whose packs drain 20-28 % faster than configured on one
+/// or two stations: with the live reserve no plan is left and the reserve
+/// guard's choices by then are held pads). Issue 9 stays open for it; run
+/// it with `--ignored`.
 #[test]
-#[ignore = "known failure, issue 9: 9 of 200 seeds end 1 % below min SoC"]
+#[ignore = "known failure, issue 9: 2 of 200 seeds end 1 % below min SoC, 11 leave a mission unfinished"]
 fn campaign_keeps_every_uav_above_min_soc() {
     let failures: Vec<String> = campaign_runs()
         .iter()

@@ -20,7 +20,7 @@
 //! is, the least bad one is taken at once, landing where it is among them.
 
 use droneport_model::deployment::OnFailure;
-use droneport_model::{Point, Scenario, Station, Uav};
+use droneport_model::{LegShape, Point, Scenario, Station, Uav};
 use shared_types::ipc::SafeAction;
 #[cfg(doc)]
 use shared_types::ipc::SwapPhase;
@@ -105,25 +105,63 @@ pub fn safe_choice(
     uav: u8,
     in_mission: bool,
     avail: impl Fn(u8) -> PadAvailability,
-    on_failure: OnFailure,
+    policy: GuardPolicy,
 ) -> Option<SafeChoice> {
     let u = &scn.uavs[scn.uav_index(uav)?];
     let mission_end = u.soc - u.soc_use(u.original_time());
     if in_mission && mission_end >= scn.min_soc {
         return None; // it finishes its mission without a swap
     }
-    let choice = choose(scn, u, in_mission, avail, on_failure)?;
-    // Going home or down leaves no more charge than the rest of the
-    // mission (its own RTL, say) would: the mission is finished instead.
-    let no_better = matches!(choice, SafeChoice::Abort { .. })
-        && in_mission
-        && mission_end >= choice.predicted_soc() - ABORT_NO_BETTER;
+    let choice = choose(scn, u, in_mission, avail, policy.on_failure)?;
+    let no_better = in_mission
+        && match &choice {
+            // Going home or down leaves no more charge than the rest of
+            // the mission (its own RTL, say) would, or the rest keeps min
+            // SoC anyway: finished instead (never down in a field when
+            // the mission ends safely).
+            SafeChoice::Abort { predicted_soc, .. } => {
+                mission_end >= predicted_soc - ABORT_NO_BETTER || mission_end >= policy.min_soc
+            }
+            // Flying on keeps min SoC (planned one report step low, with
+            // the worse of learned and configured drain; only the live
+            // reserve's allowance is missing) and a fresh pack would not
+            // end the mission better: a swap there only repeats itself
+            // (after it the rest is as short of the reserve as before).
+            SafeChoice::Swap { station, .. } | SafeChoice::WaitForPack { station, .. } => {
+                mission_end >= policy.min_soc
+                    && scn
+                        .stations
+                        .iter()
+                        .find(|st| st.id == *station)
+                        .is_some_and(|st| after_swap_end(u, st) < mission_end + SWAP_NO_BETTER)
+            }
+        };
     (!no_better).then_some(choice)
+}
+
+/// What the deployment asks of the guard.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GuardPolicy {
+    /// Home or down when no pad is left ([`SafeChoice::Abort`]).
+    pub on_failure: OnFailure,
+    /// The deployment's min SoC (the live scenario's reserve is higher by
+    /// the approach allowance).
+    pub min_soc: f64,
 }
 
 /// How much more charge an abort must leave than finishing the mission to
 /// be taken instead of it (SoC).
 const ABORT_NO_BETTER: f64 = 0.005;
+
+/// How much more charge at the mission's end a swap must promise to be
+/// taken when flying on keeps min SoC (SoC).
+const SWAP_NO_BETTER: f64 = 0.02;
+
+/// The mission's end after a fresh pack at `st`, leaving now and resuming
+/// where the UAV is (the model's swap from P0).
+fn after_swap_end(u: &Uav, st: &Station) -> f64 {
+    1.0 - u.soc_use(u.time_from_station(0, st) + u.original_time())
+}
 
 fn choose(
     scn: &Scenario,
@@ -209,21 +247,46 @@ fn options(
         predicted_soc: left,
     });
     let pk = u.route.points[k];
-    let (action, target) = match on_failure {
-        OnFailure::Land => (SafeAction::LandInPlace, Point::new(pk.x, pk.y, u.home.z)),
-        OnFailure::Rtl | OnFailure::Hold => (SafeAction::ReturnToLaunch, u.home),
+    let (action, flight) = match on_failure {
+        OnFailure::Land => {
+            let below = Station::free(0, Point::new(pk.x, pk.y, u.home.z), 0, 0.0);
+            (SafeAction::LandInPlace, u.time_to_station(k, &below))
+        }
+        OnFailure::Rtl | OnFailure::Hold => (SafeAction::ReturnToLaunch, rtl_time(u, k)),
     };
     let abort = SafeChoice::Abort {
         action,
-        predicted_soc: u.soc
-            - u.soc_use(t_k + u.time_to_station(k, &Station::free(0, target, 0, 0.0))),
+        predicted_soc: u.soc - u.soc_use(t_k + flight),
     };
     [swap, wait, Some(abort)].into_iter().flatten().collect()
+}
+
+/// PX4's RTL from Pk as FORMAT.md budgets a RETURN_TO_LAUNCH item: up to
+/// the return altitude, over home, down (the same flight the mission's own
+/// RTL is planned with, so the two compare as equals).
+fn rtl_time(u: &Uav, k: usize) -> f64 {
+    let pk = u.route.points[k];
+    let z_ret = pk.z.max(u.home.z + u.rtl_return_alt_m);
+    let up = Point::new(pk.x, pk.y, z_ret);
+    let over = Point::new(u.home.x, u.home.y, z_ret);
+    let sp = u.route.departure_speeds(k);
+    sp.leg_time(&pk, &up, LegShape::Straight)
+        + sp.leg_time(&up, &over, LegShape::Straight)
+        + sp.leg_time(&over, &u.home, LegShape::Straight)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    const RTL: GuardPolicy = GuardPolicy {
+        on_failure: OnFailure::Rtl,
+        min_soc: 0.2,
+    };
+    const LAND: GuardPolicy = GuardPolicy {
+        on_failure: OnFailure::Land,
+        min_soc: 0.2,
+    };
 
     /// 5 m/s, 600 s a pack: 0.1 SoC per 300 m. A 1500 m mission left
     /// (0.5 SoC) in legs of `step` m; stations 150 m (0.05) and 600 m
@@ -236,6 +299,8 @@ mod tests {
         let mut u = Uav::on_points(1, 5.0, 600.0, soc, points);
         u.route.seqs = (0..=n as u16).map(|i| (i > 0).then_some(i)).collect();
         u.home = Point::new(-300.0, 0.0, 0.0);
+        // RTL at the mission's altitude: home is a level flight and a descent.
+        u.rtl_return_alt_m = 0.0;
         let st = |id, y| Station::free(id, Point::new(0.0, y, 0.0), 1, 60.0);
         Scenario {
             name: "guard".into(),
@@ -278,7 +343,7 @@ mod tests {
     }
 
     fn choice(soc: f64, in_mission: bool, f: impl Fn(u8) -> PadAvailability) -> Option<SafeChoice> {
-        safe_choice(&held(scn(soc), &f), 1, in_mission, f, OnFailure::Rtl)
+        safe_choice(&held(scn(soc), &f), 1, in_mission, f, RTL)
     }
 
     fn station(c: Option<SafeChoice>) -> Option<u8> {
@@ -323,10 +388,7 @@ mod tests {
             station(choice(0.42, true, |id| if id == 201 { BUSY } else { ALL })),
             Some(202)
         );
-        assert_eq!(
-            safe_choice(&scn(0.27), 9, true, |_| ALL, OnFailure::Rtl),
-            None
-        );
+        assert_eq!(safe_choice(&scn(0.27), 9, true, |_| ALL, RTL), None);
     }
 
     #[test]
@@ -337,7 +399,7 @@ mod tests {
         s.stations[0].free_at_s = 60.0;
         s.stations[0].held_by = Some(2);
         let busy_201 = |id| if id == 201 { BUSY } else { ALL };
-        let c = safe_choice(&s, 1, true, busy_201, OnFailure::Rtl);
+        let c = safe_choice(&s, 1, true, busy_201, RTL);
         assert!(
             matches!(c, Some(SafeChoice::Swap { station: 201, predicted_soc }) if (predicted_soc - 0.22).abs() < 1e-6),
             "{c:?}"
@@ -345,7 +407,7 @@ mod tests {
         // Held for 200 s: 201 would be -0.01, 202 0.12; home (0.22) is the
         // one safe option left.
         s.stations[0].free_at_s = 200.0;
-        let c = safe_choice(&s, 1, true, busy_201, OnFailure::Rtl);
+        let c = safe_choice(&s, 1, true, busy_201, RTL);
         assert!(
             matches!(
                 c,
@@ -363,13 +425,7 @@ mod tests {
         // Far from the reserve at P0 (0.40: home 0.1 away), but the next
         // waypoint is 1500 m on: from there nothing is in reach. It acts now.
         let busy = |_| BUSY;
-        let c = safe_choice(
-            &held(scn_legs(0.40, 1500.0), &busy),
-            1,
-            true,
-            busy,
-            OnFailure::Rtl,
-        );
+        let c = safe_choice(&held(scn_legs(0.40, 1500.0), &busy), 1, true, busy, RTL);
         assert!(matches!(c, Some(SafeChoice::Abort { .. })), "{c:?}");
         assert_eq!(choice(0.40, true, busy), None, "30 m legs: later will do");
         // Its next item is its own RTL (which the bridge does not divert)
@@ -384,36 +440,69 @@ mod tests {
             autocontinue: true,
         };
         s.uavs[0].mission = Some(vec![rtl]);
-        let c = safe_choice(&held(s, &busy), 1, true, busy, OnFailure::Rtl);
+        let c = safe_choice(&held(s, &busy), 1, true, busy, RTL);
         assert!(matches!(c, Some(SafeChoice::Abort { .. })), "{c:?}");
     }
 
     #[test]
+    fn an_rtl_is_predicted_as_px4_flies_it() {
+        // Return altitude 60 m above home, from 30 m: 30 m up, 300 m over,
+        // 60 m down at 5 m/s (no vertical rates): 78 s.
+        let mut s = scn(0.5);
+        s.uavs[0].rtl_return_alt_m = 60.0;
+        assert!((rtl_time(&s.uavs[0], 0) - 78.0).abs() < 1e-9);
+        s.uavs[0].rtl_return_alt_m = 0.0;
+        assert!((rtl_time(&s.uavs[0], 0) - 66.0).abs() < 1e-9);
+    }
+
+    #[test]
     fn a_mission_that_ends_at_home_is_finished_rather_than_aborted() {
-        // All that is left is the flight home (as its RTL, by a point just
-        // off the straight line: 0.0002 more than RTL, 0.1005): going home
-        // instead gains nothing, the mission is finished.
-        let mut s = scn_legs(0.3006, 1500.0);
+        // All that is left is the flight home, as its RTL flies it (over
+        // home, then down: 0.11). It ends at 0.2206: under the live reserve
+        // (0.25), above min SoC: going home or landing gains nothing, the
+        // mission is finished.
+        let mut s = scn_legs(0.3306, 1500.0);
+        s.min_soc = 0.25;
         let home = s.uavs[0].home;
         let u = &mut s.uavs[0];
-        u.route.points = vec![u.route.points[0], Point::new(-150.0, 10.0, 15.0), home];
+        let over = Point::new(home.x, home.y, 30.0);
+        u.route.points = vec![u.route.points[0], over, home];
         u.route.seqs = vec![None, Some(1), Some(2)];
         u.route.holds = vec![0.0; 3];
         u.route.speeds = vec![u.route.speeds[0]; 3];
         let busy = |_| BUSY;
-        assert_eq!(
-            safe_choice(&held(s, &busy), 1, true, busy, OnFailure::Rtl),
-            None
-        );
+        assert_eq!(safe_choice(&held(s, &busy), 1, true, busy, RTL), None);
         // The mission ends elsewhere: home it is.
-        let c = safe_choice(
-            &held(scn_legs(0.40, 1500.0), &busy),
-            1,
-            true,
-            busy,
-            OnFailure::Rtl,
-        );
+        let c = safe_choice(&held(scn_legs(0.40, 1500.0), &busy), 1, true, busy, RTL);
         assert!(matches!(c, Some(SafeChoice::Abort { .. })), "{c:?}");
+    }
+
+    #[test]
+    fn a_swap_that_would_not_end_the_mission_better_is_not_taken() {
+        // One 1500 m leg left (0.5 SoC): the mission ends at 0.28, under
+        // the live reserve (0.30) but above min SoC with margin. Station
+        // 202 is 0.21 away each way: a fresh pack there ends the mission
+        // at 0.29, no better: it flies on.
+        let mut s = scn_legs(0.78, 1500.0);
+        s.min_soc = 0.30;
+        s.stations.retain(|st| st.id == 202);
+        assert_eq!(safe_choice(&s, 1, true, |_| ALL, RTL), None);
+        // Flying on would end below min SoC: the swap.
+        let strict = GuardPolicy {
+            min_soc: 0.29,
+            ..RTL
+        };
+        assert_eq!(
+            station(safe_choice(&s, 1, true, |_| ALL, strict)),
+            Some(202)
+        );
+        // A station close by ends the mission far better: the swap.
+        let mut near = scn_legs(0.78, 1500.0);
+        near.min_soc = 0.30;
+        assert_eq!(
+            station(safe_choice(&near, 1, true, |_| ALL, RTL)),
+            Some(201)
+        );
     }
 
     #[test]
@@ -423,7 +512,7 @@ mod tests {
         let mut s = scn_legs(0.6, 60.0);
         s.stations
             .push(Station::free(203, Point::new(90.0, 150.0, 0.0), 1, 60.0));
-        assert_eq!(safe_choice(&s, 1, true, |_| ALL, OnFailure::Rtl), None);
+        assert_eq!(safe_choice(&s, 1, true, |_| ALL, RTL), None);
     }
 
     #[test]
@@ -452,13 +541,7 @@ mod tests {
             ),
             "{c:?}"
         );
-        let land = safe_choice(
-            &held(scn(0.23), &|_| BUSY),
-            1,
-            true,
-            |_| BUSY,
-            OnFailure::Land,
-        );
+        let land = safe_choice(&held(scn(0.23), &|_| BUSY), 1, true, |_| BUSY, LAND);
         assert!(
             matches!(
                 land,

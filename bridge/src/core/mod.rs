@@ -313,13 +313,15 @@ impl Bridge {
     }
 
     fn holder(&self, station: u8, pad: [f64; 3]) -> Option<reservations::PadHolder> {
-        pad_holder(
-            station,
-            pad,
-            self.vehicles
-                .iter()
-                .map(|(id, v)| (v.current(), &self.execs[id])),
-        )
+        pad_holder(station, pad, self.pad_users())
+    }
+
+    fn pad_users(&self) -> impl Iterator<Item = reservations::PadUser<'_>> {
+        self.vehicles.iter().map(|(id, v)| reservations::PadUser {
+            state: v.current(),
+            home_enu: v.home_enu(),
+            exec: &self.execs[id],
+        })
     }
 
     /// What `station` offers `uav`: its pad free (or already its own) and
@@ -331,7 +333,10 @@ impl Bridge {
                 packs: 0,
             };
         };
-        let pad_free = self.holder(station, *pad).is_none_or(|h| h.uav == uav);
+        // Its own hold is no obstacle; another UAV on or over the pad is,
+        // whoever holds it.
+        let pad_free = self.holder(station, *pad).is_none_or(|h| h.uav == uav)
+            && reservations::other_occupant(uav, *pad, self.pad_users()).is_none();
         let charged = self
             .stations
             .get(&station)
@@ -569,12 +574,16 @@ impl Bridge {
     }
 
     /// Tells a waiting swap whether its pad is clear (free, and a pack for
-    /// it unless it waits for one to charge).
+    /// it unless it waits for one to charge), and one on its way there
+    /// whether another UAV is on or over the pad.
     fn set_pad_clear(&mut self, sysid: u8) {
         let Some((station, wait_for_pack)) = self.execs[&sysid]
             .swap
             .as_ref()
-            .filter(|s| !holds_pad(s.phase()) && !s.phase().is_final())
+            .filter(|s| {
+                let p = s.phase();
+                (!holds_pad(p) || p == SwapPhase::ToStation) && !p.is_final()
+            })
             .map(|s| (s.order().station, s.waits_for_pack()))
         else {
             return;
@@ -726,6 +735,25 @@ impl Bridge {
     }
 
     /// The safe action for every airborne UAV no swap covers.
+    /// Whether UAV `id` resumed from a swap and has flown no waypoint
+    /// beyond its resume item since (on the same mission).
+    fn no_waypoint_since_swap(&self, id: u8) -> bool {
+        let (Some(ex), Some(v)) = (self.execs.get(&id), self.vehicles.get(&id)) else {
+            return false;
+        };
+        let Some(f) = ex.finished.as_ref() else {
+            return false;
+        };
+        let (Some(r), Some(m)) = (f.resumed_at, v.mission()) else {
+            return false;
+        };
+        let current = v.current().mission_seq;
+        m.mission_version == f.mission_version
+            && !m.items.iter().any(|it| {
+                it.seq > r && it.seq < current && droneport_model::route::is_route_point(it)
+            })
+    }
+
     fn guard_pass(&mut self, now: Millis) {
         let candidates: Vec<(u8, bool)> = self
             .vehicles
@@ -765,7 +793,10 @@ impl Bridge {
                 id,
                 in_mission,
                 |st| self.availability(st, id),
-                self.deployment.bridge.on_failure,
+                guard::GuardPolicy {
+                    on_failure: self.deployment.bridge.on_failure,
+                    min_soc: self.deployment.planner.min_soc,
+                },
             ) else {
                 if let Some(u) = scn.uav_index(id).map(|i| &scn.uavs[i]) {
                     tracing::debug!(
@@ -800,6 +831,24 @@ impl Bridge {
                 }
                 continue;
             };
+            if in_mission
+                && !matches!(choice, guard::SafeChoice::Abort { .. })
+                && self.no_waypoint_since_swap(id)
+                && scn.uav_index(id).map(|i| &scn.uavs[i]).is_some_and(|u| {
+                    u.soc - u.soc_use(u.original_time()) >= self.deployment.planner.min_soc
+                })
+            {
+                // Back from a swap with no waypoint flown since, and the
+                // rest still ends above min SoC: another pack here would
+                // leave it just as short of the live reserve (a swap
+                // after every swap, the mission never ending).
+                tracing::debug!(
+                    uav = id,
+                    "reserve guard: a swap again before any new waypoint gains nothing: \
+                     the mission is finished on this pack"
+                );
+                continue;
+            }
             self.execs.get_mut(&id).expect("configured").bridge_hold = false;
             let soc = f64::from(self.vehicles[&id].current().soc);
             let reason = choice.reason(soc, self.deployment.planner.min_soc);

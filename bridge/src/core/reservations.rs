@@ -3,13 +3,17 @@
 //! A pad is held by exactly one UAV from the moment it leaves for the
 //! station ([`SwapPhase::ToStation`]) until it has taken off again (the end
 //! of [`SwapPhase::Starting`]), or by a UAV standing on it without a swap
-//! (a failed swap, a landing by hand). A charged pack is booked with the
+//! (a failed swap, a landing by hand), in its air column, or flying an
+//! RTL that lands on it ([`occupies`]). A charged pack is booked with the
 //! pad until the station has handed it over and its own report shows it
 //! gone. Nothing here is stored apart from the executors: the holder of a
 //! pad is derived from them each time, so a reservation can neither leak
 //! nor be held twice.
 
 use shared_types::ipc::{StationState, VehicleState};
+
+use droneport_mav::px4::AutoMode;
+use droneport_model::live::PAD_AIRSPACE_M;
 
 use crate::execution::{PAD_RADIUS_M, VehicleExec};
 use crate::protocol::Millis;
@@ -50,29 +54,59 @@ pub struct PadHolder {
     pub uav: u8,
     /// On the pad for its swap, the exchange under way.
     pub swapping: bool,
-    /// Standing there without a swap of the bridge's.
+    /// On or over it without a swap of the bridge's that holds it.
     pub parked: bool,
+}
+
+/// One vehicle as the reservations see it.
+#[derive(Debug, Clone, Copy)]
+pub struct PadUser<'a> {
+    pub state: &'a VehicleState,
+    /// Its home in the deployment's local frame, once reported: an RTL
+    /// lands there (PX4 moves home to a station pad at every arming).
+    pub home_enu: Option<[f64; 3]>,
+    pub exec: &'a VehicleExec,
+}
+
+/// Whether `v` is physically at the pad `pad_enu`, or about to be without
+/// the bridge's say: on the ground on it, airborne in its air column
+/// ([`PAD_AIRSPACE_M`]), or flying an RTL (or a landing) that ends on it.
+pub fn occupies(v: &PadUser<'_>, pad_enu: [f64; 3]) -> bool {
+    let off = |p: [f64; 3]| (p[0] - pad_enu[0]).hypot(p[1] - pad_enu[1]);
+    let s = v.state;
+    let at = off(s.local_enu_m);
+    if s.landed_state == LANDED_ON_GROUND {
+        return at <= PAD_RADIUS_M;
+    }
+    // Airborne (or unknown: not on the ground is counted as flying).
+    let flying = s.armed != 0 || s.landed_state != 0;
+    if !flying {
+        return false;
+    }
+    let rtl_here = AutoMode::from_custom_mode(s.custom_mode) == Some(AutoMode::Rtl)
+        && v.home_enu.is_some_and(|h| off(h) <= PAD_RADIUS_M);
+    at <= PAD_AIRSPACE_M || rtl_here
 }
 
 /// The holder of station `station`'s pad (`pad_enu` in the deployment's
 /// local frame) among `vehicles`: a UAV whose swap there holds it
-/// ([`holds_pad`]) first, else one standing on it (within
-/// [`PAD_RADIUS_M`], on the ground) without such a swap.
+/// ([`holds_pad`]) first, else one that [`occupies`] it without such a
+/// swap.
 pub fn pad_holder<'a>(
     station: u8,
     pad_enu: [f64; 3],
-    vehicles: impl IntoIterator<Item = (&'a VehicleState, &'a VehicleExec)>,
+    vehicles: impl IntoIterator<Item = PadUser<'a>>,
 ) -> Option<PadHolder> {
     let mut parked = None;
     // A swap leaving at once holds the pad only if no swap under way does.
     let mut claim = None;
-    for (v, ex) in vehicles {
-        if let Some(s) = &ex.swap
+    for v in vehicles {
+        if let Some(s) = &v.exec.swap
             && s.order().station == station
             && s.holds_pad()
         {
             let holder = PadHolder {
-                uav: v.sysid,
+                uav: v.state.sysid,
                 swapping: s.phase() == SwapPhase::Swapping,
                 parked: false,
             };
@@ -82,19 +116,30 @@ pub fn pad_holder<'a>(
             claim = claim.or(Some(holder));
             continue;
         }
-        let [e, n, _] = v.local_enu_m;
-        if parked.is_none()
-            && v.landed_state == LANDED_ON_GROUND
-            && (e - pad_enu[0]).hypot(n - pad_enu[1]) <= PAD_RADIUS_M
-        {
+        if parked.is_none() && occupies(&v, pad_enu) {
             parked = Some(PadHolder {
-                uav: v.sysid,
+                uav: v.state.sysid,
                 swapping: false,
                 parked: true,
             });
         }
     }
     claim.or(parked)
+}
+
+/// A UAV other than `uav` that [`occupies`] the pad, whatever its swap
+/// says: the holder itself never descends onto another UAV (one that
+/// failed its swap and flies its RTL back to the pad, one still climbing
+/// out of it).
+pub fn other_occupant<'a>(
+    uav: u8,
+    pad_enu: [f64; 3],
+    vehicles: impl IntoIterator<Item = PadUser<'a>>,
+) -> Option<u8> {
+    vehicles
+        .into_iter()
+        .find(|v| v.state.sysid != uav && occupies(v, pad_enu))
+        .map(|v| v.state.sysid)
 }
 
 /// Packs of `station` booked and not yet gone from its reports: swaps on

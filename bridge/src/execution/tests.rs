@@ -294,7 +294,12 @@ fn use_of(
     s: &VehicleState,
     ex: &VehicleExec,
 ) -> (Option<u8>, bool) {
-    crate::core::reservations::pad_holder(station, pad_enu, [(s, ex)])
+    let user = crate::core::reservations::PadUser {
+        state: s,
+        home_enu: None,
+        exec: ex,
+    };
+    crate::core::reservations::pad_holder(station, pad_enu, [user])
         .map_or((None, false), |h| (Some(h.uav), h.swapping))
 }
 
@@ -377,6 +382,56 @@ fn pad_is_held_from_leaving_for_the_station_and_by_parked_uavs() {
     assert_eq!(use_of(201, pad_enu, &s, &idle), (Some(1), false));
     s.local_enu_m = [p.x + 10.0, p.y, 0.0];
     assert_eq!(use_of(201, pad_enu, &s, &idle), (None, false));
+}
+
+/// The pad's air column and an RTL that ends on the pad hold it too: a
+/// failed swap's RTL from the pad lands back there (PX4 moved home to the
+/// pad at arming), and a UAV climbing out of it is still over it.
+#[test]
+fn pad_is_held_by_uavs_over_it_and_by_an_rtl_that_lands_on_it() {
+    use crate::core::reservations::{PadUser, other_occupant, pad_holder};
+    use droneport_mav::px4::AutoMode;
+    use droneport_model::live::PAD_AIRSPACE_M;
+    let d = deployment();
+    let enu = droneport_model::geo::EnuFrame::new(d.origin);
+    let pad = d.stations[0].position;
+    let p = enu.to_local(pad[0], pad[1], pad[2]);
+    let pad_enu = [p.x, p.y, p.z];
+    let idle = VehicleExec::default();
+    let mut s = state(3, 12);
+    s.armed = 1;
+    s.landed_state = crate::swap::LANDED_IN_AIR;
+    let holder = |s: &VehicleState, home: Option<[f64; 3]>| {
+        let u = PadUser {
+            state: s,
+            home_enu: home,
+            exec: &idle,
+        };
+        pad_holder(201, pad_enu, [u]).map(|h| (h.uav, h.parked))
+    };
+    s.local_enu_m = [p.x + PAD_AIRSPACE_M - 1.0, p.y, 20.0];
+    assert_eq!(holder(&s, None), Some((1, true)), "in the air column");
+    s.local_enu_m = [p.x + PAD_AIRSPACE_M + 1.0, p.y, 20.0];
+    assert_eq!(holder(&s, None), None, "beside it");
+    s.local_enu_m = [p.x + 300.0, p.y, 50.0];
+    s.custom_mode = AutoMode::Rtl.custom_mode();
+    assert_eq!(holder(&s, Some(pad_enu)), Some((1, true)), "RTL to the pad");
+    let elsewhere = [p.x - 400.0, p.y, 0.0];
+    assert_eq!(holder(&s, Some(elsewhere)), None, "RTL elsewhere");
+    s.custom_mode = AutoMode::Mission.custom_mode();
+    assert_eq!(holder(&s, Some(pad_enu)), None, "not flying its RTL");
+    // Whoever holds the pad, another UAV over it is an obstacle; the UAV
+    // itself is not.
+    s.local_enu_m = [p.x, p.y, 30.0];
+    let users = || {
+        [PadUser {
+            state: &s,
+            home_enu: None,
+            exec: &idle,
+        }]
+    };
+    assert_eq!(other_occupant(2, pad_enu, users()), Some(1));
+    assert_eq!(other_occupant(1, pad_enu, users()), None);
 }
 
 #[test]

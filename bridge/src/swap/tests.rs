@@ -452,23 +452,46 @@ fn refused_mission_start_is_retried() {
     h.resume();
 }
 
+/// A vehicle that refuses MISSION_START past the resume limit stays on
+/// the pad (fresh pack, disarmed: safe) and the resume is tried again from
+/// the mission check, with the reason said; never an RTL from the pad.
 #[test]
-fn mission_start_refused_until_timeout_holds_on_ground() {
+fn mission_start_refused_past_the_limit_is_retried_on_the_pad() {
     let mut h = Harness::new(flying(3, 0.6));
     h.fly_to_pad_and_swap();
     h.fake.command_result = Some(mavlink::dialects::common::MavResult::MAV_RESULT_DENIED);
     h.feed(current(0, 6, 0x77));
+    let starts = |h: &Harness| {
+        h.commands()
+            .iter()
+            .filter(|c| **c == M::MAV_CMD_MISSION_START)
+            .count()
+    };
+    let mut retried = false;
     for _ in 0..40 {
         h.tick(START_RETRY_MS);
+        if h.ex.phase() == SwapPhase::CheckMission {
+            retried = true;
+            assert!(
+                h.ex.note().is_some_and(|n| n.contains("resume overdue")),
+                "{:?}",
+                h.ex.note()
+            );
+            h.feed(current(0, 6, 0x77));
+        }
     }
-    let Some(SwapOutcome::Failed { phase, action, .. }) = &h.outcome else {
-        panic!("{:?}", h.outcome)
-    };
-    assert_eq!(
-        (*phase, *action),
-        (SwapPhase::Starting, SafeAction::HoldOnGround)
-    );
+    assert!(retried, "never went back to the mission check");
+    assert_eq!(h.outcome, None, "no failure on the pad");
     assert!(!h.commands().contains(&M::MAV_CMD_NAV_RETURN_TO_LAUNCH));
+    let before = starts(&h);
+    // Accepted at last: resumed from the pad.
+    h.fake.command_result = Some(mavlink::dialects::common::MavResult::MAV_RESULT_ACCEPTED);
+    h.tick(START_RETRY_MS);
+    if h.ex.phase() == SwapPhase::CheckMission {
+        h.feed(current(0, 6, 0x77));
+    }
+    assert!(starts(&h) > before);
+    h.resume();
 }
 
 #[test]
@@ -861,6 +884,53 @@ fn a_held_pad_is_waited_for_near_it_then_approached() {
     };
     let pad = frame.to_local(f64::from(r.x) / 1e7, f64::from(r.y) / 1e7, 0.0);
     assert!(pad.x.hypot(pad.y) < 0.5, "{pad:?}");
+}
+
+/// On its way in, another UAV appears on or over the pad (a failed swap's
+/// RTL landing back on it): it backs out to the stand-off and waits,
+/// never descending onto it; clear again, it goes on.
+#[test]
+fn a_uav_on_its_way_backs_out_when_another_is_over_the_pad() {
+    let mut h = Harness::new(flying(3, 0.6));
+    h.feed(reached(3));
+    assert_eq!(h.ex.phase(), SwapPhase::ToStation);
+    h.view.custom_mode = HOLD_MODE;
+    // Nearly over the pad when it learns of the other UAV.
+    h.view.lat_deg = PAD[0] + 5e-5;
+    h.view.lon_deg = PAD[1];
+    h.ex.set_pad_clear(false);
+    h.tick(100);
+    assert_eq!(h.ex.phase(), SwapPhase::WaitPad);
+    assert!(!h.commands().contains(&M::MAV_CMD_NAV_LAND));
+    let MavMessage::COMMAND_INT(r) = h.sent.last().expect("a command") else {
+        panic!("{:?}", h.sent)
+    };
+    assert_eq!(r.command, M::MAV_CMD_DO_REPOSITION);
+    let frame = EnuFrame::new([PAD[0], PAD[1], 0.0]);
+    let hold = frame.to_local(f64::from(r.x) / 1e7, f64::from(r.y) / 1e7, 0.0);
+    assert!(
+        (hold.x.hypot(hold.y) - HOLD_STANDOFF_M).abs() < 0.5 && hold.y > 0.0,
+        "backs out north, the side it came from: {hold:?}"
+    );
+    h.ex.set_pad_clear(true);
+    h.tick(100);
+    assert_eq!(h.ex.phase(), SwapPhase::ToStation);
+}
+
+/// Its ACK lost, MISSION_START is seen working all the same: armed in
+/// AUTO.MISSION after it, the UAV is on its way back.
+#[test]
+fn a_mission_start_whose_ack_is_lost_counts_once_armed_in_mission() {
+    let mut h = Harness::new(flying(3, 0.6));
+    h.fly_to_pad_and_swap();
+    h.fake.command_result = None; // never answers
+    h.feed(current(0, 6, 0x77));
+    assert_eq!(h.ex.phase(), SwapPhase::Starting);
+    h.view.armed = true;
+    h.view.custom_mode = MISSION_MODE;
+    h.view.landed_state = LANDED_IN_AIR;
+    h.tick(100);
+    assert_eq!(h.ex.phase(), SwapPhase::BackToPk);
 }
 
 #[test]

@@ -59,6 +59,10 @@ pub fn live_reserve(d: &Deployment) -> f64 {
 /// its way there at cruise altitude, clear of the pad the holder lands on
 /// and climbs off (the bridge's WaitPad).
 pub const HOLD_STANDOFF_M: f64 = 25.0;
+/// Horizontal distance from a pad within which an airborne UAV is in the
+/// pad's air column (taking off from it, landing on it, hovering over it):
+/// the pad is not free for another UAV until it is out of it.
+pub const PAD_AIRSPACE_M: f64 = 10.0;
 
 /// The blocking margin the live plans keep around each swap at a station:
 /// at least the deployment's `safety_margin_s`, and enough that one UAV's
@@ -418,6 +422,7 @@ impl WorldModel {
             }
             let mut soc = (f64::from(soc) - SOC_REPORT_STEP).clamp(0.0, 1.0);
             let mut current = s.mission_seq;
+            let mut on_pad = false;
             // In the middle of a swap the vehicle is where its swap puts
             // it, not where it is: on the station's pad, resuming at the
             // resume item (never the current one: PX4 before 2026 reset it
@@ -435,13 +440,19 @@ impl WorldModel {
                     phase,
                     SwapPhase::ToStation | SwapPhase::Landing | SwapPhase::Swapping
                 ) {
+                    // Whole percent too: planned one step low, as the
+                    // vehicle's own report will be (planned as reported
+                    // on the pad and a step lower once in the air, a
+                    // marginal rest of the mission had a swap planned
+                    // after every swap).
                     soc = self
                         .stations
                         .get(&w.station)
                         .and_then(|x| x.batteries().max())
-                        .map_or(1.0, |pct| f64::from(pct) / 100.0)
+                        .map_or(1.0, |pct| f64::from(pct) / 100.0 - SOC_REPORT_STEP)
                         .max(soc);
                 }
+                on_pad = true;
                 snap.at_station.push((v.sysid, w.station));
             }
             let last_seq = m.items.last().map_or(0, |it| it.seq);
@@ -483,7 +494,8 @@ impl WorldModel {
                 home,
                 rtl_return_alt_m: vr.rtl_return_alt_m,
                 mission: Some(m.items.clone()),
-                grounded: !airborne,
+                // Placed on the pad by its swap, its next leg is a take-off.
+                grounded: !airborne || on_pad,
             });
             snap.vehicles.push((v.sysid, m.mission_version, soc));
             snap.learned.push((v.sysid, drain, speed));
@@ -651,7 +663,12 @@ mod tests {
                 (a.vertical, a.rtl_return_alt_m),
                 (b.vertical, b.rtl_return_alt_m)
             );
-            assert!((a.original_time() - b.original_time()).abs() < 1e-6);
+            // Standing at home, the live UAV's first leg is PX4's take-off
+            // (up, then level); the scenario file's is one straight leg.
+            assert!(a.grounded && !b.grounded);
+            let rest = |u: &Uav| u.original_time() - u.leg_time(1);
+            assert!((rest(a) - rest(b)).abs() < 1e-6);
+            assert!(a.leg_time(1) >= b.leg_time(1) - 1e-9);
         }
         for (a, b) in live.stations.iter().zip(&offline.stations) {
             assert!((a.position - b.position).norm() < 1e-6);
@@ -758,7 +775,12 @@ mod tests {
         );
         let (live, snap2) = w.scenario(&d).unwrap();
         let u = live.uavs.iter().find(|u| u.id == 1).unwrap();
-        assert_eq!(u.soc, 0.99, "the station's best pack");
+        assert!(
+            (u.soc - (0.99 - SOC_REPORT_STEP)).abs() < 1e-12,
+            "the station's best pack, one report step low: {}",
+            u.soc
+        );
+        assert!(u.grounded, "its next leg is a take-off from the pad");
         let pad = live.stations.iter().find(|x| x.id == station).unwrap();
         assert!(
             (u.route.points[0] - pad.position).norm() < 1e-6,

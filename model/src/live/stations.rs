@@ -13,6 +13,7 @@
 //! | ToStation, Landing                  | flight to the pad + `swap_time_s` + take-off |
 //! | Swapping                            | what is left of `swap_time_s` + take-off     |
 //! | CheckMission, Uploading, Starting   | take-off                                     |
+//! | BackToPk (climbing out of the pad)  | the climb left + out of the air column        |
 //! | no swap at this station (parked)    | never (`f64::INFINITY`)                      |
 //!
 //! The flight to the pad is the model's leg (level, then down) from where
@@ -28,7 +29,7 @@ use std::collections::{BTreeMap, BTreeSet};
 
 use shared_types::ipc::{StationState, SwapPhase, SwapStatus};
 
-use super::{VehicleRules, WorldModel};
+use super::{PAD_AIRSPACE_M, VehicleRules, WorldModel};
 use crate::deployment::{Deployment, StationConfig};
 use crate::geo::{EnuFrame, valid_position};
 use crate::{LegShape, Point, Station, Uav};
@@ -223,7 +224,10 @@ impl WorldModel {
         uavs: &[Uav],
     ) -> f64 {
         let swap = self.swaps.get(&h).filter(|w| w.station == st.sysid);
-        let Some((w, phase)) = swap.and_then(|w| Some((w, w.phase().filter(|_| w.holds_pad())?)))
+        // Climbing out after its swap, it still holds the pad's air column.
+        let climbing = |w: &SwapStatus| w.phase() == Some(SwapPhase::BackToPk);
+        let Some((w, phase)) =
+            swap.and_then(|w| Some((w, w.phase().filter(|_| w.holds_pad() || climbing(w))?)))
         else {
             return f64::INFINITY; // parked: no swap will take it away
         };
@@ -235,6 +239,26 @@ impl WorldModel {
         };
         let rules = VehicleRules::of(v, s);
         let enu = EnuFrame::new(d.origin);
+        let climb_to = uavs
+            .iter()
+            .find(|u| u.id == h)
+            .and_then(|u| u.route.points.get(1))
+            .map_or(pad.z + rules.rtl_return_alt_m, |p| p.z);
+        let climb_s = |from_z: f64| {
+            let m = (climb_to - from_z).max(0.0);
+            match rules.speeds.vertical {
+                Some(r) => m / r.climb_mps,
+                None => m / rules.speeds.horizontal_mps,
+            }
+        };
+        if phase == SwapPhase::BackToPk {
+            if !valid_position(s.lat_deg, s.lon_deg, s.rel_alt_m) {
+                return f64::INFINITY;
+            }
+            let at = enu.to_local(s.lat_deg, s.lon_deg, s.rel_alt_m);
+            let out_m = (PAD_AIRSPACE_M - (at.x - pad.x).hypot(at.y - pad.y)).max(0.0);
+            return climb_s(at.z) + out_m / rules.speeds.horizontal_mps;
+        }
         let to_pad = match phase {
             SwapPhase::WaitPk | SwapPhase::ToStation | SwapPhase::Landing => {
                 if !valid_position(s.lat_deg, s.lon_deg, s.rel_alt_m) {
@@ -262,17 +286,7 @@ impl WorldModel {
             }
             _ => 0.0,
         };
-        let climb_to = uavs
-            .iter()
-            .find(|u| u.id == h)
-            .and_then(|u| u.route.points.get(1))
-            .map_or(pad.z + rules.rtl_return_alt_m, |p| p.z);
-        let climb_m = (climb_to - pad.z).max(0.0);
-        let take_off = match rules.speeds.vertical {
-            Some(r) => climb_m / r.climb_mps,
-            None => climb_m / rules.speeds.horizontal_mps,
-        };
-        to_pad + swap_left + take_off
+        to_pad + swap_left + climb_s(pad.z)
     }
 }
 
@@ -416,6 +430,27 @@ mod tests {
         w.update_swap(&swap(2, id, SwapPhase::BackToPk, 200));
         assert_eq!(station(&w, &d, id).free_at_s, 0.0);
         assert_eq!(station(&w, &d, id).held_by, None);
+        // Unless the bridge says it is still in the pad's air column,
+        // climbing out of it (20 m up, right over it): free once the
+        // climb is done and it is out of the column.
+        let [lat, lon, _] = enu.to_geodetic(&pad.position);
+        v.lat_deg = lat;
+        v.lon_deg = lon;
+        v.rel_alt_m = pad.position.z + 20.0;
+        w.update_vehicle(&v);
+        report(&mut w, id, 2, Some(2), 210 * S);
+        let climb =
+            (scn.uavs[1].route.points[1].z - v.rel_alt_m) / vc.vertical().unwrap().climb_mps;
+        let expected = climb + PAD_AIRSPACE_M / vc.speed_mps;
+        let now = station(&w, &d, id);
+        // (Within 0.05 s: ENU is not level a few hundred metres from the
+        // origin, by centimetres.)
+        assert!(
+            (now.free_at_s - expected).abs() < 0.05,
+            "{} vs {expected}",
+            now.free_at_s
+        );
+        assert_eq!(now.held_by, Some(2));
     }
 
     #[test]
