@@ -61,7 +61,15 @@ pub struct PlannerConfig {
     /// Search budget in nodes (default: 64 MiB worth).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_nodes: Option<usize>,
+    /// Wall time one replan may search, milliseconds: then the best plan
+    /// found and its proven bound (default: the node budget alone).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub time_limit_ms: Option<f64>,
 }
+
+/// The longest `planner.time_limit_ms`: ten minutes, far beyond any replan
+/// period a fleet in the air can wait for.
+pub const MAX_TIME_LIMIT_MS: f64 = 600_000.0;
 
 fn default_soc_delta() -> f64 {
     0.02
@@ -541,6 +549,14 @@ impl Deployment {
         if p.max_nodes == Some(0) {
             c.push("planner.max_nodes", "expected a search budget >= 1, got 0");
         }
+        if let Some(v) = p.time_limit_ms {
+            c.number(
+                "planner.time_limit_ms",
+                v,
+                "milliseconds in [1, 600000]",
+                (1.0..=MAX_TIME_LIMIT_MS).contains(&v),
+            );
+        }
 
         let b = &self.bridge;
         if !(1..=100).contains(&b.charged_pct) {
@@ -671,6 +687,7 @@ impl Deployment {
                 replan_soc_delta: default_soc_delta(),
                 replan_period_s: default_replan_period(),
                 max_nodes: None,
+                time_limit_ms: None,
             },
             vehicles: scn
                 .uavs
@@ -882,6 +899,27 @@ swap_time_s = 60.0
         assert!(e.contains("deployment.toml"), "{e}");
     }
 
+    #[test]
+    fn a_time_limit_is_read_and_optional() {
+        assert_eq!(load(GOOD).unwrap().planner.time_limit_ms, None);
+        let d = load(&GOOD.replace(
+            "safety_margin_s = 30.0",
+            "safety_margin_s = 30.0\ntime_limit_ms = 250",
+        ))
+        .unwrap();
+        assert_eq!(d.planner.time_limit_ms, Some(250.0));
+        let e = load(&GOOD.replace(
+            "safety_margin_s = 30.0",
+            "safety_margin_s = 30.0\ntime_limit_ms = 0.0",
+        ))
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("deployment.toml") && e.contains("planner.time_limit_ms"),
+            "{e}"
+        );
+    }
+
     /// `GOOD` with `from` replaced by `to`: its problems, one a line.
     fn problems(from: &str, to: &str) -> Vec<String> {
         assert!(GOOD.contains(from), "{from:?} is not in GOOD");
@@ -955,6 +993,26 @@ swap_time_s = 60.0
                 margin,
                 "safety_margin_s = 1.0\nmax_nodes = 0",
                 "planner.max_nodes: expected a search budget >= 1, got 0",
+            ),
+            (
+                margin,
+                "safety_margin_s = 1.0\ntime_limit_ms = nan",
+                "planner.time_limit_ms: expected milliseconds in [1, 600000], got NaN",
+            ),
+            (
+                margin,
+                "safety_margin_s = 1.0\ntime_limit_ms = 0.5",
+                "planner.time_limit_ms: expected milliseconds in [1, 600000], got 0.5",
+            ),
+            (
+                margin,
+                "safety_margin_s = 1.0\ntime_limit_ms = inf",
+                "planner.time_limit_ms: expected milliseconds in [1, 600000], got inf",
+            ),
+            (
+                margin,
+                "safety_margin_s = 1.0\ntime_limit_ms = 600001.0",
+                "planner.time_limit_ms: expected milliseconds in [1, 600000], got 600001",
             ),
             (
                 "origin = [49.72, 13.36, 0.0]",

@@ -15,7 +15,8 @@ use shared_types::ipc::{MissionMsg, PlanMsg, PlanSwap, StationState, SwapStatus,
 
 use super::failsafe::{SeenThresholds, check_failsafe};
 use super::{Deployment, ReplanReason, Snapshot, WorldModel};
-use crate::search::{Limits, Planner, SolveStats};
+use crate::model::Scenario;
+use crate::search::{Limits, Planner, Solution, SolveStats};
 
 /// At most one plan per this interval: a burst of changes (a fleet coming
 /// up, every vehicle's state at once) is planned for once, at its end; a
@@ -44,6 +45,37 @@ pub enum LivePlannerError {
     /// The epoch is 0, which consumers read as "no epoch".
     #[error("epoch: expected a nonzero number, got 0")]
     ZeroEpoch,
+}
+
+/// A solve the live planner wants done, taken from
+/// [`LivePlanner::start_solve`]: the world as it was then, and what a plan
+/// of it is based on. Solve [`SolveJob::scenario`] anywhere (a worker
+/// thread) and give the solution to [`LivePlanner::finish_solve`].
+#[derive(Debug)]
+pub struct SolveJob {
+    scenario: Scenario,
+    snapshot: Snapshot,
+    reason: ReplanReason,
+    /// The newest state version consumed when the job was made: its plan's
+    /// `based_on_state_version`, however many samples come while solving.
+    state_version: u64,
+    /// Which `start_solve` of its planner made it.
+    seq: u64,
+    /// When: [`MIN_PLAN_INTERVAL`] counts from here, so a change that came
+    /// during a long solve is solved for as soon as it is finished.
+    started: Duration,
+}
+
+impl SolveJob {
+    /// The scenario to solve.
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+
+    /// What its plan will be based on (see [`SolveJob`]).
+    pub fn state_version(&self) -> u64 {
+        self.state_version
+    }
 }
 
 /// What the last plan was made for and how its solve went, for logs.
@@ -106,6 +138,9 @@ pub struct LivePlanner {
     /// Vehicles whose new mission waits for their state, until when.
     settling: BTreeMap<u8, Duration>,
     thresholds: SeenThresholds,
+    /// Jobs made by [`Self::start_solve`]; the one out, if any.
+    jobs: u64,
+    out: Option<u64>,
 }
 
 /// The periodic replan interval, at least [`MIN_REPLAN_PERIOD`]. An error,
@@ -158,6 +193,10 @@ impl LivePlanner {
         if let Some(n) = deployment.planner.max_nodes {
             limits.max_nodes = n.max(1);
         }
+        if let Some(ms) = deployment.planner.time_limit_ms {
+            // Validated: finite, in [1, MAX_TIME_LIMIT_MS].
+            limits.time_limit = Duration::try_from_secs_f64(ms / 1e3).ok();
+        }
         Ok(Self {
             deployment,
             planner: Planner::new(limits),
@@ -177,6 +216,8 @@ impl LivePlanner {
             missions: HashMap::new(),
             settling: BTreeMap::new(),
             thresholds: SeenThresholds::new(),
+            jobs: 0,
+            out: None,
         })
     }
 
@@ -201,6 +242,17 @@ impl LivePlanner {
     /// What it knows of the world now.
     pub fn world(&self) -> &WorldModel {
         &self.world
+    }
+
+    /// The search limits its solves use (the deployment's applied): what a
+    /// worker's own [`Planner`] is made with.
+    pub fn limits(&self) -> Limits {
+        self.planner.limits
+    }
+
+    /// Whether a job from [`Self::start_solve`] is out, not yet finished.
+    pub fn is_solving(&self) -> bool {
+        self.out.is_some()
     }
 
     /// Why the last plan was made and how its solve went (for logs).
@@ -290,8 +342,12 @@ impl LivePlanner {
     /// When [`Self::poll_plan`] next wants to be called: the periodic
     /// replan, the end of a hold (min interval, settling mission), or the
     /// latest time given when samples wait to be judged. `None`: not until
-    /// the next sample.
+    /// the next sample, or while a solve is out (nothing can start before
+    /// it is finished).
     pub fn poll_timeout(&self) -> Option<Duration> {
+        if self.is_solving() {
+            return None;
+        }
         let judge = (self.dirty && self.held_until.is_none()).then_some(self.now);
         [judge, self.held_until, self.next_periodic]
             .into_iter()
@@ -324,7 +380,33 @@ impl LivePlanner {
     /// assert_eq!(p.newest_state_version(), 3);
     /// ```
     pub fn poll_plan(&mut self, now: Duration) -> Option<PlanMsg> {
+        let job = self.start_solve(now)?;
+        let sol = self.planner.solve(&job.scenario);
+        self.finish_solve(now, job, sol)
+    }
+
+    /// The solve due at `now`, if any, as [`Self::poll_plan`] decides, for
+    /// the caller to run elsewhere; `None` while one is out. Samples keep
+    /// being taken meanwhile; a change they bring is planned for by the
+    /// next job, once this one is finished.
+    ///
+    /// ```
+    /// use planner::live::{Deployment, LivePlanner};
+    /// use planner::search::Limits;
+    /// use std::time::Duration;
+    ///
+    /// let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/deployment.toml");
+    /// let d = Deployment::load(path.as_ref()).unwrap();
+    /// let mut p = LivePlanner::new(d, Limits::default(), 7).unwrap();
+    /// // No vehicle heard: nothing to solve.
+    /// assert!(p.start_solve(Duration::ZERO).is_none());
+    /// assert!(!p.is_solving());
+    /// ```
+    pub fn start_solve(&mut self, now: Duration) -> Option<SolveJob> {
         self.handle_timeout(now);
+        if self.is_solving() {
+            return None;
+        }
         self.held_until = None;
         let last = self.last.as_ref().map(|(s, _)| s);
         let changed = if self.dirty {
@@ -350,7 +432,7 @@ impl LivePlanner {
         }
         self.dirty = false;
         self.periodic_due = false;
-        let (scn, mut snap) = match self.world.scenario(&self.deployment) {
+        let (scn, snap) = match self.world.scenario(&self.deployment) {
             Ok(x) => x,
             Err(e) => {
                 tracing::debug!("not planning: {e}");
@@ -360,14 +442,48 @@ impl LivePlanner {
                 return None;
             }
         };
-        let sol = self.planner.solve(&scn);
-        snap.set_predictions(&scn, &sol.swaps);
+        self.jobs += 1;
+        self.out = Some(self.jobs);
+        Some(SolveJob {
+            scenario: scn,
+            state_version: self.newest_state_version().max(snap.state_version),
+            snapshot: snap,
+            reason,
+            seq: self.jobs,
+            started: now,
+        })
+    }
+
+    /// The plan of a job from [`Self::start_solve`], solved as `sol`,
+    /// published at `now`: based on the state version the job saw, not
+    /// the newest one now (the bridge judges staleness by it). `None` for
+    /// a job that is not the one out (another planner's, or finished).
+    pub fn finish_solve(&mut self, now: Duration, job: SolveJob, sol: Solution) -> Option<PlanMsg> {
+        if self.out != Some(job.seq) {
+            tracing::warn!(
+                job = job.seq,
+                "a solve that is not out was handed back: ignored"
+            );
+            return None;
+        }
+        self.out = None;
+        self.tick(now);
+        let now = self.now;
+        let SolveJob {
+            scenario: scn,
+            mut snapshot,
+            reason,
+            state_version,
+            started,
+            ..
+        } = job;
+        snapshot.set_predictions(&scn, &sol.swaps);
         self.plan_id += 1;
         let file = crate::report::plan_file(&scn, &sol);
         let msg = PlanMsg {
             plan_id: self.plan_id,
             planner_epoch: self.epoch,
-            based_on_state_version: self.newest_state_version().max(snap.state_version),
+            based_on_state_version: state_version,
             status: sol.status,
             energy_soc: file.objective.map_or(f64::INFINITY, |o| o.energy_soc),
             bound: sol.bound,
@@ -384,7 +500,7 @@ impl LivePlanner {
             state_version: msg.based_on_state_version,
             stats: sol.stats,
         });
-        self.last = Some((snap, now));
+        self.last = Some((snapshot, started));
         self.next_periodic = Some(now + self.period);
         Some(msg)
     }

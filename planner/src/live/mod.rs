@@ -14,6 +14,9 @@ mod failsafe;
 mod live_planner;
 #[cfg(test)]
 mod tests;
+mod worker;
+#[cfg(test)]
+mod worker_tests;
 
 pub use droneport_model::deployment::{
     BridgeConfig, Deployment, DeploymentError, OnFailure, StationConfig, SwapTimeoutsConfig,
@@ -23,4 +26,6 @@ pub use droneport_model::live::{ReplanReason, Snapshot, WorldError, WorldModel};
 pub use failsafe::{FAILSAFE_PARAMS, FailsafeConflict, failsafe_conflicts};
 pub use live_planner::{
     LivePlanner, LivePlannerError, MIN_PLAN_INTERVAL, MIN_REPLAN_PERIOD, MISSION_SETTLE, PlanInfo,
+    SolveJob,
 };
+pub use worker::{ThreadedPlanner, WorkerError};

@@ -11,22 +11,22 @@ use super::failsafe::tests::logged;
 use super::*;
 use crate::search::Limits;
 
-const EPOCH: u64 = 0xD20E;
+pub(super) const EPOCH: u64 = 0xD20E;
 
-fn ms(x: u64) -> Duration {
+pub(super) fn ms(x: u64) -> Duration {
     Duration::from_millis(x)
 }
 
 /// The survey's fleet on the ground at take-off, as the bridge publishes it.
-struct Fleet {
-    deployment: Deployment,
-    vehicles: Vec<VehicleState>,
-    missions: Vec<MissionMsg>,
-    stations: Vec<StationState>,
+pub(super) struct Fleet {
+    pub(super) deployment: Deployment,
+    pub(super) vehicles: Vec<VehicleState>,
+    pub(super) missions: Vec<MissionMsg>,
+    pub(super) stations: Vec<StationState>,
 }
 
 impl Fleet {
-    fn survey() -> Fleet {
+    pub(super) fn survey() -> Fleet {
         let params: SurveyParams = toml::from_str(BUILTIN_SURVEY_TOML).unwrap();
         let g = survey(&params).unwrap();
         let offline = build(
@@ -84,12 +84,12 @@ impl Fleet {
         }
     }
 
-    fn planner(&self) -> LivePlanner {
+    pub(super) fn planner(&self) -> LivePlanner {
         LivePlanner::new(self.deployment.clone(), Limits::default(), EPOCH).unwrap()
     }
 
     /// Every sample once, at `now`: what the bridge publishes in a tick.
-    fn publish(&self, p: &mut LivePlanner, now: Duration) {
+    pub(super) fn publish(&self, p: &mut LivePlanner, now: Duration) {
         for s in &self.stations {
             p.on_station(now, s);
         }
@@ -101,7 +101,7 @@ impl Fleet {
 
     /// Vehicle `i` gets a new mission (the same items) and reports it in a
     /// state of version `version`.
-    fn new_mission(&mut self, i: usize, version: u64) -> (MissionMsg, VehicleState) {
+    pub(super) fn new_mission(&mut self, i: usize, version: u64) -> (MissionMsg, VehicleState) {
         self.missions[i].mission_version += 1;
         self.vehicles[i].mission_version = self.missions[i].mission_version;
         self.vehicles[i].state_version = version;

@@ -138,17 +138,31 @@ pub fn min_sec(t: f64) -> String {
     format!("{}:{:02}", s / 60, s % 60)
 }
 
+/// How far the optimum may lie below a plan, relative to the plan:
+/// `(energy - bound) / energy`; `None` when the plan is proven optimal.
+///
+/// ```
+/// use planner::report::gap;
+/// assert_eq!(gap(0.5, 0.5), None);
+/// assert!((gap(0.5, 0.4).unwrap() - 0.2).abs() < 1e-12);
+/// assert_eq!(gap(0.0, 0.0), None);
+/// ```
+pub fn gap(energy: f64, bound: f64) -> Option<f64> {
+    (energy - bound > crate::search::joint::ENERGY_EPS).then(|| (energy - bound) / energy)
+}
+
 /// The paper's tables: swaps, station blocking schedule, per-UAV times.
 pub fn tables(plan: &PlanFile) -> String {
     let mut out = String::new();
     let head = match (&plan.objective, plan.bound) {
         (Some(o), Some(b)) => format!(
-            "{}: {} — {} swaps, detour energy {:.4} SoC (bound {:.4}), {} nodes expanded, {:.2} ms\n",
+            "{}: {} — {} swaps, detour energy {:.4} SoC (bound {:.4}{}), {} nodes expanded, {:.2} ms\n",
             plan.scenario,
             plan.status.as_str(),
             o.swaps,
             o.energy_soc,
             b,
+            gap(o.energy_soc, b).map_or(String::new(), |g| format!(", gap {:.2} %", g * 100.0)),
             plan.stats.expanded,
             plan.stats.solve_ms
         ),

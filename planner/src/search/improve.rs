@@ -4,6 +4,7 @@
 //! for something cheaper. Used on fleets too large for A* to close the gap
 //! quickly; it only ever replaces a plan by a valid, cheaper one.
 
+use super::clock::Clock;
 use super::joint::{ENERGY_EPS, Limits, Search, SubProblem};
 use super::relax::UavTable;
 use crate::model::Scenario;
@@ -70,7 +71,8 @@ pub struct Budget {
 }
 
 /// Improve `plan` in place, re-planning `budget.group` UAVs at a time with
-/// `sub_limits` per sub-search, deterministically.
+/// `sub_limits` per sub-search, deterministically, until `clock` expires
+/// (the plan is then the best one found so far, still valid).
 pub fn improve(
     scn: &Scenario,
     tables: &[UavTable],
@@ -78,6 +80,7 @@ pub fn improve(
     sub_limits: &Limits,
     plan: &mut Decisions,
     budget: Budget,
+    clock: &mut dyn Clock,
 ) -> Effort {
     let Budget {
         group,
@@ -113,7 +116,7 @@ pub fn improve(
             .collect();
         order.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
         for &(_, u) in &order {
-            if effort.expanded >= expansions {
+            if effort.expanded >= expansions || search.timed_out() {
                 return effort;
             }
             // The UAVs whose windows stand nearest to u's ideal ones.
@@ -157,7 +160,7 @@ pub fn improve(
                 fixed_used: &fixed_used,
                 incumbent,
             };
-            let r = search.run_sub(scn, tables, sub_limits, &sub);
+            let r = search.run_sub_until(scn, tables, sub_limits, &sub, clock);
             effort.expanded += r.expanded;
             effort.generated += r.generated;
             tracing::debug!(

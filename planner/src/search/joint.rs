@@ -32,6 +32,7 @@
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
+use super::clock::{Clock, Never, Timer};
 use super::relax::UavTable;
 use crate::model::{Scenario, TIME_EPS};
 
@@ -156,6 +157,8 @@ pub struct SearchResult {
     pub bound: f64,
     /// Whether the search finished (best is optimal, or none exists).
     pub complete: bool,
+    /// Whether it stopped because its clock expired (then not `complete`).
+    pub timed_out: bool,
     pub expanded: u64,
     pub generated: u64,
     pub peak_bytes: usize,
@@ -171,6 +174,9 @@ pub struct Limits {
     pub dive_steps: usize,
     /// Candidates a lookahead examines before it settles for a lower bound.
     pub lookahead_scan: u32,
+    /// Wall time one solve may take ([`super::Planner::solve`]); on expiry
+    /// it returns the best plan found and its proven bound.
+    pub time_limit: Option<std::time::Duration>,
 }
 
 impl Limits {
@@ -189,6 +195,7 @@ impl Default for Limits {
             max_nodes: Self::nodes_for_bytes(64 << 20),
             dive_steps: 20_000,
             lookahead_scan: 256,
+            time_limit: None,
         }
     }
 }
@@ -214,6 +221,9 @@ pub struct Search {
     /// The whole problem's sub-problem parts, kept to avoid allocating.
     all_active: Vec<bool>,
     no_fixed_used: Vec<u32>,
+    /// The clock's answer since [`Search::prepare`]: one expiry ends every
+    /// later run of the solve at once.
+    timer: Timer,
 }
 
 /// State read off one chain by [`Scratch::walk`].
@@ -277,6 +287,12 @@ impl Search {
         self.all_active.resize(scn.uavs.len(), true);
         self.no_fixed_used.clear();
         self.no_fixed_used.resize(scn.stations.len(), 0);
+        self.timer = Timer::default();
+    }
+
+    /// Whether a clock given to a run since [`Search::prepare`] expired.
+    pub fn timed_out(&self) -> bool {
+        self.timer.expired()
     }
 
     /// The best plan of the last run as `(uav index, option index)` swaps of
@@ -295,6 +311,19 @@ impl Search {
     /// was reserved by [`Search::prepare`], which must have been called with
     /// the same inputs.
     pub fn run(&mut self, scn: &Scenario, tables: &[UavTable], limits: &Limits) -> SearchResult {
+        self.run_until(scn, tables, limits, &mut Never)
+    }
+
+    /// [`Search::run`] until `clock` expires (asked every
+    /// [`super::CLOCK_EVERY`] steps): then `timed_out`, not `complete`,
+    /// with the best plan found so far and a proven bound.
+    pub fn run_until(
+        &mut self,
+        scn: &Scenario,
+        tables: &[UavTable],
+        limits: &Limits,
+        clock: &mut dyn Clock,
+    ) -> SearchResult {
         let active = std::mem::take(&mut self.all_active);
         let fixed_used = std::mem::take(&mut self.no_fixed_used);
         let sub = SubProblem {
@@ -303,7 +332,7 @@ impl Search {
             fixed_used: &fixed_used,
             incumbent: f64::INFINITY,
         };
-        let r = self.run_sub(scn, tables, limits, &sub);
+        let r = self.run_sub_until(scn, tables, limits, &sub, clock);
         self.all_active = active;
         self.no_fixed_used = fixed_used;
         r
@@ -320,6 +349,18 @@ impl Search {
         limits: &Limits,
         sub: &SubProblem,
     ) -> SearchResult {
+        self.run_sub_until(scn, tables, limits, sub, &mut Never)
+    }
+
+    /// [`Search::run_sub`] until `clock` expires, as [`Search::run_until`].
+    pub fn run_sub_until(
+        &mut self,
+        scn: &Scenario,
+        tables: &[UavTable],
+        limits: &Limits,
+        sub: &SubProblem,
+        clock: &mut dyn Clock,
+    ) -> SearchResult {
         let w = World { scn, tables, sub };
         self.nodes.clear();
         self.heap.clear();
@@ -334,6 +375,7 @@ impl Search {
             energy: f64::INFINITY,
             bound: root.f,
             complete: true,
+            timed_out: false,
             expanded: 0,
             generated: 1,
             peak_bytes: 0,
@@ -346,17 +388,22 @@ impl Search {
             if root.g < self.best_energy - ENERGY_EPS {
                 self.best_energy = 0.0; // nothing to decide
             }
+        } else if self.timer.expired() {
+            result.complete = false; // an earlier run used the time up
         } else {
-            let exhausted = self.dive_from_root(w, root, limits.dive_steps, &mut result);
+            let exhausted = self.dive_from_root(w, root, limits.dive_steps, &mut result, clock);
             tracing::debug!(
                 root_f = root.f,
                 dive_best = self.best_energy,
                 exhausted,
                 "dive done"
             );
-            if !exhausted {
-                self.astar(w, root, &mut result);
+            if !exhausted && !self.timer.expired() {
+                self.astar(w, root, &mut result, clock);
             }
+        }
+        if self.timer.expired() && !result.complete {
+            result.timed_out = true;
         }
         // The incumbent is only ever replaced by something cheaper.
         result.found = self.best_energy < sub.incumbent;
@@ -372,7 +419,7 @@ impl Search {
         result
     }
 
-    fn astar(&mut self, w: World, root: Node, result: &mut SearchResult) {
+    fn astar(&mut self, w: World, root: Node, result: &mut SearchResult, clock: &mut dyn Clock) {
         self.nodes.push(root);
         self.heap.push(Cursor {
             key: root.f,
@@ -384,6 +431,11 @@ impl Search {
         while let Some(c) = self.heap.pop() {
             if c.key >= self.best_energy - ENERGY_EPS {
                 self.heap.push(c); // the rest cannot beat the incumbent
+                break;
+            }
+            if self.timer.step(clock) {
+                self.heap.push(c); // keep its bound; the time is up
+                result.complete = false;
                 break;
             }
             result.expanded += 1;
@@ -445,6 +497,7 @@ impl Search {
         root: Node,
         steps: usize,
         result: &mut SearchResult,
+        clock: &mut dyn Clock,
     ) -> bool {
         self.dive.clear();
         self.dive_next.clear();
@@ -454,6 +507,10 @@ impl Search {
             let Some(&top) = self.dive.last() else {
                 return true;
             };
+            if self.timer.step(clock) {
+                result.complete = false;
+                return false;
+            }
             let at = (self.dive.len() - 1) as u32;
             let from = self.dive_next[at as usize];
             result.expanded += 1;

@@ -2,6 +2,7 @@
 //! ([`joint`]), and turning its result into a checked [`Solution`] with a
 //! status and, when there is no plan, the reason.
 
+mod clock;
 mod explain;
 pub mod improve;
 pub mod joint;
@@ -9,6 +10,7 @@ pub mod relax;
 
 use std::time::Instant;
 
+pub use clock::{CLOCK_EVERY, Clock, Deadline, Never};
 pub use joint::{Limits, Search, SearchResult, SubProblem};
 pub use relax::{SwapOption, UavTable};
 use shared_types::PlanStatus;
@@ -40,6 +42,8 @@ pub struct SolveStats {
     pub solve_ms: f64,
     /// Per-UAV relaxation alone.
     pub relaxation_ms: f64,
+    /// The clock expired: the plan (if any) is the best found by then.
+    pub timed_out: bool,
 }
 
 /// A reusable planner: keeps its search buffers between solves, so a live
@@ -90,6 +94,35 @@ impl Planner {
     /// assert!((sol.energy - 0.1).abs() < 1e-12);
     /// ```
     pub fn solve(&mut self, scn: &Scenario) -> Solution {
+        let mut deadline = Deadline::after(self.limits.time_limit);
+        self.solve_until(scn, &mut deadline)
+    }
+
+    /// [`Planner::solve`] until `clock` expires (instead of
+    /// `limits.time_limit`): anytime, the best plan found by then with its
+    /// proven bound, `Feasible` unless the bound proves it optimal, and
+    /// `Unsolved` only when no plan was found at all.
+    ///
+    /// ```
+    /// use planner::generate::{RandomParams, random};
+    /// use planner::scenario::{MissionSource, build};
+    /// use planner::search::{Limits, Planner};
+    /// use shared_types::PlanStatus;
+    /// let p = RandomParams { seed: 1, uavs: 16, ..RandomParams::default() };
+    /// let file = random(&p).unwrap();
+    /// let scn = build(&file, "r".as_ref(), MissionSource::Memory(&[]), "r").unwrap();
+    /// // A clock that expires at its 40th check: deterministic, unlike time.
+    /// let mut checks = 0;
+    /// let mut clock = || {
+    ///     checks += 1;
+    ///     checks >= 40
+    /// };
+    /// let sol = Planner::new(Limits::default()).solve_until(&scn, &mut clock);
+    /// assert!(sol.stats.timed_out);
+    /// assert_eq!(sol.status, PlanStatus::Feasible);
+    /// assert!(sol.bound <= sol.energy && sol.bound.is_finite());
+    /// ```
+    pub fn solve_until(&mut self, scn: &Scenario, clock: &mut dyn Clock) -> Solution {
         let t0 = Instant::now();
         let tables = relax::relax(scn);
         let relaxation_ms = t0.elapsed().as_secs_f64() * 1e3;
@@ -110,7 +143,8 @@ impl Planner {
             return no_plan(PlanStatus::Infeasible, reason, stats, f64::INFINITY);
         }
         self.search.prepare(scn, &tables, &self.limits);
-        let (r, plan) = self.search_phases(scn, &tables, &mut stats);
+        let (r, plan) = self.search_phases(scn, &tables, &mut stats, clock);
+        stats.timed_out = r.timed_out;
         let swaps = plan.map(|plan| {
             plan.iter()
                 .enumerate()
@@ -133,6 +167,19 @@ impl Planner {
                     stats,
                     f64::INFINITY,
                 )
+            } else if r.timed_out {
+                let limit = self
+                    .limits
+                    .time_limit
+                    .map_or("time given".to_string(), |t| {
+                        format!("time limit of {} ms", t.as_millis())
+                    });
+                let reason = format!(
+                    "the {limit} ran out before a valid plan was found \
+                     (proven lower bound {:.6} SoC); raise --time-limit-ms",
+                    r.bound
+                );
+                no_plan(PlanStatus::Unsolved, reason, stats, r.bound)
             } else {
                 let reason = format!(
                     "the search budget of {} nodes ran out before a valid plan was found \
@@ -188,11 +235,14 @@ impl Planner {
     /// Dive for a first plan; improve it by re-planning small groups of
     /// UAVs; then A* from scratch with that plan as the incumbent, which
     /// either proves it optimal, finds better, or leaves a proven bound.
+    /// When `clock` expires, the phases left are skipped: the plan is the
+    /// best so far, the bound the best proven by a whole-problem run.
     fn search_phases(
         &mut self,
         scn: &Scenario,
         tables: &[UavTable],
         stats: &mut SolveStats,
+        clock: &mut dyn Clock,
     ) -> (SearchResult, Option<improve::Decisions>) {
         let collect = |search: &Search| {
             let mut plan = vec![Vec::new(); scn.uavs.len()];
@@ -206,7 +256,7 @@ impl Planner {
             max_nodes: 1,
             ..self.limits
         };
-        let r = self.search.run(scn, tables, &dive_only);
+        let r = self.search.run_until(scn, tables, &dive_only, clock);
         stats.expanded += r.expanded;
         stats.generated += r.generated;
         stats.peak_arena_bytes = stats.peak_arena_bytes.max(r.peak_bytes);
@@ -216,11 +266,11 @@ impl Planner {
                 dive_steps: 0,
                 ..self.limits
             };
-            if r.complete {
+            if r.complete || r.timed_out {
                 let plan = r.found.then(|| collect(&self.search));
                 return (r, plan);
             }
-            let r = self.search.run(scn, tables, &limits);
+            let r = self.search.run_until(scn, tables, &limits, clock);
             stats.expanded += r.expanded;
             stats.generated += r.generated;
             stats.peak_arena_bytes = stats.peak_arena_bytes.max(r.peak_bytes);
@@ -228,6 +278,10 @@ impl Planner {
             return (r, plan);
         }
         let mut plan = collect(&self.search);
+        if r.timed_out {
+            return (r, Some(plan));
+        }
+        let first = r;
         let sub_limits = Limits {
             max_nodes: self.limits.max_nodes.min(IMPROVE_NODES),
             dive_steps: self.limits.dive_steps.min(IMPROVE_DIVE),
@@ -244,6 +298,7 @@ impl Planner {
                 passes: IMPROVE_PASSES,
                 expansions: IMPROVE_BUDGET,
             },
+            clock,
         );
         stats.expanded += e.expanded;
         stats.generated += e.generated;
@@ -252,6 +307,14 @@ impl Planner {
             .enumerate()
             .map(|(u, p)| improve::uav_energy(&tables[u], p))
             .sum();
+        if self.search.timed_out() {
+            let r = SearchResult {
+                energy: incumbent,
+                timed_out: true,
+                ..first
+            };
+            return (r, Some(plan));
+        }
         let active = vec![true; scn.uavs.len()];
         let fixed_used = vec![0; scn.stations.len()];
         let sub = SubProblem {
@@ -264,7 +327,10 @@ impl Planner {
             dive_steps: 0,
             ..self.limits
         };
-        let r = self.search.run_sub(scn, tables, &limits, &sub);
+        let mut r = self.search.run_sub_until(scn, tables, &limits, &sub, clock);
+        if !r.complete {
+            r.bound = r.bound.max(first.bound); // both proven
+        }
         stats.expanded += r.expanded;
         stats.generated += r.generated;
         stats.peak_arena_bytes = stats.peak_arena_bytes.max(r.peak_bytes);

@@ -21,6 +21,9 @@ pub struct PlanArgs {
     /// Search budget in nodes (default: what fits in 64 MiB).
     #[arg(long)]
     max_nodes: Option<usize>,
+    /// Wall time the solve may take: then the best plan found and its proven bound.
+    #[arg(long, value_name = "MS")]
+    time_limit_ms: Option<u64>,
     /// Only consider swaps whose one-way flight to the station is at most this long.
     #[arg(long, value_name = "S")]
     max_leg_to_station_s: Option<f64>,
@@ -48,6 +51,10 @@ pub fn run(a: PlanArgs) -> anyhow::Result<Outcome> {
         anyhow::ensure!(n >= 1, "--max-nodes: expected at least 1, got {n}");
         limits.max_nodes = n;
     }
+    if let Some(ms) = a.time_limit_ms {
+        anyhow::ensure!(ms >= 1, "--time-limit-ms: expected at least 1, got {ms}");
+        limits.time_limit = Some(std::time::Duration::from_millis(ms));
+    }
     for u in &scn.uavs {
         for n in &u.route.notes {
             tracing::warn!(uav = u.id, seq = n.seq, "not budgeted: {}", n.what);
@@ -64,6 +71,11 @@ pub fn run(a: PlanArgs) -> anyhow::Result<Outcome> {
         println!("{json}");
     } else {
         print!("{}", report::tables(&plan));
+        if sol.stats.timed_out {
+            println!(
+                "stopped at the time limit: the best plan found by then, and its proven bound"
+            );
+        }
         if plan.objective.is_some() {
             print!("{}", report::landings(&scn, &sol.swaps));
         }

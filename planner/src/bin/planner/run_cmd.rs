@@ -2,7 +2,8 @@
 //! [`LivePlanner`]: iceoryx2 subscribers feed it the bridge's vehicle,
 //! mission, station and swap samples, the process sleeps until its next
 //! deadline or a sample's notification, and publishes each plan it returns
-//! on the plan service.
+//! on the plan service. Solves run on a worker thread
+//! ([`ThreadedPlanner`]), so samples keep being drained while it thinks.
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant, SystemTime};
@@ -12,7 +13,7 @@ use clap::Args;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
-use planner::live::{Deployment, LivePlanner};
+use planner::live::{Deployment, LivePlanner, ThreadedPlanner};
 use planner::search::Limits;
 use shared_types::ipc::{
     MISSION_QOS, MissionMsg, PLAN_QOS, STATION_STATE_QOS, SWAP_STATUS_QOS, ServiceNames,
@@ -53,6 +54,10 @@ pub struct RunArgs {
 /// and `--duration-s` are looked after at least this often.
 const UPKEEP: Duration = Duration::from_millis(100);
 
+/// Longest sleep while a solve is out: how late a finished plan may be
+/// published (the worker does not wake the waitset).
+const RESULT_POLL: Duration = Duration::from_millis(2);
+
 /// A fresh epoch: nanoseconds of the wall clock, never 0. Two starts of
 /// the planner are never the same nanosecond.
 fn fresh_epoch() -> u64 {
@@ -83,9 +88,10 @@ pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
     );
     let names = ServiceNames::new(&deployment.ipc.prefix)?;
     let deployment_name = deployment.name.clone();
-    let mut core = LivePlanner::new(deployment, Limits::default(), epoch)
+    let live = LivePlanner::new(deployment, Limits::default(), epoch)
         .with_context(|| a.config.display().to_string())?
         .with_time_scale(a.time_scale);
+    let mut core = ThreadedPlanner::new(live)?;
     let cfg = domain_config(a.iox_root.as_deref(), a.iox_prefix.as_deref())?;
     let node = NodeBuilder::new()
         .config(&cfg)
@@ -131,9 +137,13 @@ pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
     loop {
         let now = started.elapsed();
         let mut wait = core
+            .live()
             .poll_timeout()
             .map_or(UPKEEP, |t| t.saturating_sub(now))
             .min(UPKEEP);
+        if core.is_solving() {
+            wait = wait.min(RESULT_POLL);
+        }
         if let Some(d) = duration {
             wait = wait.min(d.saturating_sub(now));
         }
@@ -152,14 +162,15 @@ pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
         if duration.is_some_and(|d| now >= d) {
             break;
         }
-        core.handle_timeout(now);
-        drain_state(&vehicles, |s| core.on_vehicle(now, &s));
-        drain_state(&stations, |s| core.on_station(now, &s));
-        drain_state(&swaps, |s| core.on_swap(now, &s));
+        let live = core.live_mut();
+        live.handle_timeout(now);
+        drain_state(&vehicles, |s| live.on_vehicle(now, &s));
+        drain_state(&stations, |s| live.on_station(now, &s));
+        drain_state(&swaps, |s| live.on_swap(now, &s));
         while let Some(m) = next_msg::<MissionMsg>(&missions) {
-            core.on_mission(now, m);
+            live.on_mission(now, m);
         }
-        let Some(msg) = core.poll_plan(now) else {
+        let Some(msg) = core.poll(now)? else {
             plans.update_connections().ok();
             continue;
         };
@@ -169,7 +180,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
             }
             Err(e) => tracing::error!("cannot publish plan {}: {e}", msg.plan_id),
         }
-        if let Some(p) = core.last_plan() {
+        if let Some(p) = core.live().last_plan() {
             tracing::info!(
                 plan_id = p.plan_id,
                 epoch,
@@ -178,6 +189,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
                 swaps = p.swaps,
                 energy = p.energy_soc,
                 solve_ms = p.stats.solve_ms,
+                timed_out = p.stats.timed_out,
                 state_version = p.state_version,
                 why_not = p.why_not.as_deref().unwrap_or(""),
                 "plan published"

@@ -1,0 +1,166 @@
+//! [`ThreadedPlanner`]: the [`LivePlanner`] with its solves on a worker
+//! thread, so the IPC loop keeps taking samples while the search thinks.
+//! One solve is out at a time; changes that come meanwhile are solved for
+//! by the next one, started when it is finished (no queue to fall behind).
+
+use std::sync::mpsc::{self, Receiver, RecvTimeoutError, SyncSender, TryRecvError};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use shared_types::ipc::PlanMsg;
+
+use super::live_planner::{LivePlanner, SolveJob};
+use crate::model::Scenario;
+use crate::search::{Planner, Solution};
+
+/// Why the worker cannot solve.
+#[derive(Debug, thiserror::Error)]
+pub enum WorkerError {
+    /// The operating system refused to start the worker thread.
+    #[error("cannot start the solver thread: {0}")]
+    Spawn(#[source] std::io::Error),
+    /// The worker thread ended (its solver panicked): no plan will come.
+    #[error("the solver thread ended: no more plans")]
+    Stopped,
+}
+
+/// A solved job, handed back by the worker.
+type Solved = (SolveJob, Solution);
+
+/// A live planner whose solves run on a worker thread. Feed samples through
+/// [`ThreadedPlanner::live_mut`]; call [`ThreadedPlanner::poll`] after
+/// each batch and at [`LivePlanner::poll_timeout`], and, while
+/// [`ThreadedPlanner::is_solving`], often enough to publish a result soon.
+#[derive(Debug)]
+pub struct ThreadedPlanner {
+    live: LivePlanner,
+    jobs: Option<SyncSender<SolveJob>>,
+    solved: Receiver<Solved>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl ThreadedPlanner {
+    /// `live`'s solves on a thread with a [`Planner`] of its limits (the
+    /// deployment's deadline per replan included).
+    ///
+    /// ```
+    /// use planner::live::{Deployment, LivePlanner, ThreadedPlanner};
+    /// use planner::search::Limits;
+    /// use std::time::Duration;
+    ///
+    /// let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/deployment.toml");
+    /// let d = Deployment::load(path.as_ref()).unwrap();
+    /// let live = LivePlanner::new(d, Limits::default(), 7).unwrap();
+    /// let mut p = ThreadedPlanner::new(live).unwrap();
+    /// // Nothing heard: nothing solved, nothing out.
+    /// assert!(p.poll(Duration::ZERO).unwrap().is_none());
+    /// assert!(!p.is_solving());
+    /// ```
+    pub fn new(live: LivePlanner) -> Result<Self, WorkerError> {
+        let mut planner = Planner::new(live.limits());
+        Self::with_solver(live, move |scn| planner.solve(scn))
+    }
+
+    /// `live`'s solves by `solve` on a worker thread (tests give a slow or
+    /// blocking one to see the loop go on meanwhile).
+    pub fn with_solver(
+        live: LivePlanner,
+        mut solve: impl FnMut(&Scenario) -> Solution + Send + 'static,
+    ) -> Result<Self, WorkerError> {
+        // Capacity 1 and one job out at a time: a send never waits.
+        let (jobs, todo) = mpsc::sync_channel::<SolveJob>(1);
+        let (done, solved) = mpsc::sync_channel::<Solved>(1);
+        let thread = std::thread::Builder::new()
+            .name("planner-solve".into())
+            .spawn(move || {
+                while let Ok(job) = todo.recv() {
+                    let sol = solve(job.scenario());
+                    if done.send((job, sol)).is_err() {
+                        break; // the planner is gone
+                    }
+                }
+            })
+            .map_err(WorkerError::Spawn)?;
+        Ok(ThreadedPlanner {
+            live,
+            jobs: Some(jobs),
+            solved,
+            thread: Some(thread),
+        })
+    }
+
+    /// The live planner, to read.
+    pub fn live(&self) -> &LivePlanner {
+        &self.live
+    }
+
+    /// The live planner, to feed samples and times to.
+    pub fn live_mut(&mut self) -> &mut LivePlanner {
+        &mut self.live
+    }
+
+    /// Whether a solve is out on the worker.
+    pub fn is_solving(&self) -> bool {
+        self.live.is_solving()
+    }
+
+    /// The plan of a solve that finished, if one did; then, or when none
+    /// is out, starts the solve due at `now`, if any. Never waits.
+    pub fn poll(&mut self, now: Duration) -> Result<Option<PlanMsg>, WorkerError> {
+        let plan = match self.solved.try_recv() {
+            Ok((job, sol)) => self.live.finish_solve(now, job, sol),
+            Err(TryRecvError::Empty) => None,
+            Err(TryRecvError::Disconnected) => return Err(WorkerError::Stopped),
+        };
+        self.start(now)?;
+        Ok(plan)
+    }
+
+    /// As [`ThreadedPlanner::poll`], but waits up to `max` for a solve
+    /// out to finish.
+    pub fn poll_wait(
+        &mut self,
+        now: Duration,
+        max: Duration,
+    ) -> Result<Option<PlanMsg>, WorkerError> {
+        if self.is_solving() {
+            match self.solved.recv_timeout(max) {
+                Ok((job, sol)) => {
+                    let plan = self.live.finish_solve(now, job, sol);
+                    self.start(now)?;
+                    return Ok(plan);
+                }
+                Err(RecvTimeoutError::Timeout) => {}
+                Err(RecvTimeoutError::Disconnected) => return Err(WorkerError::Stopped),
+            }
+        }
+        self.poll(now)
+    }
+
+    fn start(&mut self, now: Duration) -> Result<(), WorkerError> {
+        if self.is_solving() {
+            return Ok(());
+        }
+        let Some(job) = self.live.start_solve(now) else {
+            return Ok(());
+        };
+        let sent = self.jobs.as_ref().map(|j| j.send(job));
+        match sent {
+            Some(Ok(())) => Ok(()),
+            _ => Err(WorkerError::Stopped),
+        }
+    }
+}
+
+impl Drop for ThreadedPlanner {
+    /// Ends the worker: at once when idle; one that is solving is left to
+    /// end by itself after that solve, so dropping never waits for a search.
+    fn drop(&mut self) {
+        self.jobs = None;
+        if let Some(t) = self.thread.take()
+            && !self.live.is_solving()
+        {
+            let _ = t.join();
+        }
+    }
+}
