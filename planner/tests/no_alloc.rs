@@ -116,3 +116,35 @@ fn the_counter_counts() {
     drop(v);
     assert!(ALLOCS.load(Ordering::SeqCst) >= 1);
 }
+
+#[test]
+fn running_out_of_time_allocates_nothing() {
+    // A congested fleet and a clock that expires mid-A*.
+    let _guard = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let p = RandomParams {
+        seed: 1,
+        uavs: 16,
+        ..RandomParams::default()
+    };
+    let file = random(&p).expect("generates");
+    let scn = build(&file, "random".as_ref(), MissionSource::Memory(&[]), "r").expect("valid");
+    let tables = relax(&scn);
+    let limits = Limits {
+        dive_steps: 50,
+        ..Limits::default()
+    };
+    let mut search = Search::default();
+    search.prepare(&scn, &tables, &limits);
+    let mut asked = 0u32;
+    let mut clock = || {
+        asked += 1;
+        asked >= 200
+    };
+    ALLOCS.store(0, Ordering::SeqCst);
+    set_counting(true);
+    let r = search.run_until(&scn, &tables, &limits, &mut clock);
+    set_counting(false);
+    assert!(r.timed_out && !r.complete);
+    assert!(r.expanded >= 200, "expanded {}", r.expanded);
+    assert_eq!(ALLOCS.load(Ordering::SeqCst), 0);
+}

@@ -200,6 +200,62 @@ fn tiny_budget_gives_feasible_or_unsolved_with_a_bound() {
 }
 
 #[test]
+fn a_time_limit_gives_the_best_plan_with_its_bound_or_says_why_not() {
+    let dir = tempfile::tempdir().unwrap();
+    let scn = dir.path().join("r.toml");
+    let run = planner(&[
+        os("gen"),
+        os("random"),
+        os("--uavs"),
+        os("32"),
+        os("--waypoints"),
+        os("200"),
+        os("--stations"),
+        os("10"),
+        os("-o"),
+        scn.as_os_str(),
+    ]);
+    assert_eq!(run.status.code(), Some(0));
+    let out = dir.path().join("r.json");
+    let run = planner(&[
+        os("plan"),
+        scn.as_os_str(),
+        os("--time-limit-ms"),
+        os("50"),
+        os("-o"),
+        out.as_os_str(),
+    ]);
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    let plan: PlanFile = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    // Which of the two depends on the machine's speed; each must be honest.
+    match plan.status {
+        PlanStatus::Feasible => {
+            assert_eq!(run.status.code(), Some(0));
+            let (code, report) = check_plan(&scn, &out);
+            assert_eq!(code, 0, "{report}");
+            assert!(plan.bound.unwrap() <= plan.objective.unwrap().energy_soc + 1e-9);
+            assert!(
+                stdout.contains("gap ") && stdout.contains("stopped at the time limit"),
+                "{stdout}"
+            );
+        }
+        PlanStatus::Unsolved => {
+            assert_eq!(run.status.code(), Some(1));
+            assert!(plan.bound.is_some());
+            let why = plan.reason.unwrap();
+            assert!(
+                why.contains("time limit of 50 ms") && why.contains("raise --time-limit-ms"),
+                "{why}"
+            );
+        }
+        other => panic!("in 50 ms expected feasible or unsolved, got {other:?}"),
+    }
+    let run = planner(&[os("plan"), os("--time-limit-ms"), os("0")]);
+    assert_eq!(run.status.code(), Some(2), "a zero limit is a usage error");
+    assert!(String::from_utf8_lossy(&run.stderr).contains("--time-limit-ms: expected at least 1"));
+}
+
+#[test]
 fn committed_deployment_is_the_generated_one_and_loads() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("deployment.toml");

@@ -63,6 +63,25 @@ impl ThreadedPlanner {
 
     /// `live`'s solves by `solve` on a worker thread (tests give a slow or
     /// blocking one to see the loop go on meanwhile).
+    ///
+    /// ```
+    /// use planner::live::{Deployment, LivePlanner, ThreadedPlanner};
+    /// use planner::search::{Limits, Planner};
+    /// use std::time::Duration;
+    ///
+    /// let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/deployment.toml");
+    /// let d = Deployment::load(path.as_ref()).unwrap();
+    /// let live = LivePlanner::new(d, Limits::default(), 7).unwrap();
+    /// // A planner that may search for 50 ms per replan.
+    /// let mut planner = Planner::new(Limits {
+    ///     time_limit: Some(Duration::from_millis(50)),
+    ///     ..live.limits()
+    /// });
+    /// let mut p = ThreadedPlanner::with_solver(live, move |scn| planner.solve(scn)).unwrap();
+    /// // Nothing heard: nothing to wait for.
+    /// let none = p.poll_wait(Duration::ZERO, Duration::from_secs(1)).unwrap();
+    /// assert!(none.is_none());
+    /// ```
     pub fn with_solver(
         live: LivePlanner,
         mut solve: impl FnMut(&Scenario) -> Solution + Send + 'static,
@@ -144,10 +163,14 @@ impl ThreadedPlanner {
         let Some(job) = self.live.start_solve(now) else {
             return Ok(());
         };
-        let sent = self.jobs.as_ref().map(|j| j.send(job));
-        match sent {
-            Some(Ok(())) => Ok(()),
-            _ => Err(WorkerError::Stopped),
+        let sent = match &self.jobs {
+            Some(j) => j.send(job).is_ok(),
+            None => false,
+        };
+        if sent {
+            Ok(())
+        } else {
+            Err(WorkerError::Stopped)
         }
     }
 }

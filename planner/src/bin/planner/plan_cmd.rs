@@ -71,7 +71,7 @@ pub fn run(a: PlanArgs) -> anyhow::Result<Outcome> {
         println!("{json}");
     } else {
         print!("{}", report::tables(&plan));
-        if sol.stats.timed_out {
+        if sol.stats.timed_out && sol.status == PlanStatus::Feasible {
             println!(
                 "stopped at the time limit: the best plan found by then, and its proven bound"
             );

@@ -1,0 +1,280 @@
+//! Reading a node's state off its chain, and the candidates and lookahead
+//! bound of the joint A* ([`super`]): the per-node work, apart from the
+//! search loops that drive it.
+
+use super::{
+    Cand, DeadEnd, ENERGY_EPS, FINISH, NO_UAV, Node, ROOT, Refusals, Scratch, SearchResult, UNSET,
+    UavState, UavTable, World,
+};
+use crate::model::TIME_EPS;
+
+impl UavState {
+    pub(super) const START: UavState = UavState {
+        node: UNSET,
+        finished: false,
+        next_k: 0,
+        budget: 0.0,
+        delay: 0.0,
+        deadline: 0.0,
+    };
+
+    pub(super) fn start(t: &UavTable, tmax: f64) -> UavState {
+        UavState {
+            node: UNSET,
+            finished: t.n == 0,
+            next_k: 0,
+            budget: t.start_budget,
+            delay: 0.0,
+            deadline: t.start_budget * tmax,
+        }
+    }
+
+    pub(super) fn after_swap(t: &UavTable, tmax: f64, opt: u32, delay: f64, node: u32) -> UavState {
+        let o = &t.options[opt as usize];
+        let k = o.k as usize;
+        UavState {
+            node,
+            finished: false,
+            next_k: o.k + 1,
+            budget: o.budget,
+            delay,
+            deadline: t.cum_t[k] + delay + (o.budget - t.cum_soc[k]) * tmax,
+        }
+    }
+}
+
+/// How a candidate scan ended.
+enum Scan {
+    /// A valid candidate at this position.
+    Found(u32, Cand),
+    /// None left.
+    Exhausted,
+    /// Stopped at the scan limit; the value is a lower bound on what is left.
+    Limit(f64),
+}
+
+impl Scratch {
+    /// Read the state of the chain ending at `from` (UNSET: the root).
+    pub(super) fn walk(&mut self, w: World, nodes: &[Node], from: u32) {
+        for (ui, s) in self.states.iter_mut().enumerate() {
+            *s = UavState::start(&w.tables[ui], w.scn.uavs[ui].max_flight_time_s);
+            s.finished |= !w.sub.active[ui];
+        }
+        self.windows.clear();
+        self.windows.extend_from_slice(w.sub.fixed);
+        self.used.copy_from_slice(w.sub.fixed_used);
+        self.refusals = Refusals::default();
+        let mut i = from;
+        while i != UNSET {
+            let n = &nodes[i as usize];
+            if n.opt != ROOT {
+                let u = n.uav as usize;
+                if self.states[u].node == UNSET {
+                    self.states[u] = if n.opt == FINISH {
+                        UavState {
+                            node: i,
+                            finished: true,
+                            ..self.states[u]
+                        }
+                    } else {
+                        let tmax = w.scn.uavs[u].max_flight_time_s;
+                        UavState::after_swap(&w.tables[u], tmax, n.opt, n.delay, i)
+                    };
+                }
+                if n.opt != FINISH {
+                    let o = &w.tables[u].options[n.opt as usize];
+                    let st = &w.scn.stations[o.station as usize];
+                    self.windows.push((o.station, w.scn.window(st, n.arrive)));
+                    self.used[o.station as usize] += 1;
+                }
+            }
+            i = n.parent;
+        }
+    }
+
+    /// The first valid next decision of UAV `u` in state `st`, from
+    /// candidate position `from` on, examining at most `limit` candidates.
+    fn scan(&mut self, w: World, u: u16, st: &UavState, from: u32, limit: u32) -> Scan {
+        let t = &w.tables[u as usize];
+        let mut pos = from;
+        if pos == 0 {
+            if t.can_finish(st.budget) {
+                let c = Cand {
+                    opt: FINISH,
+                    value: 0.0,
+                    energy: 0.0,
+                    arrive: f64::NAN,
+                    delay: st.delay,
+                };
+                return Scan::Found(0, c);
+            }
+            pos = 1;
+        }
+        let mut examined = 0u32;
+        while let Some(&oi) = t.by_value.get(pos as usize - 1) {
+            let o = &t.options[oi as usize];
+            if examined >= limit {
+                return Scan::Limit(o.value());
+            }
+            examined += 1;
+            if o.k < st.next_k || o.need > st.budget {
+                pos += 1;
+                continue;
+            }
+            let si = o.station as usize;
+            let station = &w.scn.stations[si];
+            if self.used[si] >= station.batteries {
+                self.refusals.no_battery += 1;
+                pos += 1;
+                continue;
+            }
+            let arrive = t.cum_t[o.k as usize] + st.delay + o.to_t;
+            let win = w.scn.window(station, arrive);
+            // The UAV's delay is fixed in this state, so a window too early
+            // for the pad stays too early in every completion: refusing it
+            // keeps the lookahead a lower bound.
+            if !station.pad_free_for(w.scn.uavs[u as usize].id, win) {
+                self.refusals.busy += 1;
+                self.refusals.busy_station = Some(o.station);
+                pos += 1;
+                continue;
+            }
+            let clash = self.windows.iter().any(|&(s, x)| {
+                s == o.station && x[0] < win[1] - TIME_EPS && win[0] < x[1] - TIME_EPS
+            });
+            if clash {
+                self.refusals.window += 1;
+                pos += 1;
+                continue;
+            }
+            let c = Cand {
+                opt: oi,
+                value: o.value(),
+                energy: o.energy,
+                arrive,
+                delay: st.delay + o.to_t + o.back_t + station.swap_time_s,
+            };
+            return Scan::Found(pos, c);
+        }
+        Scan::Exhausted
+    }
+
+    /// Lookahead bound of every open UAV with the chain's windows, UAV
+    /// `changed.0` in state `changed.1`: (sum, UAV to branch on, its share).
+    /// The sum is inf when some open UAV has no valid next decision.
+    pub(super) fn bound(&mut self, w: World, changed: Option<(u16, UavState)>) -> (f64, u16, f64) {
+        let mut sum = 0.0;
+        let mut branch = NO_UAV;
+        let mut branch_deadline = f64::INFINITY;
+        let mut branch_look = 0.0;
+        for ui in 0..self.states.len() {
+            let st = match changed {
+                Some((cu, cs)) if cu as usize == ui => cs,
+                _ => self.states[ui],
+            };
+            if st.finished {
+                continue;
+            }
+            let look = match self.scan(w, ui as u16, &st, 0, self.lookahead_scan) {
+                Scan::Found(_, c) => c.value,
+                Scan::Limit(lb) => lb,
+                Scan::Exhausted => return (f64::INFINITY, NO_UAV, 0.0),
+            };
+            sum += look;
+            if branch == NO_UAV || st.deadline < branch_deadline {
+                branch = ui as u16;
+                branch_deadline = st.deadline;
+                branch_look = look;
+            }
+        }
+        (sum, branch, branch_look)
+    }
+
+    /// The next child of `node` (at index `at`) from candidate position
+    /// `from` on that could beat `best`: (position, key for its later
+    /// siblings, child). Needs [`Scratch::walk`] of `at`.
+    pub(super) fn next_child(
+        &mut self,
+        w: World,
+        at: u32,
+        node: &Node,
+        from: u32,
+        best: f64,
+    ) -> Option<(u32, f64, Node)> {
+        let u = node.branch;
+        let st = self.states[u as usize];
+        let tmax = w.scn.uavs[u as usize].max_flight_time_s;
+        let mut pos = from;
+        loop {
+            let Scan::Found(p, c) = self.scan(w, u, &st, pos, u32::MAX) else {
+                return None;
+            };
+            pos = p + 1;
+            let key = node.base + c.value;
+            if key >= best - ENERGY_EPS {
+                return None; // it and every later candidate cannot improve
+            }
+            let (next, window) = if c.opt == FINISH {
+                (
+                    UavState {
+                        finished: true,
+                        ..st
+                    },
+                    None,
+                )
+            } else {
+                let t = &w.tables[u as usize];
+                let s = t.options[c.opt as usize].station;
+                let win = w.scn.window(&w.scn.stations[s as usize], c.arrive);
+                (
+                    UavState::after_swap(t, tmax, c.opt, c.delay, UNSET - 1),
+                    Some((s, win)),
+                )
+            };
+            if let Some(win) = window {
+                self.windows.push(win);
+                self.used[win.0 as usize] += 1;
+            }
+            let saved = self.refusals;
+            let (look, branch, branch_look) = self.bound(w, Some((u, next)));
+            self.refusals = saved;
+            if let Some(win) = window {
+                self.windows.pop();
+                self.used[win.0 as usize] -= 1;
+            }
+            let g = node.g + c.energy;
+            let f = g + look;
+            if !f.is_finite() || f >= best - ENERGY_EPS {
+                continue;
+            }
+            let child = Node {
+                g,
+                f,
+                base: f - branch_look,
+                arrive: c.arrive,
+                delay: c.delay,
+                parent: at,
+                opt: c.opt,
+                uav: u,
+                branch,
+                depth: node.depth + 1,
+            };
+            return Some((p, key, child));
+        }
+    }
+
+    /// Remember the deepest node whose UAV had no valid next step at all.
+    pub(super) fn note_dead_end(&self, node: &Node, result: &mut SearchResult) {
+        if result.dead_end.is_some_and(|d| d.depth >= node.depth) {
+            return;
+        }
+        let u = node.branch as usize;
+        let st = &self.states[u];
+        result.dead_end = Some(DeadEnd {
+            depth: node.depth,
+            uav: u,
+            at_k: (st.node != UNSET).then(|| st.next_k - 1),
+            refusals: self.refusals,
+        });
+    }
+}
