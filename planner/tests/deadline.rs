@@ -1,12 +1,15 @@
 //! The deadline: a solve stopped by its clock returns the best plan found
 //! and a proven bound, and more time never gives a worse plan or a lower
 //! bound. Clocks here expire after a set number of checks, so every run
-//! is the same whatever the machine's load.
+//! is the same whatever the machine's load. And each run keeps to its own
+//! node budget, which the driver's phases rely on to leave time for the
+//! next phase.
 
 use planner::generate::{RandomParams, random};
 use planner::model::{Scenario, validate};
 use planner::scenario::{MissionSource, build};
-use planner::search::{CLOCK_EVERY, Limits, Never, Planner, Solution};
+use planner::search::relax::relax;
+use planner::search::{CLOCK_EVERY, Limits, Never, Planner, Search, Solution};
 use shared_types::PlanStatus;
 
 fn random_fleet(seed: u64, uavs: usize, waypoints: usize) -> Scenario {
@@ -116,4 +119,21 @@ fn a_search_that_finishes_in_time_is_not_timed_out() {
     let sol = solve_for(&scn, u64::MAX);
     assert!(!sol.stats.timed_out);
     assert_eq!(sol.status, PlanStatus::Optimal);
+}
+
+#[test]
+fn a_run_keeps_to_its_own_node_budget_within_the_reserve() {
+    let scn = random_fleet(1, 16, 50);
+    let tables = relax(&scn);
+    let mut search = Search::default();
+    search.prepare(&scn, &tables, &Limits::default());
+    let small = Limits {
+        max_nodes: 100,
+        dive_steps: 0,
+        ..Limits::default()
+    };
+    let r = search.run(&scn, &tables, &small);
+    assert!(!r.complete && !r.timed_out, "stopped by its budget");
+    // 100 nodes of 56 bytes, not the 64 MiB reserved.
+    assert!(r.peak_bytes < 100 * 56 + 4096, "{} bytes", r.peak_bytes);
 }

@@ -138,17 +138,19 @@ pub fn min_sec(t: f64) -> String {
     format!("{}:{:02}", s / 60, s % 60)
 }
 
-/// How far the optimum may lie below a plan, relative to the plan:
-/// `(energy - bound) / energy`; `None` when the plan is proven optimal.
+/// How far a plan may lie above the optimum, relative to the proven bound:
+/// `(energy - bound) / bound`, as `planner bench`'s gap column; `None`
+/// when the plan is proven optimal or the bound is 0.
 ///
 /// ```
 /// use planner::report::gap;
 /// assert_eq!(gap(0.5, 0.5), None);
-/// assert!((gap(0.5, 0.4).unwrap() - 0.2).abs() < 1e-12);
-/// assert_eq!(gap(0.0, 0.0), None);
+/// assert!((gap(0.5, 0.4).unwrap() - 0.25).abs() < 1e-12);
+/// assert_eq!(gap(0.1, 0.0), None);
 /// ```
 pub fn gap(energy: f64, bound: f64) -> Option<f64> {
-    (energy - bound > crate::search::joint::ENERGY_EPS).then(|| (energy - bound) / energy)
+    (energy - bound > crate::search::joint::ENERGY_EPS && bound > 0.0)
+        .then(|| (energy - bound) / bound)
 }
 
 /// The paper's tables: swaps, station blocking schedule, per-UAV times.

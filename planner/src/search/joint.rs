@@ -215,7 +215,10 @@ pub struct Search {
     /// Best plan so far, as (uav, option) decisions.
     best: Vec<(u16, u32)>,
     best_energy: f64,
+    /// Nodes reserved by [`Search::prepare`].
     max_nodes: usize,
+    /// Nodes this run may use: its limits' `max_nodes`, at most the reserve.
+    run_nodes: usize,
     /// Most cursors the open list held in the last run.
     peak_heap: usize,
     /// Deepest the dive went in the last run.
@@ -386,6 +389,7 @@ impl Search {
         self.heap.clear();
         self.best.clear();
         self.best_energy = sub.incumbent;
+        self.run_nodes = limits.max_nodes.clamp(1, self.max_nodes.max(1));
         self.peak_heap = 0;
         self.peak_dive = 0;
         self.sc.lookahead_scan = limits.lookahead_scan.max(1);
@@ -483,7 +487,7 @@ impl Search {
                 self.heap.push(sibling);
                 continue;
             }
-            if self.nodes.len() >= self.max_nodes {
+            if self.nodes.len() >= self.run_nodes {
                 self.heap.push(c); // keep its bound; the budget is spent
                 result.complete = false;
                 break;
