@@ -457,7 +457,7 @@ impl LivePlanner {
     /// The plan of a job from [`Self::start_solve`], solved as `sol`,
     /// published at `now`: based on the state version the job saw, not
     /// the newest one now (the bridge judges staleness by it). `None` for
-    /// a job that is not the one out (another planner's, or finished).
+    /// a job that is not the one out (finished already).
     pub fn finish_solve(&mut self, now: Duration, job: SolveJob, sol: Solution) -> Option<PlanMsg> {
         if self.out != Some(job.seq) {
             tracing::warn!(

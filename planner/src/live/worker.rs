@@ -57,8 +57,37 @@ impl ThreadedPlanner {
     /// assert!(!p.is_solving());
     /// ```
     pub fn new(live: LivePlanner) -> Result<Self, WorkerError> {
+        Self::with_waker(live, || Box::new(|| {}))
+    }
+
+    /// As [`ThreadedPlanner::new`], and the worker wakes the caller after
+    /// each solve by calling what `make_waker` returns (an IPC loop's event
+    /// notifier, so a plan is published as soon as it is solved, not at the
+    /// loop's next timeout). `make_waker` runs on the worker thread, since
+    /// IPC ports may not cross threads; the wake comes after the result is
+    /// ready, so a [`ThreadedPlanner::poll`] it prompts finds it.
+    ///
+    /// ```
+    /// use planner::live::{Deployment, LivePlanner, ThreadedPlanner};
+    /// use planner::search::Limits;
+    /// use std::sync::mpsc;
+    ///
+    /// let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/deployment.toml");
+    /// let d = Deployment::load(path.as_ref()).unwrap();
+    /// let live = LivePlanner::new(d, Limits::default(), 7).unwrap();
+    /// let (tx, woken) = mpsc::channel::<()>();
+    /// let p = ThreadedPlanner::with_waker(live, move || {
+    ///     Box::new(move || tx.send(()).unwrap_or_default())
+    /// })
+    /// .unwrap();
+    /// assert!(!p.is_solving() && woken.try_recv().is_err());
+    /// ```
+    pub fn with_waker(
+        live: LivePlanner,
+        make_waker: impl FnOnce() -> Box<dyn FnMut()> + Send + 'static,
+    ) -> Result<Self, WorkerError> {
         let mut planner = Planner::new(live.limits());
-        Self::with_solver(live, move |scn| planner.solve(scn))
+        Self::spawn(live, move |scn| planner.solve(scn), make_waker)
     }
 
     /// `live`'s solves by `solve` on a worker thread (tests give a slow or
@@ -84,7 +113,15 @@ impl ThreadedPlanner {
     /// ```
     pub fn with_solver(
         live: LivePlanner,
+        solve: impl FnMut(&Scenario) -> Solution + Send + 'static,
+    ) -> Result<Self, WorkerError> {
+        Self::spawn(live, solve, || Box::new(|| {}))
+    }
+
+    fn spawn(
+        live: LivePlanner,
         mut solve: impl FnMut(&Scenario) -> Solution + Send + 'static,
+        make_waker: impl FnOnce() -> Box<dyn FnMut()> + Send + 'static,
     ) -> Result<Self, WorkerError> {
         // Capacity 1 and one job out at a time: a send never waits.
         let (jobs, todo) = mpsc::sync_channel::<SolveJob>(1);
@@ -92,11 +129,13 @@ impl ThreadedPlanner {
         let thread = std::thread::Builder::new()
             .name("planner-solve".into())
             .spawn(move || {
+                let mut wake = make_waker();
                 while let Ok(job) = todo.recv() {
                     let sol = solve(job.scenario());
                     if done.send((job, sol)).is_err() {
                         break; // the planner is gone
                     }
+                    wake();
                 }
             })
             .map_err(WorkerError::Spawn)?;

@@ -160,3 +160,18 @@ fn the_deployment_deadline_reaches_the_search() {
     let e = LivePlanner::new(d, Limits::default(), 1).unwrap_err();
     assert!(e.to_string().contains("planner.time_limit_ms"), "{e}");
 }
+
+#[test]
+fn the_wake_up_comes_when_the_plan_is_ready() {
+    let f = Fleet::survey();
+    let (tx, woken) = mpsc::channel::<()>();
+    let make = move || -> Box<dyn FnMut()> { Box::new(move || tx.send(()).unwrap_or_default()) };
+    let mut p = ThreadedPlanner::with_waker(f.planner(), make).unwrap();
+    f.publish(p.live_mut(), ms(0));
+    assert!(p.poll(ms(0)).unwrap().is_none());
+    woken.recv_timeout(HUNG).expect("woken after the solve");
+    // Woken only once the result is there: a poll that does not wait has it.
+    let plan = p.poll(ms(5)).unwrap().expect("the plan, at once");
+    assert_eq!(plan.plan_id, 1);
+    assert!(woken.try_recv().is_err(), "one wake-up per solve");
+}

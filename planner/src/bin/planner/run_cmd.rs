@@ -54,9 +54,31 @@ pub struct RunArgs {
 /// and `--duration-s` are looked after at least this often.
 const UPKEEP: Duration = Duration::from_millis(100);
 
-/// Longest sleep while a solve is out: how late a finished plan may be
-/// published (the worker does not wake the waitset).
-const RESULT_POLL: Duration = Duration::from_millis(2);
+/// Longest sleep while a solve is out, should the worker's wake-up be
+/// missing (its IPC port could not be made): how late a plan may then be
+/// published.
+const RESULT_POLL: Duration = Duration::from_millis(10);
+
+/// What the solver thread calls after each solve: notify the loop's
+/// `solved` listener. Made on that thread (IPC ports stay on the thread
+/// that made them); without it the loop still polls every [`RESULT_POLL`].
+fn solved_waker(cfg: &iceoryx2::config::Config, name: &ServiceName) -> Box<dyn FnMut()> {
+    let made = (|| -> anyhow::Result<_> {
+        let node = NodeBuilder::new().config(cfg).create::<ipc::Service>()?;
+        let notifier = event_service(&node, name)?.notifier_builder().create()?;
+        Ok((node, notifier))
+    })();
+    match made {
+        Ok((node, notifier)) => Box::new(move || {
+            let _node = &node;
+            notifier.notify().ok();
+        }),
+        Err(e) => {
+            tracing::warn!("no wake-up from the solver thread, polling instead: {e:#}");
+            Box::new(|| {})
+        }
+    }
+}
 
 /// A fresh epoch: nanoseconds of the wall clock, never 0. Two starts of
 /// the planner are never the same nanosecond.
@@ -91,12 +113,22 @@ pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
     let live = LivePlanner::new(deployment, Limits::default(), epoch)
         .with_context(|| a.config.display().to_string())?
         .with_time_scale(a.time_scale);
-    let mut core = ThreadedPlanner::new(live)?;
     let cfg = domain_config(a.iox_root.as_deref(), a.iox_prefix.as_deref())?;
     let node = NodeBuilder::new()
         .config(&cfg)
         .create::<ipc::Service>()
         .context("creating the iceoryx2 node")?;
+    // This process's own event: the solver thread's "a plan is ready".
+    let solved_name = format!("{}planner/solved/{}", names.prefix(), std::process::id());
+    let solved_name = ServiceName::new(&solved_name)
+        .map_err(|e| anyhow::anyhow!("{solved_name}: not a service name: {e:?}"))?;
+    let solved = event_service(&node, &solved_name)?
+        .listener_builder()
+        .create()
+        .with_context(|| format!("creating a listener on {solved_name}"))?;
+    let waker_cfg = cfg.clone();
+    let mut core =
+        ThreadedPlanner::with_waker(live, move || solved_waker(&waker_cfg, &solved_name))?;
     let vehicles = subscriber(&vehicle_state_service(&node, &names)?, &VEHICLE_STATE_QOS)?;
     let stations = subscriber(&station_state_service(&node, &names)?, &STATION_STATE_QOS)?;
     let missions = subscriber(&mission_service(&node, &names)?, &MISSION_QOS)?;
@@ -130,6 +162,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
         .context("creating the waitset")?;
     let _guards = listeners
         .iter()
+        .chain([&solved])
         .map(|l| waitset.attach_notification(l))
         .collect::<Result<Vec<_>, _>>()
         .context("attaching the listeners")?;
@@ -155,7 +188,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
             Ok(_) => {}
             Err(e) => anyhow::bail!("waiting for samples: {e:?}"),
         }
-        for l in &listeners {
+        for l in listeners.iter().chain([&solved]) {
             l.try_wait(|_| {}).ok();
         }
         let now = started.elapsed();
