@@ -6,7 +6,9 @@
 //!
 //! [`LivePlanner`] is the live planner without IO: `planner run` feeds it
 //! the bridge's samples from iceoryx2 and publishes what it returns; a
-//! test or a simulation feeds it on a simulated clock.
+//! test or a simulation feeds it on a simulated clock. [`ThreadedPlanner`]
+//! runs its solves on a worker thread, so `planner run` goes on taking
+//! samples while the search thinks.
 //!
 //! [`Scenario`]: droneport_model::Scenario
 

@@ -29,8 +29,9 @@ type Solved = (SolveJob, Solution);
 
 /// A live planner whose solves run on a worker thread. Feed samples through
 /// [`ThreadedPlanner::live_mut`]; call [`ThreadedPlanner::poll`] after
-/// each batch and at [`LivePlanner::poll_timeout`], and, while
-/// [`ThreadedPlanner::is_solving`], often enough to publish a result soon.
+/// each batch, at [`LivePlanner::poll_timeout`], and when the worker's
+/// wake-up ([`ThreadedPlanner::with_waker`]) comes, so that a plan is
+/// published as soon as it is solved.
 #[derive(Debug)]
 pub struct ThreadedPlanner {
     live: LivePlanner,
