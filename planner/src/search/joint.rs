@@ -32,8 +32,11 @@
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
+mod scratch;
+
+use super::clock::{Clock, Never, Timer};
 use super::relax::UavTable;
-use crate::model::{Scenario, TIME_EPS};
+use crate::model::Scenario;
 
 /// Objective values closer than this are equal (SoC).
 pub const ENERGY_EPS: f64 = 1e-9;
@@ -156,6 +159,8 @@ pub struct SearchResult {
     pub bound: f64,
     /// Whether the search finished (best is optimal, or none exists).
     pub complete: bool,
+    /// Whether it stopped because its clock expired (then not `complete`).
+    pub timed_out: bool,
     pub expanded: u64,
     pub generated: u64,
     pub peak_bytes: usize,
@@ -171,6 +176,9 @@ pub struct Limits {
     pub dive_steps: usize,
     /// Candidates a lookahead examines before it settles for a lower bound.
     pub lookahead_scan: u32,
+    /// Wall time one solve may take ([`super::Planner::solve`]); on expiry
+    /// it returns the best plan found and its proven bound.
+    pub time_limit: Option<std::time::Duration>,
 }
 
 impl Limits {
@@ -189,6 +197,7 @@ impl Default for Limits {
             max_nodes: Self::nodes_for_bytes(64 << 20),
             dive_steps: 20_000,
             lookahead_scan: 256,
+            time_limit: None,
         }
     }
 }
@@ -206,7 +215,10 @@ pub struct Search {
     /// Best plan so far, as (uav, option) decisions.
     best: Vec<(u16, u32)>,
     best_energy: f64,
+    /// Nodes reserved by [`Search::prepare`].
     max_nodes: usize,
+    /// Nodes this run may use: its limits' `max_nodes`, at most the reserve.
+    run_nodes: usize,
     /// Most cursors the open list held in the last run.
     peak_heap: usize,
     /// Deepest the dive went in the last run.
@@ -214,6 +226,9 @@ pub struct Search {
     /// The whole problem's sub-problem parts, kept to avoid allocating.
     all_active: Vec<bool>,
     no_fixed_used: Vec<u32>,
+    /// The clock's answer since [`Search::prepare`]: one expiry ends every
+    /// later run of the solve at once.
+    timer: Timer,
 }
 
 /// State read off one chain by [`Scratch::walk`].
@@ -277,6 +292,12 @@ impl Search {
         self.all_active.resize(scn.uavs.len(), true);
         self.no_fixed_used.clear();
         self.no_fixed_used.resize(scn.stations.len(), 0);
+        self.timer = Timer::default();
+    }
+
+    /// Whether a clock given to a run since [`Search::prepare`] expired.
+    pub fn timed_out(&self) -> bool {
+        self.timer.expired()
     }
 
     /// The best plan of the last run as `(uav index, option index)` swaps of
@@ -295,6 +316,37 @@ impl Search {
     /// was reserved by [`Search::prepare`], which must have been called with
     /// the same inputs.
     pub fn run(&mut self, scn: &Scenario, tables: &[UavTable], limits: &Limits) -> SearchResult {
+        self.run_until(scn, tables, limits, &mut Never)
+    }
+
+    /// [`Search::run`] until `clock` expires (asked every
+    /// [`super::CLOCK_EVERY`] steps): then `timed_out`, not `complete`,
+    /// with the best plan found so far and a proven bound. Allocates
+    /// nothing, like [`Search::run`].
+    ///
+    /// ```
+    /// use planner::generate::{RandomParams, random};
+    /// use planner::scenario::{MissionSource, build};
+    /// use planner::search::{Limits, Search, relax::relax};
+    /// let p = RandomParams { seed: 1, uavs: 16, ..RandomParams::default() };
+    /// let file = random(&p).unwrap();
+    /// let scn = build(&file, "r".as_ref(), MissionSource::Memory(&[]), "r").unwrap();
+    /// let tables = relax(&scn);
+    /// let limits = Limits::default();
+    /// let mut search = Search::default();
+    /// search.prepare(&scn, &tables, &limits);
+    /// // Expired at the first question: a few steps, then a bound only.
+    /// let r = search.run_until(&scn, &tables, &limits, &mut || true);
+    /// assert!(r.timed_out && !r.complete && search.timed_out());
+    /// assert!(r.bound.is_finite());
+    /// ```
+    pub fn run_until(
+        &mut self,
+        scn: &Scenario,
+        tables: &[UavTable],
+        limits: &Limits,
+        clock: &mut dyn Clock,
+    ) -> SearchResult {
         let active = std::mem::take(&mut self.all_active);
         let fixed_used = std::mem::take(&mut self.no_fixed_used);
         let sub = SubProblem {
@@ -303,7 +355,7 @@ impl Search {
             fixed_used: &fixed_used,
             incumbent: f64::INFINITY,
         };
-        let r = self.run_sub(scn, tables, limits, &sub);
+        let r = self.run_sub_until(scn, tables, limits, &sub, clock);
         self.all_active = active;
         self.no_fixed_used = fixed_used;
         r
@@ -320,11 +372,24 @@ impl Search {
         limits: &Limits,
         sub: &SubProblem,
     ) -> SearchResult {
+        self.run_sub_until(scn, tables, limits, sub, &mut Never)
+    }
+
+    /// [`Search::run_sub`] until `clock` expires, as [`Search::run_until`].
+    pub fn run_sub_until(
+        &mut self,
+        scn: &Scenario,
+        tables: &[UavTable],
+        limits: &Limits,
+        sub: &SubProblem,
+        clock: &mut dyn Clock,
+    ) -> SearchResult {
         let w = World { scn, tables, sub };
         self.nodes.clear();
         self.heap.clear();
         self.best.clear();
         self.best_energy = sub.incumbent;
+        self.run_nodes = limits.max_nodes.clamp(1, self.max_nodes.max(1));
         self.peak_heap = 0;
         self.peak_dive = 0;
         self.sc.lookahead_scan = limits.lookahead_scan.max(1);
@@ -334,6 +399,7 @@ impl Search {
             energy: f64::INFINITY,
             bound: root.f,
             complete: true,
+            timed_out: false,
             expanded: 0,
             generated: 1,
             peak_bytes: 0,
@@ -346,17 +412,22 @@ impl Search {
             if root.g < self.best_energy - ENERGY_EPS {
                 self.best_energy = 0.0; // nothing to decide
             }
+        } else if self.timer.expired() {
+            result.complete = false; // an earlier run used the time up
         } else {
-            let exhausted = self.dive_from_root(w, root, limits.dive_steps, &mut result);
+            let exhausted = self.dive_from_root(w, root, limits.dive_steps, &mut result, clock);
             tracing::debug!(
                 root_f = root.f,
                 dive_best = self.best_energy,
                 exhausted,
                 "dive done"
             );
-            if !exhausted {
-                self.astar(w, root, &mut result);
+            if !exhausted && !self.timer.expired() {
+                self.astar(w, root, &mut result, clock);
             }
+        }
+        if self.timer.expired() && !result.complete {
+            result.timed_out = true;
         }
         // The incumbent is only ever replaced by something cheaper.
         result.found = self.best_energy < sub.incumbent;
@@ -372,7 +443,7 @@ impl Search {
         result
     }
 
-    fn astar(&mut self, w: World, root: Node, result: &mut SearchResult) {
+    fn astar(&mut self, w: World, root: Node, result: &mut SearchResult, clock: &mut dyn Clock) {
         self.nodes.push(root);
         self.heap.push(Cursor {
             key: root.f,
@@ -384,6 +455,11 @@ impl Search {
         while let Some(c) = self.heap.pop() {
             if c.key >= self.best_energy - ENERGY_EPS {
                 self.heap.push(c); // the rest cannot beat the incumbent
+                break;
+            }
+            if self.timer.step(clock) {
+                self.heap.push(c); // keep its bound; the time is up
+                result.complete = false;
                 break;
             }
             result.expanded += 1;
@@ -411,7 +487,7 @@ impl Search {
                 self.heap.push(sibling);
                 continue;
             }
-            if self.nodes.len() >= self.max_nodes {
+            if self.nodes.len() >= self.run_nodes {
                 self.heap.push(c); // keep its bound; the budget is spent
                 result.complete = false;
                 break;
@@ -445,6 +521,7 @@ impl Search {
         root: Node,
         steps: usize,
         result: &mut SearchResult,
+        clock: &mut dyn Clock,
     ) -> bool {
         self.dive.clear();
         self.dive_next.clear();
@@ -454,6 +531,10 @@ impl Search {
             let Some(&top) = self.dive.last() else {
                 return true;
             };
+            if self.timer.step(clock) {
+                result.complete = false;
+                return false;
+            }
             let at = (self.dive.len() - 1) as u32;
             let from = self.dive_next[at as usize];
             result.expanded += 1;
@@ -519,277 +600,6 @@ fn record_goal(best: &mut Vec<(u16, u32)>, nodes: &[Node], parent: u32, child: &
         let n = &nodes[i as usize];
         push(n);
         i = n.parent;
-    }
-}
-
-impl UavState {
-    const START: UavState = UavState {
-        node: UNSET,
-        finished: false,
-        next_k: 0,
-        budget: 0.0,
-        delay: 0.0,
-        deadline: 0.0,
-    };
-
-    fn start(t: &UavTable, tmax: f64) -> UavState {
-        UavState {
-            node: UNSET,
-            finished: t.n == 0,
-            next_k: 0,
-            budget: t.start_budget,
-            delay: 0.0,
-            deadline: t.start_budget * tmax,
-        }
-    }
-
-    fn after_swap(t: &UavTable, tmax: f64, opt: u32, delay: f64, node: u32) -> UavState {
-        let o = &t.options[opt as usize];
-        let k = o.k as usize;
-        UavState {
-            node,
-            finished: false,
-            next_k: o.k + 1,
-            budget: o.budget,
-            delay,
-            deadline: t.cum_t[k] + delay + (o.budget - t.cum_soc[k]) * tmax,
-        }
-    }
-}
-
-/// How a candidate scan ended.
-enum Scan {
-    /// A valid candidate at this position.
-    Found(u32, Cand),
-    /// None left.
-    Exhausted,
-    /// Stopped at the scan limit; the value is a lower bound on what is left.
-    Limit(f64),
-}
-
-impl Scratch {
-    /// Read the state of the chain ending at `from` (UNSET: the root).
-    fn walk(&mut self, w: World, nodes: &[Node], from: u32) {
-        for (ui, s) in self.states.iter_mut().enumerate() {
-            *s = UavState::start(&w.tables[ui], w.scn.uavs[ui].max_flight_time_s);
-            s.finished |= !w.sub.active[ui];
-        }
-        self.windows.clear();
-        self.windows.extend_from_slice(w.sub.fixed);
-        self.used.copy_from_slice(w.sub.fixed_used);
-        self.refusals = Refusals::default();
-        let mut i = from;
-        while i != UNSET {
-            let n = &nodes[i as usize];
-            if n.opt != ROOT {
-                let u = n.uav as usize;
-                if self.states[u].node == UNSET {
-                    self.states[u] = if n.opt == FINISH {
-                        UavState {
-                            node: i,
-                            finished: true,
-                            ..self.states[u]
-                        }
-                    } else {
-                        let tmax = w.scn.uavs[u].max_flight_time_s;
-                        UavState::after_swap(&w.tables[u], tmax, n.opt, n.delay, i)
-                    };
-                }
-                if n.opt != FINISH {
-                    let o = &w.tables[u].options[n.opt as usize];
-                    let st = &w.scn.stations[o.station as usize];
-                    self.windows.push((o.station, w.scn.window(st, n.arrive)));
-                    self.used[o.station as usize] += 1;
-                }
-            }
-            i = n.parent;
-        }
-    }
-
-    /// The first valid next decision of UAV `u` in state `st`, from
-    /// candidate position `from` on, examining at most `limit` candidates.
-    fn scan(&mut self, w: World, u: u16, st: &UavState, from: u32, limit: u32) -> Scan {
-        let t = &w.tables[u as usize];
-        let mut pos = from;
-        if pos == 0 {
-            if t.can_finish(st.budget) {
-                let c = Cand {
-                    opt: FINISH,
-                    value: 0.0,
-                    energy: 0.0,
-                    arrive: f64::NAN,
-                    delay: st.delay,
-                };
-                return Scan::Found(0, c);
-            }
-            pos = 1;
-        }
-        let mut examined = 0u32;
-        while let Some(&oi) = t.by_value.get(pos as usize - 1) {
-            let o = &t.options[oi as usize];
-            if examined >= limit {
-                return Scan::Limit(o.value());
-            }
-            examined += 1;
-            if o.k < st.next_k || o.need > st.budget {
-                pos += 1;
-                continue;
-            }
-            let si = o.station as usize;
-            let station = &w.scn.stations[si];
-            if self.used[si] >= station.batteries {
-                self.refusals.no_battery += 1;
-                pos += 1;
-                continue;
-            }
-            let arrive = t.cum_t[o.k as usize] + st.delay + o.to_t;
-            let win = w.scn.window(station, arrive);
-            // The UAV's delay is fixed in this state, so a window too early
-            // for the pad stays too early in every completion: refusing it
-            // keeps the lookahead a lower bound.
-            if !station.pad_free_for(w.scn.uavs[u as usize].id, win) {
-                self.refusals.busy += 1;
-                self.refusals.busy_station = Some(o.station);
-                pos += 1;
-                continue;
-            }
-            let clash = self.windows.iter().any(|&(s, x)| {
-                s == o.station && x[0] < win[1] - TIME_EPS && win[0] < x[1] - TIME_EPS
-            });
-            if clash {
-                self.refusals.window += 1;
-                pos += 1;
-                continue;
-            }
-            let c = Cand {
-                opt: oi,
-                value: o.value(),
-                energy: o.energy,
-                arrive,
-                delay: st.delay + o.to_t + o.back_t + station.swap_time_s,
-            };
-            return Scan::Found(pos, c);
-        }
-        Scan::Exhausted
-    }
-
-    /// Lookahead bound of every open UAV with the chain's windows, UAV
-    /// `changed.0` in state `changed.1`: (sum, UAV to branch on, its share).
-    /// The sum is inf when some open UAV has no valid next decision.
-    fn bound(&mut self, w: World, changed: Option<(u16, UavState)>) -> (f64, u16, f64) {
-        let mut sum = 0.0;
-        let mut branch = NO_UAV;
-        let mut branch_deadline = f64::INFINITY;
-        let mut branch_look = 0.0;
-        for ui in 0..self.states.len() {
-            let st = match changed {
-                Some((cu, cs)) if cu as usize == ui => cs,
-                _ => self.states[ui],
-            };
-            if st.finished {
-                continue;
-            }
-            let look = match self.scan(w, ui as u16, &st, 0, self.lookahead_scan) {
-                Scan::Found(_, c) => c.value,
-                Scan::Limit(lb) => lb,
-                Scan::Exhausted => return (f64::INFINITY, NO_UAV, 0.0),
-            };
-            sum += look;
-            if branch == NO_UAV || st.deadline < branch_deadline {
-                branch = ui as u16;
-                branch_deadline = st.deadline;
-                branch_look = look;
-            }
-        }
-        (sum, branch, branch_look)
-    }
-
-    /// The next child of `node` (at index `at`) from candidate position
-    /// `from` on that could beat `best`: (position, key for its later
-    /// siblings, child). Needs [`Scratch::walk`] of `at`.
-    fn next_child(
-        &mut self,
-        w: World,
-        at: u32,
-        node: &Node,
-        from: u32,
-        best: f64,
-    ) -> Option<(u32, f64, Node)> {
-        let u = node.branch;
-        let st = self.states[u as usize];
-        let tmax = w.scn.uavs[u as usize].max_flight_time_s;
-        let mut pos = from;
-        loop {
-            let Scan::Found(p, c) = self.scan(w, u, &st, pos, u32::MAX) else {
-                return None;
-            };
-            pos = p + 1;
-            let key = node.base + c.value;
-            if key >= best - ENERGY_EPS {
-                return None; // it and every later candidate cannot improve
-            }
-            let (next, window) = if c.opt == FINISH {
-                (
-                    UavState {
-                        finished: true,
-                        ..st
-                    },
-                    None,
-                )
-            } else {
-                let t = &w.tables[u as usize];
-                let s = t.options[c.opt as usize].station;
-                let win = w.scn.window(&w.scn.stations[s as usize], c.arrive);
-                (
-                    UavState::after_swap(t, tmax, c.opt, c.delay, UNSET - 1),
-                    Some((s, win)),
-                )
-            };
-            if let Some(win) = window {
-                self.windows.push(win);
-                self.used[win.0 as usize] += 1;
-            }
-            let saved = self.refusals;
-            let (look, branch, branch_look) = self.bound(w, Some((u, next)));
-            self.refusals = saved;
-            if let Some(win) = window {
-                self.windows.pop();
-                self.used[win.0 as usize] -= 1;
-            }
-            let g = node.g + c.energy;
-            let f = g + look;
-            if !f.is_finite() || f >= best - ENERGY_EPS {
-                continue;
-            }
-            let child = Node {
-                g,
-                f,
-                base: f - branch_look,
-                arrive: c.arrive,
-                delay: c.delay,
-                parent: at,
-                opt: c.opt,
-                uav: u,
-                branch,
-                depth: node.depth + 1,
-            };
-            return Some((p, key, child));
-        }
-    }
-
-    /// Remember the deepest node whose UAV had no valid next step at all.
-    fn note_dead_end(&self, node: &Node, result: &mut SearchResult) {
-        if result.dead_end.is_some_and(|d| d.depth >= node.depth) {
-            return;
-        }
-        let u = node.branch as usize;
-        let st = &self.states[u];
-        result.dead_end = Some(DeadEnd {
-            depth: node.depth,
-            uav: u,
-            at_k: (st.node != UNSET).then(|| st.next_k - 1),
-            refusals: self.refusals,
-        });
     }
 }
 

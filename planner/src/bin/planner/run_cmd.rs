@@ -2,7 +2,8 @@
 //! [`LivePlanner`]: iceoryx2 subscribers feed it the bridge's vehicle,
 //! mission, station and swap samples, the process sleeps until its next
 //! deadline or a sample's notification, and publishes each plan it returns
-//! on the plan service.
+//! on the plan service. Solves run on a worker thread
+//! ([`ThreadedPlanner`]), so samples keep being drained while it thinks.
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant, SystemTime};
@@ -12,7 +13,7 @@ use clap::Args;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
-use planner::live::{Deployment, LivePlanner};
+use planner::live::{Deployment, LivePlanner, ThreadedPlanner};
 use planner::search::Limits;
 use shared_types::ipc::{
     MISSION_QOS, MissionMsg, PLAN_QOS, STATION_STATE_QOS, SWAP_STATUS_QOS, ServiceNames,
@@ -53,6 +54,32 @@ pub struct RunArgs {
 /// and `--duration-s` are looked after at least this often.
 const UPKEEP: Duration = Duration::from_millis(100);
 
+/// Longest sleep while a solve is out, should the worker's wake-up be
+/// missing (its IPC port could not be made): how late a plan may then be
+/// published.
+const RESULT_POLL: Duration = Duration::from_millis(10);
+
+/// What the solver thread calls after each solve: notify the loop's
+/// `solved` listener. Made on that thread (IPC ports stay on the thread
+/// that made them); without it the loop still polls every [`RESULT_POLL`].
+fn solved_waker(cfg: &iceoryx2::config::Config, name: &ServiceName) -> Box<dyn FnMut()> {
+    let made = (|| -> anyhow::Result<_> {
+        let node = NodeBuilder::new().config(cfg).create::<ipc::Service>()?;
+        let notifier = event_service(&node, name)?.notifier_builder().create()?;
+        Ok((node, notifier))
+    })();
+    match made {
+        Ok((node, notifier)) => Box::new(move || {
+            let _node = &node;
+            notifier.notify().ok();
+        }),
+        Err(e) => {
+            tracing::warn!("no wake-up from the solver thread, polling instead: {e:#}");
+            Box::new(|| {})
+        }
+    }
+}
+
 /// A fresh epoch: nanoseconds of the wall clock, never 0. Two starts of
 /// the planner are never the same nanosecond.
 fn fresh_epoch() -> u64 {
@@ -83,7 +110,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
     );
     let names = ServiceNames::new(&deployment.ipc.prefix)?;
     let deployment_name = deployment.name.clone();
-    let mut core = LivePlanner::new(deployment, Limits::default(), epoch)
+    let live = LivePlanner::new(deployment, Limits::default(), epoch)
         .with_context(|| a.config.display().to_string())?
         .with_time_scale(a.time_scale);
     let cfg = domain_config(a.iox_root.as_deref(), a.iox_prefix.as_deref())?;
@@ -91,6 +118,17 @@ pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
         .config(&cfg)
         .create::<ipc::Service>()
         .context("creating the iceoryx2 node")?;
+    // This process's own event: the solver thread's "a plan is ready".
+    let solved_name = format!("{}planner/solved/{}", names.prefix(), std::process::id());
+    let solved_name = ServiceName::new(&solved_name)
+        .map_err(|e| anyhow::anyhow!("{solved_name}: not a service name: {e:?}"))?;
+    let solved = event_service(&node, &solved_name)?
+        .listener_builder()
+        .create()
+        .with_context(|| format!("creating a listener on {solved_name}"))?;
+    let waker_cfg = cfg.clone();
+    let mut core =
+        ThreadedPlanner::with_waker(live, move || solved_waker(&waker_cfg, &solved_name))?;
     let vehicles = subscriber(&vehicle_state_service(&node, &names)?, &VEHICLE_STATE_QOS)?;
     let stations = subscriber(&station_state_service(&node, &names)?, &STATION_STATE_QOS)?;
     let missions = subscriber(&mission_service(&node, &names)?, &MISSION_QOS)?;
@@ -124,6 +162,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
         .context("creating the waitset")?;
     let _guards = listeners
         .iter()
+        .chain([&solved])
         .map(|l| waitset.attach_notification(l))
         .collect::<Result<Vec<_>, _>>()
         .context("attaching the listeners")?;
@@ -131,9 +170,13 @@ pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
     loop {
         let now = started.elapsed();
         let mut wait = core
+            .live()
             .poll_timeout()
             .map_or(UPKEEP, |t| t.saturating_sub(now))
             .min(UPKEEP);
+        if core.is_solving() {
+            wait = wait.min(RESULT_POLL);
+        }
         if let Some(d) = duration {
             wait = wait.min(d.saturating_sub(now));
         }
@@ -145,21 +188,22 @@ pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
             Ok(_) => {}
             Err(e) => anyhow::bail!("waiting for samples: {e:?}"),
         }
-        for l in &listeners {
+        for l in listeners.iter().chain([&solved]) {
             l.try_wait(|_| {}).ok();
         }
         let now = started.elapsed();
         if duration.is_some_and(|d| now >= d) {
             break;
         }
-        core.handle_timeout(now);
-        drain_state(&vehicles, |s| core.on_vehicle(now, &s));
-        drain_state(&stations, |s| core.on_station(now, &s));
-        drain_state(&swaps, |s| core.on_swap(now, &s));
+        let live = core.live_mut();
+        live.handle_timeout(now);
+        drain_state(&vehicles, |s| live.on_vehicle(now, &s));
+        drain_state(&stations, |s| live.on_station(now, &s));
+        drain_state(&swaps, |s| live.on_swap(now, &s));
         while let Some(m) = next_msg::<MissionMsg>(&missions) {
-            core.on_mission(now, m);
+            live.on_mission(now, m);
         }
-        let Some(msg) = core.poll_plan(now) else {
+        let Some(msg) = core.poll(now)? else {
             plans.update_connections().ok();
             continue;
         };
@@ -169,7 +213,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
             }
             Err(e) => tracing::error!("cannot publish plan {}: {e}", msg.plan_id),
         }
-        if let Some(p) = core.last_plan() {
+        if let Some(p) = core.live().last_plan() {
             tracing::info!(
                 plan_id = p.plan_id,
                 epoch,
@@ -178,6 +222,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
                 swaps = p.swaps,
                 energy = p.energy_soc,
                 solve_ms = p.stats.solve_ms,
+                timed_out = p.stats.timed_out,
                 state_version = p.state_version,
                 why_not = p.why_not.as_deref().unwrap_or(""),
                 "plan published"
