@@ -316,13 +316,18 @@ impl Monitor {
     }
 
     /// Whether every UAV has flown and is now disarmed on the ground
-    /// (ended well or not: nothing will change any more).
+    /// (ended well or not: nothing will change any more). A UAV on a pad
+    /// for a swap under way is not down: the run ended once at the
+    /// moment a 60 s swap was done, the UAV about to take off.
     pub fn all_down(&self) -> bool {
         self.uavs.values().all(|u| {
             u.min_soc.is_some()
                 && u.last
                     .as_ref()
                     .is_some_and(|v| !v.is_armed() && v.landed_state == ON_GROUND)
+                && u.swap
+                    .as_ref()
+                    .is_none_or(|w| !w.status.phase().is_some_and(|p| p.holds_pad()))
         })
     }
 
