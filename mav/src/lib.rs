@@ -9,11 +9,14 @@
 //! - [`px4`]: PX4's custom main and sub modes;
 //! - [`station`]: the Droneport station's BATTERY_STATUS per slot, whose
 //!   `battery_function` = slot + 1 the dialect's enum cannot hold;
+//! - [`signing`]: MAVLink 2 signing of one link (refusal reasons, MAVLink 1,
+//!   a timestamp floor that survives restarts);
 //! - [`encode`]: one MAVLink 2 frame.
 
 pub mod convert;
 pub mod dialects;
 pub mod px4;
+pub mod signing;
 pub mod station;
 #[cfg(any(test, feature = "testing"))]
 pub mod testing;

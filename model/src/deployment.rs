@@ -8,6 +8,9 @@ use crate::geo::EnuFrame;
 use crate::route::RTL_RETURN_ALT_M;
 use crate::{Scenario, VerticalRates};
 
+pub mod signing;
+pub use signing::{KeyError, LinkSigningConfig, read_key_file};
+
 /// One site: its vehicles, stations, planner limits and IPC prefix.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -262,6 +265,20 @@ pub struct VehicleConfig {
     /// until the vehicle reports its own).
     #[serde(default = "default_rtl_return_alt")]
     pub rtl_return_alt_m: f64,
+    /// `udpout` only: the local address to send from (the radio's
+    /// interface); default loopback, so that a link reaches off this
+    /// machine only when told to.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bind: Option<String>,
+    /// `udpin` only: the one `IP:PORT` frames are accepted from; default
+    /// the first address a frame of this system (signed, if signing is on)
+    /// arrives from. Frames from any other are dropped and counted.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub peer: Option<String>,
+    /// MAVLink 2 signing of this link ([`LinkSigningConfig`]); off by
+    /// default, which over a radio lets anyone in range command it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub signing: Option<LinkSigningConfig>,
 }
 
 fn default_rtl_return_alt() -> f64 {
@@ -287,6 +304,20 @@ pub struct StationConfig {
     /// Pad position `[lat_deg, lon_deg, alt_m above origin]`.
     pub position: [f64; 3],
     pub swap_time_s: f64,
+    /// `udpout` only: the local address to send from (the radio's
+    /// interface); default loopback, so that a link reaches off this
+    /// machine only when told to.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bind: Option<String>,
+    /// `udpin` only: the one `IP:PORT` frames are accepted from; default
+    /// the first address a frame of this system (signed, if signing is on)
+    /// arrives from. Frames from any other are dropped and counted.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub peer: Option<String>,
+    /// MAVLink 2 signing of this link ([`LinkSigningConfig`]); off by
+    /// default, which over a radio lets anyone in range command it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub signing: Option<LinkSigningConfig>,
 }
 
 /// Why a deployment file could not be used.
@@ -460,6 +491,40 @@ impl Checker {
         }
     }
 
+    /// `bind` only on `udpout` (an IP address), `peer` only on `udpin`
+    /// (an `IP:PORT`): elsewhere the endpoint itself fixes both ends.
+    fn link_binding(
+        &mut self,
+        f: &dyn Fn(&str) -> String,
+        endpoint: &str,
+        bind: Option<&str>,
+        peer: Option<&str>,
+    ) {
+        let scheme = endpoint.trim().split_once(':').map(|(s, _)| s);
+        if let Some(b) = bind {
+            if scheme != Some("udpout") {
+                self.push(
+                    f("bind"),
+                    "expected only on a udpout link (udpin binds its endpoint's address; \
+                     tcpout and serial have no local address to choose)",
+                );
+            } else if b.parse::<std::net::IpAddr>().is_err() {
+                self.push(f("bind"), format!("expected an IP address, got {b:?}"));
+            }
+        }
+        if let Some(p) = peer {
+            if scheme != Some("udpin") {
+                self.push(
+                    f("peer"),
+                    "expected only on a udpin link (udpout, tcpout and serial reach \
+                     the peer their endpoint names)",
+                );
+            } else if p.parse::<std::net::SocketAddr>().is_err() {
+                self.push(f("peer"), format!("expected IP:PORT, got {p:?}"));
+            }
+        }
+    }
+
     fn positive(&mut self, field: impl Into<String>, v: f64) {
         self.number(field, v, "a finite number > 0", v > 0.0);
     }
@@ -497,11 +562,47 @@ impl Deployment {
             path: path.to_path_buf(),
             message: e.to_string().trim_end().to_string(),
         })?;
-        d.validate().map_err(|problems| DeploymentError::Invalid {
-            path: path.to_path_buf(),
-            problems,
-        })?;
+        let mut problems = d.validate().err().unwrap_or_default();
+        problems.extend(d.key_problems(path));
+        if !problems.is_empty() {
+            return Err(DeploymentError::Invalid {
+                path: path.to_path_buf(),
+                problems,
+            });
+        }
         Ok(d)
+    }
+
+    /// Every link's `signing`, with its field prefix (`vehicle[0]`), in
+    /// file order.
+    pub fn signed_links(&self) -> Vec<(String, u8, &LinkSigningConfig)> {
+        let vehicles = self
+            .vehicles
+            .iter()
+            .enumerate()
+            .filter_map(|(i, v)| Some((format!("vehicle[{i}]"), v.sysid, v.signing.as_ref()?)));
+        let stations = self
+            .stations
+            .iter()
+            .enumerate()
+            .filter_map(|(j, s)| Some((format!("station[{j}]"), s.sysid, s.signing.as_ref()?)));
+        vehicles.chain(stations).collect()
+    }
+
+    /// The key file of every signed link read as the bridge will read it
+    /// (relative to the deployment file at `path`): each one that cannot
+    /// be used is a problem of its `signing.key_file`.
+    fn key_problems(&self, path: &Path) -> Vec<Problem> {
+        self.signed_links()
+            .into_iter()
+            .filter_map(|(field, _, s)| {
+                let e = read_key_file(&s.key_file_in(path)).err()?;
+                Some(Problem {
+                    field: format!("{field}.signing.key_file"),
+                    message: e.to_string(),
+                })
+            })
+            .collect()
     }
 
     /// Every problem of the deployment at once, in file order, so one
@@ -587,6 +688,7 @@ impl Deployment {
             let f = |name: &str| format!("vehicle[{i}].{name}");
             ids.push((f("sysid"), v.sysid));
             endpoint(&mut c, f("endpoint"), &v.endpoint);
+            c.link_binding(&f, &v.endpoint, v.bind.as_deref(), v.peer.as_deref());
             c.positive(f("speed_mps"), v.speed_mps);
             c.positive(f("max_flight_time_s"), v.max_flight_time_s);
             match (v.climb_mps, v.descent_mps) {
@@ -616,6 +718,7 @@ impl Deployment {
             let f = |name: &str| format!("station[{j}].{name}");
             ids.push((f("sysid"), s.sysid));
             endpoint(&mut c, f("endpoint"), &s.endpoint);
+            c.link_binding(&f, &s.endpoint, s.bind.as_deref(), s.peer.as_deref());
             let [lat, lon, alt] = s.position;
             c.lat_lon(&f("position"), lat, lon);
             c.number(
@@ -684,6 +787,9 @@ impl Deployment {
                     climb_mps: u.vertical.map(|r| r.climb_mps),
                     descent_mps: u.vertical.map(|r| r.descent_mps),
                     rtl_return_alt_m: u.rtl_return_alt_m,
+                    bind: None,
+                    peer: None,
+                    signing: None,
                 })
                 .collect(),
             stations: scn
@@ -695,6 +801,9 @@ impl Deployment {
                     endpoint: format!("udpout:127.0.0.1:{}", station_port as usize + j),
                     position: enu.to_geodetic(&s.position),
                     swap_time_s: s.swap_time_s,
+                    bind: None,
+                    peer: None,
+                    signing: None,
                 })
                 .collect(),
         })
@@ -1247,3 +1356,6 @@ swap_time_s = 60.0
         assert_eq!(Deployment::load(&out).unwrap(), d);
     }
 }
+
+#[cfg(test)]
+mod link_tests;
