@@ -18,14 +18,22 @@
 //! decode (PX4 sends development-dialect ones) are counted apart
 //! ([`LinkStats`]), and both counts are logged now and then, never as
 //! errors.
+//!
+//! A link with a [`LinkGuard`] believes only its own system, from its own
+//! peer address, signed with its key when signing is on ([`guard`]);
+//! everything else is dropped and counted, and logged as a warning.
 
 use std::collections::BTreeSet;
 use std::io::{self, Read, Write};
 use std::net::{SocketAddr, TcpStream, ToSocketAddrs, UdpSocket};
 use std::time::{Duration, Instant};
 
+use droneport_mav::signing::{LinkSigner, Refusal};
 use mavlink::dialects::common::MavMessage;
 use mavlink::{MavHeader, MavlinkReader, Message};
+
+pub mod guard;
+pub use guard::{LinkGuard, LinkOptions};
 
 pub use droneport_mav::station::{BATTERY_FUNCTION_OFFSET, BATTERY_STATUS_ID, BatteryReport};
 
@@ -143,6 +151,20 @@ pub struct LinkStats {
     /// Bytes skipped: no frame start, a bad CRC, or a message of no known
     /// dialect (whose CRC cannot be checked).
     pub corrupt_bytes: u64,
+    /// Signed link: MAVLink 2 frames without a signature, dropped.
+    pub unsigned: u64,
+    /// Signed link that does not allow MAVLink 1: MAVLink 1 frames, dropped.
+    pub mavlink1: u64,
+    /// Signed link: frames whose signature is not the key's, dropped.
+    pub bad_signature: u64,
+    /// Signed link: frames signed with the key but replayed (timestamp not
+    /// newer than the stream's last), dropped.
+    pub replayed: u64,
+    /// UDP datagrams from an address other than the link's peer, dropped
+    /// unread.
+    pub foreign_peer: u64,
+    /// Frames of a system other than the link's own, dropped.
+    pub foreign_sysid: u64,
 }
 
 /// Every CRC-valid frame of a datagram (MAVLink 1 or 2). Garbage between
@@ -165,6 +187,18 @@ pub fn decode_bytes(
     stream: bool,
     stats: &mut LinkStats,
     out: &mut Vec<Frame>,
+) -> usize {
+    decode_bytes_signed(bytes, stream, stats, out, None)
+}
+
+/// [`decode_bytes`] on a link that checks signatures with `signer`:
+/// frames it refuses are counted by reason and not returned.
+pub fn decode_bytes_signed(
+    bytes: &[u8],
+    stream: bool,
+    stats: &mut LinkStats,
+    out: &mut Vec<Frame>,
+    signer: Option<&LinkSigner>,
 ) -> usize {
     // A stream reader would let a false start marker with a long length
     // swallow the rest of the buffer; here each candidate is tried alone.
@@ -190,14 +224,18 @@ pub fn decode_bytes(
             continue;
         };
         let candidate = &bytes[i..i + total];
-        match (total > 0).then(|| decode_frame(candidate)) {
-            Some(Some(Some(frame))) => {
+        match (total > 0).then(|| decode_frame(candidate, signer)) {
+            Some(Some(Decoded::Frame(frame))) => {
                 stats.frames += 1;
                 out.push(frame);
                 i += total;
             }
-            Some(Some(None)) => {
+            Some(Some(Decoded::Unknown)) => {
                 unknown(stats, candidate);
+                i += total;
+            }
+            Some(Some(Decoded::Refused(r))) => {
+                guard::count_refusal(stats, r);
                 i += total;
             }
             Some(None) if foreign_crc_ok(candidate) => {
@@ -248,11 +286,24 @@ fn foreign_crc_ok(frame: &[u8]) -> bool {
     mavlink::calculate_crc(&frame[1..crc_at], extra) == crc
 }
 
-/// Decodes exactly one frame; `None` if the bytes are no CRC-valid frame,
-/// `Some(None)` for a valid frame of a message we cannot decode.
-fn decode_frame(bytes: &[u8]) -> Option<Option<Frame>> {
+/// One CRC-valid frame, read.
+enum Decoded {
+    Frame(Frame),
+    /// A message we cannot decode.
+    Unknown,
+    /// Refused by the link's signing.
+    Refused(Refusal),
+}
+
+/// Decodes exactly one frame; `None` if the bytes are no CRC-valid frame.
+/// With `signer`, its signature is checked before anything is read.
+fn decode_frame(bytes: &[u8], signer: Option<&LinkSigner>) -> Option<Decoded> {
     let mut reader = MavlinkReader::new(bytes);
     let raw = reader.read_any_raw_message::<MavMessage>().ok()?;
+    if let Some(Err(r)) = signer.map(|s| s.admit(&raw)) {
+        tracing::trace!(sysid = raw.system_id(), "refused: {r}");
+        return Some(Decoded::Refused(r));
+    }
     let header = MavHeader {
         system_id: raw.system_id(),
         component_id: raw.component_id(),
@@ -274,7 +325,7 @@ fn decode_frame(bytes: &[u8]) -> Option<Option<Frame>> {
                         sysid = header.system_id,
                         "undecodable BATTERY_STATUS: {e}; {e2}"
                     );
-                    return Some(None);
+                    return Some(Decoded::Unknown);
                 }
             }
         }
@@ -284,10 +335,10 @@ fn decode_frame(bytes: &[u8]) -> Option<Option<Frame>> {
                 msgid = id,
                 "undecodable message: {e}"
             );
-            return Some(None);
+            return Some(Decoded::Unknown);
         }
     };
-    Some(Some(Frame {
+    Some(Decoded::Frame(Frame {
         header,
         msg,
         battery,
@@ -375,6 +426,8 @@ pub struct Link {
     stats: LinkStats,
     logged: LinkStats,
     next_log: Instant,
+    /// Whom the link believes; `None`: everyone (tests, tools).
+    guard: Option<LinkGuard>,
 }
 
 /// Why a link could not be opened.
@@ -389,6 +442,12 @@ pub enum OpenError {
         endpoint: Endpoint,
         source: io::Error,
     },
+    /// A `udpout` peer off this machine with no `bind`: the default
+    /// loopback cannot reach it.
+    #[error(
+        "{0}: the peer is not on this machine; set `bind` to the local interface address to send from (the default is loopback)"
+    )]
+    NeedsBind(Endpoint),
 }
 
 impl Link {
@@ -396,15 +455,24 @@ impl Link {
     /// log lines. A `tcpout` server that is not up yet is no error: the
     /// link connects when it comes.
     pub fn open(name: &str, endpoint: Endpoint, ids: LocalIds) -> Result<Link, OpenError> {
+        Link::open_with(name, endpoint, ids, LinkOptions::default())
+    }
+
+    /// [`Link::open`] with the local address options of `opts`.
+    pub fn open_with(
+        name: &str,
+        endpoint: Endpoint,
+        ids: LocalIds,
+        opts: LinkOptions,
+    ) -> Result<Link, OpenError> {
         let io_err = |e| OpenError::Io(endpoint.clone(), e);
         let transport = match &endpoint {
             Endpoint::UdpOut(addr) => {
-                let any: SocketAddr = if addr.is_ipv4() {
-                    "0.0.0.0:0".parse().expect("literal")
-                } else {
-                    "[::]:0".parse().expect("literal")
-                };
-                let sock = UdpSocket::bind(any).map_err(io_err)?;
+                if opts.bind.is_none() && !addr.ip().is_loopback() {
+                    return Err(OpenError::NeedsBind(endpoint.clone()));
+                }
+                let local = guard::udpout_local(*addr, opts.bind);
+                let sock = UdpSocket::bind(local).map_err(io_err)?;
                 sock.set_nonblocking(true).map_err(io_err)?;
                 Transport::Udp {
                     sock,
@@ -441,9 +509,29 @@ impl Link {
             stats: LinkStats::default(),
             logged: LinkStats::default(),
             next_log: Instant::now() + STATS_PERIOD,
+            guard: None,
         };
         link.connect();
         Ok(link)
+    }
+
+    /// From now on believe only what `guard` admits. A `udpin` peer it
+    /// names is also where replies go before it has spoken.
+    pub fn with_guard(mut self, guard: LinkGuard) -> Link {
+        if let (Some(p), Transport::Udp { peer, .. }, Endpoint::UdpIn(_)) =
+            (guard.peer, &mut self.transport, &self.endpoint)
+        {
+            *peer = Some(p);
+        }
+        self.guard = Some(guard);
+        self
+    }
+
+    /// The highest signing timestamp this link used or accepted, if it
+    /// signs: what must be persisted so that it never goes back.
+    pub fn signing_timestamp(&self) -> Option<u64> {
+        let g = self.guard.as_ref()?;
+        g.signer.as_ref().map(LinkSigner::highest_timestamp)
     }
 
     pub fn name(&self) -> &str {
@@ -530,7 +618,12 @@ impl Link {
     /// Sends one frame; `Ok(false)` when there is nobody to send to yet
     /// (`udpin` before the first datagram, `tcpout` not connected).
     pub fn send(&mut self, msg: &MavMessage) -> io::Result<bool> {
-        let bytes = encode(self.ids.sysid, self.ids.compid, self.seq, msg);
+        let mut bytes = encode(self.ids.sysid, self.ids.compid, self.seq, msg);
+        if let Some(signer) = self.guard.as_ref().and_then(|g| g.signer.as_ref()) {
+            bytes = signer.sign(&bytes).ok_or_else(|| {
+                io::Error::new(io::ErrorKind::InvalidData, "frame too long to sign")
+            })?;
+        }
         match &mut self.transport {
             Transport::Udp { sock, peer } => {
                 let Some(peer) = *peer else {
@@ -597,13 +690,10 @@ impl Link {
         self.flush();
         loop {
             let r = match &mut self.transport {
-                Transport::Udp { sock, peer } => match sock.recv_from(&mut self.buf) {
+                Transport::Udp { sock, .. } => match sock.recv_from(&mut self.buf) {
                     Ok((len, from)) => {
                         n += 1;
-                        if matches!(self.endpoint, Endpoint::UdpIn(_)) {
-                            *peer = Some(from);
-                        }
-                        decode_bytes(&self.buf[..len], false, &mut self.stats, out);
+                        self.on_datagram(len, from, out);
                         continue;
                     }
                     Err(e) => Err(e),
@@ -623,8 +713,13 @@ impl Link {
                 Ok(len) => {
                     n += 1;
                     self.rx.extend_from_slice(&self.buf[..len]);
-                    let used = decode_bytes(&self.rx, true, &mut self.stats, out);
+                    let start = out.len();
+                    let signer = self.guard.as_ref().and_then(|g| g.signer.as_ref());
+                    let used = decode_bytes_signed(&self.rx, true, &mut self.stats, out, signer);
                     self.rx.drain(..used);
+                    if let Some(g) = &self.guard {
+                        guard::keep_own(out, start, g.sysid, &mut self.stats);
+                    }
                 }
                 Err(e) if e.kind() == io::ErrorKind::WouldBlock => break,
                 Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
@@ -639,8 +734,53 @@ impl Link {
                 }
             }
         }
+        if self.logged.refused() == 0 && self.stats.refused() > 0 {
+            self.next_log = Instant::now(); // the first ones at once
+        }
         self.log_stats();
         n
+    }
+
+    /// One UDP datagram of `len` bytes in the buffer, from `from`: dropped
+    /// unread from anyone but the link's peer; its frames of other systems
+    /// (or refused by signing) dropped. A `udpin` link without a peer yet
+    /// takes the first sender of an admitted frame of its system as it.
+    fn on_datagram(&mut self, len: usize, from: SocketAddr, out: &mut Vec<Frame>) {
+        let Transport::Udp { peer, .. } = &mut self.transport else {
+            return;
+        };
+        let udpin = matches!(self.endpoint, Endpoint::UdpIn(_));
+        let Some(g) = &self.guard else {
+            if udpin {
+                *peer = Some(from);
+            }
+            decode_bytes(&self.buf[..len], false, &mut self.stats, out);
+            return;
+        };
+        // udpout: the configured address; udpin: the configured one or the
+        // first sender of an admitted frame (None before).
+        if let Some(p) = *peer
+            && p != from
+        {
+            if self.stats.foreign_peer == 0 {
+                tracing::warn!(link = %self.name, %from, peer = %p, "datagram from another address than the link's peer: dropped (and every later one, counted)");
+            }
+            self.stats.foreign_peer += 1;
+            return;
+        }
+        let start = out.len();
+        decode_bytes_signed(
+            &self.buf[..len],
+            false,
+            &mut self.stats,
+            out,
+            g.signer.as_ref(),
+        );
+        let own = guard::keep_own(out, start, g.sysid, &mut self.stats);
+        if udpin && own > 0 && *peer != Some(from) {
+            tracing::info!(link = %self.name, peer = %from, signed = g.signer.is_some(), "peer bound: frames from any other address are dropped");
+            *peer = Some(from);
+        }
     }
 
     /// Every [`STATS_PERIOD`]: frames of other dialects and skipped bytes,
@@ -651,6 +791,18 @@ impl Link {
         }
         self.next_log = Instant::now() + STATS_PERIOD;
         let s = &self.stats;
+        if s.refused() != self.logged.refused() {
+            tracing::warn!(
+                link = %self.name,
+                unsigned = s.unsigned,
+                mavlink1 = s.mavlink1,
+                bad_signature = s.bad_signature,
+                replayed = s.replayed,
+                foreign_peer = s.foreign_peer,
+                foreign_sysid = s.foreign_sysid,
+                "link: frames dropped, not believed (totals)"
+            );
+        }
         if s.unknown_frames != self.logged.unknown_frames
             || s.corrupt_bytes != self.logged.corrupt_bytes
         {
@@ -726,397 +878,4 @@ fn open_serial(path: &str, baud: u32) -> io::Result<std::fs::File> {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use mavlink::dialects::common::{BATTERY_STATUS_DATA, HEARTBEAT_DATA, MavBatteryFunction};
-
-    /// A station frame as the simulator writes it: battery_function patched
-    /// to `function` and the CRC recomputed.
-    pub(crate) fn station_battery_frame(sysid: u8, slot: u8, pct: i8, function: u8) -> Vec<u8> {
-        use mavlink::dialects::common::MavBatteryChargeState;
-        let d = BATTERY_STATUS_DATA {
-            id: slot,
-            battery_remaining: pct,
-            voltages: [u16::MAX; 10],
-            charge_state: MavBatteryChargeState::MAV_BATTERY_CHARGE_STATE_OK,
-            ..Default::default()
-        };
-        droneport_mav::station::encode_battery_function(sysid, 1, 0, &d, function)
-    }
-
-    #[test]
-    fn endpoints_parse() {
-        let e: Endpoint = "udpout:127.0.0.1:14540".parse().unwrap();
-        assert_eq!(e, Endpoint::UdpOut("127.0.0.1:14540".parse().unwrap()));
-        let e: Endpoint = "udpin://0.0.0.0:14550".parse().unwrap();
-        assert_eq!(e, Endpoint::UdpIn("0.0.0.0:14550".parse().unwrap()));
-        assert!("udpout:nonsense".parse::<Endpoint>().is_err());
-    }
-
-    #[test]
-    fn heartbeat_is_a_gcs_by_default() {
-        use droneport_model::deployment::HeartbeatType;
-        let MavMessage::HEARTBEAT(h) = own_heartbeat(HeartbeatType::default()) else {
-            panic!()
-        };
-        assert_eq!(h.mavtype as u8, 6, "MAV_TYPE_GCS");
-        assert_eq!(h.autopilot as u8, 8, "MAV_AUTOPILOT_INVALID");
-        let MavMessage::HEARTBEAT(h) = own_heartbeat(HeartbeatType::Onboard) else {
-            panic!()
-        };
-        assert_eq!(h.mavtype as u8, 18, "MAV_TYPE_ONBOARD_CONTROLLER");
-        assert_eq!(h.autopilot as u8, 8);
-        // The mav_type number the config documents is the one sent.
-        for k in [HeartbeatType::Gcs, HeartbeatType::Onboard] {
-            let MavMessage::HEARTBEAT(h) = own_heartbeat(k) else {
-                panic!()
-            };
-            assert_eq!(h.mavtype as u8, k.mav_type());
-        }
-    }
-
-    #[test]
-    fn all_endpoint_forms_parse() {
-        let e: Endpoint = "tcpout:127.0.0.1:5760".parse().unwrap();
-        assert_eq!(e, Endpoint::TcpOut("127.0.0.1:5760".parse().unwrap()));
-        assert_eq!(e.to_string(), "tcpout:127.0.0.1:5760");
-        let e: Endpoint = "serial:/dev/ttyUSB0:57600".parse().unwrap();
-        assert_eq!(
-            e,
-            Endpoint::Serial {
-                path: "/dev/ttyUSB0".into(),
-                baud: 57600
-            }
-        );
-        assert_eq!(e.to_string(), "serial:/dev/ttyUSB0:57600");
-        // A path with a colon: the baud rate is after the last one.
-        let e: Endpoint = "serial:/dev/serial/by-id/usb-PX4:1-if00:921600"
-            .parse()
-            .unwrap();
-        assert!(matches!(e, Endpoint::Serial { ref path, baud: 921600 }
-            if path == "/dev/serial/by-id/usb-PX4:1-if00"));
-        for (bad, says) in [
-            (
-                "tcp:1.2.3.4:5",
-                "expected udpin:HOST:PORT, udpout:HOST:PORT, tcpout:HOST:PORT or serial:PATH:BAUD",
-            ),
-            ("tcpin:127.0.0.1:5760", "expected udpin"),
-            ("nonsense", "expected udpin"),
-            ("tcpout:127.0.0.1", "cannot resolve"),
-            ("udpin:host.invalid:x", "cannot resolve"),
-            ("serial:/dev/ttyUSB0", "expected serial:PATH:BAUD"),
-            ("serial::57600", "no device path"),
-            (
-                "serial:/dev/ttyS0:fast",
-                "baud rate \"fast\" is not a number",
-            ),
-            ("serial:/dev/ttyS0:12345", "baud rate 12345 not supported"),
-        ] {
-            let e = bad.parse::<Endpoint>().unwrap_err().to_string();
-            assert!(e.contains(&format!("{bad:?}")), "{bad}: {e}");
-            assert!(e.contains(says), "{bad}: {e}");
-        }
-    }
-
-    /// A CRC-valid frame of a development-dialect message (id, CRC_EXTRA
-    /// from the table) with a payload of `len` bytes.
-    fn foreign_frame(id: u32, len: u8) -> Vec<u8> {
-        let extra = droneport_mav::dialects::foreign_extra_crc(id).expect("in the table");
-        let mut f = vec![
-            0xFD,
-            len,
-            0,
-            0,
-            3,
-            1,
-            1,
-            id as u8,
-            (id >> 8) as u8,
-            (id >> 16) as u8,
-        ];
-        f.extend((0..len).map(|i| i.wrapping_mul(7)));
-        let crc = mavlink::calculate_crc(&f[1..], extra);
-        f.extend(crc.to_le_bytes());
-        f
-    }
-
-    #[test]
-    fn other_dialects_are_counted_apart_from_corrupt_bytes() {
-        let hb = encode(1, 1, 0, &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()));
-        let dev = foreign_frame(152, 6); // MEMINFO
-        let mut bad = foreign_frame(152, 6);
-        bad[12] ^= 0x55; // payload changed: CRC wrong
-        let mut bytes = hb.clone();
-        bytes.extend(&dev);
-        bytes.extend(&hb);
-        bytes.extend(&bad);
-        bytes.extend(&hb);
-        let mut stats = LinkStats::default();
-        let mut out = Vec::new();
-        let used = decode_bytes(&bytes, false, &mut stats, &mut out);
-        assert_eq!(used, bytes.len());
-        assert_eq!(out.len(), 3, "all heartbeats survive");
-        assert_eq!(stats.frames, 3);
-        assert_eq!(stats.unknown_frames, 1, "the valid MEMINFO");
-        assert_eq!(
-            stats.unknown_ids.iter().copied().collect::<Vec<_>>(),
-            vec![152]
-        );
-        assert_eq!(stats.corrupt_bytes, bad.len() as u64, "the corrupted one");
-        // Garbage alone is corrupt, never unknown.
-        let mut stats = LinkStats::default();
-        decode_bytes(&[0x13, 0x37, 0xFD, 1, 2], false, &mut stats, &mut out);
-        assert_eq!((stats.unknown_frames, stats.corrupt_bytes), (0, 5));
-    }
-
-    #[test]
-    fn stream_keeps_a_partial_frame_for_the_next_read() {
-        let hb = encode(4, 1, 0, &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()));
-        let mut all = vec![0x00, 0x42];
-        all.extend(&hb);
-        all.extend(&hb);
-        let mut stats = LinkStats::default();
-        // Fed in every possible split: both frames, exactly once.
-        for cut in 0..all.len() {
-            let mut out = Vec::new();
-            let mut rx = all[..cut].to_vec();
-            let used = decode_bytes(&rx, true, &mut stats, &mut out);
-            rx.drain(..used);
-            rx.extend(&all[cut..]);
-            let used = decode_bytes(&rx, true, &mut stats, &mut out);
-            assert_eq!(used, rx.len(), "cut {cut}");
-            assert_eq!(out.len(), 2, "cut {cut}");
-        }
-        // A datagram is complete: a cut-off frame is skipped, not kept.
-        let mut out = Vec::new();
-        let used = decode_bytes(&hb[..10], false, &mut stats, &mut out);
-        assert_eq!((used, out.len()), (10, 0));
-    }
-
-    #[test]
-    fn tcp_loopback_and_reconnect() {
-        use std::net::TcpListener;
-        let server = TcpListener::bind("127.0.0.1:0").unwrap();
-        let addr = server.local_addr().unwrap();
-        let mut link = Link::open("tcp", Endpoint::TcpOut(addr), LocalIds::default()).unwrap();
-        assert!(link.is_connected());
-        let (mut peer, _) = server.accept().unwrap();
-        peer.set_read_timeout(Some(std::time::Duration::from_secs(2)))
-            .unwrap();
-        let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA::default());
-        assert!(link.send(&hb).unwrap());
-        let mut got = [0u8; 64];
-        let n = peer.read(&mut got).unwrap();
-        let frames = decode_datagram(&got[..n]);
-        assert_eq!(frames[0].header.system_id, 191);
-        // Two frames from the vehicle, written in odd pieces.
-        let mut bytes = encode(1, 1, 0, &hb);
-        bytes.extend(encode(1, 1, 1, &hb));
-        let mut frames = Vec::new();
-        for chunk in bytes.chunks(5) {
-            peer.write_all(chunk).unwrap();
-            peer.flush().unwrap();
-            std::thread::sleep(std::time::Duration::from_millis(2));
-            link.poll(&mut frames);
-        }
-        for _ in 0..200 {
-            if frames.len() >= 2 {
-                break;
-            }
-            link.poll(&mut frames);
-            std::thread::sleep(std::time::Duration::from_millis(5));
-        }
-        assert_eq!(frames.len(), 2);
-        assert_eq!(link.stats().corrupt_bytes, 0);
-        // The server side closes: the link sees it and connects again.
-        drop(peer);
-        for _ in 0..200 {
-            link.poll(&mut frames);
-            if !link.is_connected() {
-                break;
-            }
-            std::thread::sleep(std::time::Duration::from_millis(5));
-        }
-        assert!(!link.is_connected(), "loss detected");
-        let mut again = false;
-        for _ in 0..200 {
-            link.poll(&mut frames);
-            if link.is_connected() {
-                again = true;
-                break;
-            }
-            std::thread::sleep(std::time::Duration::from_millis(5));
-        }
-        assert!(again, "reconnected");
-        let (mut peer, _) = server.accept().unwrap();
-        peer.set_read_timeout(Some(std::time::Duration::from_secs(2)))
-            .unwrap();
-        assert!(link.send(&hb).unwrap());
-        let n = peer.read(&mut got).unwrap();
-        assert_eq!(decode_datagram(&got[..n]).len(), 1);
-    }
-
-    #[test]
-    fn tcp_server_not_up_is_no_error() {
-        let free = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
-        let addr = free.local_addr().unwrap();
-        drop(free);
-        let mut link = Link::open("tcp", Endpoint::TcpOut(addr), LocalIds::default()).unwrap();
-        assert!(!link.is_connected());
-        let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA::default());
-        assert!(!link.send(&hb).unwrap(), "nobody to send to");
-        assert_eq!(link.poll(&mut Vec::new()), 0);
-    }
-
-    #[test]
-    fn serial_over_a_pseudo_terminal() {
-        // SAFETY: plain libc pty calls on a descriptor we own.
-        let (master, slave) = unsafe {
-            let m = libc::posix_openpt(libc::O_RDWR | libc::O_NOCTTY);
-            assert!(m >= 0);
-            assert_eq!(libc::grantpt(m), 0);
-            assert_eq!(libc::unlockpt(m), 0);
-            let name = std::ffi::CStr::from_ptr(libc::ptsname(m))
-                .to_str()
-                .unwrap()
-                .to_owned();
-            use std::os::fd::FromRawFd;
-            (std::fs::File::from_raw_fd(m), name)
-        };
-        let ep: Endpoint = format!("serial:{slave}:57600").parse().unwrap();
-        let mut link = Link::open("serial", ep, LocalIds::default()).unwrap();
-        let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA::default());
-        let mut m = master;
-        m.write_all(&encode(1, 1, 0, &hb)).unwrap();
-        let mut frames = Vec::new();
-        for _ in 0..200 {
-            link.poll(&mut frames);
-            if !frames.is_empty() {
-                break;
-            }
-            std::thread::sleep(std::time::Duration::from_millis(5));
-        }
-        assert_eq!(frames[0].header.system_id, 1);
-        assert!(link.send(&hb).unwrap());
-        let mut got = [0u8; 64];
-        let n = m.read(&mut got).unwrap();
-        assert_eq!(decode_datagram(&got[..n])[0].header.system_id, 191);
-        // A missing device: a clear error naming the endpoint.
-        let e = Link::open(
-            "serial",
-            "serial:/dev/does-not-exist:57600".parse().unwrap(),
-            LocalIds::default(),
-        )
-        .unwrap_err()
-        .to_string();
-        assert!(e.contains("serial:/dev/does-not-exist:57600"), "{e}");
-    }
-
-    #[test]
-    fn garbage_is_skipped_and_frames_survive() {
-        let mut bytes = vec![0xFD, 0x01, 0x02, 0xFE, 0x55, 0x00];
-        bytes.extend(encode(
-            1,
-            1,
-            5,
-            &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()),
-        ));
-        bytes.extend([0x13, 0x37, 0xFD]);
-        let mut corrupt = encode(2, 1, 6, &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()));
-        let last = corrupt.len() - 1;
-        corrupt[last] ^= 0xFF; // bad CRC
-        bytes.extend(corrupt);
-        bytes.extend(encode(
-            3,
-            1,
-            7,
-            &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()),
-        ));
-        let frames = decode_datagram(&bytes);
-        let ids: Vec<u32> = frames.iter().map(|f| f.header.system_id).collect();
-        assert_eq!(ids, vec![1, 3]);
-        assert!(decode_datagram(&[]).is_empty());
-        assert!(decode_datagram(&[0xFD; 300]).is_empty());
-    }
-
-    #[test]
-    fn station_battery_function_is_read_raw() {
-        for (slot, function) in [(0u8, 1u8), (3, 4), (6, 7), (15, 16)] {
-            let frames = decode_datagram(&station_battery_frame(201, slot, 87, function));
-            assert_eq!(frames.len(), 1, "slot {slot}");
-            let b = frames[0].battery.expect("raw battery");
-            assert_eq!(b.function_raw, function);
-            assert_eq!(b.id, slot);
-            assert_eq!(b.remaining_pct, 87);
-            let MavMessage::BATTERY_STATUS(d) = &frames[0].msg else {
-                panic!("not a battery status");
-            };
-            assert_eq!(d.battery_remaining, 87);
-            if function > 4 {
-                assert_eq!(
-                    d.battery_function,
-                    MavBatteryFunction::MAV_BATTERY_FUNCTION_UNKNOWN
-                );
-            }
-        }
-    }
-
-    #[test]
-    fn udp_round_trip_out_and_in() {
-        let ids = LocalIds::default();
-        let mut server = Link::open("in", "udpin:127.0.0.1:0".parse().unwrap(), ids).unwrap();
-        // Nobody to answer yet.
-        let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA::default());
-        assert!(!server.send(&hb).unwrap());
-        let addr = server.local_addr().unwrap();
-        let mut client = Link::open(
-            "out",
-            Endpoint::UdpOut(addr),
-            LocalIds {
-                sysid: 7,
-                compid: 1,
-            },
-        )
-        .unwrap();
-        assert!(client.send(&hb).unwrap());
-        let mut got = Vec::new();
-        for _ in 0..200 {
-            server.poll(&mut got);
-            if !got.is_empty() {
-                break;
-            }
-            std::thread::sleep(std::time::Duration::from_millis(5));
-        }
-        assert_eq!(got[0].header.system_id, 7);
-        // Now the server replies to the last sender.
-        assert!(server.send(&hb).unwrap());
-        let mut back = Vec::new();
-        for _ in 0..200 {
-            client.poll(&mut back);
-            if !back.is_empty() {
-                break;
-            }
-            std::thread::sleep(std::time::Duration::from_millis(5));
-        }
-        assert_eq!(back[0].header.system_id, 191);
-        assert_eq!(back[0].header.component_id, 191);
-    }
-
-    proptest::proptest! {
-        /// Arbitrary bytes, alone or around a valid frame, never panic, and
-        /// the valid frame is still found.
-        #[test]
-        fn random_bytes_never_panic(
-            before in proptest::collection::vec(proptest::num::u8::ANY, 0..300),
-            after in proptest::collection::vec(proptest::num::u8::ANY, 0..300),
-        ) {
-            let _ = decode_datagram(&before);
-            let mut bytes = before.clone();
-            let hb = encode(9, 1, 0, &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()));
-            bytes.extend_from_slice(&hb);
-            bytes.extend_from_slice(&after);
-            let frames = decode_datagram(&bytes);
-            proptest::prop_assert!(frames.iter().any(|f| f.header.system_id == 9));
-        }
-    }
-}
+mod tests;
