@@ -783,6 +783,27 @@ impl Link {
         }
     }
 
+    /// At stop: the totals of frames the link did not believe, if any.
+    pub fn log_refusals(&self) {
+        if self.stats.refused() > 0 {
+            self.warn_refusals();
+        }
+    }
+
+    fn warn_refusals(&self) {
+        let s = &self.stats;
+        tracing::warn!(
+            link = %self.name,
+            unsigned = s.unsigned,
+            mavlink1 = s.mavlink1,
+            bad_signature = s.bad_signature,
+            replayed = s.replayed,
+            foreign_peer = s.foreign_peer,
+            foreign_sysid = s.foreign_sysid,
+            "link: frames dropped, not believed (totals)"
+        );
+    }
+
     /// Every [`STATS_PERIOD`]: frames of other dialects and skipped bytes,
     /// when new ones came (INFO: they are expected from PX4, not errors).
     fn log_stats(&mut self) {
@@ -792,16 +813,7 @@ impl Link {
         self.next_log = Instant::now() + STATS_PERIOD;
         let s = &self.stats;
         if s.refused() != self.logged.refused() {
-            tracing::warn!(
-                link = %self.name,
-                unsigned = s.unsigned,
-                mavlink1 = s.mavlink1,
-                bad_signature = s.bad_signature,
-                replayed = s.replayed,
-                foreign_peer = s.foreign_peer,
-                foreign_sysid = s.foreign_sysid,
-                "link: frames dropped, not believed (totals)"
-            );
+            self.warn_refusals();
         }
         if s.unknown_frames != self.logged.unknown_frames
             || s.corrupt_bytes != self.logged.corrupt_bytes

@@ -24,40 +24,10 @@ use shared_types::ipc::*;
 
 #[allow(dead_code)] // simulator_binary is for the simulator tests
 mod common;
-use common::{ChildGuard, test_domain, test_node};
+use common::{ChildGuard, python, repo, test_domain, test_node};
 
 const ORIGIN: [f64; 3] = [49.7206839, 13.3680989, 350.0];
 const SYSID: u8 = 1;
-
-/// The Python that has `mavsdk` and `pymavlink`.
-fn python() -> PathBuf {
-    if let Some(p) = std::env::var_os("DRONEPORT_PYTHON") {
-        let p = PathBuf::from(p);
-        assert!(
-            p.exists(),
-            "DRONEPORT_PYTHON={} does not exist; point it at a Python with \
-             mavsdk 4 and pymavlink (pip install -r tests/requirements.txt)",
-            p.display()
-        );
-        return p;
-    }
-    let venv = repo().join(".venv/bin/python");
-    assert!(
-        venv.exists(),
-        "no Python for the MAVSDK peer: set DRONEPORT_PYTHON, or create {} with \
-         `python3 -m venv .venv && .venv/bin/pip install -r tests/requirements.txt` \
-         (scripts/test.sh does this)",
-        venv.display()
-    );
-    venv
-}
-
-fn repo() -> PathBuf {
-    FsPath::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .expect("workspace root")
-        .to_path_buf()
-}
 
 /// A UDP port free right now on 127.0.0.1 (the peer binds it just after).
 fn free_udp_port() -> u16 {

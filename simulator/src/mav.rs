@@ -5,8 +5,9 @@
 //! reads that the bridge never does (COMMAND_INT coordinates) and datagram
 //! decoding.
 
+use droneport_mav::signing::{LinkSigner, Refusal};
 use mavlink::dialects::common::MavMessage;
-use mavlink::{MavHeader, MavlinkReader};
+use mavlink::{MavHeader, MavlinkReader, Message};
 
 pub use droneport_mav::convert::{
     command_from_u16 as cmd_from_u16, frame_from_u8, from_mission_item_int as item_from_int,
@@ -44,6 +45,41 @@ pub fn encode_station_battery(sysid: u8, compid: u8, sequence: u8, msg: &MavMess
         }
         _ => encode(sysid, compid, sequence, msg),
     }
+}
+
+/// [`decode_all`] on a signed link: frames `signer` refuses are skipped
+/// and their reasons returned (the bridge's rule, `droneport_mav::signing`).
+pub fn decode_all_signed(
+    datagram: &[u8],
+    signer: &LinkSigner,
+) -> (Vec<(MavHeader, MavMessage)>, Vec<Refusal>) {
+    let mut reader = MavlinkReader::new(datagram);
+    let mut out = Vec::new();
+    let mut refused = Vec::new();
+    loop {
+        let raw = match reader.read_any_raw_message::<MavMessage>() {
+            Ok(raw) => raw,
+            Err(mavlink::error::MessageReadError::Io(_)) => break,
+            Err(e) => {
+                tracing::debug!("undecodable frame: {e}");
+                continue;
+            }
+        };
+        if let Err(r) = signer.admit(&raw) {
+            refused.push(r);
+            continue;
+        }
+        let header = MavHeader {
+            system_id: raw.system_id(),
+            component_id: raw.component_id(),
+            sequence: raw.sequence(),
+        };
+        match MavMessage::parse(raw.version(), raw.message_id(), raw.payload()) {
+            Ok(m) => out.push((header, m)),
+            Err(e) => tracing::debug!("undecodable message: {e}"),
+        }
+    }
+    (out, refused)
 }
 
 /// Every MAVLink frame in one datagram, with the sender's ids; frames that do

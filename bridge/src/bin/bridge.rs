@@ -12,7 +12,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use bridge::core::{Bridge, BridgeOptions, Publication, Transmit};
-use bridge::link::{Endpoint, Frame, Link, LocalIds};
+use bridge::link::{Endpoint, Frame, Link, LinkGuard, LinkOptions, LocalIds};
+use bridge::persist::TimestampFile;
 use bridge::protocol::{Millis, Peer};
 use clap::Parser;
 use droneport_model::deployment::Deployment;
@@ -185,6 +186,72 @@ impl Ipc {
     }
 }
 
+/// One guarded link per vehicle and station of the deployment (read from
+/// `config`), signing from above `floor`; and the link of each system.
+fn open_links(
+    deployment: &Deployment,
+    config: &std::path::Path,
+    ids: LocalIds,
+    floor: u64,
+) -> Result<(Vec<Link>, HashMap<u8, usize>)> {
+    let mut links = Vec::new();
+    let mut route: HashMap<u8, usize> = HashMap::new();
+    let vehicles = deployment.vehicles.iter().map(|v| {
+        let name = format!("vehicle {}", v.sysid);
+        (name, v.sysid, &v.endpoint, &v.bind, &v.peer, &v.signing)
+    });
+    let stations = deployment.stations.iter().map(|s| {
+        let name = format!("station {}", s.sysid);
+        (name, s.sysid, &s.endpoint, &s.bind, &s.peer, &s.signing)
+    });
+    for (name, sysid, endpoint, bind, peer, signing) in vehicles.chain(stations) {
+        let at = || format!("{}: {name}", config.display());
+        let ep: Endpoint = endpoint.parse().with_context(at)?;
+        let bind = bind
+            .as_deref()
+            .map(str::parse)
+            .transpose()
+            .with_context(at)?;
+        let peer = peer
+            .as_deref()
+            .map(str::parse)
+            .transpose()
+            .with_context(at)?;
+        let signer = match signing {
+            Some(s) => {
+                let key = droneport_model::deployment::read_key_file(&s.key_file_in(config))
+                    .with_context(|| format!("{}: signing.key_file", at()))?;
+                Some(droneport_mav::signing::LinkSigner::new(
+                    key,
+                    s.link_id,
+                    s.allow_mavlink1,
+                    floor,
+                ))
+            }
+            None => None,
+        };
+        let signed = signer.is_some();
+        let off_machine = match &ep {
+            Endpoint::UdpIn(a) | Endpoint::UdpOut(a) | Endpoint::TcpOut(a) => !a.ip().is_loopback(),
+            Endpoint::Serial { .. } => true,
+        };
+        let link = Link::open_with(&name, ep, ids, LinkOptions { bind })
+            .with_context(|| format!("{name}: opening {endpoint}"))?
+            .with_guard(LinkGuard {
+                sysid,
+                signer,
+                peer,
+            });
+        tracing::info!(%name, endpoint = %endpoint, local = ?link.local_addr().ok(), signed, ?peer, "link open");
+        if !signed && off_machine {
+            tracing::warn!(%name, "link unsigned off this machine: whoever reaches it is believed; turn signing on");
+        }
+        route.insert(sysid, links.len());
+        links.push(link);
+    }
+    Ok((links, route))
+}
+
 fn main() -> Result<()> {
     tracing_subscriber::fmt()
         .with_env_filter(
@@ -268,29 +335,17 @@ fn main() -> Result<()> {
         ),
         None => tracing::info!(path = %state_file.path().display(), "execution state kept in"),
     }
-    // Links, and which link reaches which system.
-    let mut links = Vec::new();
-    let mut route: HashMap<u8, usize> = HashMap::new();
-    let endpoints = deployment
-        .vehicles
-        .iter()
-        .map(|v| (format!("vehicle {}", v.sysid), v.sysid, &v.endpoint))
-        .chain(
-            deployment
-                .stations
-                .iter()
-                .map(|s| (format!("station {}", s.sysid), s.sysid, &s.endpoint)),
-        );
-    for (name, sysid, endpoint) in endpoints {
-        let ep: Endpoint = endpoint
-            .parse()
-            .with_context(|| format!("{}: {name}", args.config.display()))?;
-        let link =
-            Link::open(&name, ep, ids).with_context(|| format!("{name}: opening {endpoint}"))?;
-        tracing::info!(%name, endpoint = %endpoint, local = ?link.local_addr().ok(), "link open");
-        route.insert(sysid, links.len());
-        links.push(link);
-    }
+    // The signing timestamp reserved ahead, on disk before anything is signed.
+    let mut clock = if deployment.signed_links().is_empty() {
+        None
+    } else {
+        let mut f = TimestampFile::open(&state_dir)?;
+        f.keep_ahead_of(f.floor().max(droneport_mav::signing::now_timestamp()))?;
+        Some(f)
+    };
+    // Links, and which link reaches which system: its own, and only it.
+    let floor = clock.as_ref().map_or(0, TimestampFile::floor);
+    let (mut links, route) = open_links(&deployment, &args.config, ids, floor)?;
     let vehicles = deployment.vehicles.len();
     let stations = deployment.stations.len();
     tracing::info!(heartbeat_type = ?deployment.bridge.heartbeat_type, "own heartbeat");
@@ -333,16 +388,11 @@ fn main() -> Result<()> {
             tracing::info!("stopping: --duration-s reached");
             break;
         }
-        for (li, link) in links.iter_mut().enumerate() {
+        for link in &mut links {
             frames.clear();
             link.poll(&mut frames);
+            // The link's guard passed only its own system's frames.
             for f in &frames {
-                if let Ok(sysid) = u8::try_from(f.header.system_id)
-                    && route.contains_key(&sysid)
-                {
-                    // Answer a system where it was last heard.
-                    route.insert(sysid, li);
-                }
                 core.handle_frame(now_ms(), f);
             }
         }
@@ -383,7 +433,16 @@ fn main() -> Result<()> {
         if now >= next_connections {
             next_connections = now + CONNECTIONS_PERIOD_MS;
             ipc.update_connections();
+            if let Some(c) = &mut clock {
+                let highest = links.iter().filter_map(Link::signing_timestamp).max();
+                if let Err(e) = c.keep_ahead_of(highest.unwrap_or(0)) {
+                    tracing::error!("{e}: a restart may sign with timestamps already used");
+                }
+            }
         }
+    }
+    for link in &links {
+        link.log_refusals();
     }
     tracing::info!(state_version = core.state_version(), "bridge stopped");
     Ok(())

@@ -12,16 +12,21 @@
 //!   in a phase ([`crate::swap::SwapExecutor::resume`]), leave it alone,
 //!   hand it to the safe-action logic, or drop the swap as contradicted.
 //!
+//! - [`signing`]: [`TimestampFile`], `<state_dir>/signing-timestamp`, the
+//!   MAVLink signing timestamp reserved ahead of every one signed.
+//!
 //! The bridge saves on every phase change (and on every reservation or
 //! `--start-missions` change), so the file is at most one step behind.
 
 pub mod file;
 pub mod reconcile;
 pub mod record;
+pub mod signing;
 
 pub use file::{FILE_NAME, LoadError, SaveError, StateFile, parse as parse_record};
 pub use reconcile::{Observed, Reconciled, ResumeAt, pad_under, reconcile};
 pub use record::{BridgeRecord, FORMAT_VERSION, MissionCopy, UavRecord, UavSwapRecord};
+pub use signing::{TimestampError, TimestampFile};
 
 #[cfg(test)]
 mod tests;

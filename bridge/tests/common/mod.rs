@@ -104,3 +104,38 @@ pub fn test_node(
         .create::<ipc::Service>()
         .unwrap()
 }
+
+/// The Python that has `mavsdk` and `pymavlink`: `$DRONEPORT_PYTHON`, else
+/// `<repo>/.venv/bin/python` (`scripts/test.sh` installs
+/// `tests/requirements.txt` there).
+#[allow(dead_code)] // the Python peer tests only
+pub fn python() -> PathBuf {
+    if let Some(p) = std::env::var_os("DRONEPORT_PYTHON") {
+        let p = PathBuf::from(p);
+        assert!(
+            p.exists(),
+            "DRONEPORT_PYTHON={} does not exist; point it at a Python with \
+             mavsdk 4 and pymavlink (pip install -r tests/requirements.txt)",
+            p.display()
+        );
+        return p;
+    }
+    let venv = repo().join(".venv/bin/python");
+    assert!(
+        venv.exists(),
+        "no Python for the MAVSDK peer: set DRONEPORT_PYTHON, or create {} with \
+         `python3 -m venv .venv && .venv/bin/pip install -r tests/requirements.txt` \
+         (scripts/test.sh does this)",
+        venv.display()
+    );
+    venv
+}
+
+/// The workspace root.
+#[allow(dead_code)] // the Python peer tests only
+pub fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("workspace root")
+        .to_path_buf()
+}

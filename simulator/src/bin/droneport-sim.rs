@@ -8,6 +8,7 @@
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
+use droneport_mav::signing::LinkSigner;
 use mavlink::dialects::common::MavMessage;
 use simulator::world::{Node, World, WorldConfig};
 use simulator::{Faults, faults, mav, param_flag};
@@ -97,6 +98,18 @@ struct Args {
     /// a simulated vehicle on the pad, so a real one's pack is not changed.
     #[arg(long)]
     stations_only: bool,
+    /// MAVLink 2 signing on every vehicle and station link with the key in
+    /// FILE (64 hex digits, mode 0600: the deployment's `signing.key_file`
+    /// format): frames sent are signed, frames not signed with the key (or
+    /// replayed, or MAVLink 1) are dropped and counted.
+    #[arg(long, value_name = "FILE")]
+    signing_key: Option<PathBuf>,
+    /// Link id in our signatures (with --signing-key).
+    #[arg(long, default_value_t = 0, requires = "signing_key")]
+    signing_link_id: u8,
+    /// With --signing-key: accept MAVLink 1 frames (unsigned by nature).
+    #[arg(long, requires = "signing_key")]
+    allow_mavlink1: bool,
 }
 
 /// One UDP endpoint of a simulated system.
@@ -107,6 +120,10 @@ struct Link {
     /// station's only then) the address that spoke last.
     peer: Option<SocketAddr>,
     seq: u8,
+    /// MAVLink 2 signing, with --signing-key.
+    signer: Option<LinkSigner>,
+    /// Frames the signer refused.
+    refused: u64,
 }
 
 impl Link {
@@ -121,6 +138,13 @@ impl Link {
             _ => mav::encode(ids.0, ids.1, self.seq, msg),
         };
         self.seq = self.seq.wrapping_add(1);
+        let bytes = match &self.signer {
+            Some(s) => match s.sign(&bytes) {
+                Some(b) => b,
+                None => return tracing::debug!(?peer, "frame too long to sign: not sent"),
+            },
+            None => bytes,
+        };
         if let Err(e) = self.sock.send_to(&bytes, peer) {
             tracing::debug!(?peer, "send failed: {e}");
         }
@@ -188,6 +212,13 @@ fn main() -> Result<()> {
         }
     }
 
+    let key = match &args.signing_key {
+        Some(p) => Some(
+            droneport_model::deployment::read_key_file(p)
+                .with_context(|| format!("--signing-key {}", p.display()))?,
+        ),
+        None => None,
+    };
     let mut links = Vec::new();
     let port = |base: u16, i: usize| -> Result<u16> {
         let p = base as usize + if base == 0 { 0 } else { i };
@@ -220,6 +251,8 @@ fn main() -> Result<()> {
             node,
             peer: remote,
             seq: 0,
+            signer: key.map(|k| LinkSigner::new(k, args.signing_link_id, args.allow_mavlink1, 0)),
+            refused: 0,
         });
     }
     tracing::info!(
@@ -244,8 +277,24 @@ fn main() -> Result<()> {
                 match link.sock.recv_from(&mut buf) {
                     Ok((n, from)) => {
                         busy = true;
+                        let frames = match &link.signer {
+                            Some(s) => {
+                                let (frames, refused) = mav::decode_all_signed(&buf[..n], s);
+                                if !refused.is_empty() {
+                                    if link.refused == 0 {
+                                        tracing::warn!(node = ?link.node, %from, reason = %refused[0], "frame refused by signing (and every later one, counted)");
+                                    }
+                                    link.refused += refused.len() as u64;
+                                }
+                                frames
+                            }
+                            None => mav::decode_all(&buf[..n]),
+                        };
+                        if frames.is_empty() {
+                            continue; // no one to answer
+                        }
                         link.peer = Some(from);
-                        for (hdr, msg) in mav::decode_all(&buf[..n]) {
+                        for (hdr, msg) in frames {
                             let node = link.node;
                             let replies =
                                 world.handle(node, &msg, (hdr.system_id as u8, hdr.component_id));
@@ -291,6 +340,7 @@ fn main() -> Result<()> {
             std::thread::sleep(Duration::from_secs_f64(until_next.clamp(0.0, 0.002)));
         }
     }
-    tracing::info!(sim_s = world.now(), "simulation finished");
+    let refused: u64 = links.iter().map(|l| l.refused).sum();
+    tracing::info!(sim_s = world.now(), refused, "simulation finished");
     Ok(())
 }
