@@ -102,7 +102,9 @@ pub struct BridgeConfig {
     #[serde(default = "default_true")]
     pub restore_home: bool,
     /// Where the bridge keeps its execution state across restarts
-    /// (`bridge-state.json`); a relative path is relative to the
+    /// (`bridge-state.json`) and, when a link signs, the signing timestamp
+    /// reserved ahead (`signing-timestamp`, never to be lowered); a
+    /// relative path is relative to the
     /// deployment file's directory ([`BridgeConfig::state_dir_in`]).
     #[serde(default = "default_state_dir")]
     pub state_dir: PathBuf,

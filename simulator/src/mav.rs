@@ -196,4 +196,22 @@ mod tests {
             .expect("valid crc");
         assert_eq!(raw.message_id(), 147);
     }
+
+    #[test]
+    fn a_signed_link_reads_only_frames_of_its_key() {
+        let hb = MavMessage::HEARTBEAT(Default::default());
+        let ours = LinkSigner::new([1; 32], 0, false, 0);
+        let theirs = LinkSigner::new([2; 32], 0, false, 0);
+        let rx = LinkSigner::new([1; 32], 0, false, 0);
+        let mut datagram = ours.sign(&encode(191, 191, 0, &hb)).unwrap();
+        datagram.extend(encode(191, 191, 1, &hb));
+        datagram.extend(theirs.sign(&encode(191, 191, 2, &hb)).unwrap());
+        datagram.extend(ours.sign(&encode(191, 191, 3, &hb)).unwrap());
+        let (frames, refused) = decode_all_signed(&datagram, &rx);
+        let seqs: Vec<u8> = frames.iter().map(|(h, _)| h.sequence).collect();
+        assert_eq!(seqs, [0, 3]);
+        assert_eq!(refused, [Refusal::Unsigned, Refusal::BadSignature]);
+        // Unsigned reading takes all four (the signature is skipped).
+        assert_eq!(decode_all(&datagram).len(), 4);
+    }
 }
