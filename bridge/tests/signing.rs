@@ -25,9 +25,9 @@ use common::{ChildGuard, python, repo, simulator_binary, test_domain, test_node}
 const KEY: &str = "3f9a0c4e1b7d2a6f58e3c1b0a9d8e7f6051423c7b6a5948372615f4e3d2c1b0a";
 const OTHER_KEY: &str = "c0ffee0000000000000000000000000000000000000000000000000000decade";
 
-/// Ports of one test: `n` (0..8) apart within this process.
+/// Ports of one test: `n` (0..16) apart within this process.
 fn ports(n: u16) -> (u16, u16) {
-    let base = 41000 + (std::process::id() % 150) as u16 * 100 + n * 12;
+    let base = 41000 + (std::process::id() % 100) as u16 * 200 + n * 12;
     (base, base + 6)
 }
 
@@ -270,15 +270,34 @@ fn simulator_with_another_key_or_unsigned_is_dropped_and_counted() {
     }
 }
 
-/// The pymavlink vehicle against a one-vehicle deployment; returns its
-/// JSON report, the vehicle states published and the bridge log.
+/// What a pymavlink run saw.
+struct PyRun {
+    /// The peer's JSON line.
+    report: serde_json::Value,
+    /// Vehicle 1's states as published.
+    states: Vec<VehicleState>,
+    /// The bridge's log.
+    log: String,
+    /// `signing-timestamp` in the state directory after the run.
+    saved: Option<u64>,
+}
+
+/// The pymavlink vehicle against a one-vehicle deployment whose state
+/// directory holds `floor` as a previous run's signing timestamp.
 fn pymavlink_run(
     n: u16,
     signed: bool,
     peer_key: Option<&str>,
     mavlink1: bool,
-) -> (serde_json::Value, Vec<VehicleState>, String) {
+    floor: Option<u64>,
+) -> PyRun {
     let dir = tempfile::tempdir().unwrap();
+    let state_dir = dir.path().join("bridge-state");
+    let timestamp_file = state_dir.join(bridge::persist::signing::TIMESTAMP_FILE);
+    if let Some(f) = floor {
+        std::fs::create_dir_all(&state_dir).unwrap();
+        std::fs::write(&timestamp_file, format!("{f}\n")).unwrap();
+    }
     let (vport, sport) = ports(n);
     let mut text = format!(
         r#"
@@ -341,12 +360,25 @@ max_flight_time_s = 600.0
         states.push(v);
     }
     states.extend(seen.get(&1).cloned().unwrap_or_default());
-    (report, states, log)
+    let saved = std::fs::read_to_string(&timestamp_file)
+        .ok()
+        .and_then(|t| t.trim().parse().ok());
+    PyRun {
+        report,
+        states,
+        log,
+        saved,
+    }
 }
 
 #[test]
 fn pymavlink_signing_with_the_key_is_believed_and_checks_ours() {
-    let (report, states, log) = pymavlink_run(3, true, Some(KEY), false);
+    let PyRun {
+        report,
+        states,
+        log,
+        saved,
+    } = pymavlink_run(3, true, Some(KEY), false, None);
     let at = states
         .iter()
         .find(|v| v.lat_deg.is_finite() && v.lat_deg != 0.0)
@@ -359,6 +391,54 @@ fn pymavlink_signing_with_the_key_is_believed_and_checks_ours() {
     );
     assert_eq!(report["badsig"], 0, "{report}");
     assert_eq!(dropped(&log, "vehicle 1", "bad_signature"), 0, "{log}");
+    // Reserved ahead of every timestamp the bridge signed with.
+    let used = report["bridge_timestamp"].as_u64().unwrap();
+    assert!(
+        used > 0 && saved.is_some_and(|s| s > used),
+        "{saved:?} {report}"
+    );
+}
+
+#[test]
+fn a_restarted_bridge_never_signs_below_what_it_reserved() {
+    // A previous run reserved up to an hour ahead of the clock (a clock
+    // since set back): the new run signs above that, not from the clock.
+    let floor = droneport_mav::signing::now_timestamp() + 3_600 * 100_000;
+    let run = pymavlink_run(9, true, Some(KEY), false, Some(floor));
+    let used = run.report["bridge_timestamp"].as_u64().unwrap();
+    assert!(
+        used > floor,
+        "signed at {used}, below the floor {floor}: {}",
+        run.report
+    );
+    assert!(run.saved.is_some_and(|s| s > used), "{:?}", run.saved);
+    // A file that cannot be read stops the bridge before any link opens.
+    let dir = tempfile::tempdir().unwrap();
+    key_file(dir.path(), "site.key", KEY);
+    let mut d = survey_deployment(10);
+    sign_all(&mut d);
+    let state = dir.path().join("bridge-state");
+    std::fs::create_dir_all(&state).unwrap();
+    std::fs::write(
+        state.join(bridge::persist::signing::TIMESTAMP_FILE),
+        "later",
+    )
+    .unwrap();
+    let config = dir.path().join("deployment.toml");
+    std::fs::write(&config, toml::to_string(&d).unwrap()).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_bridge"))
+        .arg("--config")
+        .arg(&config)
+        .args(["--duration-s", "5"])
+        .env("NO_COLOR", "1")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{err}");
+    assert!(
+        err.contains("signing-timestamp") && err.contains("\"later\""),
+        "{err}"
+    );
 }
 
 #[test]
@@ -368,7 +448,12 @@ fn pymavlink_with_another_key_unsigned_or_mavlink1_is_dropped_and_counted() {
         (5, None, false, "unsigned"),
         (6, None, true, "mavlink1"),
     ] {
-        let (report, states, log) = pymavlink_run(n, true, key, v1);
+        let PyRun {
+            report,
+            states,
+            log,
+            ..
+        } = pymavlink_run(n, true, key, v1, None);
         assert!(
             !states
                 .iter()
@@ -393,7 +478,7 @@ fn pymavlink_with_another_key_unsigned_or_mavlink1_is_dropped_and_counted() {
         }
     }
     // Control: the same unsigned peer is believed by an unsigned link.
-    let (_, states, log) = pymavlink_run(7, false, None, false);
+    let PyRun { states, log, .. } = pymavlink_run(7, false, None, false, None);
     assert!(
         states.iter().any(|v| (v.lat_deg - 49.7211).abs() < 1e-6),
         "unsigned link, unsigned peer: nothing published; log:\n{log}"

@@ -10,7 +10,7 @@ at (`--lat`, `--lon`) and SYS_STATUS at `--battery` %; `--mavlink1` sends
 MAVLink 1 instead. It counts the bridge's HEARTBEATs (system `--bridge-sysid`)
 that pymavlink accepted, and pymavlink's signing counters, and prints one
 JSON line: {"ok": true, "bridge_heartbeats": N, "badsig": N,
-"unsigned": N, "signed_sent": bool}.
+"unsigned": N, "signed_sent": bool, "bridge_timestamp": N}.
 """
 
 import argparse
@@ -86,6 +86,16 @@ def main():
                 "badsig": getattr(s, "badsig_count", 0),
                 "unsigned": getattr(s, "unsigned_count", 0),
                 "signed_sent": bool(a.key),
+                # The newest signature timestamp pymavlink accepted from
+                # the bridge (10 us units since 2015; 0: none).
+                "bridge_timestamp": max(
+                    (
+                        t
+                        for (_link, sysid, _comp), t in getattr(s, "stream_timestamps", {}).items()
+                        if sysid == a.bridge_sysid
+                    ),
+                    default=0,
+                ),
             }
         ),
         flush=True,
