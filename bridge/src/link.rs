@@ -287,6 +287,8 @@ fn foreign_crc_ok(frame: &[u8]) -> bool {
 }
 
 /// One CRC-valid frame, read.
+// Returned and matched at once, never stored: boxing would only allocate.
+#[allow(clippy::large_enum_variant)]
 enum Decoded {
     Frame(Frame),
     /// A message we cannot decode.
