@@ -557,8 +557,9 @@ impl Deployment {
         Deployment::from_toml(&text, path)
     }
 
-    /// Parse and check deployment TOML text; `path` is only used in
-    /// error messages.
+    /// Parse and check deployment TOML text; `path` names the file in
+    /// error messages, and relative `signing.key_file`s are read next to
+    /// it (every key file is read and checked here).
     pub fn from_toml(text: &str, path: &Path) -> Result<Deployment, DeploymentError> {
         let d: Deployment = toml::from_str(text).map_err(|e| DeploymentError::Syntax {
             path: path.to_path_buf(),
