@@ -192,6 +192,11 @@ fn simulator_signing_with_the_key_is_believed_both_ways() {
         &VEHICLE_STATE_QOS,
     )
     .unwrap();
+    let stations = subscriber(
+        &station_state_service(&node, &names).unwrap(),
+        &STATION_STATE_QOS,
+    )
+    .unwrap();
     let ids: Vec<u8> = d.vehicles.iter().map(|v| v.sysid).collect();
     let seen = collect(&sub, Duration::from_secs(60), |s| {
         ids.iter().all(|id| {
@@ -201,8 +206,24 @@ fn simulator_signing_with_the_key_is_believed_both_ways() {
                 .is_some_and(|v| located(Some(v)) && v.iter().any(|x| x.mission_count > 0))
         })
     });
+    // The stations' BATTERY_STATUS, patched then signed, believed too.
+    let mut slots: BTreeMap<u8, u8> = BTreeMap::new();
+    let t0 = Instant::now();
+    while slots.len() < d.stations.len() && t0.elapsed() < Duration::from_secs(20) {
+        while let Some(st) = receive_state(&stations).unwrap() {
+            if st.slots > 0 {
+                slots.insert(st.sysid, st.slots);
+            }
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
     sim.assert_running();
     let log = run.stop();
+    assert_eq!(
+        slots.len(),
+        d.stations.len(),
+        "stations {slots:?}; log:\n{log}"
+    );
     for id in &ids {
         let s = seen.get(id);
         assert!(
