@@ -788,22 +788,35 @@ impl Link {
     /// At stop: the totals of frames the link did not believe, if any.
     pub fn log_refusals(&self) {
         if self.stats.refused() > 0 {
-            self.warn_refusals();
+            self.log_refused(&LinkStats::default());
         }
     }
 
-    fn warn_refusals(&self) {
+    /// The refusal totals: WARN when a signing or address refusal is new
+    /// since `before` (someone speaks who must not), INFO when only other
+    /// systems' frames are (a PX4 link forwards e.g. a GCS's heartbeat).
+    fn log_refused(&self, before: &LinkStats) {
         let s = &self.stats;
-        tracing::warn!(
-            link = %self.name,
-            unsigned = s.unsigned,
-            mavlink1 = s.mavlink1,
-            bad_signature = s.bad_signature,
-            replayed = s.replayed,
-            foreign_peer = s.foreign_peer,
-            foreign_sysid = s.foreign_sysid,
-            "link: frames dropped, not believed (totals)"
-        );
+        let hostile = s.refused() - s.foreign_sysid != before.refused() - before.foreign_sysid;
+        macro_rules! totals {
+            ($level:ident) => {
+                tracing::$level!(
+                    link = %self.name,
+                    unsigned = s.unsigned,
+                    mavlink1 = s.mavlink1,
+                    bad_signature = s.bad_signature,
+                    replayed = s.replayed,
+                    foreign_peer = s.foreign_peer,
+                    foreign_sysid = s.foreign_sysid,
+                    "link: frames dropped, not believed (totals)"
+                )
+            };
+        }
+        if hostile {
+            totals!(warn);
+        } else {
+            totals!(info);
+        }
     }
 
     /// Every [`STATS_PERIOD`]: frames of other dialects and skipped bytes,
@@ -815,7 +828,7 @@ impl Link {
         self.next_log = Instant::now() + STATS_PERIOD;
         let s = &self.stats;
         if s.refused() != self.logged.refused() {
-            self.warn_refusals();
+            self.log_refused(&self.logged);
         }
         if s.unknown_frames != self.logged.unknown_frames
             || s.corrupt_bytes != self.logged.corrupt_bytes
