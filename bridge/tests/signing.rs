@@ -154,6 +154,14 @@ fn located(states: Option<&Vec<VehicleState>>) -> bool {
 
 /// The simulator's survey on the ports of `n`, signing with `key` if given.
 fn simulator(n: u16, key: Option<&Path>, log: &Path) -> ChildGuard {
+    match key {
+        Some(k) => simulator_with(n, &["--signing-key".as_ref(), k.as_os_str()], log),
+        None => simulator_with(n, &[], log),
+    }
+}
+
+/// The simulator's survey on the ports of `n` with `extra` arguments.
+fn simulator_with(n: u16, extra: &[&std::ffi::OsStr], log: &Path) -> ChildGuard {
     let (vehicle_port, station_port) = ports(n);
     let mut cmd = Command::new(simulator_binary());
     cmd.args(["--speedup", "5"])
@@ -163,10 +171,8 @@ fn simulator(n: u16, key: Option<&Path>, log: &Path) -> ChildGuard {
         .env("RUST_LOG", "info")
         .env("NO_COLOR", "1")
         .stdout(Stdio::null())
-        .stderr(std::fs::File::create(log).unwrap());
-    if let Some(k) = key {
-        cmd.arg("--signing-key").arg(k);
-    }
+        .stderr(std::fs::File::create(log).unwrap())
+        .args(extra);
     ChildGuard::spawn("droneport-sim", &mut cmd)
 }
 
@@ -239,6 +245,63 @@ fn simulator_signing_with_the_key_is_believed_both_ways() {
         !sim_text.contains("refused by signing"),
         "the simulator refused the bridge's frames:\n{sim_text}"
     );
+}
+
+#[test]
+fn simulator_takes_per_vehicle_keys_from_the_deployment() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut d = survey_deployment(11);
+    sign_all(&mut d);
+    // Each vehicle its own key; the stations share the site's.
+    key_file(dir.path(), "site.key", KEY);
+    for (i, v) in d.vehicles.iter_mut().enumerate() {
+        let name = format!("uav{}.key", v.sysid);
+        let hex: String = KEY
+            .chars()
+            .rev()
+            .skip(2)
+            .chain(format!("{i:02x}").chars())
+            .collect();
+        key_file(dir.path(), &name, &hex);
+        v.signing.as_mut().unwrap().key_file = name.into();
+    }
+    let config = dir.path().join("deployment.toml");
+    std::fs::write(&config, toml::to_string(&d).unwrap()).unwrap();
+    let sim_log = dir.path().join("sim.log");
+    let mut sim = simulator_with(
+        11,
+        &["--signing-deployment".as_ref(), config.as_os_str()],
+        &sim_log,
+    );
+    let mut run = Run::start(&d, dir, "perkey");
+    let node = test_node(&run.cfg);
+    let names = ServiceNames::new(&run.prefix).unwrap();
+    let sub = subscriber(
+        &vehicle_state_service(&node, &names).unwrap(),
+        &VEHICLE_STATE_QOS,
+    )
+    .unwrap();
+    let ids: Vec<u8> = d.vehicles.iter().map(|v| v.sysid).collect();
+    let ok = |s: &BTreeMap<u8, Vec<VehicleState>>| {
+        ids.iter().all(|id| {
+            s.get(id)
+                .is_some_and(|v| located(Some(v)) && v.iter().any(|x| x.mission_count > 0))
+        })
+    };
+    let seen = collect(&sub, Duration::from_secs(60), ok);
+    sim.assert_running();
+    let log = run.stop();
+    assert!(
+        ok(&seen),
+        "not every vehicle believed both ways; log:\n{log}"
+    );
+    for id in &ids {
+        assert_eq!(
+            dropped(&log, &format!("vehicle {id}"), "bad_signature"),
+            0,
+            "{log}"
+        );
+    }
 }
 
 #[test]

@@ -110,6 +110,11 @@ struct Args {
     /// With --signing-key: accept MAVLink 1 frames (unsigned by nature).
     #[arg(long, requires = "signing_key")]
     allow_mavlink1: bool,
+    /// MAVLink 2 signing as the deployment FILE configures it: each
+    /// simulated system whose link there has `signing` uses that key, link
+    /// id and `allow_mavlink1` (the others are unsigned); per-vehicle keys.
+    #[arg(long, value_name = "FILE", conflicts_with = "signing_key")]
+    signing_deployment: Option<PathBuf>,
 }
 
 /// One UDP endpoint of a simulated system.
@@ -149,6 +154,33 @@ impl Link {
             tracing::debug!(?peer, "send failed: {e}");
         }
     }
+}
+
+/// The signer of each system, from --signing-key (all alike) or
+/// --signing-deployment (each its link's `signing`); keys read and checked
+/// up front, so a bad one stops the simulator naming it.
+fn signing_of(args: &Args) -> Result<impl Fn(u8) -> Option<LinkSigner>> {
+    use droneport_model::deployment::{Deployment, read_key_file};
+    let mut per_system: Vec<(Option<u8>, [u8; 32], u8, bool)> = Vec::new();
+    if let Some(p) = &args.signing_key {
+        let key = read_key_file(p).with_context(|| format!("--signing-key {}", p.display()))?;
+        per_system.push((None, key, args.signing_link_id, args.allow_mavlink1));
+    }
+    if let Some(p) = &args.signing_deployment {
+        let d =
+            Deployment::load(p).with_context(|| format!("--signing-deployment {}", p.display()))?;
+        for (_, sysid, s) in d.signed_links() {
+            // Deployment::load checked it; read again as the bridge does.
+            let key = read_key_file(&s.key_file_in(p))?;
+            per_system.push((Some(sysid), key, s.link_id, s.allow_mavlink1));
+        }
+    }
+    Ok(move |sysid: u8| {
+        let (_, key, link_id, v1) = per_system
+            .iter()
+            .find(|(id, ..)| id.is_none_or(|id| id == sysid))?;
+        Some(LinkSigner::new(*key, *link_id, *v1, 0))
+    })
 }
 
 fn main() -> Result<()> {
@@ -212,13 +244,7 @@ fn main() -> Result<()> {
         }
     }
 
-    let key = match &args.signing_key {
-        Some(p) => Some(
-            droneport_model::deployment::read_key_file(p)
-                .with_context(|| format!("--signing-key {}", p.display()))?,
-        ),
-        None => None,
-    };
+    let signing = signing_of(&args)?;
     let mut links = Vec::new();
     let port = |base: u16, i: usize| -> Result<u16> {
         let p = base as usize + if base == 0 { 0 } else { i };
@@ -251,7 +277,7 @@ fn main() -> Result<()> {
             node,
             peer: remote,
             seq: 0,
-            signer: key.map(|k| LinkSigner::new(k, args.signing_link_id, args.allow_mavlink1, 0)),
+            signer: signing(ids.0),
             refused: 0,
         });
     }
