@@ -8,6 +8,7 @@
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
+use droneport_mav::signing::LinkSigner;
 use mavlink::dialects::common::MavMessage;
 use simulator::world::{Node, World, WorldConfig};
 use simulator::{Faults, faults, mav, param_flag};
@@ -97,6 +98,23 @@ struct Args {
     /// a simulated vehicle on the pad, so a real one's pack is not changed.
     #[arg(long)]
     stations_only: bool,
+    /// MAVLink 2 signing on every vehicle and station link with the key in
+    /// FILE (64 hex digits, mode 0600: the deployment's `signing.key_file`
+    /// format): frames sent are signed, frames not signed with the key (or
+    /// replayed, or MAVLink 1) are dropped and counted.
+    #[arg(long, value_name = "FILE")]
+    signing_key: Option<PathBuf>,
+    /// Link id in our signatures (with --signing-key).
+    #[arg(long, default_value_t = 0, requires = "signing_key")]
+    signing_link_id: u8,
+    /// With --signing-key: accept MAVLink 1 frames (unsigned by nature).
+    #[arg(long, requires = "signing_key")]
+    allow_mavlink1: bool,
+    /// MAVLink 2 signing as the deployment FILE configures it: each
+    /// simulated system whose link there has `signing` uses that key, link
+    /// id and `allow_mavlink1` (the others are unsigned); per-vehicle keys.
+    #[arg(long, value_name = "FILE", conflicts_with = "signing_key")]
+    signing_deployment: Option<PathBuf>,
 }
 
 /// One UDP endpoint of a simulated system.
@@ -107,6 +125,10 @@ struct Link {
     /// station's only then) the address that spoke last.
     peer: Option<SocketAddr>,
     seq: u8,
+    /// MAVLink 2 signing, with --signing-key.
+    signer: Option<LinkSigner>,
+    /// Frames the signer refused.
+    refused: u64,
 }
 
 impl Link {
@@ -121,10 +143,44 @@ impl Link {
             _ => mav::encode(ids.0, ids.1, self.seq, msg),
         };
         self.seq = self.seq.wrapping_add(1);
+        let bytes = match &self.signer {
+            Some(s) => match s.sign(&bytes) {
+                Some(b) => b,
+                None => return tracing::debug!(?peer, "frame too long to sign: not sent"),
+            },
+            None => bytes,
+        };
         if let Err(e) = self.sock.send_to(&bytes, peer) {
             tracing::debug!(?peer, "send failed: {e}");
         }
     }
+}
+
+/// The signer of each system, from --signing-key (all alike) or
+/// --signing-deployment (each its link's `signing`); keys read and checked
+/// up front, so a bad one stops the simulator naming it.
+fn signing_of(args: &Args) -> Result<impl Fn(u8) -> Option<LinkSigner>> {
+    use droneport_model::deployment::{Deployment, read_key_file};
+    let mut per_system: Vec<(Option<u8>, [u8; 32], u8, bool)> = Vec::new();
+    if let Some(p) = &args.signing_key {
+        let key = read_key_file(p).with_context(|| format!("--signing-key {}", p.display()))?;
+        per_system.push((None, key, args.signing_link_id, args.allow_mavlink1));
+    }
+    if let Some(p) = &args.signing_deployment {
+        let d =
+            Deployment::load(p).with_context(|| format!("--signing-deployment {}", p.display()))?;
+        for (_, sysid, s) in d.signed_links() {
+            // Deployment::load checked it; read again as the bridge does.
+            let key = read_key_file(&s.key_file_in(p))?;
+            per_system.push((Some(sysid), key, s.link_id, s.allow_mavlink1));
+        }
+    }
+    Ok(move |sysid: u8| {
+        let (_, key, link_id, v1) = per_system
+            .iter()
+            .find(|(id, ..)| id.is_none_or(|id| id == sysid))?;
+        Some(LinkSigner::new(*key, *link_id, *v1, 0))
+    })
 }
 
 fn main() -> Result<()> {
@@ -188,6 +244,7 @@ fn main() -> Result<()> {
         }
     }
 
+    let signing = signing_of(&args)?;
     let mut links = Vec::new();
     let port = |base: u16, i: usize| -> Result<u16> {
         let p = base as usize + if base == 0 { 0 } else { i };
@@ -220,6 +277,8 @@ fn main() -> Result<()> {
             node,
             peer: remote,
             seq: 0,
+            signer: signing(ids.0),
+            refused: 0,
         });
     }
     tracing::info!(
@@ -244,8 +303,24 @@ fn main() -> Result<()> {
                 match link.sock.recv_from(&mut buf) {
                     Ok((n, from)) => {
                         busy = true;
+                        let frames = match &link.signer {
+                            Some(s) => {
+                                let (frames, refused) = mav::decode_all_signed(&buf[..n], s);
+                                if !refused.is_empty() {
+                                    if link.refused == 0 {
+                                        tracing::warn!(node = ?link.node, %from, reason = %refused[0], "frame refused by signing (and every later one, counted)");
+                                    }
+                                    link.refused += refused.len() as u64;
+                                }
+                                frames
+                            }
+                            None => mav::decode_all(&buf[..n]),
+                        };
+                        if frames.is_empty() {
+                            continue; // no one to answer
+                        }
                         link.peer = Some(from);
-                        for (hdr, msg) in mav::decode_all(&buf[..n]) {
+                        for (hdr, msg) in frames {
                             let node = link.node;
                             let replies =
                                 world.handle(node, &msg, (hdr.system_id as u8, hdr.component_id));
@@ -291,6 +366,7 @@ fn main() -> Result<()> {
             std::thread::sleep(Duration::from_secs_f64(until_next.clamp(0.0, 0.002)));
         }
     }
-    tracing::info!(sim_s = world.now(), "simulation finished");
+    let refused: u64 = links.iter().map(|l| l.refused).sum();
+    tracing::info!(sim_s = world.now(), refused, "simulation finished");
     Ok(())
 }
