@@ -263,6 +263,14 @@ impl ExecContext<'_> {
         if ex.picked_from == Some((plan.planner_epoch, plan.plan_id)) {
             return;
         }
+        if ex.swap.as_ref().is_some_and(|s| s.is_emergency())
+            && !plan.swaps.iter().any(|s| s.uav == sysid)
+        {
+            // The reserve guard's swap stands until a plan covers the UAV
+            // with one of its own (a plan that left the UAV out, having
+            // none for it, dropped it, and the UAV landed in a field).
+            return;
+        }
         let Some(mission) = v.mission else {
             return; // not downloaded yet: try again on the next pass
         };

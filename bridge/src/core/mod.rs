@@ -336,7 +336,7 @@ impl Bridge {
         // Its own hold is no obstacle; another UAV on or over the pad is,
         // whoever holds it.
         let pad_free = self.holder(station, *pad).is_none_or(|h| h.uav == uav)
-            && reservations::other_occupant(uav, *pad, self.pad_users()).is_none();
+            && reservations::other_occupant(uav, station, *pad, self.pad_users()).is_none();
         let charged = self
             .stations
             .get(&station)

@@ -68,10 +68,18 @@ pub struct PadUser<'a> {
     pub exec: &'a VehicleExec,
 }
 
-/// Whether `v` is physically at the pad `pad_enu`, or about to be without
-/// the bridge's say: on the ground on it, airborne in its air column
-/// ([`PAD_AIRSPACE_M`]), or flying an RTL (or a landing) that ends on it.
-pub fn occupies(v: &PadUser<'_>, pad_enu: [f64; 3]) -> bool {
+/// Height above a pad under which an airborne UAV in its air column is
+/// taking off from or landing on it (m); one higher is passing over on its
+/// mission (a survey lane over a station held the pad, and a UAV with
+/// half its pack left saw no pad free and landed in a field).
+pub const PAD_LOW_M: f64 = 15.0;
+
+/// Whether `v` is physically at station `station`'s pad `pad_enu`, or
+/// about to be without the bridge's say: on the ground on it; in its air
+/// column ([`PAD_AIRSPACE_M`]) low ([`PAD_LOW_M`]), landing, or climbing
+/// out after its swap there (at any height: the next UAV descends through
+/// that column); or flying an RTL that ends on it.
+pub fn occupies(v: &PadUser<'_>, station: u8, pad_enu: [f64; 3]) -> bool {
     let off = |p: [f64; 3]| (p[0] - pad_enu[0]).hypot(p[1] - pad_enu[1]);
     let s = v.state;
     let at = off(s.local_enu_m);
@@ -83,9 +91,17 @@ pub fn occupies(v: &PadUser<'_>, pad_enu: [f64; 3]) -> bool {
     if !flying {
         return false;
     }
-    let rtl_here = AutoMode::from_custom_mode(s.custom_mode) == Some(AutoMode::Rtl)
-        && v.home_enu.is_some_and(|h| off(h) <= PAD_RADIUS_M);
-    at <= PAD_AIRSPACE_M || rtl_here
+    let mode = AutoMode::from_custom_mode(s.custom_mode);
+    if mode == Some(AutoMode::Rtl) && v.home_enu.is_some_and(|h| off(h) <= PAD_RADIUS_M) {
+        return true;
+    }
+    let climbing_out = v
+        .exec
+        .swap
+        .as_ref()
+        .is_some_and(|w| w.order().station == station && w.phase() == SwapPhase::BackToPk);
+    let low = s.local_enu_m[2] - pad_enu[2] <= PAD_LOW_M;
+    at <= PAD_AIRSPACE_M && (low || climbing_out || mode == Some(AutoMode::Land))
 }
 
 /// The holder of station `station`'s pad (`pad_enu` in the deployment's
@@ -116,7 +132,7 @@ pub fn pad_holder<'a>(
             claim = claim.or(Some(holder));
             continue;
         }
-        if parked.is_none() && occupies(&v, pad_enu) {
+        if parked.is_none() && occupies(&v, station, pad_enu) {
             parked = Some(PadHolder {
                 uav: v.state.sysid,
                 swapping: false,
@@ -133,12 +149,13 @@ pub fn pad_holder<'a>(
 /// out of it).
 pub fn other_occupant<'a>(
     uav: u8,
+    station: u8,
     pad_enu: [f64; 3],
     vehicles: impl IntoIterator<Item = PadUser<'a>>,
 ) -> Option<u8> {
     vehicles
         .into_iter()
-        .find(|v| v.state.sysid != uav && occupies(v, pad_enu))
+        .find(|v| v.state.sysid != uav && occupies(v, station, pad_enu))
         .map(|v| v.state.sysid)
 }
 

@@ -409,10 +409,14 @@ fn pad_is_held_by_uavs_over_it_and_by_an_rtl_that_lands_on_it() {
         };
         pad_holder(201, pad_enu, [u]).map(|h| (h.uav, h.parked))
     };
-    s.local_enu_m = [p.x + PAD_AIRSPACE_M - 1.0, p.y, 20.0];
-    assert_eq!(holder(&s, None), Some((1, true)), "in the air column");
-    s.local_enu_m = [p.x + PAD_AIRSPACE_M + 1.0, p.y, 20.0];
+    s.local_enu_m = [p.x + PAD_AIRSPACE_M - 1.0, p.y, p.z + 10.0];
+    assert_eq!(holder(&s, None), Some((1, true)), "low in the air column");
+    s.local_enu_m = [p.x + PAD_AIRSPACE_M + 1.0, p.y, p.z + 10.0];
     assert_eq!(holder(&s, None), None, "beside it");
+    s.local_enu_m = [p.x, p.y, p.z + 50.0];
+    assert_eq!(holder(&s, None), None, "passing over on its mission");
+    s.custom_mode = AutoMode::Land.custom_mode();
+    assert_eq!(holder(&s, None), Some((1, true)), "landing on it");
     s.local_enu_m = [p.x + 300.0, p.y, 50.0];
     s.custom_mode = AutoMode::Rtl.custom_mode();
     assert_eq!(holder(&s, Some(pad_enu)), Some((1, true)), "RTL to the pad");
@@ -422,7 +426,7 @@ fn pad_is_held_by_uavs_over_it_and_by_an_rtl_that_lands_on_it() {
     assert_eq!(holder(&s, Some(pad_enu)), None, "not flying its RTL");
     // Whoever holds the pad, another UAV over it is an obstacle; the UAV
     // itself is not.
-    s.local_enu_m = [p.x, p.y, 30.0];
+    s.local_enu_m = [p.x, p.y, p.z + 5.0];
     let users = || {
         [PadUser {
             state: &s,
@@ -430,8 +434,8 @@ fn pad_is_held_by_uavs_over_it_and_by_an_rtl_that_lands_on_it() {
             exec: &idle,
         }]
     };
-    assert_eq!(other_occupant(2, pad_enu, users()), Some(1));
-    assert_eq!(other_occupant(1, pad_enu, users()), None);
+    assert_eq!(other_occupant(2, 201, pad_enu, users()), Some(1));
+    assert_eq!(other_occupant(1, 201, pad_enu, users()), None);
 }
 
 #[test]
@@ -482,4 +486,37 @@ fn swap_status_is_reported_once_per_change_and_at_the_end() {
         st.reason()
     );
     assert_eq!(t.ex.take_status_change(), None);
+}
+
+/// The reserve guard's swap is kept when a plan with none for the UAV
+/// comes (one that left the UAV out); a plan with a swap of its own for
+/// it takes over.
+#[test]
+fn a_guard_swap_stands_until_a_plan_covers_the_uav() {
+    let mut t = T::new();
+    let s = state(3, 12);
+    let ctx = ExecContext {
+        deployment: &t.d,
+        local: GCS,
+        timeouts: SwapTimeouts::default(),
+        time_scale: 1.0,
+        world: None,
+    };
+    let input = VehicleInput {
+        state: &s,
+        home: Some([49.72, 13.36, 0.0]),
+        mission: Some(&t.m),
+        downloading: false,
+        autopilot: None,
+    };
+    ctx.guard(201, false, 0.25, "test", &input, &mut t.ex);
+    assert_eq!(t.pending(), Some((201, None)), "leaves at once");
+    t.pick(&plan(5, 12, vec![]), &s);
+    assert_eq!(
+        t.pending(),
+        Some((201, None)),
+        "kept: the plan has none for it"
+    );
+    t.pick(&plan(6, 12, vec![swap(202, 5)]), &s);
+    assert_eq!(t.pending(), Some((202, Some(5))), "the plan's own swap");
 }

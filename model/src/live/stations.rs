@@ -260,7 +260,7 @@ impl WorldModel {
             return climb_s(at.z) + out_m / rules.speeds.horizontal_mps;
         }
         let to_pad = match phase {
-            SwapPhase::WaitPk | SwapPhase::ToStation | SwapPhase::Landing => {
+            SwapPhase::WaitPk | SwapPhase::WaitPad | SwapPhase::ToStation | SwapPhase::Landing => {
                 if !valid_position(s.lat_deg, s.lon_deg, s.rel_alt_m) {
                     return f64::INFINITY;
                 }
@@ -272,7 +272,9 @@ impl WorldModel {
             _ => 0.0,
         };
         let swap_left = match phase {
-            SwapPhase::WaitPk | SwapPhase::ToStation | SwapPhase::Landing => st.swap_time_s,
+            SwapPhase::WaitPk | SwapPhase::WaitPad | SwapPhase::ToStation | SwapPhase::Landing => {
+                st.swap_time_s
+            }
             // On the pad with no charged pack at the station: it waits
             // for one to charge, for as long as that takes (the deployment
             // knows no charge rate): the pad is not counted on.

@@ -16,6 +16,7 @@ use shared_types::ipc::{MissionMsg, PlanMsg, PlanSwap, StationState, SwapStatus,
 use super::failsafe::{SeenThresholds, check_failsafe};
 use super::{Deployment, ReplanReason, Snapshot, WorldModel};
 use crate::model::Scenario;
+use crate::search::partial::solve_leaving_out;
 use crate::search::{Limits, Planner, Solution, SolveStats};
 
 /// At most one plan per this interval: a burst of changes (a fleet coming
@@ -381,7 +382,7 @@ impl LivePlanner {
     /// ```
     pub fn poll_plan(&mut self, now: Duration) -> Option<PlanMsg> {
         let job = self.start_solve(now)?;
-        let sol = self.planner.solve(&job.scenario);
+        let sol = solve_leaving_out(&mut self.planner, &job.scenario);
         self.finish_solve(now, job, sol)
     }
 

@@ -88,7 +88,11 @@ impl ThreadedPlanner {
         make_waker: impl FnOnce() -> Box<dyn FnMut()> + Send + 'static,
     ) -> Result<Self, WorkerError> {
         let mut planner = Planner::new(live.limits());
-        Self::spawn(live, move |scn| planner.solve(scn), make_waker)
+        Self::spawn(
+            live,
+            move |scn| crate::search::partial::solve_leaving_out(&mut planner, scn),
+            make_waker,
+        )
     }
 
     /// `live`'s solves by `solve` on a worker thread (tests give a slow or

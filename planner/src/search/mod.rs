@@ -6,6 +6,7 @@ mod clock;
 mod explain;
 pub mod improve;
 pub mod joint;
+pub mod partial;
 pub mod relax;
 
 use std::time::Instant;

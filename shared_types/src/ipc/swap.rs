@@ -83,9 +83,19 @@ impl SwapPhase {
     }
 
     /// [`SwapPhase::holds_pad`] for a swap with or without a Pk: one that
-    /// leaves at once (no Pk) holds its pad from being taken on.
+    /// leaves at once (no Pk: the reserve guard's, near its reserve) holds
+    /// its pad from being taken on, waiting near it included (a planned
+    /// swap reaching its Pk took the pad it was waiting for, and it had to
+    /// land in a field).
+    ///
+    /// ```
+    /// use shared_types::ipc::SwapPhase;
+    /// assert!(SwapPhase::WaitPad.holds_pad_of(false), "the guard's, waiting near the pad");
+    /// assert!(!SwapPhase::WaitPad.holds_pad_of(true), "a planned one waits its turn");
+    /// assert!(SwapPhase::Landing.holds_pad_of(true) && !SwapPhase::Done.holds_pad_of(false));
+    /// ```
     pub fn holds_pad_of(self, has_pk: bool) -> bool {
-        self.holds_pad() || self == SwapPhase::WaitPk && !has_pk
+        self.holds_pad() || !has_pk && matches!(self, SwapPhase::WaitPk | SwapPhase::WaitPad)
     }
 
     /// Whether the vehicle has left its mission for this swap (a new plan
