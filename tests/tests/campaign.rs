@@ -79,13 +79,13 @@ fn seeded_fault_campaign_never_puts_two_uavs_on_one_pad() {
 }
 
 /// The SoC invariant and completion, every seed. Known to fail today: 2 of
-/// 200 seeds end 1 % below min SoC, 11 more leave a mission unfinished
+/// 200 seeds end 1 % below min SoC, 12 more leave a mission unfinished
 /// (mostly fleets whose packs drain 20-28 % faster than configured on one
 /// or two stations: with the live reserve no plan is left and the reserve
 /// guard's choices by then are held pads). Issue 9 stays open for it; run
 /// it with `--ignored`.
 #[test]
-#[ignore = "known failure, issue 9: 2 of 200 seeds end 1 % below min SoC, 11 leave a mission unfinished"]
+#[ignore = "known failure, issue 9: 2 of 200 seeds end 1 % below min SoC, 12 leave a mission unfinished"]
 fn campaign_keeps_every_uav_above_min_soc() {
     let failures: Vec<String> = campaign_runs()
         .iter()

@@ -39,7 +39,6 @@ fn uav_entering(rig: &Rig, phase: SwapPhase) -> Option<u8> {
 /// 1. No fault, two runs: every mission completes (with the swaps the
 ///    plans give), no pad shared, ever.
 #[test]
-#[ignore = "known failure (issue 9): pads never shared and SoC held (0.20-0.23), but in run 2 one UAV finds no free pad in reach and lands where it is, mission unfinished"]
 fn no_fault_repeated_runs_share_no_pad() {
     for run in 1..=2 {
         let mut rig = Rig::start(Setup::survey(&format!("no fault, run {run}")));
@@ -104,7 +103,7 @@ fn planner_killed_and_restarted() {
 /// 3. No planner at all: the bridge's guard alone sends each UAV to a
 ///    station before its reserve.
 #[test]
-#[ignore = "known failure (issue 9): SoC holds (0.21) but with pads contended the guard sends UAVs home or down with their missions unfinished"]
+#[ignore = "known failure (issue 9): SoC holds (0.21); with pads contended a guard wait for a held pad takes longer than counted and a UAV lands where it is"]
 fn planner_absent_guard_alone() {
     let mut setup = Setup::survey("planner absent");
     setup.planner = false;
@@ -160,13 +159,11 @@ fn bridge_killed_in(phase: SwapPhase) {
 }
 
 #[test]
-#[ignore = "flaky (issue 9): passed in the last run (SoC held), earlier a resumed UAV found no free pad in reach and went home, mission unfinished"]
 fn bridge_killed_to_station() {
     bridge_killed_in(SwapPhase::ToStation);
 }
 
 #[test]
-#[ignore = "flaky (issue 9): SoC holds (0.21) in the last runs, but 1 run in 2 a UAV finds no free pad in reach later and goes home or lands, mission unfinished"]
 fn bridge_killed_landing() {
     bridge_killed_in(SwapPhase::Landing);
 }
@@ -177,7 +174,6 @@ fn bridge_killed_swapping() {
 }
 
 #[test]
-#[ignore = "flaky (issue 9): passed in the last run; earlier 1 run of 3 ended below min in the late contended-pad end-game"]
 fn bridge_killed_taking_off() {
     bridge_killed_in(SwapPhase::Starting);
 }
@@ -186,7 +182,7 @@ fn bridge_killed_taking_off() {
 ///     swaps needed): the UAVs swap what there is and then wait on a pad
 ///     each, with the reason reported, none below min SoC.
 #[test]
-#[ignore = "known failure (issue 9): SoC holds (0.21); a UAV whose wait for a held pad took too long lands where it is, mission unfinished"]
+#[ignore = "known failure (issue 9): SoC holds (0.21-0.25); a UAV with no free pad in reach lands where it is, mission unfinished"]
 fn stations_with_too_few_batteries() {
     let mut setup = Setup::survey("too few batteries");
     setup.fleet = survey_params(|p| p.uavs = 3);
@@ -233,7 +229,7 @@ fn stations_with_too_few_batteries() {
 /// 5b. One station with no battery at all: it is still published (0
 ///     charged), and no UAV is sent there for a swap it cannot make.
 #[test]
-#[ignore = "known failure (issue 9): SoC holds (0.21); a UAV whose wait for a held pad took too long lands where it is, mission unfinished"]
+#[ignore = "known failure (issue 9): SoC holds (0.20-0.21); a guard wait for a held pad takes longer than counted and a UAV lands where it is"]
 fn station_with_no_battery() {
     let mut setup = Setup::survey("station with no battery");
     if sim_has("--batteries") {
@@ -260,7 +256,7 @@ fn station_with_no_battery() {
 /// 6. UAV 1 drains 30 % faster than its deployment says: the live planner
 ///    learns it from the SoC history and plans its swaps earlier.
 #[test]
-#[ignore = "known failure (issue 9): SoC holds (0.20) but a UAV with no free pad in reach lands where it is, mission unfinished"]
+#[ignore = "flaky (issue 9): SoC holds (0.20-0.22); passed in 1 of the last 2 runs, in the other a UAV found no free pad in reach and landed where it was"]
 fn one_uav_draining_faster() {
     let mut setup = Setup::survey("UAV 1 drains 1.3x");
     if sim_has("--drain-factor") {
@@ -314,7 +310,6 @@ fn field(line: &str, key: &str) -> Option<u64> {
 /// 7. UAV 4 joins 300 s into the run (its telemetry appears then): the
 ///    planner plans it in, and it never shares a pad with the others.
 #[test]
-#[ignore = "flaky (issue 9): passed in the last run; earlier the joining UAV found no free pad in reach, mission unfinished"]
 fn uav_joining_mid_flight() {
     if !sim_has("--join-at") {
         eprintln!(
@@ -352,7 +347,7 @@ fn uav_joining_mid_flight() {
 ///    bridge waits (within its swap time limit) and the planner replans
 ///    with the pads held longer.
 #[test]
-#[ignore = "known failure (issue 9): SoC holds (0.20); pads held 3x longer, a UAV with no free pad in reach lands where it is, mission unfinished"]
+#[ignore = "flaky (issue 9): SoC holds (0.20-0.21); passed in 1 of the last 2 runs, in the other a UAV found no free pad in reach and landed where it was"]
 fn swap_taking_three_times_as_long() {
     let mut setup = Setup::survey("swaps take 3x");
     if sim_has("--swap-time-factor") {
