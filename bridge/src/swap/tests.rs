@@ -162,6 +162,14 @@ impl Harness {
         self.pump();
     }
 
+    /// MISSION_STARTs sent so far.
+    fn starts(&self) -> usize {
+        self.commands()
+            .iter()
+            .filter(|c| **c == M::MAV_CMD_MISSION_START)
+            .count()
+    }
+
     fn commands(&self) -> Vec<M> {
         self.sent
             .iter()
@@ -438,17 +446,11 @@ fn refused_mission_start_is_retried() {
     h.feed(current(0, 6, 0x77));
     assert_eq!(h.ex.phase(), SwapPhase::Starting, "retried");
     h.tick(START_RETRY_MS);
-    let starts = |h: &Harness| {
-        h.commands()
-            .iter()
-            .filter(|c| **c == M::MAV_CMD_MISSION_START)
-            .count()
-    };
-    assert_eq!(starts(&h), 2);
+    assert_eq!(h.starts(), 2);
     // Accepted on a later try.
     h.fake.command_result = Some(mavlink::dialects::common::MavResult::MAV_RESULT_ACCEPTED);
     h.tick(START_RETRY_MS);
-    assert_eq!(starts(&h), 3);
+    assert_eq!(h.starts(), 3);
     h.resume();
 }
 
@@ -461,12 +463,6 @@ fn mission_start_refused_past_the_limit_is_retried_on_the_pad() {
     h.fly_to_pad_and_swap();
     h.fake.command_result = Some(mavlink::dialects::common::MavResult::MAV_RESULT_DENIED);
     h.feed(current(0, 6, 0x77));
-    let starts = |h: &Harness| {
-        h.commands()
-            .iter()
-            .filter(|c| **c == M::MAV_CMD_MISSION_START)
-            .count()
-    };
     let mut retried = false;
     for _ in 0..40 {
         h.tick(START_RETRY_MS);
@@ -483,14 +479,14 @@ fn mission_start_refused_past_the_limit_is_retried_on_the_pad() {
     assert!(retried, "never went back to the mission check");
     assert_eq!(h.outcome, None, "no failure on the pad");
     assert!(!h.commands().contains(&M::MAV_CMD_NAV_RETURN_TO_LAUNCH));
-    let before = starts(&h);
+    let before = h.starts();
     // Accepted at last: resumed from the pad.
     h.fake.command_result = Some(mavlink::dialects::common::MavResult::MAV_RESULT_ACCEPTED);
     h.tick(START_RETRY_MS);
     if h.ex.phase() == SwapPhase::CheckMission {
         h.feed(current(0, 6, 0x77));
     }
-    assert!(starts(&h) > before);
+    assert!(h.starts() > before);
     h.resume();
 }
 
