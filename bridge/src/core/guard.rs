@@ -126,20 +126,23 @@ pub fn safe_choice(
             // the worse of learned and configured drain; only the live
             // reserve's allowance is missing) and a fresh pack would not
             // end the mission better: a swap there only repeats itself
-            // (after it the rest is as short of the reserve as before).
+            // (after it the rest is as short of the reserve as before),
+            // or it is back from a swap with no waypoint flown since.
             SafeChoice::Swap { station, .. } | SafeChoice::WaitForPack { station, .. } => {
                 mission_end >= policy.min_soc
-                    && scn
-                        .stations
-                        .iter()
-                        .find(|st| st.id == *station)
-                        .is_some_and(|st| after_swap_end(u, st) < mission_end + SWAP_NO_BETTER)
+                    && (policy.just_swapped
+                        || scn
+                            .stations
+                            .iter()
+                            .find(|st| st.id == *station)
+                            .is_some_and(|st| after_swap_end(u, st) < mission_end + SWAP_NO_BETTER))
             }
         };
     (!no_better).then_some(choice)
 }
 
-/// What the deployment asks of the guard.
+/// What the guard goes by besides the live scenario: the deployment's
+/// rules and what the bridge knows of the UAV's last swap.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GuardPolicy {
     /// Home or down when no pad is left ([`SafeChoice::Abort`]).
@@ -147,6 +150,9 @@ pub struct GuardPolicy {
     /// The deployment's min SoC (the live scenario's reserve is higher by
     /// the approach allowance).
     pub min_soc: f64,
+    /// Back from a swap with no waypoint flown since: another pack now
+    /// would leave the mission just as short (a swap after every swap).
+    pub just_swapped: bool,
 }
 
 /// How much more charge an abort must leave than finishing the mission to
@@ -282,10 +288,12 @@ mod tests {
     const RTL: GuardPolicy = GuardPolicy {
         on_failure: OnFailure::Rtl,
         min_soc: 0.2,
+        just_swapped: false,
     };
     const LAND: GuardPolicy = GuardPolicy {
         on_failure: OnFailure::Land,
         min_soc: 0.2,
+        ..RTL
     };
 
     /// 5 m/s, 600 s a pack: 0.1 SoC per 300 m. A 1500 m mission left
@@ -503,6 +511,12 @@ mod tests {
             station(safe_choice(&near, 1, true, |_| ALL, RTL)),
             Some(201)
         );
+        // Unless it is back from a swap with no waypoint flown since.
+        let back = GuardPolicy {
+            just_swapped: true,
+            ..RTL
+        };
+        assert_eq!(safe_choice(&near, 1, true, |_| ALL, back), None);
     }
 
     #[test]

@@ -734,7 +734,6 @@ impl Bridge {
         self.latest_plan = Some(plan);
     }
 
-    /// The safe action for every airborne UAV no swap covers.
     /// Whether UAV `id` resumed from a swap and has flown no waypoint
     /// beyond its resume item since (on the same mission).
     fn no_waypoint_since_swap(&self, id: u8) -> bool {
@@ -754,6 +753,7 @@ impl Bridge {
             })
     }
 
+    /// The safe action for every airborne UAV no swap covers.
     fn guard_pass(&mut self, now: Millis) {
         let candidates: Vec<(u8, bool)> = self
             .vehicles
@@ -796,6 +796,7 @@ impl Bridge {
                 guard::GuardPolicy {
                     on_failure: self.deployment.bridge.on_failure,
                     min_soc: self.deployment.planner.min_soc,
+                    just_swapped: self.no_waypoint_since_swap(id),
                 },
             ) else {
                 if let Some(u) = scn.uav_index(id).map(|i| &scn.uavs[i]) {
@@ -831,24 +832,6 @@ impl Bridge {
                 }
                 continue;
             };
-            if in_mission
-                && !matches!(choice, guard::SafeChoice::Abort { .. })
-                && self.no_waypoint_since_swap(id)
-                && scn.uav_index(id).map(|i| &scn.uavs[i]).is_some_and(|u| {
-                    u.soc - u.soc_use(u.original_time()) >= self.deployment.planner.min_soc
-                })
-            {
-                // Back from a swap with no waypoint flown since, and the
-                // rest still ends above min SoC: another pack here would
-                // leave it just as short of the live reserve (a swap
-                // after every swap, the mission never ending).
-                tracing::debug!(
-                    uav = id,
-                    "reserve guard: a swap again before any new waypoint gains nothing: \
-                     the mission is finished on this pack"
-                );
-                continue;
-            }
             self.execs.get_mut(&id).expect("configured").bridge_hold = false;
             let soc = f64::from(self.vehicles[&id].current().soc);
             let reason = choice.reason(soc, self.deployment.planner.min_soc);
