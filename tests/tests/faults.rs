@@ -174,6 +174,7 @@ fn bridge_killed_swapping() {
 }
 
 #[test]
+#[ignore = "flaky (issue 9): passed 4 runs in a row, then failed in a clean-clone CI run of 19:44 (see BENCHMARKS)"]
 fn bridge_killed_taking_off() {
     bridge_killed_in(SwapPhase::Starting);
 }
