@@ -325,12 +325,55 @@ pub fn predict_soc(
     Ok(uav.soc - uav.soc_use(flight))
 }
 
+/// The SoC at the mission's end when the UAV, standing on the pad with
+/// its SoC of `view`, resumes at `resume_seq` and flies the rest (the
+/// take-off first, then the route and its RTL to `home`, the mission's
+/// home `[lat, lon, alt AMSL]`): the planning model's rules, as
+/// [`predict_soc`]. `None` without a home.
+pub fn predict_end_from_pad(
+    view: &VehicleView,
+    mission: &[MissionItem],
+    resume_seq: u16,
+    home: Option<[f64; 3]>,
+    model: FlightModel,
+) -> Option<f64> {
+    use droneport_model::route::{RTL_RETURN_ALT_M, RouteRules, item_position, mission_route};
+    use droneport_model::{Speeds, Uav};
+    let home = home.or(view.home)?;
+    let frame = EnuFrame::new([view.lat_deg, view.lon_deg, home[2]]);
+    let p0 = frame.to_local(view.lat_deg, view.lon_deg, view.alt_amsl_m - home[2]);
+    let own = Speeds {
+        horizontal_mps: model.speed_mps,
+        vertical: model.vertical,
+    };
+    let rules = RouteRules {
+        own,
+        home: frame.to_local(home[0], home[1], 0.0),
+        rtl_return_alt_m: RTL_RETURN_ALT_M,
+    };
+    let mut uav = Uav::on_points(
+        1,
+        model.speed_mps,
+        model.max_flight_time_s,
+        f64::from(view.soc),
+        vec![p0],
+    );
+    uav.vertical = model.vertical;
+    uav.grounded = true;
+    uav.route = mission_route(mission, resume_seq, p0, &rules, |it| {
+        let [lat, lon, alt] = item_position(it, home[2]);
+        frame.to_local(lat, lon, alt)
+    });
+    Some(uav.soc - uav.soc_use(uav.original_time()))
+}
+
 /// Where a swap that leaves from wherever the UAV is (no Pk) resumes: at
 /// its current item, unless no waypoint is left before the mission's own
 /// RTL or landing: then at the last waypoint before it. PX4 started on the
 /// ground at an RTL (or at DO_* items before one) flies nothing: the UAV
 /// would stay on the pad, holding it for good; re-flying one waypoint
-/// takes it home.
+/// takes it home (when that ends above min SoC; else it parks there,
+/// [`SwapExecutor::parks`]).
 ///
 /// ```
 /// use bridge::swap::resume_point;
@@ -344,12 +387,7 @@ pub fn predict_soc(
 /// ```
 pub fn resume_point(mission: &[MissionItem], current: u16) -> u16 {
     use droneport_model::route::{ends_mission as ends, is_route_point};
-    let ahead = mission
-        .iter()
-        .filter(|it| it.seq >= current)
-        .take_while(|it| !ends(it))
-        .any(is_route_point);
-    if ahead {
+    if route_point_ahead(mission, current) {
         return current;
     }
     mission
@@ -358,6 +396,29 @@ pub fn resume_point(mission: &[MissionItem], current: u16) -> u16 {
         .map(|it| it.seq)
         .next_back()
         .unwrap_or(current)
+}
+
+/// Whether a waypoint is left to fly from `current` on, before the
+/// mission's end (its RTL or landing): with none, the survey is flown and
+/// a swap from here has nothing to resume (it parks on the pad instead,
+/// [`SwapExecutor::parks`]).
+///
+/// ```
+/// use bridge::swap::route_point_ahead;
+/// use shared_types::MissionItem;
+/// let it = |seq, command, lat: f64| MissionItem { seq, current: false, frame: 3, command,
+///     params: [0.0, 0.0, 0.0, 0.0, lat, 13.36, 30.0], autocontinue: true };
+/// let m = vec![it(0, 22, 49.72), it(1, 16, 49.72), it(2, 206, f64::NAN), it(3, 20, f64::NAN)];
+/// assert!(route_point_ahead(&m, 1));
+/// assert!(!route_point_ahead(&m, 2), "only a DO_* item and the RTL left");
+/// ```
+pub fn route_point_ahead(mission: &[MissionItem], current: u16) -> bool {
+    use droneport_model::route::{ends_mission as ends, is_route_point};
+    mission
+        .iter()
+        .filter(|it| it.seq >= current)
+        .take_while(|it| !ends(it))
+        .any(is_route_point)
 }
 
 /// Kinds of DO_* state a mission sets for the legs after it, as groups of
@@ -460,6 +521,11 @@ pub struct SwapExecutor {
     /// Made by [`Self::resume`]: the phase's first action is still to be
     /// taken, on the first [`Self::on_tick`].
     resume_entry: bool,
+    /// Left with no waypoint ahead (only its RTL or landing was left): a
+    /// fresh pack that does not take it home above min SoC parks it on
+    /// the pad ([`Self::parks`]) instead of re-flying the last waypoint
+    /// (a swap after every swap, forever).
+    survey_flown: bool,
 }
 
 /// While holding for a busy pad: give up once the SoC predicted at the
@@ -560,6 +626,8 @@ impl SwapExecutor {
             );
         }
         let replay = replay_items(&mission, resume_seq);
+        let survey_flown =
+            order.mission_seq.is_none() && !route_point_ahead(&mission, view.mission_seq);
         Ok(SwapExecutor {
             vehicle: Peer::autopilot(order.uav),
             order,
@@ -596,6 +664,7 @@ impl SwapExecutor {
             planner_epoch: 0,
             soc_left: f32::NAN,
             resume_entry: false,
+            survey_flown,
         })
     }
 
@@ -615,6 +684,55 @@ impl SwapExecutor {
     /// Whether the swap waits on the pad for a pack to charge.
     pub fn waits_for_pack(&self) -> bool {
         self.wait_for_pack
+    }
+
+    /// Why this UAV, on the pad with its fresh pack, stays there: its
+    /// survey was flown when it left (only the return was left) and the
+    /// return from here ends below min SoC. `None`: it resumes.
+    pub fn parks(&self, view: &VehicleView) -> Option<String> {
+        if !self.survey_flown {
+            return None;
+        }
+        let end = predict_end_from_pad(view, &self.mission, self.resume_seq, self.home, self.model);
+        info!(
+            uav = self.order.uav,
+            resume_seq = self.resume_seq,
+            ?end,
+            max_flight_time_s = self.model.max_flight_time_s,
+            "survey flown when it left: the return from the pad as predicted"
+        );
+        // Judged as the reserve guard judges it in the air: one report step
+        // low, against the live reserve (a return that only just makes min
+        // SoC on paper is diverted again on the way, a swap after a swap).
+        let step = droneport_model::live::SOC_REPORT_STEP;
+        match end {
+            Some(end) if end - step >= self.model.reserve.max(self.model.min_soc) => None,
+            Some(end) => Some(format!(
+                "survey flown, and its return from this pad on the fresh pack would end at \
+                 {end:.2} SoC (min {:.2}, reserve {:.2}): parked on the pad for the operator",
+                self.model.min_soc, self.model.reserve
+            )),
+            None => Some(
+                "survey flown and its home is unknown: parked on the pad for the operator".into(),
+            ),
+        }
+    }
+
+    /// Ends the swap on the pad, disarmed: nothing is commanded; the pad
+    /// stays held (a UAV on a pad with no swap is held there for good).
+    fn park(&mut self, reason: String) {
+        warn!(
+            uav = self.order.uav,
+            station = self.order.station,
+            "{reason}"
+        );
+        self.outcome = Some(SwapOutcome::Failed {
+            phase: SwapPhase::Swapping,
+            reason,
+            action: SafeAction::HoldOnGround,
+        });
+        self.set_phase(SwapPhase::Failed);
+        self.deadline = None;
     }
 
     /// Whether this is the reserve guard's swap.
@@ -1110,6 +1228,10 @@ impl SwapExecutor {
                     was = self.soc_landed,
                     "battery swapped"
                 );
+                if let Some(reason) = self.parks(view) {
+                    self.park(reason);
+                    return;
+                }
                 self.enter(SwapPhase::CheckMission, now, Some(self.timeouts.resume_ms));
             }
             // Disarmed on the pad before MISSION_START, armed in AUTO.MISSION

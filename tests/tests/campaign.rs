@@ -78,14 +78,13 @@ fn seeded_fault_campaign_never_puts_two_uavs_on_one_pad() {
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 
-/// The SoC invariant and completion, every seed. Known to fail today: 2 of
-/// 200 seeds end 1 % below min SoC, 12 more leave a mission unfinished
-/// (mostly fleets whose packs drain 20-28 % faster than configured on one
-/// or two stations: with the live reserve no plan is left and the reserve
-/// guard's choices by then are held pads). Issue 9 stays open for it; run
-/// it with `--ignored`.
+/// The SoC invariant and completion, every seed. Known to fail today: 6
+/// of 200 seeds leave a mission unfinished (every seed keeps min SoC):
+/// fleets of three on one or two stations whose last UAV finds the pads
+/// held when it must leave, and one UAV landing where it is. Issue 9 stays
+/// open for it; run it with `--ignored`.
 #[test]
-#[ignore = "known failure, issue 9: 2 of 200 seeds end 1 % below min SoC, 12 leave a mission unfinished"]
+#[ignore = "known failure, issue 9: 6 of 200 seeds leave a mission unfinished (none below min SoC)"]
 fn campaign_keeps_every_uav_above_min_soc() {
     let failures: Vec<String> = campaign_runs()
         .iter()

@@ -112,7 +112,7 @@ pub fn safe_choice(
     if in_mission && mission_end >= scn.min_soc {
         return None; // it finishes its mission without a swap
     }
-    let choice = choose(scn, u, in_mission, avail, policy.on_failure)?;
+    let choice = choose(scn, u, in_mission, avail, policy)?;
     let no_better = in_mission
         && match &choice {
             // Going home or down leaves no more charge than the rest of
@@ -174,14 +174,32 @@ fn choose(
     u: &Uav,
     in_mission: bool,
     avail: impl Fn(u8) -> PadAvailability,
-    on_failure: OnFailure,
+    policy: GuardPolicy,
 ) -> Option<SafeChoice> {
+    let on_failure = policy.on_failure;
     let near = |left: f64| left <= scn.min_soc + RESERVE_MARGIN;
     let now = options(scn, u, 0, 0.0, &avail, on_failure);
+    tracing::debug!(uav = u.id, reserve = scn.min_soc, options = ?now, "reserve guard: options now");
     // The first of these the UAV reaches above min SoC, once it is near;
     // none: the least bad at once, landing where it is among them (RTL
     // that cannot make it home drains the pack in the air).
     let Some(first) = now.iter().find(|c| c.predicted_soc() >= scn.min_soc) else {
+        // The live reserve (min SoC and the approach allowance) is out of
+        // reach, the deployment's min SoC is not: a pad free now, reached
+        // with less allowance, beats landing in a field with more charge
+        // (a held pad's wait is a guess: not on less than the reserve).
+        let free_now = |c: &SafeChoice| match c {
+            SafeChoice::Swap { station, .. } | SafeChoice::WaitForPack { station, .. } => {
+                avail(*station).pad_free
+            }
+            SafeChoice::Abort { .. } => false,
+        };
+        if let Some(pad) = now
+            .iter()
+            .find(|c| free_now(c) && c.predicted_soc() >= policy.min_soc)
+        {
+            return Some(pad.clone());
+        }
         let p0 = u.route.points[0];
         let below = Station::free(0, Point::new(p0.x, p0.y, u.home.z), 0, 0.0);
         let land = SafeChoice::Abort {
@@ -397,6 +415,41 @@ mod tests {
             Some(202)
         );
         assert_eq!(safe_choice(&scn(0.27), 9, true, |_| ALL, RTL), None);
+    }
+
+    #[test]
+    fn a_free_pad_above_min_soc_beats_landing_in_a_field_when_the_reserve_is_out_of_reach() {
+        // The live reserve (0.25) is above the deployment's min (0.2): 201
+        // is reached at 0.22, under the reserve but above min; landing
+        // where it is keeps more (0.26) but ends the mission in a field.
+        let mut s = scn(0.27);
+        s.min_soc = 0.25;
+        let c = safe_choice(&s, 1, true, |_| ALL, RTL);
+        assert!(
+            matches!(c, Some(SafeChoice::Swap { station: 201, predicted_soc }) if (0.2..0.25).contains(&predicted_soc)),
+            "{c:?}"
+        );
+        // The same pad held for 10 s more: a wait is a guess, not taken on
+        // less than the reserve; the least bad stands (down where it is).
+        s.stations[0].free_at_s = 10.0;
+        s.stations[0].held_by = Some(2);
+        let busy_201 = |id| if id == 201 { BUSY } else { ALL };
+        let c = safe_choice(&s, 1, true, busy_201, RTL);
+        assert!(
+            matches!(
+                c,
+                Some(SafeChoice::Abort {
+                    action: SafeAction::LandInPlace,
+                    ..
+                })
+            ),
+            "{c:?}"
+        );
+        // Below the deployment's min too: the least bad, as before.
+        let mut s = scn(0.24);
+        s.min_soc = 0.25;
+        let c = safe_choice(&s, 1, true, |_| ALL, RTL);
+        assert!(matches!(c, Some(SafeChoice::Abort { .. })), "{c:?}");
     }
 
     #[test]

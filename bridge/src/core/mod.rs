@@ -130,8 +130,13 @@ pub struct Bridge {
 }
 
 /// What a save is keyed on per UAV: (sysid, (phase, station, plan id) of
-/// its swap, mission started).
-type SavedKey = (u8, Option<(SwapPhase, u8, u64)>, bool);
+/// its swap, mission started, measured drain in steps of
+/// [`DRAIN_SAVE_STEP`] of the configured).
+type SavedKey = (u8, Option<(SwapPhase, u8, u64)>, bool, Option<i64>);
+
+/// A change of the measured drain (over the configured) that is saved:
+/// coarse, so that the state file is not rewritten at every SoC step.
+const DRAIN_SAVE_STEP: f64 = 0.02;
 
 impl Bridge {
     /// A bridge for `deployment`'s vehicles and stations.
@@ -232,8 +237,49 @@ impl Bridge {
     ) -> Self {
         let mut p = restart::Persistence::new(file, record);
         p.keep_only(|id| self.vehicles.contains_key(&id));
+        for (id, rate) in p.drain_rates() {
+            tracing::info!(
+                uav = id,
+                rate_per_s = rate,
+                "restart: drain measured before kept"
+            );
+            self.world.restore_drain_rate(id, rate);
+        }
         self.persist = Some(p);
         self
+    }
+
+    /// What the bridge measured of `sysid`'s drain (SoC per simulated
+    /// second): its packs' or, after a restart, the state file's, until a
+    /// new pack has evidence of its own.
+    ///
+    /// ```
+    /// use bridge::core::{Bridge, BridgeOptions};
+    /// use bridge::persist::{BridgeRecord, StateFile, UavRecord};
+    /// use bridge::protocol::Peer;
+    /// use droneport_model::deployment::Deployment;
+    /// let scn = droneport_model::survey::builtin_survey().unwrap();
+    /// let d = Deployment::for_scenario(&scn, 14540, 14600).unwrap();
+    /// let opts = BridgeOptions {
+    ///     local: Peer { system_id: 190, component_id: 191 },
+    ///     charged_pct: 95,
+    ///     start_missions: false,
+    ///     time_scale: 1.0,
+    ///     execute: true,
+    /// };
+    /// let dir = tempfile::tempdir().unwrap();
+    /// let (file, _) = StateFile::open(dir.path()).unwrap();
+    /// // The bridge before the restart had measured UAV 1 at 1.3x.
+    /// let mut uav1 = UavRecord::idle(1);
+    /// uav1.drain_rate_per_s = Some(1.3 / 600.0);
+    /// let b = Bridge::new(d, opts)
+    ///     .unwrap()
+    ///     .with_state_file(file, Some(BridgeRecord::new(vec![uav1])));
+    /// assert_eq!(b.drain_rate(1), Some(1.3 / 600.0));
+    /// assert_eq!(b.drain_rate(2), None);
+    /// ```
+    pub fn drain_rate(&self, sysid: u8) -> Option<f64> {
+        self.world.drain_rate(sysid)
     }
 
     /// Whether `sysid` still waits for its reconciliation after a restart
@@ -264,6 +310,13 @@ impl Bridge {
         let Some(p) = self.persist.as_mut() else {
             return;
         };
+        let world = &self.world;
+        let deployment = &self.deployment;
+        let drain_step = |id: u8| {
+            let v = deployment.vehicles.iter().find(|v| v.sysid == id)?;
+            let r = world.drain_rate(id)?;
+            Some((r * v.max_flight_time_s / DRAIN_SAVE_STEP).round() as i64)
+        };
         let now: Vec<_> = self
             .execs
             .iter()
@@ -272,13 +325,13 @@ impl Bridge {
                     .swap
                     .as_ref()
                     .map(|s| (s.phase(), s.order().station, s.order().plan_id));
-                (*id, swap, ex.started)
+                (*id, swap, ex.started, drain_step(*id))
             })
             .collect();
         if now != self.saved {
             p.dirty = true;
         }
-        p.save_if_dirty(&self.execs);
+        p.save_if_dirty(&self.execs, |id| world.drain_rate(id));
         if !p.dirty {
             self.saved = now;
         }

@@ -46,6 +46,13 @@ impl Persistence {
         self.pending.contains_key(&sysid)
     }
 
+    /// The drain rates of the start-up record, per UAV.
+    pub fn drain_rates(&self) -> impl Iterator<Item = (u8, f64)> + '_ {
+        self.pending
+            .values()
+            .filter_map(|u| Some((u.sysid, u.drain_rate_per_s?)))
+    }
+
     /// Drops UAVs of the record that the deployment does not have.
     pub fn keep_only(&mut self, configured: impl Fn(u8) -> bool) {
         self.pending.retain(|id, _| {
@@ -61,7 +68,12 @@ impl Persistence {
     }
 
     /// Writes the record of `execs` if anything changed.
-    pub fn save_if_dirty(&mut self, execs: &BTreeMap<u8, VehicleExec>) {
+    /// `drain_rate`: what the bridge measured of each UAV's drain.
+    pub fn save_if_dirty(
+        &mut self,
+        execs: &BTreeMap<u8, VehicleExec>,
+        drain_rate: impl Fn(u8) -> Option<f64>,
+    ) {
         if !self.dirty {
             return;
         }
@@ -70,7 +82,10 @@ impl Persistence {
             .map(|(id, ex)| match self.pending.get(id) {
                 // Not reconciled yet: what the file said stays.
                 Some(r) => r.clone(),
-                None => record_of(*id, ex),
+                None => UavRecord {
+                    drain_rate_per_s: drain_rate(*id),
+                    ..record_of(*id, ex)
+                },
             })
             .collect();
         match self.file.save(&BridgeRecord::new(uavs)) {
@@ -181,5 +196,6 @@ pub fn record_of(sysid: u8, ex: &VehicleExec) -> UavRecord {
         reserved_pad: at(holds_pad),
         reserved_battery: at(books_pack),
         mission_started: ex.started,
+        drain_rate_per_s: None,
     }
 }

@@ -63,6 +63,11 @@ pub struct UavRecord {
     /// `--start-missions` already started this UAV's mission: it is never
     /// started again from seq 0 after a restart.
     pub mission_started: bool,
+    /// SoC use per (simulated) second measured of this UAV's packs: a
+    /// restarted bridge judges a fast-draining UAV by it, not by the
+    /// configured flight time, until a new pack has evidence of its own.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub drain_rate_per_s: Option<f64>,
 }
 
 impl UavRecord {
@@ -74,6 +79,7 @@ impl UavRecord {
             reserved_pad: None,
             reserved_battery: None,
             mission_started: false,
+            drain_rate_per_s: None,
         }
     }
 }
@@ -119,6 +125,10 @@ pub struct UavSwapRecord {
     /// Lands and waits on the pad for a pack to charge.
     #[serde(default)]
     pub wait_for_pack: bool,
+    /// Left with no waypoint ahead: parks on the pad when the return from
+    /// it ends below min SoC.
+    #[serde(default)]
+    pub survey_flown: bool,
 }
 
 /// The bridge's copy of a vehicle's mission.

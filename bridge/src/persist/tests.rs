@@ -40,12 +40,14 @@ fn sample() -> BridgeRecord {
         },
         emergency: true,
         wait_for_pack: false,
+        survey_flown: false,
     };
     let mut uav1 = UavRecord::idle(1);
     uav1.swap = Some(swap);
     uav1.reserved_pad = Some(201);
     uav1.reserved_battery = Some(201);
     uav1.mission_started = true;
+    uav1.drain_rate_per_s = Some(1.25 / 600.0);
     BridgeRecord {
         format_version: FORMAT_VERSION,
         saved_at_unix_ms: 1_700_000_000_000,

@@ -144,6 +144,7 @@ impl SwapExecutor {
             emergency_counted: f64::INFINITY,
             note: None,
             wait_for_pack: rec.wait_for_pack,
+            survey_flown: rec.survey_flown,
         };
         ex.entered.push(phase);
         Ok(ex)
@@ -171,6 +172,7 @@ impl SwapExecutor {
             },
             emergency: self.emergency,
             wait_for_pack: self.wait_for_pack,
+            survey_flown: self.survey_flown,
         }
     }
 

@@ -953,3 +953,71 @@ fn a_swap_leaves_before_pk_once_pk_no_longer_keeps_the_reserve() {
     h.tick(100);
     assert_eq!(h.ex.phase(), SwapPhase::ToStation);
 }
+
+/// The reserve guard's swap of a UAV flying its RTL (seq 5: no waypoint
+/// left), with packs of `max_flight_time_s`, flown until the fresh pack is
+/// in: what it does next.
+fn guard_swap_on_the_rtl(max_flight_time_s: f64) -> Harness {
+    let view = flying(5, 0.3);
+    let model = FlightModel {
+        max_flight_time_s,
+        ..model()
+    };
+    let ex = SwapExecutor::new_emergency(
+        order(None),
+        GCS,
+        &view,
+        mission(),
+        0x77,
+        model,
+        SwapTimeouts::default(),
+    )
+    .expect("the guard's swap is taken on");
+    assert_eq!(
+        ex.resume_seq(),
+        4,
+        "re-flies the last waypoint, if anything"
+    );
+    let mut h = Harness::with(view, ex, 4);
+    h.tick(100);
+    assert_eq!(h.ex.phase(), SwapPhase::ToStation, "leaves at once");
+    h.view.custom_mode = HOLD_MODE;
+    h.view.lat_deg = PAD[0] + 3e-6;
+    h.view.lon_deg = PAD[1];
+    h.tick(30_000);
+    assert_eq!(h.ex.phase(), SwapPhase::Landing);
+    h.view.landed_state = LANDED_ON_GROUND;
+    h.view.armed = false;
+    h.view.alt_amsl_m = HOME[2];
+    h.tick(2000);
+    assert_eq!(h.ex.phase(), SwapPhase::Swapping);
+    h.view.soc = 1.0;
+    h.tick(1000);
+    h
+}
+
+/// Its survey flown, a UAV whose return from the pad would end below min
+/// SoC even on the fresh pack stays parked there, disarmed, with the
+/// reason (re-flying the last waypoint to be diverted again on the way
+/// home was a swap after every swap, forever); one whose return makes it
+/// resumes.
+#[test]
+fn a_uav_whose_survey_is_flown_parks_when_the_return_would_not_make_it() {
+    let mut h = guard_swap_on_the_rtl(20.0);
+    assert_eq!(h.ex.phase(), SwapPhase::Failed);
+    let Some(SwapOutcome::Failed { action, reason, .. }) = &h.outcome else {
+        panic!("{:?}", h.outcome)
+    };
+    assert_eq!(*action, SafeAction::HoldOnGround);
+    assert!(reason.contains("parked on the pad"), "{reason}");
+    h.tick(60_000);
+    assert_eq!(h.starts(), 0, "never started again");
+
+    let h = guard_swap_on_the_rtl(600.0);
+    assert_eq!(
+        h.ex.phase(),
+        SwapPhase::CheckMission,
+        "home is in reach: resumes"
+    );
+    assert_eq!(h.outcome, None);
+}

@@ -183,6 +183,21 @@ impl Track {
         self.change = Some((s.mission_seq, t));
     }
 
+    /// The SoC use per second the drain estimate stands on now: this
+    /// pack's measurement, else the last flight's (what a restarted
+    /// process keeps, [`Self::set_prior_rate`]).
+    pub(super) fn rate(&self) -> Option<f64> {
+        self.drain_per_s().0.or(self.prior_rate)
+    }
+
+    /// Starts from a rate measured before (by a process that restarted):
+    /// it stands until this pack has evidence of its own.
+    pub(super) fn set_prior_rate(&mut self, rate: f64) {
+        if rate.is_finite() && rate > 0.0 {
+            self.prior_rate = Some(rate);
+        }
+    }
+
     /// A new mission was uploaded: legs of another route are no evidence.
     pub(super) fn mission_changed(&mut self) {
         self.legs.clear();

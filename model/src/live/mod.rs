@@ -378,6 +378,30 @@ impl WorldModel {
         Some(track.learned(v.max_flight_time_s, items, &rules, place))
     }
 
+    /// The SoC use per second (simulated) measured for `sysid`: this
+    /// pack's, else its last flight's. A process that restarts keeps it
+    /// ([`Self::restore_drain_rate`]): a UAV draining fast is not planned
+    /// on the configured drain again until a new pack proves it.
+    ///
+    /// ```
+    /// use droneport_model::live::WorldModel;
+    /// let mut w = WorldModel::default();
+    /// assert_eq!(w.drain_rate(1), None);
+    /// w.restore_drain_rate(1, 1.0 / 480.0);
+    /// assert_eq!(w.drain_rate(1), Some(1.0 / 480.0));
+    /// ```
+    pub fn drain_rate(&self, sysid: u8) -> Option<f64> {
+        self.tracks.get(&sysid)?.rate()
+    }
+
+    /// Takes back a [`Self::drain_rate`] kept over a restart.
+    pub fn restore_drain_rate(&mut self, sysid: u8, rate_per_s: f64) {
+        self.tracks
+            .entry(sysid)
+            .or_default()
+            .set_prior_rate(rate_per_s);
+    }
+
     pub fn update_station(&mut self, s: &StationState) {
         self.stations.insert(s.sysid, *s);
     }

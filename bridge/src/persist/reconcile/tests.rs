@@ -46,6 +46,7 @@ fn record(phase: Option<SwapPhase>) -> UavRecord {
         },
         emergency: false,
         wait_for_pack: false,
+        survey_flown: false,
     });
     r
 }
