@@ -60,32 +60,34 @@ fn campaign_runs() -> Vec<(u64, campaign::Case, Outcome)> {
         .filter(|r| r.2.invariants.soc_violation.is_some())
         .count();
     eprintln!(
-        "{n} seeds in {:?}: {unsafe_soc} with a SoC below the reserve (see campaign_keeps_every_uav_above_min_soc)",
+        "{n} seeds in {:?}: {unsafe_soc} with a SoC below min (see seeded_fault_campaign_keeps_pads_apart_and_min_soc)",
         t.elapsed()
     );
     runs
 }
 
-/// The pad and pack invariant, every seed: no two UAVs ever stand on or
-/// hold one pad, whatever the faults.
+/// The pad and SoC invariants, every seed: no two UAVs ever stand on or
+/// hold one pad, and none is ever below min SoC, whatever the faults.
 #[test]
-fn seeded_fault_campaign_never_puts_two_uavs_on_one_pad() {
+fn seeded_fault_campaign_keeps_pads_apart_and_min_soc() {
     let failures: Vec<String> = campaign_runs()
         .iter()
-        .filter(|(_, _, out)| out.invariants.pad_violation.is_some())
+        .filter(|(_, _, out)| {
+            out.invariants.pad_violation.is_some() || out.invariants.soc_violation.is_some()
+        })
         .map(|(seed, c, out)| describe(*seed, c, out))
         .collect();
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 
-/// The SoC invariant and completion, every seed. Known to fail today: 6
-/// of 200 seeds leave a mission unfinished (every seed keeps min SoC):
-/// fleets of three on one or two stations whose last UAV finds the pads
-/// held when it must leave, and one UAV landing where it is. Issue 9 stays
-/// open for it; run it with `--ignored`.
+/// Completion too, every seed: each mission completes or its UAV waits
+/// on a pad with the reason reported. Known to fail today: 6 of 200 seeds
+/// leave a mission unfinished (fleets of three on one or two stations
+/// whose last UAV finds the pads held when it must leave, and lands where
+/// it is). Issue 9 stays open for it; run it with `--ignored`.
 #[test]
 #[ignore = "known failure, issue 9: 6 of 200 seeds leave a mission unfinished (none below min SoC)"]
-fn campaign_keeps_every_uav_above_min_soc() {
+fn campaign_completes_every_mission_or_waits_on_a_pad() {
     let failures: Vec<String> = campaign_runs()
         .iter()
         .filter(|(_, _, out)| !out.safe())
