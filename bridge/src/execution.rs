@@ -252,6 +252,17 @@ impl ExecContext<'_> {
         }
     }
 
+    /// Whether UAV `sysid`'s mission, by the live model now, ends below
+    /// the live reserve without a swap (false when the model cannot say).
+    fn cannot_finish_without_a_swap(&self, sysid: u8) -> bool {
+        let Some(Ok((scn, _))) = self.world.map(|w| w.scenario(self.deployment)) else {
+            return false;
+        };
+        scn.uav_index(sysid)
+            .map(|i| &scn.uavs[i])
+            .is_some_and(|u| u.soc - u.soc_use(u.original_time()) < scn.min_soc)
+    }
+
     /// Picks (or keeps) the vehicle's next swap from `plan`.
     pub fn pick(&self, plan: &PlanMsg, v: &VehicleInput, ex: &mut VehicleExec) {
         let sysid = v.state.sysid;
@@ -312,6 +323,30 @@ impl ExecContext<'_> {
                     (None, Some(_)) => false,
                 });
         let Some(next) = next else {
+            let view = VehicleView::new(state, v.home);
+            // The new plan gives its station's pads and packs to others.
+            let contested = |st: u8| plan.swaps.iter().any(|w| w.station == st);
+            if ex
+                .swap
+                .as_ref()
+                .is_some_and(|s| s.keeps_reserve(&view) && !contested(s.order().station))
+                && self.cannot_finish_without_a_swap(sysid)
+            {
+                // A plan with no swap for a UAV that needs one has no plan
+                // for it (a partial plan leaves it to the guard): the swap
+                // taken on from an earlier plan is still the best there is
+                // (dropped, the UAV flew on and was left with no pad in
+                // reach), unless the plan uses that station for others or
+                // the swap no longer keeps the reserve: then the guard
+                // decides.
+                tracing::info!(
+                    sysid,
+                    plan_id = plan.plan_id,
+                    "pending swap kept: the new plan has none for the UAV, which cannot \
+                     finish its mission without one, and it still keeps the reserve"
+                );
+                return;
+            }
             if ex.swap.take().is_some() {
                 tracing::info!(
                     sysid,

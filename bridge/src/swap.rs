@@ -529,8 +529,10 @@ pub struct SwapExecutor {
 }
 
 /// While holding for a busy pad: give up once the SoC predicted at the
-/// pad falls below min_soc plus this: then the reserve guard chooses, from
-/// where the UAV holds (its choice already counted the wait).
+/// pad falls below the live reserve plus this: then the reserve guard
+/// chooses, from where the UAV holds, while it still has choices (this
+/// pad again, its wait counted, or another); held on down to min SoC, a
+/// UAV was left with none and landed in a field.
 pub const WAIT_PAD_MARGIN: f64 = 0.0;
 
 pub use droneport_model::live::HOLD_STANDOFF_M;
@@ -1148,15 +1150,16 @@ impl SwapExecutor {
             }
             SwapPhase::WaitPad => {
                 let left = check_soc(view, &[], None, self.order.pad, self.model);
+                let reserve = self.model.reserve.max(self.model.min_soc);
                 let low = left
                     .as_ref()
-                    .map_or(true, |p| *p < self.model.min_soc + WAIT_PAD_MARGIN);
+                    .map_or(true, |p| *p < reserve + WAIT_PAD_MARGIN);
                 if low {
                     let reason = match left {
                         Ok(p) => format!(
                             "pad of station {} still not free; {:.3} SoC predicted at it, the \
                              reserve is {:.3}",
-                            self.order.station, p, self.model.min_soc
+                            self.order.station, p, reserve
                         ),
                         Err(r) => {
                             format!("pad of station {} still not free; {r}", self.order.station)
@@ -1328,6 +1331,20 @@ impl SwapExecutor {
             }
             _ => false,
         }
+    }
+
+    /// Whether the swap, not yet left, still reaches its pad with the live
+    /// reserve from its Pk (from where the UAV is, for a swap without Pk),
+    /// by the flight model it was last given: a pending swap kept over a
+    /// plan that has none for the UAV must be worth keeping.
+    pub fn keeps_reserve(&self, view: &VehicleView) -> bool {
+        if self.phase.is_started() {
+            return true;
+        }
+        let pk = self.order.mission_seq;
+        let mission: &[MissionItem] = if pk.is_some() { &self.mission } else { &[] };
+        predict_soc(view, mission, pk, self.order.pad, self.model)
+            .is_ok_and(|soc| soc >= self.model.reserve.max(self.model.min_soc))
     }
 
     /// Why the swap waits where it is, if it does.

@@ -183,21 +183,21 @@ fn choose(
     // The first of these the UAV reaches above min SoC, once it is near;
     // none: the least bad at once, landing where it is among them (RTL
     // that cannot make it home drains the pack in the air).
+    // A pad free now reached above the deployment's min SoC, though under
+    // the live reserve (min SoC and the approach allowance): better than
+    // landing in a field or going home with the mission unfinished (a
+    // held pad's wait is a guess: never on less than the reserve).
+    let free_now = |c: &SafeChoice| match c {
+        SafeChoice::Swap { station, .. } | SafeChoice::WaitForPack { station, .. } => {
+            avail(*station).pad_free
+        }
+        SafeChoice::Abort { .. } => false,
+    };
+    let pad_now = now
+        .iter()
+        .find(|c| free_now(c) && c.predicted_soc() >= policy.min_soc);
     let Some(first) = now.iter().find(|c| c.predicted_soc() >= scn.min_soc) else {
-        // The live reserve (min SoC and the approach allowance) is out of
-        // reach, the deployment's min SoC is not: a pad free now, reached
-        // with less allowance, beats landing in a field with more charge
-        // (a held pad's wait is a guess: not on less than the reserve).
-        let free_now = |c: &SafeChoice| match c {
-            SafeChoice::Swap { station, .. } | SafeChoice::WaitForPack { station, .. } => {
-                avail(*station).pad_free
-            }
-            SafeChoice::Abort { .. } => false,
-        };
-        if let Some(pad) = now
-            .iter()
-            .find(|c| free_now(c) && c.predicted_soc() >= policy.min_soc)
-        {
+        if let Some(pad) = pad_now {
             return Some(pad.clone());
         }
         let p0 = u.route.points[0];
@@ -211,6 +211,16 @@ fn choose(
             .chain([land])
             .max_by(|a, b| a.predicted_soc().total_cmp(&b.predicted_soc()));
     };
+    if let (SafeChoice::Abort { .. }, Some(pad)) = (first, pad_now) {
+        // Only home or down keeps the reserve: the pad now, unless one as
+        // good is still there, with margin, from the next route point.
+        let ahead = in_mission && u.route.last() > 0 && !u.ends_mission_at(1);
+        let still = ahead
+            && options(scn, u, 1, u.leg_time(1), &avail, on_failure)
+                .iter()
+                .any(|c| c.rank() <= pad.rank() && !near(c.predicted_soc()));
+        return (!still).then(|| pad.clone());
+    }
     if near(first.predicted_soc()) || !in_mission {
         return near(first.predicted_soc()).then(|| first.clone());
     }
@@ -449,6 +459,25 @@ mod tests {
         let mut s = scn(0.24);
         s.min_soc = 0.25;
         let c = safe_choice(&s, 1, true, |_| ALL, RTL);
+        assert!(matches!(c, Some(SafeChoice::Abort { .. })), "{c:?}");
+    }
+
+    #[test]
+    fn a_free_pad_above_min_soc_beats_going_home_with_the_mission_unfinished() {
+        // Home 50 m away: RTL keeps the live reserve (0.25), 201 is reached
+        // at 0.22 (above min): the swap, and the mission goes on.
+        let mut s = scn(0.27);
+        s.min_soc = 0.25;
+        s.uavs[0].home = Point::new(0.0, 50.0, 0.0);
+        let c = safe_choice(&s, 1, true, |_| ALL, RTL);
+        assert!(
+            matches!(c, Some(SafeChoice::Swap { station: 201, .. })),
+            "{c:?}"
+        );
+        // 201's pad held (for 10 s): home it is, once near.
+        s.stations[0].free_at_s = 10.0;
+        s.stations[0].held_by = Some(2);
+        let c = safe_choice(&s, 1, true, |id| if id == 201 { BUSY } else { ALL }, RTL);
         assert!(matches!(c, Some(SafeChoice::Abort { .. })), "{c:?}");
     }
 

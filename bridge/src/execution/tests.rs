@@ -520,3 +520,43 @@ fn a_guard_swap_stands_until_a_plan_covers_the_uav() {
     t.pick(&plan(6, 12, vec![swap(202, 5)]), &s);
     assert_eq!(t.pending(), Some((202, Some(5))), "the plan's own swap");
 }
+
+/// A plan with no swap for a UAV that cannot finish its mission without
+/// one has no plan for it (a partial plan): the pending swap of an earlier
+/// plan is kept. For a UAV that finishes without one, it is dropped.
+#[test]
+fn a_plan_without_a_swap_for_a_uav_that_needs_one_keeps_its_pending_swap() {
+    for (soc, kept) in [(0.5, true), (0.9, false)] {
+        let mut t = T::new();
+        // A last waypoint 1.3 km on: 0.43 of a pack.
+        t.m.items
+            .push(item(8, 3, 16, [0.0, 0.0, 0.0, N, 49.73, 13.37, 30.0]));
+        let mut s = state(3, 12);
+        s.mission_count = 9;
+        s.soc = soc;
+        t.pick(&plan(1, 12, vec![swap(201, 5)]), &s);
+        assert_eq!(t.pending(), Some((201, Some(5))));
+        let mut world = droneport_model::live::WorldModel::default();
+        world.update_vehicle(&s);
+        world.update_mission(t.m.clone());
+        let ctx = ExecContext {
+            deployment: &t.d,
+            local: GCS,
+            timeouts: SwapTimeouts::default(),
+            time_scale: 1.0,
+            world: Some(&world),
+        };
+        let input = VehicleInput {
+            state: &s,
+            home: Some([49.72, 13.36, 0.0]),
+            mission: Some(&t.m),
+            downloading: false,
+            autopilot: None,
+        };
+        let mut partial = plan(2, 13, vec![]);
+        partial.status = PlanStatus::Feasible;
+        ctx.pick(&partial, &input, &mut t.ex);
+        let expected = kept.then_some((201, Some(5)));
+        assert_eq!(t.pending(), expected, "SoC {soc}");
+    }
+}

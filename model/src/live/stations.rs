@@ -10,11 +10,14 @@
 //!
 //! | holder's phase                      | pad free after (from now)                    |
 //! |-------------------------------------|----------------------------------------------|
-//! | ToStation, Landing                  | flight to the pad + `swap_time_s` + take-off |
-//! | Swapping                            | what is left of `swap_time_s` + take-off     |
+//! | ToStation, Landing                  | flight to the pad + swap time + take-off     |
+//! | Swapping                            | what is left of the swap time (at least a quarter of it) + take-off |
 //! | CheckMission, Uploading, Starting   | take-off                                     |
 //! | BackToPk (climbing out of the pad)  | the climb left + out of the air column        |
 //! | no swap at this station (parked)    | never (`f64::INFINITY`)                      |
+//!
+//! The swap time is the station's `swap_time_s`, or the longest swap seen
+//! there when that was longer ([`WorldModel::swap_time_s`]).
 //!
 //! The flight to the pad is the model's leg (level, then down) from where
 //! the vehicle is, at its own speeds ([`VehicleRules`]); the take-off is
@@ -25,7 +28,7 @@
 //! usable for now. The holder itself is planned from the pad and is never
 //! blocked by its own hold ([`Station::held_by`]).
 
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
 
 use shared_types::ipc::{StationState, SwapPhase, SwapStatus};
 
@@ -92,17 +95,43 @@ pub fn booked_batteries<'a>(
         .count() as u32
 }
 
-/// Per UAV, when its current swap left Swapping: the stamp of the first
-/// status seen after Swapping, with the swap it belongs to.
+/// A swap is seen to take at most this many times its station's
+/// `swap_time_s` as a swap: longer, it waited on the pad for a pack to
+/// charge, which says nothing of the station's robot.
+pub const SWAP_TIME_EVIDENCE_MAX: f64 = 4.0;
+
+/// Swaps remembered per station for [`WorldModel::swap_time_s`].
+pub const SWAPS_REMEMBERED: usize = 8;
+
+/// While a swap overruns what was counted for it, at least this share of
+/// that is still counted as left: an overrunning swap is not about to end.
+pub const SWAP_OVERRUN_LEFT: f64 = 0.25;
+
+/// Per UAV, when its current swap entered and left Swapping: the stamps of
+/// the first statuses seen in and after Swapping, with the swap they
+/// belong to; per station, the longest swap seen there (bridge clock).
 #[derive(Debug, Default, Clone)]
 pub(super) struct SwapMemory {
     /// sysid -> (plan_id, pk_seq, station, stamp_us).
     left_swapping: BTreeMap<u8, (u64, u16, u8, u64)>,
+    /// sysid -> (plan_id, pk_seq, station, stamp_us).
+    entered_swapping: BTreeMap<u8, (u64, u16, u8, u64)>,
+    /// station -> its latest Swapping phases seen (at most
+    /// [`SWAPS_REMEMBERED`]), µs of the bridge clock.
+    swaps_us: BTreeMap<u8, VecDeque<u64>>,
 }
 
 impl SwapMemory {
     /// Remember what `s`, the newest status of its UAV, says.
     pub(super) fn note(&mut self, s: &SwapStatus) {
+        let key = (s.plan_id, s.pk_seq, s.station);
+        let same = |k: &(u64, u16, u8, u64)| (k.0, k.1, k.2) == key;
+        if s.phase() == Some(SwapPhase::Swapping)
+            && !self.entered_swapping.get(&s.uav).is_some_and(same)
+        {
+            self.entered_swapping
+                .insert(s.uav, (key.0, key.1, key.2, s.stamp_us));
+        }
         let before = matches!(
             s.phase(),
             Some(
@@ -114,9 +143,25 @@ impl SwapMemory {
             return;
         }
         if self.left_swapping(s).is_none() {
-            let key = (s.plan_id, s.pk_seq, s.station, s.stamp_us);
-            self.left_swapping.insert(s.uav, key);
+            self.left_swapping
+                .insert(s.uav, (key.0, key.1, key.2, s.stamp_us));
+            // Swapped (not failed before the pack was in): how long it took.
+            if let Some(&(_, _, st, t0)) = self.entered_swapping.get(&s.uav).filter(|k| same(k))
+                && s.phase() != Some(SwapPhase::Failed)
+            {
+                let took = s.stamp_us.saturating_sub(t0);
+                let seen = self.swaps_us.entry(st).or_default();
+                seen.push_back(took);
+                if seen.len() > SWAPS_REMEMBERED {
+                    seen.pop_front();
+                }
+            }
         }
+    }
+
+    /// The latest swaps seen at `station`, µs of the bridge clock.
+    pub(super) fn swaps_us(&self, station: u8) -> impl Iterator<Item = u64> + '_ {
+        self.swaps_us.get(&station).into_iter().flatten().copied()
     }
 
     /// When the swap of `s` left Swapping, if seen.
@@ -171,7 +216,7 @@ impl WorldModel {
                 id: st.sysid,
                 position: pad,
                 batteries: u32::from(charged),
-                swap_time_s: st.swap_time_s,
+                swap_time_s: self.swap_time_s(st),
                 free_at_s,
                 held_by,
             },
@@ -211,6 +256,29 @@ impl WorldModel {
             _ => None, // two claims: none of them is exempt
         };
         (free_at, held_by)
+    }
+
+    /// What a swap at `st` takes, simulated seconds: its `swap_time_s`, or
+    /// longer when one of its latest swaps was seen to take longer (up to
+    /// [`SWAP_TIME_EVIDENCE_MAX`] times it: a longer one waited for a pack
+    /// to charge). A station slower than configured holds its pad longer
+    /// than a plan on the configured time counts, and UAVs waiting for it
+    /// ran out of choices.
+    pub fn swap_time_s(&self, st: &StationConfig) -> f64 {
+        self.memory
+            .swaps_us(st.sysid)
+            .map(|us| us as f64 / 1e6 * self.scale())
+            .filter(|s| *s <= st.swap_time_s * SWAP_TIME_EVIDENCE_MAX)
+            .fold(st.swap_time_s, f64::max)
+    }
+
+    /// Simulated seconds per second of the bridge clock.
+    fn scale(&self) -> f64 {
+        if self.time_scale > 0.0 {
+            self.time_scale
+        } else {
+            1.0
+        }
     }
 
     /// Seconds until UAV `h`, holding the pad of `st`, has left it again.
@@ -271,9 +339,10 @@ impl WorldModel {
             }
             _ => 0.0,
         };
+        let swap_s = self.swap_time_s(st);
         let swap_left = match phase {
             SwapPhase::WaitPk | SwapPhase::WaitPad | SwapPhase::ToStation | SwapPhase::Landing => {
-                st.swap_time_s
+                swap_s
             }
             // On the pad with no charged pack at the station: it waits
             // for one to charge, for as long as that takes (the deployment
@@ -283,8 +352,8 @@ impl WorldModel {
             }
             SwapPhase::Swapping => {
                 let now_us = report.map_or(0, |r| r.stamp_us).max(s.stamp_us);
-                let elapsed = now_us.saturating_sub(w.stamp_us) as f64 / 1e6;
-                (st.swap_time_s - elapsed).max(0.0)
+                let elapsed = now_us.saturating_sub(w.stamp_us) as f64 / 1e6 * self.scale();
+                (swap_s - elapsed).max(SWAP_OVERRUN_LEFT * swap_s)
             }
             _ => 0.0,
         };
@@ -352,6 +421,49 @@ mod tests {
             let start = scn.window(&scn.stations[station], tr.swaps[0].arrive_station_s)[0];
             (start < before_s).then_some(plan)
         })
+    }
+
+    #[test]
+    fn a_station_slower_than_configured_is_counted_as_seen() {
+        let (d, mut w, _) = survey_world();
+        let st = &d.stations[0];
+        let (id, nominal) = (st.sysid, st.swap_time_s);
+        assert_eq!(w.swap_time_s(st), nominal, "nothing seen yet");
+        // UAV 1's swap there took 1.75 times the configured time.
+        let took = (1.75 * nominal) as u64;
+        w.update_swap(&swap(1, id, SwapPhase::Swapping, 100));
+        w.update_swap(&swap(1, id, SwapPhase::CheckMission, 100 + took));
+        assert_eq!(w.swap_time_s(st), took as f64);
+        assert_eq!(
+            station(&w, &d, id).swap_time_s,
+            took as f64,
+            "planned with it"
+        );
+        // UAV 2 swapping there for as long as that already: a quarter of it
+        // is still counted as left, not none.
+        w.update_swap(&swap(2, id, SwapPhase::Swapping, 1000));
+        let mut v = w.vehicles[&2];
+        v.stamp_us = (1000 + took) * S;
+        w.update_vehicle(&v);
+        report(&mut w, id, 3, Some(2), (1000 + took) * S);
+        let (scn, _) = w.scenario(&d).unwrap();
+        let pad = &scn.stations[scn.station_index(id).unwrap()];
+        let expected = SWAP_OVERRUN_LEFT * took as f64 + take_off(&scn, &d, 2, pad);
+        assert!(
+            (pad.free_at_s - expected).abs() < 1e-6,
+            "{} vs {expected}",
+            pad.free_at_s
+        );
+        // A wait on the pad for a pack to charge (ten times as long) is no
+        // evidence of the station's robot.
+        w.update_swap(&swap(3, id, SwapPhase::Swapping, 5000));
+        w.update_swap(&swap(
+            3,
+            id,
+            SwapPhase::CheckMission,
+            5000 + 10 * nominal as u64,
+        ));
+        assert_eq!(w.swap_time_s(st), took as f64);
     }
 
     #[test]
