@@ -6,7 +6,8 @@
 //!   iceoryx2, which the `bridge` binary does).
 //! - [`vehicle_tracker`], [`station_tracker`]: sans-IO state of one vehicle
 //!   or station, turned into the IPC contract's `VehicleState` /
-//!   `StationState` with versions from one [`StateCounter`].
+//!   `StationState` with versions from one [`StateCounter`], believing
+//!   only samples that pass [`plausibility`].
 //! - [`core`]: the whole bridge as one sans-IO machine (frames, plans and
 //!   timeouts in; transmits, publications and the next deadline out), with
 //!   the fleet's pad and pack reservations and the safe action of every UAV.
@@ -20,6 +21,7 @@ pub mod core;
 pub mod execution;
 pub mod link;
 pub mod persist;
+pub mod plausibility;
 pub mod protocol;
 pub mod station_tracker;
 pub mod swap;

@@ -1,22 +1,23 @@
 //! What the bridge knows about one Droneport station, sans IO: the charge
 //! of each battery slot from the station's BATTERY_STATUS (one per slot,
 //! `battery_function` = slot + 1, `battery_remaining` = %), with a slot
-//! counting as empty after [`SLOT_TIMEOUT_MS`] without its message.
+//! counting as empty after [`SLOT_TIMEOUT_MS`] without its message. Each
+//! report passes the plausibility gate first ([`Limits::slot`]): a charge
+//! out of range, a pack leaving a slot while no UAV is on the pad, or a
+//! charge rising faster than a charger are dropped and logged (the slot
+//! then goes silent and empty until a believable report comes).
 
 use shared_types::ipc::StationState;
 
 use crate::StateCounter;
 use crate::link::{BatteryReport, Frame};
+use crate::plausibility::{Limits, RejectLog, Rejection, Rejections, SlotSample, Source};
 use crate::protocol::Millis;
 
 /// A slot without a report for this long holds no battery.
 pub const SLOT_TIMEOUT_MS: Millis = 1500;
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-struct Slot {
-    pct: u8,
-    at: Millis,
-}
+type Slot = SlotSample;
 
 /// One station's slots.
 #[derive(Debug)]
@@ -27,6 +28,8 @@ pub struct StationTracker {
     state: StationState,
     material: bool,
     seen: bool,
+    limits: Limits,
+    rejected: RejectLog,
 }
 
 impl StationTracker {
@@ -39,7 +42,21 @@ impl StationTracker {
             state: StationState::unknown(sysid),
             material: true,
             seen: false,
+            limits: Limits::around([0.0, 0.0, 0.0]),
+            rejected: RejectLog::default(),
         }
+    }
+
+    /// The same tracker checking slot reports against `limits` (the
+    /// deployment's, with its time scale) instead of the defaults.
+    pub fn with_limits(mut self, limits: Limits) -> Self {
+        self.limits = limits;
+        self
+    }
+
+    /// Slot reports dropped as implausible so far.
+    pub fn rejections(&self) -> &Rejections {
+        self.rejected.counts()
     }
 
     pub fn sysid(&self) -> u8 {
@@ -66,12 +83,14 @@ impl StationTracker {
             tracing::info!(sysid = self.sysid, "station seen");
         }
         if let Some(b) = &frame.battery {
-            self.on_battery(now, b);
+            // A refusal is counted and logged there.
+            let _ = self.on_battery(now, b);
         }
     }
 
-    /// One slot report.
-    pub fn on_battery(&mut self, now: Millis, b: &BatteryReport) {
+    /// One slot report; an implausible one is dropped, counted and
+    /// logged (returned as the error), changing nothing.
+    pub fn on_battery(&mut self, now: Millis, b: &BatteryReport) -> Result<(), Rejection> {
         // battery_function = slot + 1; a station that leaves it 0 numbers
         // its slots by battery id.
         let slot = if b.function_raw > 0 {
@@ -79,23 +98,33 @@ impl StationTracker {
         } else {
             usize::from(b.id)
         };
-        if slot >= StationState::MAX_SLOTS {
-            tracing::debug!(
-                sysid = self.sysid,
-                slot,
-                "slot beyond {}",
-                StationState::MAX_SLOTS
-            );
-            return;
-        }
-        let pct = if b.remaining_pct < 0 {
-            // Unknown charge: a battery is there, but not one to rely on.
-            0
-        } else {
-            b.remaining_pct.min(100) as u8
+        // The slot's live sample (a silent one is empty: anything goes).
+        let last = self
+            .slots
+            .get(slot)
+            .copied()
+            .flatten()
+            .filter(|s| s.pct != StationState::EMPTY_SLOT);
+        // Unknown charge (-1) believed as 0: a battery is there, but not
+        // one to rely on.
+        let checked = self.limits.slot(
+            now,
+            slot,
+            StationState::MAX_SLOTS,
+            b.remaining_pct,
+            last,
+            self.state.busy != 0,
+        );
+        let pct = match checked {
+            Ok(pct) => pct,
+            Err(r) => {
+                self.rejected.record(now, Source::Station(self.sysid), &r);
+                return Err(r);
+            }
         };
         self.slots[slot] = Some(Slot { pct, at: now });
         self.update();
+        Ok(())
     }
 
     /// Empties slots that went silent.
@@ -182,6 +211,7 @@ impl StationTracker {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::plausibility::Field;
 
     #[test]
     fn pad_use_is_published_and_material() {
@@ -222,7 +252,7 @@ mod tests {
         let s0 = st.state(0, &mut counter);
         assert_eq!((s0.slots, s0.charged, s0.state_version), (0, 0, 1));
         for (slot, pct) in [(0, 100), (1, 96), (2, 40), (5, 95)] {
-            st.on_battery(10, &report(slot, pct));
+            st.on_battery(10, &report(slot, pct)).unwrap();
         }
         assert!(st.has_material_change());
         let s = st.state(20, &mut counter);
@@ -232,24 +262,64 @@ mod tests {
         assert_eq!(s.state_version, 2);
         // The same reports again: no new version.
         for (slot, pct) in [(0, 100), (1, 96), (2, 40), (5, 95)] {
-            st.on_battery(900, &report(slot, pct));
+            st.on_battery(900, &report(slot, pct)).unwrap();
         }
         assert!(!st.has_material_change());
         assert_eq!(st.state(1000, &mut counter).state_version, 2);
-        // A charging battery crosses the threshold.
-        st.on_battery(1000, &report(2, 95));
-        let s = st.state(1000, &mut counter);
-        assert_eq!((s.charged, s.state_version), (4, 3));
+        // A charging battery crosses the threshold at a charger's pace (40
+        // to 95 % in 100 ms is no charger: dropped, nothing changes).
+        st.on_battery(1000, &report(2, 95)).unwrap_err();
+        assert!(!st.has_material_change());
+        let (mut t, mut pct) = (900, 40);
+        while pct < 95 {
+            t += 1000;
+            pct = (pct + 3).min(95);
+            for (slot, pct) in [(0, 100), (1, 96), (5, 95)] {
+                st.on_battery(t, &report(slot, pct)).unwrap();
+            }
+            st.on_battery(t, &report(2, pct)).unwrap();
+        }
+        let s = st.state(t, &mut counter);
+        assert_eq!(s.charged, 4);
+        assert_eq!(s.state_version, 3);
+    }
+
+    #[test]
+    fn implausible_slot_reports_are_dropped_and_a_pack_leaves_only_with_a_uav_on_the_pad() {
+        let mut counter = StateCounter::default();
+        let mut st = StationTracker::new(201, 95);
+        st.on_battery(0, &report(0, 100)).unwrap();
+        st.on_battery(0, &report(1, 100)).unwrap();
+        st.on_battery(0, &report(2, -1)).unwrap();
+        let s = st.state(0, &mut counter);
+        assert_eq!(&s.slot_charge_pct[..3], &[100, 100, 0], "-1: unknown, 0");
+        // Out of range: dropped (it was clamped to 100 before).
+        let r = st.on_battery(100, &report(1, 120)).unwrap_err();
+        assert_eq!((r.field, r.value), (Field::SlotCharge, 120.0));
+        st.on_battery(100, &report(1, -7)).unwrap_err();
+        // Spoofed slots at 0 % while no UAV is on the pad: dropped.
+        let r = st.on_battery(200, &report(0, 0)).unwrap_err();
+        assert!(r.reason.contains("no UAV on the pad"), "{}", r.reason);
+        st.on_battery(300, &report(1, 0)).unwrap_err();
+        assert!(!st.has_material_change());
+        let s = st.state(300, &mut counter);
+        assert_eq!(&s.slot_charge_pct[..2], &[100, 100]);
+        assert_eq!(s.charged, 2);
+        assert_eq!(st.rejections().get(Field::SlotCharge), 4);
+        // A UAV on the pad: the swap takes a pack, its slot drops.
+        st.set_pad_use(Some(3), true);
+        st.on_battery(400, &report(0, 30)).unwrap();
+        assert_eq!(st.state(400, &mut counter).charged, 1);
     }
 
     #[test]
     fn silent_slot_is_empty() {
         let mut counter = StateCounter::default();
         let mut st = StationTracker::new(202, 90);
-        st.on_battery(0, &report(0, 100));
-        st.on_battery(0, &report(1, 100));
+        st.on_battery(0, &report(0, 100)).unwrap();
+        st.on_battery(0, &report(1, 100)).unwrap();
         st.state(0, &mut counter);
-        st.on_battery(1400, &report(0, 100));
+        st.on_battery(1400, &report(0, 100)).unwrap();
         st.on_tick(1500);
         assert!(!st.has_material_change());
         st.on_tick(1501);
@@ -259,7 +329,7 @@ mod tests {
         assert_eq!(s.charged, 1);
         assert_eq!(&s.slot_charge_pct[..2], &[100, StationState::EMPTY_SLOT]);
         // The battery comes back.
-        st.on_battery(2000, &report(1, 99));
+        st.on_battery(2000, &report(1, 99)).unwrap();
         assert_eq!(st.state(2000, &mut counter).charged, 2);
     }
 
@@ -268,11 +338,11 @@ mod tests {
         let mut st = StationTracker::new(201, 95);
         let mut b = report(3, 100);
         b.function_raw = 0;
-        st.on_battery(0, &b);
+        st.on_battery(0, &b).unwrap();
         let mut counter = StateCounter::default();
         assert_eq!(st.state(0, &mut counter).slots, 4);
         // Slots beyond 16 are ignored, not a panic.
-        st.on_battery(0, &report(40, 100));
+        st.on_battery(0, &report(40, 100)).unwrap_err();
         assert_eq!(st.state(0, &mut counter).slots, 4);
         let frames = crate::link::decode_datagram(&crate::link::encode(
             202,

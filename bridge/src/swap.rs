@@ -11,7 +11,8 @@
 //!  WaitPk --MISSION_ITEM_REACHED(Pk) / MISSION_CURRENT > Pk--> ToStation
 //!  ToStation   DO_REPOSITION(pad, cruise AMSL), until within ARRIVE_RADIUS_M
 //!  Landing     NAV_LAND, until landed ON_GROUND and disarmed
-//!  Swapping    until SoC jumps by SOC_JUMP (the station swapped the pack)
+//!  Swapping    until SoC jumps by SOC_JUMP, disarmed on the pad, and the
+//!              station's slots show a pack taken ([`evidence`])
 //!  CheckMission  the next MISSION_CURRENT: count / opaque id as before?
 //!     |-- count as before, other opaque id: download, compare frame-aware
 //!     \-- lost or different --> Uploading (MissionUpload of our copy), then
@@ -526,6 +527,8 @@ pub struct SwapExecutor {
     /// the pad ([`Self::parks`]) instead of re-flying the last waypoint
     /// (a swap after every swap, forever).
     survey_flown: bool,
+    /// The station's side of the swap: a pack taken since the landing.
+    evidence: SwapEvidence,
 }
 
 /// While holding for a busy pad: give up once the SoC predicted at the
@@ -665,6 +668,7 @@ impl SwapExecutor {
             soc_left: f32::NAN,
             resume_entry: false,
             survey_flown,
+            evidence: SwapEvidence::new(true),
         })
     }
 
@@ -673,6 +677,20 @@ impl SwapExecutor {
     /// a swap at Pk holds there ([`SwapPhase::WaitPad`]).
     pub fn set_pad_clear(&mut self, clear: bool) {
         self.pad_clear = clear;
+    }
+
+    /// The station's slot charges as the bridge believes them (`None`: not
+    /// heard), set by the bridge core before every feed, and whether a
+    /// swap needs them to show a pack taken
+    /// (`bridge.plausibility.swap_needs_station`; see [`evidence`]).
+    pub fn set_station_slots(
+        &mut self,
+        slots: Option<[u8; shared_types::ipc::StationState::MAX_SLOTS]>,
+        required: bool,
+    ) {
+        self.evidence.set_required(required);
+        let watching = matches!(self.phase, SwapPhase::Landing | SwapPhase::Swapping);
+        self.evidence.observe(slots, watching);
     }
 
     /// No charged pack anywhere reachable: land on the free pad and wait
@@ -1189,6 +1207,7 @@ impl SwapExecutor {
                         "over the pad: landing"
                     );
                     self.enter(SwapPhase::Landing, now, Some(self.timeouts.land_ms));
+                    self.evidence.begin();
                     self.send(now, Command::land(), out);
                 }
             }
@@ -1219,8 +1238,9 @@ impl SwapExecutor {
                 }
             }
             SwapPhase::Swapping
-                if view.soc.is_finite()
-                    && (self.soc_landed.is_nan() || view.soc >= self.soc_landed + SOC_JUMP) =>
+                if self
+                    .evidence
+                    .is_swap(view, self.soc_landed, self.order.pad, self.order.uav) =>
             {
                 info!(
                     uav = self.order.uav,
@@ -1621,7 +1641,9 @@ impl SwapExecutor {
     }
 }
 
+pub mod evidence;
 mod resume;
+pub use evidence::SwapEvidence;
 pub use resume::ResumeError;
 
 #[cfg(test)]

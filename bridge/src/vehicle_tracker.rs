@@ -25,6 +25,7 @@ use shared_types::ipc::{MissionMsg, VEHICLE_PARAMS, VehicleState};
 
 use crate::StateCounter;
 use crate::link::Frame;
+use crate::plausibility::{Limits, RejectLog, Rejection, Rejections, Source, VehicleGate};
 use crate::protocol::{
     DownloadedMission, Millis, MissionDownload, Outbox, ParamRead, ParamValues, Peer,
 };
@@ -87,6 +88,20 @@ pub struct VehicleTracker {
     /// When to read again the parameters still unknown after a read.
     params_retry_at: Option<Millis>,
     params_warned: bool,
+    /// What is believed of the vehicle's samples ([`crate::plausibility`]).
+    gate: VehicleGate,
+    rejected: RejectLog,
+}
+
+/// What became of one frame fed to [`VehicleTracker::receive`].
+#[derive(Debug, Clone, PartialEq)]
+pub enum Received {
+    /// Another system's frame: not looked at.
+    Ignored,
+    /// Implausible: dropped, counted and logged; nothing may act on it.
+    Refused(Rejection),
+    /// Applied; with the mission when a download completed with a new one.
+    Believed(Option<MissionMsg>),
 }
 
 impl VehicleTracker {
@@ -121,7 +136,21 @@ impl VehicleTracker {
             params: None,
             params_retry_at: None,
             params_warned: false,
+            gate: VehicleGate::new(Limits::around(origin)),
+            rejected: RejectLog::default(),
         }
+    }
+
+    /// The same tracker checking samples against `limits` (the
+    /// deployment's) instead of the defaults around its origin.
+    pub fn with_limits(mut self, limits: Limits) -> Self {
+        self.gate = VehicleGate::new(limits);
+        self
+    }
+
+    /// Samples dropped as implausible so far.
+    pub fn rejections(&self) -> &Rejections {
+        self.rejected.counts()
     }
 
     /// Whether a parameter read is running.
@@ -200,13 +229,72 @@ impl VehicleTracker {
     }
 
     /// Feeds one frame (any sender; frames of other systems are ignored).
-    /// Returns the mission when a download completes with a new one.
+    /// Returns the mission when a download completes with a new one. An
+    /// implausible frame is dropped (see [`Self::receive`]).
     pub fn on_frame(&mut self, now: Millis, frame: &Frame, out: &mut Outbox) -> Option<MissionMsg> {
-        let from = Peer::from_header(&frame.header)?;
-        if from.system_id != self.peer.system_id {
-            return None;
+        match self.receive(now, frame, out) {
+            Received::Believed(m) => m,
+            Received::Ignored | Received::Refused(_) => None,
         }
-        self.on_message(now, from, &frame.msg, out)
+    }
+
+    /// Feeds one frame after its samples passed the plausibility gate
+    /// ([`crate::plausibility`]); an implausible one is dropped whole,
+    /// counted and logged, and changes nothing: the caller must not act
+    /// on it either (the bridge core then hides it from the swap).
+    pub fn receive(&mut self, now: Millis, frame: &Frame, out: &mut Outbox) -> Received {
+        let Some(from) = Peer::from_header(&frame.header) else {
+            return Received::Ignored;
+        };
+        if from.system_id != self.peer.system_id {
+            return Received::Ignored;
+        }
+        if let Err(r) = self.screen(now, &frame.msg) {
+            self.rejected.record(now, Source::Uav(self.sysid()), &r);
+            return Received::Refused(r);
+        }
+        Received::Believed(self.on_message(now, from, &frame.msg, out))
+    }
+
+    /// The plausibility gate for the samples of `msg` the tracker would
+    /// apply.
+    fn screen(&mut self, now: Millis, msg: &MavMessage) -> Result<(), Rejection> {
+        let s = &self.state;
+        // Armed, or in the air, taking off or landing (MAV_LANDED_STATE 2..=4).
+        let flying = s.armed != 0 || (2..=4).contains(&s.landed_state);
+        let held = self
+            .mission
+            .as_ref()
+            .map(|m| u16::try_from(m.items.len()).unwrap_or(u16::MAX));
+        match msg {
+            MavMessage::GLOBAL_POSITION_INT(d) => self.gate.position(
+                now,
+                f64::from(d.lat) * 1e-7,
+                f64::from(d.lon) * 1e-7,
+                f64::from(d.alt) * 1e-3,
+                f64::from(d.relative_alt) * 1e-3,
+            ),
+            MavMessage::HOME_POSITION(d) => self.gate.home(
+                f64::from(d.latitude) * 1e-7,
+                f64::from(d.longitude) * 1e-7,
+                f64::from(d.altitude) * 1e-3,
+            ),
+            MavMessage::BATTERY_STATUS(d) if d.id == 0 => {
+                self.gate.soc(now, d.battery_remaining, flying)
+            }
+            MavMessage::SYS_STATUS(d) if !self.battery_status_seen => {
+                self.gate.soc(now, d.battery_remaining, flying)
+            }
+            MavMessage::MISSION_CURRENT(d) => {
+                self.gate
+                    .mission_current(d.seq, d.total, d.mission_id, self.current_key, held)
+            }
+            MavMessage::MISSION_ITEM_REACHED(d) => {
+                let count = self.current_key.map(|k| k.1).or(held);
+                self.gate.reached(d.seq, count)
+            }
+            _ => Ok(()),
+        }
     }
 
     fn on_message(
@@ -642,6 +730,7 @@ fn frame_voltage(cells: &[u16; 10]) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::plausibility::Field;
     use crate::protocol::testing::FakeVehicle;
     use mavlink::MavHeader;
     use mavlink::dialects::common::*;
@@ -809,14 +898,14 @@ mod tests {
             200,
             &frame(
                 1,
-                position(ORIGIN[0] + 1e-4, ORIGIN[1], ORIGIN[2] + 20.0, 20.0),
+                position(ORIGIN[0] + 5e-5, ORIGIN[1], ORIGIN[2] + 14.0, 14.0),
             ),
             &mut out,
         );
         t.on_frame(200, &frame(1, battery(100, 16790)), &mut out);
         let s = t.state(200, &mut c);
         assert_eq!(s.state_version, 2);
-        assert!(s.local_enu_m[1] > 10.0);
+        assert!(s.local_enu_m[1] > 5.0);
         // SoC down 1 %: new version.
         t.on_frame(300, &frame(1, battery(99, 16700)), &mut out);
         assert!(t.has_material_change());
@@ -941,7 +1030,9 @@ mod tests {
         t.on_frame(now, &frame(1, heartbeat(false, 0)), &mut out);
         assert_eq!(exchange(&mut t, &mut fake, &mut now, &mut out).len(), 1);
         let id = fake.opaque_id;
-        // Another mission is announced, and its download fails unanswered.
+        // Another mission is announced (twice: believed), and its
+        // download fails unanswered.
+        t.on_frame(now, &frame(1, mission_current(0, 7, id + 1)), &mut out);
         t.on_frame(now, &frame(1, mission_current(0, 7, id + 1)), &mut out);
         while t.is_downloading() {
             now = t.deadline().expect("a download has a deadline");
@@ -950,6 +1041,7 @@ mod tests {
             out.drain().for_each(drop);
         }
         // Back to the mission it has: nothing to download.
+        t.on_frame(now, &frame(1, mission_current(0, 5, id)), &mut out);
         t.on_frame(now, &frame(1, mission_current(0, 5, id)), &mut out);
         now += DOWNLOAD_RETRY_MS;
         t.on_frame(now, &frame(1, heartbeat(false, 0)), &mut out);
@@ -1029,6 +1121,17 @@ mod tests {
             &frame(1, mission_current(0, 7, fake.opaque_id)),
             &mut out,
         );
+        // One report of a new mission is not believed (garbage frames
+        // would re-download it every time) ...
+        assert!(!t.is_downloading());
+        assert_eq!(t.rejections().get(Field::MissionChange), 1);
+        // ... the next that says it too is.
+        now += 1000;
+        t.on_frame(
+            now,
+            &frame(1, mission_current(0, 7, fake.opaque_id)),
+            &mut out,
+        );
         assert!(t.is_downloading());
         let done = exchange(&mut t, &mut fake, &mut now, &mut out);
         assert_eq!(done.len(), 1);
@@ -1056,6 +1159,7 @@ mod tests {
         // A MISSION_CURRENT with another key (from another source) makes
         // the bridge download again: the same items are no new mission.
         now += 100;
+        t.on_frame(now, &frame(1, mission_current(0, 4, 99)), &mut out);
         t.on_frame(now, &frame(1, mission_current(0, 4, 99)), &mut out);
         assert!(t.is_downloading());
         let done = exchange(&mut t, &mut fake, &mut now, &mut out);
@@ -1101,6 +1205,7 @@ mod tests {
             }
         }
         now += 100;
+        t.on_frame(now, &frame(1, mission_current(0, 4, 98)), &mut out);
         t.on_frame(now, &frame(1, mission_current(0, 4, 98)), &mut out);
         let done = exchange(&mut t, &mut fake, &mut now, &mut out);
         assert_eq!(done.len(), 1);

@@ -8,7 +8,9 @@ use crate::geo::EnuFrame;
 use crate::route::RTL_RETURN_ALT_M;
 use crate::{Scenario, VerticalRates};
 
+pub mod plausibility;
 pub mod signing;
+pub use plausibility::PlausibilityConfig;
 pub use signing::{KeyError, LinkSigningConfig, read_key_file};
 
 /// One site: its vehicles, stations, planner limits and IPC prefix.
@@ -116,6 +118,9 @@ pub struct BridgeConfig {
     /// deployment file's directory ([`BridgeConfig::state_dir_in`]).
     #[serde(default = "default_state_dir")]
     pub state_dir: PathBuf,
+    /// What the bridge believes of the telemetry it hears.
+    #[serde(default)]
+    pub plausibility: PlausibilityConfig,
 }
 
 impl Default for BridgeConfig {
@@ -129,6 +134,7 @@ impl Default for BridgeConfig {
             heartbeat_type: HeartbeatType::default(),
             restore_home: true,
             state_dir: default_state_dir(),
+            plausibility: PlausibilityConfig::default(),
         }
     }
 }
@@ -682,6 +688,12 @@ impl Deployment {
         if let Err(e) = check_state_dir(&b.state_dir) {
             c.push("bridge.state_dir", e);
         }
+        for (field, expected, v) in b.plausibility.problems() {
+            c.push(
+                format!("bridge.plausibility.{field}"),
+                format!("expected {expected}, got {v}"),
+            );
+        }
 
         if self.vehicles.is_empty() {
             c.push("vehicle", "expected at least one [[vehicle]], got none");
@@ -913,6 +925,18 @@ swap_time_s = 60.0
         assert_eq!(d.bridge.charged_pct, 90);
         assert_eq!(d.bridge.on_failure, OnFailure::Hold);
         assert_eq!(d.bridge.timeouts.land_s, 30.0);
+        let d = load(&format!(
+            "{GOOD}[bridge.plausibility]\nmax_distance_m = 8000.0\nswap_needs_station = false\n"
+        ))
+        .unwrap();
+        assert_eq!(d.bridge.plausibility.max_distance_m, 8000.0);
+        assert!(!d.bridge.plausibility.swap_needs_station);
+        assert_eq!(d.bridge.plausibility.max_speed_mps, 40.0, "unset: default");
+        let d = load(&format!(
+            "{GOOD}[bridge]\nsysid = 250\ncompid = 1\ncharged_pct = 90\non_failure = \"hold\"\n\
+             [bridge.timeouts]\nland_s = 30.0\n"
+        ))
+        .unwrap();
         assert_eq!(
             d.bridge.timeouts.reposition_s,
             SwapTimeoutsConfig::default().reposition_s,
@@ -940,6 +964,18 @@ swap_time_s = 60.0
                 "unknown variant `panic`",
             ),
             ("[bridge]\nsysidd = 3\n", "unknown field `sysidd`"),
+            (
+                "[bridge.plausibility]\nmax_speed_mps = -4.0\n",
+                "bridge.plausibility.max_speed_mps: expected m/s > 0, got -4",
+            ),
+            (
+                "[bridge.plausibility]\nmax_alt_m = -600.0\n",
+                "bridge.plausibility.max_alt_m: expected metres above min_alt_m, got -600",
+            ),
+            (
+                "[bridge.plausibility]\nmax_distance = 3.0\n",
+                "unknown field `max_distance`",
+            ),
             (
                 "[bridge]\nheartbeat_type = \"quadrotor\"\n",
                 "bridge.heartbeat_type: expected \"gcs\" or \"onboard\", got \"quadrotor\"",

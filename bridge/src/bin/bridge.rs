@@ -77,6 +77,9 @@ struct Args {
 }
 
 const CONNECTIONS_PERIOD_MS: Millis = 1000;
+/// The totals of implausible samples dropped are logged this often while
+/// they grow (each drop is logged by the core when it happens).
+const REJECTIONS_PERIOD_MS: Millis = 30_000;
 const CYCLE: Duration = Duration::from_millis(5);
 
 type Svc = ipc::Service;
@@ -372,6 +375,8 @@ fn main() -> Result<()> {
     let now_ms = || u64::try_from(start.elapsed().as_millis()).unwrap_or(u64::MAX);
     let mut frames: Vec<Frame> = Vec::new();
     let mut next_connections: Millis = 0;
+    let mut next_rejections: Millis = REJECTIONS_PERIOD_MS;
+    let mut rejections_logged = 0;
     loop {
         // Sleep until the core's next deadline, at most one link poll
         // cycle (the sockets are read between waits).
@@ -430,6 +435,10 @@ fn main() -> Result<()> {
                 Publication::Swap(s) => ipc.swap(s),
             }
         }
+        if now >= next_rejections {
+            next_rejections = now + REJECTIONS_PERIOD_MS;
+            rejections_logged = log_rejections(&core, rejections_logged);
+        }
         if now >= next_connections {
             next_connections = now + CONNECTIONS_PERIOD_MS;
             ipc.update_connections();
@@ -444,6 +453,21 @@ fn main() -> Result<()> {
     for link in &links {
         link.log_refusals();
     }
+    log_rejections(&core, 0);
     tracing::info!(state_version = core.state_version(), "bridge stopped");
     Ok(())
+}
+
+/// Logs the totals of implausible samples dropped when they grew beyond
+/// `logged` (WARN); returns the total now.
+fn log_rejections(core: &Bridge, logged: u64) -> u64 {
+    let r = core.rejections();
+    if r.total() > logged {
+        tracing::warn!(
+            total = r.total(),
+            by_field = %r,
+            "plausibility: samples dropped, not believed (totals)"
+        );
+    }
+    r.total()
 }

@@ -27,8 +27,10 @@ use shared_types::ipc::{MissionMsg, PlanMsg, StationState, SwapStatus, VehicleSt
 
 use crate::execution::{ExecContext, VehicleExec, VehicleInput, maybe_start, on_start_outcome};
 use crate::link::Frame;
+use crate::plausibility::{Limits, Rejections};
 use crate::protocol::{Command, CommandSender, Millis, Outbox, Peer, earliest};
 use crate::swap::{LANDED_IN_AIR, SwapPhase, SwapTimeouts, VehicleView};
+use crate::vehicle_tracker::Received;
 use crate::{StateCounter, StationTracker, VehicleTracker};
 use guard::{SafeChoice, safe_choice};
 use reservations::{
@@ -180,20 +182,27 @@ impl Bridge {
                 (s.sysid, [p.x, p.y, p.z])
             })
             .collect();
+        let limits = Limits::of(&deployment, opts.time_scale);
         let vehicles = deployment
             .vehicles
             .iter()
             .map(|v| {
                 (
                     v.sysid,
-                    VehicleTracker::new(v.sysid, deployment.origin, opts.local),
+                    VehicleTracker::new(v.sysid, deployment.origin, opts.local)
+                        .with_limits(limits.clone()),
                 )
             })
             .collect();
         let stations = deployment
             .stations
             .iter()
-            .map(|s| (s.sysid, StationTracker::new(s.sysid, opts.charged_pct)))
+            .map(|s| {
+                (
+                    s.sysid,
+                    StationTracker::new(s.sysid, opts.charged_pct).with_limits(limits.clone()),
+                )
+            })
             .collect();
         let execs = deployment
             .vehicles
@@ -352,6 +361,24 @@ impl Bridge {
         self.vehicles.get(&sysid)
     }
 
+    /// One station's tracker.
+    pub fn station(&self, sysid: u8) -> Option<&StationTracker> {
+        self.stations.get(&sysid)
+    }
+
+    /// Samples dropped as implausible, over every vehicle and station
+    /// ([`crate::plausibility`]); each was logged when dropped.
+    pub fn rejections(&self) -> Rejections {
+        let mut r = Rejections::default();
+        for v in self.vehicles.values() {
+            r.add(v.rejections());
+        }
+        for s in self.stations.values() {
+            r.add(s.rejections());
+        }
+        r
+    }
+
     /// One vehicle's plan execution.
     pub fn exec(&self, sysid: u8) -> Option<&VehicleExec> {
         self.execs.get(&sysid)
@@ -420,12 +447,20 @@ impl Bridge {
         };
         if self.vehicles.contains_key(&sysid) {
             self.set_pad_clear(sysid);
+            self.set_station_slots(sysid);
             let v = self.vehicles.get_mut(&sysid).expect("checked");
-            if let Some(m) = v.on_frame(now, frame, &mut self.out) {
-                self.world.update_mission(m.clone());
-                self.publications.push_back(Publication::Mission(m));
-            }
-            if let Some(from) = Peer::from_header(&frame.header) {
+            let believed = match v.receive(now, frame, &mut self.out) {
+                Received::Believed(m) => {
+                    if let Some(m) = m {
+                        self.world.update_mission(m.clone());
+                        self.publications.push_back(Publication::Mission(m));
+                    }
+                    true
+                }
+                // Nothing acts on an implausible frame (logged there).
+                Received::Refused(_) | Received::Ignored => false,
+            };
+            if believed && let Some(from) = Peer::from_header(&frame.header) {
                 let ex = self.execs.get_mut(&sysid).expect("configured");
                 if let Some(c) = &mut ex.start_cmd
                     && let Some(o) = c.on_message(now, from, &frame.msg, &mut self.out)
@@ -522,6 +557,7 @@ impl Bridge {
         for sysid in &ids {
             let sysid = *sysid;
             self.set_pad_clear(sysid);
+            self.set_station_slots(sysid);
             let v = self.vehicles.get_mut(&sysid).expect("configured");
             v.on_tick(now, &mut self.out);
             let ex = self.execs.get_mut(&sysid).expect("configured");
@@ -662,6 +698,21 @@ impl Bridge {
                 s.set_model(model);
             }
         }
+    }
+
+    /// Tells a swap what its station's slots hold as believed now (the
+    /// station's part of the evidence that a pack was swapped).
+    fn set_station_slots(&mut self, sysid: u8) {
+        let required = self.deployment.bridge.plausibility.swap_needs_station;
+        let Some(s) = self.execs.get_mut(&sysid).and_then(|ex| ex.swap.as_mut()) else {
+            return;
+        };
+        let slots = self
+            .stations
+            .get(&s.order().station)
+            .filter(|st| st.is_seen())
+            .map(|st| st.current().slot_charge_pct);
+        s.set_station_slots(slots, required);
     }
 
     /// After a swap was fed: records a pack handed over, and publishes the

@@ -138,6 +138,11 @@ impl SwapExecutor {
             planner_epoch: rec.planner_epoch,
             soc_left: rec.soc_left.unwrap_or(f32::NAN),
             resume_entry: true,
+            evidence: if phase == SwapPhase::Swapping {
+                super::SwapEvidence::new(true).resumed()
+            } else {
+                super::SwapEvidence::new(true)
+            },
             // Resumed only in a phase that holds its pad already.
             pad_clear: true,
             emergency: rec.emergency,

@@ -67,6 +67,15 @@ struct Harness {
     view: VehicleView,
     sent: Vec<MavMessage>,
     outcome: Option<SwapOutcome>,
+    /// The station's slots as the bridge core would tell the executor.
+    slots: Option<[u8; 16]>,
+}
+
+/// Station 201's slots: two charged packs and one charging.
+fn station_slots(charges: &[u8]) -> Option<[u8; 16]> {
+    let mut s = [255; 16];
+    s[..charges.len()].copy_from_slice(charges);
+    Some(s)
 }
 
 /// The executor for a swap after `pk` of `mission` (opaque id 0x77), as
@@ -112,6 +121,7 @@ impl Harness {
             view,
             sent: Vec::new(),
             outcome: None,
+            slots: station_slots(&[100, 100, 40]),
         }
     }
 
@@ -136,6 +146,7 @@ impl Harness {
                 for r in self.fake.handle(self.now, &o.msg) {
                     self.now += 5;
                     let v = self.view;
+                    self.ex.set_station_slots(self.slots, true);
                     let res = self.ex.on_message(self.now, VEHICLE, &r, &v, &mut self.out);
                     self.keep(res);
                 }
@@ -147,6 +158,7 @@ impl Harness {
     fn feed(&mut self, msg: MavMessage) {
         self.now += 10;
         let v = self.view;
+        self.ex.set_station_slots(self.slots, true);
         let r = self
             .ex
             .on_message(self.now, VEHICLE, &msg, &v, &mut self.out);
@@ -157,6 +169,7 @@ impl Harness {
     fn tick(&mut self, dt: Millis) {
         self.now += dt;
         let v = self.view;
+        self.ex.set_station_slots(self.slots, true);
         let r = self.ex.on_tick(self.now, &v, &mut self.out);
         self.keep(r);
         self.pump();
@@ -179,6 +192,13 @@ impl Harness {
                 _ => None,
             })
             .collect()
+    }
+
+    /// The station swapped the pack: a full one in the vehicle, the old
+    /// one (22 %) in the slot the fresh one left.
+    fn pack_swapped(&mut self) {
+        self.view.soc = 1.0;
+        self.slots = station_slots(&[22, 100, 40]);
     }
 
     fn fly_to_pad_and_swap(&mut self) {
@@ -210,7 +230,15 @@ impl Harness {
         self.tick(30_000);
         assert_eq!(self.ex.phase(), SwapPhase::Swapping);
         self.view.soc = 1.0;
-        self.tick(30_000);
+        self.tick(1000);
+        assert_eq!(
+            self.ex.phase(),
+            SwapPhase::Swapping,
+            "a SoC rise alone is no swap: the station has shown no pack taken"
+        );
+        // The station's report: the fresh pack's slot holds the old one.
+        self.slots = station_slots(&[22, 100, 41]);
+        self.tick(1000);
         assert_eq!(self.ex.phase(), SwapPhase::CheckMission);
     }
 
@@ -389,7 +417,7 @@ fn an_overdue_swap_is_waited_for_on_the_pad() {
         "nothing sent"
     );
     // The pack comes three times late: the swap goes on.
-    h.view.soc = 1.0;
+    h.pack_swapped();
     h.tick(1000);
     assert_eq!(h.ex.phase(), SwapPhase::CheckMission);
 }
@@ -656,7 +684,7 @@ fn mission_current_jump_past_pk_ends_back_to_pk() {
     h.view.landed_state = LANDED_ON_GROUND;
     h.view.armed = false;
     h.tick(100);
-    h.view.soc = 1.0;
+    h.pack_swapped();
     h.tick(100);
     assert_eq!(h.ex.phase(), SwapPhase::CheckMission);
     h.feed(current(10, 12, 0x77));

@@ -180,7 +180,7 @@ fn swapped_while_down_and_power_cycled_uploads_our_copy_and_resumes_at_pk() {
 #[test]
 fn resumed_back_to_pk_restores_home_and_ends_at_pk() {
     let mut old = swapping(0.6);
-    old.view.soc = 1.0;
+    old.pack_swapped();
     old.tick(1000);
     old.feed(current(0, 6, 0x77));
     old.taken_off(0);
