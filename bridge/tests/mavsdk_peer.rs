@@ -504,19 +504,21 @@ fn bridge_tracks_a_mavsdk_autopilot() {
     assert!(v.state_version > 0);
 
     // 2. Telemetry changes: a SoC step is material (new state version).
-    site.peer.command("soc 0.55", "OK soc");
+    // Steps a vehicle can make (the plausibility gate drops a teleport or
+    // a SoC falling by a third at once).
+    site.peer.command("soc 0.80", "OK soc");
     site.peer
-        .command("position 49.7212 13.3685 380.25 30.25", "OK position");
+        .command("position 49.7210201 13.3690302 364.25 14.25", "OK position");
     let (v2, _) = site.until(
         "new SoC and position",
         Duration::from_secs(10),
         true,
-        |s, _| (s.soc - 0.55).abs() < 1e-6 && (s.alt_amsl_m - 380.25).abs() < 1e-3,
+        |s, _| (s.soc - 0.80).abs() < 1e-6 && (s.alt_amsl_m - 364.25).abs() < 1e-3,
     );
     assert!(v2.state_version > v.state_version, "{v2:?}");
-    assert!((v2.lat_deg - 49.7212).abs() < 1.5e-7, "{v2:?}");
-    assert!((v2.lon_deg - 13.3685).abs() < 1.5e-7, "{v2:?}");
-    assert!((v2.rel_alt_m - 30.25).abs() < 1e-3, "{v2:?}");
+    assert!((v2.lat_deg - 49.7210201).abs() < 1.5e-7, "{v2:?}");
+    assert!((v2.lon_deg - 13.3690302).abs() < 1.5e-7, "{v2:?}");
+    assert!((v2.rel_alt_m - 14.25).abs() < 1e-3, "{v2:?}");
 
     // 3. The current item (MISSION_SET_CURRENT to the server; MAVSDK
     // reports it with MISSION_CURRENT): not a new mission.

@@ -73,6 +73,18 @@ pub struct Invariants {
     pub swaps: u32,
     /// Decisions the bridge published with a reason (safe actions).
     pub decisions: Vec<(f64, u8, String)>,
+    /// Samples of the simulator the bridge dropped as implausible, over
+    /// every bridge of the run (a new mission said by one report only,
+    /// believed at the next, is no such sample): the simulator must say
+    /// only what a vehicle can.
+    pub implausible: u64,
+}
+
+/// What `b` dropped as implausible, first sightings of a mission change
+/// apart (see [`Invariants::implausible`]).
+fn implausible(b: &Bridge) -> u64 {
+    let r = b.rejections();
+    r.total() - r.get(bridge::plausibility::Field::MissionChange)
 }
 
 /// How a run ended.
@@ -387,7 +399,9 @@ impl Pair {
                         .push((now + (down_s * 1000.0) as u64, Restart::Planner));
                 }
                 Fault::KillBridge { down_s, .. } => {
-                    self.bridge = None;
+                    if let Some(b) = self.bridge.take() {
+                        self.invariants.implausible += implausible(&b);
+                    }
                     self.restarts
                         .push((now + (down_s * 1000.0) as u64, Restart::Bridge));
                 }
@@ -533,8 +547,10 @@ impl Pair {
                 unfinished.push(v.sysid);
             }
         }
+        let mut invariants = self.invariants.clone();
+        invariants.implausible += self.bridge.as_ref().map_or(0, implausible);
         Outcome {
-            invariants: self.invariants.clone(),
+            invariants,
             t_s: self.now_ms as f64 / 1000.0,
             done,
             waiting,

@@ -67,10 +67,14 @@ fn campaign_runs() -> Vec<(u64, campaign::Case, Outcome)> {
 }
 
 /// The pad and SoC invariants, every seed: no two UAVs ever stand on or
-/// hold one pad, and none is ever below min SoC, whatever the faults.
+/// hold one pad, and none is ever below min SoC, whatever the faults. And
+/// the simulator's telemetry, faults and all, is believed whole: the
+/// bridge's plausibility gate drops none of it (its limits are no
+/// obstacle to a real flight).
 #[test]
 fn seeded_fault_campaign_keeps_pads_apart_and_min_soc() {
-    let failures: Vec<String> = campaign_runs()
+    let runs = campaign_runs();
+    let failures: Vec<String> = runs
         .iter()
         .filter(|(_, _, out)| {
             out.invariants.pad_violation.is_some() || out.invariants.soc_violation.is_some()
@@ -78,6 +82,21 @@ fn seeded_fault_campaign_keeps_pads_apart_and_min_soc() {
         .map(|(seed, c, out)| describe(*seed, c, out))
         .collect();
     assert!(failures.is_empty(), "{}", failures.join("\n"));
+    let implausible: Vec<String> = runs
+        .iter()
+        .filter(|(_, _, out)| out.invariants.implausible > 0)
+        .map(|(seed, _, out)| {
+            format!(
+                "seed {seed}: {} samples dropped",
+                out.invariants.implausible
+            )
+        })
+        .collect();
+    assert!(
+        implausible.is_empty(),
+        "the bridge found the simulator implausible (replay with RUST_LOG=warn):\n{}",
+        implausible.join("\n")
+    );
 }
 
 /// Completion too, every seed: each mission completes or its UAV waits

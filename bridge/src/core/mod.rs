@@ -1022,3 +1022,6 @@ fn context<'a>(
         world: Some(world),
     }
 }
+
+#[cfg(test)]
+mod plausibility_tests;

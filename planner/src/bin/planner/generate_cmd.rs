@@ -142,7 +142,9 @@ pub fn run(cmd: GenCommand) -> anyhow::Result<Outcome> {
                 "# Deployment of {}: written by `planner gen deployment`; read by the bridge\n\
                  # and by `planner run`.\n\
                  # [bridge] state_dir: where the bridge keeps its execution state across\n\
-                 # restarts (bridge-state.json); relative to this file's directory.\n{}",
+                 # restarts (bridge-state.json); relative to this file's directory.\n\
+                 # [bridge.plausibility]: the limits within which the bridge believes\n\
+                 # telemetry (README \"Plausibility\"); tune them for the site.\n{}",
                 d.name,
                 toml::to_string(&d)?
             );
