@@ -331,7 +331,8 @@ impl Limits {
             .iter()
             .map(|s| (p.x - s[0]).hypot(p.y - s[1]))
             .fold(f64::INFINITY, f64::min);
-        if !(d <= self.max_distance_m) {
+        // NaN (a position no frame can hold) is refused too.
+        if d.is_nan() || d > self.max_distance_m {
             return Err(Rejection::new(
                 field,
                 d,

@@ -1019,7 +1019,7 @@ fn guard_swap_on_the_rtl(max_flight_time_s: f64) -> Harness {
     h.view.alt_amsl_m = HOME[2];
     h.tick(2000);
     assert_eq!(h.ex.phase(), SwapPhase::Swapping);
-    h.view.soc = 1.0;
+    h.pack_swapped();
     h.tick(1000);
     h
 }
@@ -1048,4 +1048,34 @@ fn a_uav_whose_survey_is_flown_parks_when_the_return_would_not_make_it() {
         "home is in reach: resumes"
     );
     assert_eq!(h.outcome, None);
+}
+
+/// Issue 10: a spoofed SoC drop on a UAV on the pad (3 % at landing, its
+/// real 60 % after) looked like a swap, and the bridge restarted the
+/// mission on the old pack. Without the station's slots showing a pack
+/// taken the executor stays in Swapping (disarmed on the pad, safe).
+#[test]
+fn a_spoofed_soc_drop_on_the_pad_is_no_swap() {
+    let mut h = Harness::new(flying(3, 0.6));
+    h.feed(reached(3));
+    h.view.lat_deg = PAD[0];
+    h.view.lon_deg = PAD[1];
+    h.tick(1000);
+    h.view.landed_state = LANDED_ON_GROUND;
+    h.view.armed = false;
+    h.view.soc = 0.03;
+    h.tick(1000);
+    assert_eq!(h.ex.phase(), SwapPhase::Swapping);
+    assert_eq!(h.ex.soc_landed(), 0.03);
+    // The real SoC again: a "rise" of 0.57, and no pack taken.
+    h.view.soc = 0.6;
+    for _ in 0..60 {
+        h.tick(1000);
+    }
+    assert_eq!(h.ex.phase(), SwapPhase::Swapping);
+    assert_eq!(h.starts(), 0, "no MISSION_START on the old pack");
+    // The station swaps: the swap goes on.
+    h.pack_swapped();
+    h.tick(1000);
+    assert_eq!(h.ex.phase(), SwapPhase::CheckMission);
 }
