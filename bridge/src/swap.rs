@@ -693,6 +693,12 @@ impl SwapExecutor {
         self.evidence.observe(slots, watching);
     }
 
+    /// Whether the station's own reports showed the pack taken (the core
+    /// then books no handover for it: the station's count is down already).
+    pub fn station_showed_pack_taken(&self) -> bool {
+        self.evidence.pack_taken()
+    }
+
     /// No charged pack anywhere reachable: land on the free pad and wait
     /// there (disarmed, using nothing) until the station has charged one.
     pub fn set_wait_for_pack(&mut self) {

@@ -738,7 +738,13 @@ impl Bridge {
         if before == Some(SwapPhase::Swapping) && after != Some(SwapPhase::Swapping) {
             // Still there and past Swapping: the pack was handed over (a
             // swap that failed in Swapping has ended, its pack not taken).
-            if let Some(station) = ex.swap.as_ref().map(|s| s.order().station)
+            // Booked until the station shows it gone, unless the swap was
+            // seen in the station's own reports (its count is down now).
+            if let Some(station) = ex
+                .swap
+                .as_ref()
+                .filter(|s| !s.station_showed_pack_taken())
+                .map(|s| s.order().station)
                 && after.is_some_and(|p| p != SwapPhase::Failed)
             {
                 let charged_before = self

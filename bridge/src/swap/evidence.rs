@@ -93,6 +93,12 @@ impl SwapEvidence {
         }
     }
 
+    /// Whether the station's reports showed a pack taken since the
+    /// landing began (then the pack handed over is already counted out).
+    pub fn pack_taken(&self) -> bool {
+        self.taken
+    }
+
     /// Whether the vehicle's state and the station's reports together
     /// show the pack swapped; `soc_landed` is the SoC on landing (NaN:
     /// unknown), `pad` `[lat, lon, ..]`, `uav` for the log.
@@ -113,17 +119,27 @@ impl SwapEvidence {
         }
         if !self.said {
             self.said = true;
-            tracing::warn!(
-                uav,
-                soc = view.soc,
-                was = soc_landed,
-                on_pad,
-                armed = view.armed,
-                landed_state = view.landed_state,
-                station_shows_a_pack_taken = self.taken,
-                "SoC rose, but not yet a swap: needs the UAV disarmed on the pad and the \
-                 station's slots showing a pack taken"
-            );
+            macro_rules! say {
+                ($level:ident) => {
+                    tracing::$level!(
+                        uav,
+                        soc = view.soc,
+                        was = soc_landed,
+                        on_pad,
+                        armed = view.armed,
+                        landed_state = view.landed_state,
+                        station_shows_a_pack_taken = self.taken,
+                        "SoC rose, but not yet a swap: needs the UAV disarmed on the pad and \
+                         the station's slots showing a pack taken"
+                    )
+                };
+            }
+            if on_pad {
+                // The vehicle's report often comes before the station's.
+                say!(info);
+            } else {
+                say!(warn);
+            }
         }
         false
     }
