@@ -532,10 +532,11 @@ pub struct SwapExecutor {
 }
 
 /// While holding for a busy pad: give up once the SoC predicted at the
-/// pad falls below the live reserve plus this: then the reserve guard
-/// chooses, from where the UAV holds, while it still has choices (this
-/// pad again, its wait counted, or another); held on down to min SoC, a
-/// UAV was left with none and landed in a field.
+/// pad falls below min_soc plus this: then the reserve guard chooses, from
+/// where the UAV holds (its choice already counted the wait). Not at the
+/// live reserve: a plan may count on a wait that ends near it, and giving
+/// up there at once left a UAV with no pad in reach (fault test, bridge
+/// killed in ToStation).
 pub const WAIT_PAD_MARGIN: f64 = 0.0;
 
 pub use droneport_model::live::HOLD_STANDOFF_M;
@@ -1174,7 +1175,7 @@ impl SwapExecutor {
             }
             SwapPhase::WaitPad => {
                 let left = check_soc(view, &[], None, self.order.pad, self.model);
-                let reserve = self.model.reserve.max(self.model.min_soc);
+                let reserve = self.model.min_soc;
                 let low = left
                     .as_ref()
                     .map_or(true, |p| *p < reserve + WAIT_PAD_MARGIN);
