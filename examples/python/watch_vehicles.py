@@ -82,7 +82,7 @@ def main() -> int:
         .signal_handling_mode(iox2.SignalHandlingMode.Disabled)
         .create(iox2.ServiceType.Ipc)
     )
-    name = iox2.ServiceName.new(a.prefix + "v2/vehicle_state")
+    name = iox2.ServiceName.new(a.prefix + "v3/vehicle_state")
     started = time.monotonic()
     while True:
         try:
@@ -90,7 +90,7 @@ def main() -> int:
             break
         except Exception as e:  # the bridge has not created it yet
             if a.timeout and time.monotonic() - started > a.timeout:
-                print(f"error: cannot open {a.prefix}v2/vehicle_state: {e}", file=sys.stderr)
+                print(f"error: cannot open {a.prefix}v3/vehicle_state: {e}", file=sys.stderr)
                 return 1
             time.sleep(0.1)
     sub = service.subscriber_builder().create()

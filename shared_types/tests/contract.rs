@@ -382,17 +382,17 @@ fn check_schema_refuses_other_versions() {
 fn default_names() {
     let n = ServiceNames::default();
     assert_eq!(n.prefix(), "droneport/");
-    assert_eq!(n.vehicle_state().as_str(), "droneport/v2/vehicle_state");
-    assert_eq!(n.station_state().as_str(), "droneport/v2/station_state");
-    assert_eq!(n.mission().as_str(), "droneport/v2/mission");
-    assert_eq!(n.plan().as_str(), "droneport/v2/plan");
-    assert_eq!(n.swap_status().as_str(), "droneport/v2/swap_status");
+    assert_eq!(n.vehicle_state().as_str(), "droneport/v3/vehicle_state");
+    assert_eq!(n.station_state().as_str(), "droneport/v3/station_state");
+    assert_eq!(n.mission().as_str(), "droneport/v3/mission");
+    assert_eq!(n.plan().as_str(), "droneport/v3/plan");
+    assert_eq!(n.swap_status().as_str(), "droneport/v3/swap_status");
     assert_eq!(
         n.to_string(),
-        "droneport/v2/{vehicle_state,station_state,mission,plan,swap_status}"
+        "droneport/v3/{vehicle_state,station_state,mission,plan,swap_status}"
     );
     let custom = ServiceNames::new("site-3/test.a/").unwrap();
-    assert_eq!(custom.plan().as_str(), "site-3/test.a/v2/plan");
+    assert_eq!(custom.plan().as_str(), "site-3/test.a/v3/plan");
 }
 
 #[test]

@@ -80,7 +80,7 @@ fn monitor_logs_what_fake_bridge_publishes() {
         .read_to_string(&mut log)
         .unwrap();
     assert!(status.success(), "monitor exit {status:?}:\n{log}");
-    assert!(log.contains("monitoring site-x/v2/"), "{log}");
+    assert!(log.contains("monitoring site-x/v3/"), "{log}");
     for what in [
         "sysid=1",
         "sysid=2",

@@ -23,10 +23,11 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use shared_types::ipc::{
-    MISSION_QOS, MissionMsg, PLAN_QOS, PlanMsg, ReceiveMsgError, ServiceNames, StationState,
-    SwapStatus, VehicleState, domain_config, event_service, message_publisher, mission_service,
-    plan_service, publish_msg, receive_msg, state_publisher, station_state_service, subscriber,
-    swap_status_service, vehicle_state_service,
+    MISSION_QOS, MissionMsg, PLAN_QOS, PlanMsg, ReceiveMsgError, SenderPin, ServiceNames,
+    StationState, SwapStatus, VehicleState, domain_config, event_service, message_publisher,
+    mission_service, node_is_alive, plan_service, publish_msg, receive_msg_from,
+    restrict_to_owner, state_publisher, station_state_service, subscriber, swap_status_service,
+    vehicle_state_service,
 };
 
 #[derive(Parser, Debug)]
@@ -92,6 +93,8 @@ struct Ipc {
     swap_pub: Publisher<Svc, SwapStatus, ()>,
     swap_notify: Notifier<Svc>,
     plan_sub: Subscriber<Svc, [u8], ()>,
+    /// The planner believed: the first plan publisher heard, until it dies.
+    plan_pin: SenderPin,
 }
 
 impl Ipc {
@@ -117,6 +120,7 @@ impl Ipc {
             swap_pub: state_publisher(&swaps)?,
             swap_notify: notifier(names.swap_status())?,
             plan_sub: subscriber(&plans, &PLAN_QOS)?,
+            plan_pin: SenderPin::default(),
         })
     }
 
@@ -167,12 +171,21 @@ impl Ipc {
         }
     }
 
-    /// Every plan received since the last call, oldest first.
-    fn receive_plans(&self) -> Vec<PlanMsg> {
+    /// Every plan received since the last call, oldest first, from the
+    /// planner believed (plans of any other process are dropped and
+    /// logged: [`SenderPin`]).
+    fn receive_plans(&mut self, cfg: &iceoryx2::config::Config) -> Vec<PlanMsg> {
         let mut plans = Vec::new();
         loop {
-            match receive_msg::<_, PlanMsg>(&self.plan_sub) {
-                Ok(Some(p)) => plans.push(p),
+            match receive_msg_from::<_, PlanMsg>(&self.plan_sub) {
+                Ok(Some((origin, p))) => {
+                    let alive = |n| node_is_alive::<Svc>(cfg, n);
+                    if self.plan_pin.admit_logged::<Svc>(cfg, "plan", origin, alive) {
+                        plans.push(p);
+                    } else {
+                        tracing::debug!(plan_id = p.plan_id, epoch = p.planner_epoch, "plan dropped");
+                    }
+                }
                 Ok(None) => break,
                 // Already logged by receive_msg; go on with the next one.
                 Err(ReceiveMsgError::Decode(_) | ReceiveMsgError::Schema(_)) => {}
@@ -358,7 +371,8 @@ fn main() -> Result<()> {
         .config(&cfg)
         .create::<Svc>()
         .map_err(|e| anyhow::anyhow!("cannot create the iceoryx2 node: {e:?}"))?;
-    let ipc = Ipc::open(&node, &names)?;
+    let mut ipc = Ipc::open(&node, &names)?;
+    restrict_to_owner(&cfg).context("making the iceoryx2 resources owner-only")?;
     tracing::info!(
         services = %names,
         vehicles,
@@ -396,7 +410,7 @@ fn main() -> Result<()> {
                 core.handle_frame(now_ms(), f);
             }
         }
-        for p in ipc.receive_plans() {
+        for p in ipc.receive_plans(&cfg) {
             core.handle_plan(now_ms(), p);
         }
         let now = now_ms();
@@ -443,6 +457,12 @@ fn main() -> Result<()> {
     }
     for link in &links {
         link.log_refusals();
+    }
+    if ipc.plan_pin.refusals() > 0 {
+        tracing::warn!(
+            refused = ipc.plan_pin.refusals(),
+            "plans of another process than the planner believed were refused"
+        );
     }
     tracing::info!(state_version = core.state_version(), "bridge stopped");
     Ok(())

@@ -33,8 +33,11 @@
 //! ```
 
 mod domain;
+mod limits;
 mod messages;
 mod names;
+mod origin;
+mod owner;
 mod ports;
 mod station;
 mod swap;
@@ -45,23 +48,27 @@ pub use messages::{
     DecodeError, EncodeError, HEADER_LEN, Header, MAGIC, Message, MissionMsg, MsgKind, PlanMsg,
     PlanSwap, decode, encode, encode_to_vec, encoded_len, peek_header,
 };
+pub use limits::{event_differences, pubsub_differences};
 pub use names::{DEFAULT_PREFIX, PrefixError, ServiceNames};
+pub use origin::{Admission, Origin, SenderPin, describe_node, describe_state, node_is_alive};
+pub use owner::{OwnerError, Restricted, SHM_DIR, restrict_to_owner, shm_files};
 pub use ports::{
     EVENT_QOS, EventQos, MISSION_QOS, PLAN_QOS, PubSubQos, PublishError, ReceiveMsgError,
     STATION_STATE_QOS, SWAP_STATUS_QOS, ServiceError, VEHICLE_STATE_QOS, drain_state,
-    event_service, message_publisher, mission_service, next_msg, plan_service, publish_msg,
-    receive_msg, receive_state, state_publisher, station_state_service, subscriber,
-    swap_status_service, vehicle_state_service,
+    drain_state_from, event_service, message_publisher, mission_service, next_msg, next_msg_from,
+    plan_service, publish_msg, receive_msg, receive_msg_from, receive_state, receive_state_from,
+    state_publisher, station_state_service, subscriber, swap_status_service,
+    vehicle_state_service,
 };
 pub use station::StationState;
 pub use swap::{SafeAction, SwapPhase, SwapStatus};
 pub use vehicle::{LandedState, VEHICLE_PARAMS, VehicleState};
 
-/// Version of the contract as a whole, the `v1` in every service name.
+/// Version of the contract as a whole, the `v3` in every service name.
 /// Bump it when services are removed or change pattern or QoS, so that old
 /// and new processes meet on different names instead of failing; a new
 /// service (one old processes never open) needs no bump.
-pub const CONTRACT_VERSION: u16 = 2;
+pub const CONTRACT_VERSION: u16 = 3;
 
 /// A fixed-size payload that carries its own schema version.
 pub trait Versioned {

@@ -57,7 +57,7 @@ pub struct ServiceNames {
     swap_status: ServiceName,
 }
 
-/// Last path segment of each service, after `<prefix>v2/`.
+/// Last path segment of each service, after `<prefix>v3/`.
 const LEAVES: [&str; 5] = [
     "vehicle_state",
     "station_state",

@@ -12,7 +12,8 @@ use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
 use iceoryx2::port::subscriber::{Subscriber, SubscriberCreateError};
 use iceoryx2::port::{LoanError, ReceiveError, SendError};
 use iceoryx2::prelude::{
-    AllocationStrategy, IceoryxSend, PortFactory as _, ServiceName, ZeroCopySend,
+    AllocationStrategy, CallbackProgression, IceoryxSend, PortFactory as _, ServiceName,
+    ZeroCopySend,
 };
 use iceoryx2::service::Service;
 use iceoryx2::service::builder::event::EventOpenOrCreateError;
@@ -21,7 +22,9 @@ use iceoryx2::service::port_factory::event::PortFactory as EventPortFactory;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
 
 use super::messages::{DecodeError, EncodeError, Message, decode, encode, encoded_len};
+use super::limits;
 use super::names::ServiceNames;
+use super::origin::Origin;
 use super::{SchemaMismatch, StationState, SwapStatus, VehicleState, Versioned, check_schema};
 
 /// QoS of a publish-subscribe service of the contract.
@@ -31,8 +34,14 @@ pub struct PubSubQos {
     pub history_size: usize,
     /// Samples a subscriber can hold unread before the oldest is dropped.
     pub subscriber_max_buffer_size: usize,
+    /// 1 for every service: one process writes each (the bridge its state,
+    /// the planner its plans), and no other can publish beside it. A
+    /// restarted process takes the slot of its dead predecessor once
+    /// iceoryx2 has cleaned that up ([`state_publisher`] makes sure).
     pub max_publishers: usize,
+    /// Subscribers at once (monitors, loggers, the planner, the bridge).
     pub max_subscribers: usize,
+    /// Processes that may have the service open at once.
     pub max_nodes: usize,
     /// `[u8]` services: bytes a publisher's first data segment holds per
     /// sample; larger messages grow it (power-of-two strategy). 0 for
@@ -43,8 +52,11 @@ pub struct PubSubQos {
 /// QoS of the event service paired with each pub-sub service.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct EventQos {
+    /// Notifiers at once (a wake-up carries no data: several are harmless).
     pub max_notifiers: usize,
+    /// Listeners at once.
     pub max_listeners: usize,
+    /// Processes that may have the service open at once.
     pub max_nodes: usize,
 }
 
@@ -55,7 +67,7 @@ pub struct EventQos {
 pub const VEHICLE_STATE_QOS: PubSubQos = PubSubQos {
     history_size: 64,
     subscriber_max_buffer_size: 1024,
-    max_publishers: 2,
+    max_publishers: 1,
     max_subscribers: 16,
     max_nodes: 32,
     initial_max_slice_len: 0,
@@ -65,7 +77,7 @@ pub const VEHICLE_STATE_QOS: PubSubQos = PubSubQos {
 pub const STATION_STATE_QOS: PubSubQos = PubSubQos {
     history_size: 16,
     subscriber_max_buffer_size: 32,
-    max_publishers: 2,
+    max_publishers: 1,
     max_subscribers: 16,
     max_nodes: 32,
     initial_max_slice_len: 0,
@@ -76,7 +88,7 @@ pub const STATION_STATE_QOS: PubSubQos = PubSubQos {
 pub const MISSION_QOS: PubSubQos = PubSubQos {
     history_size: 32,
     subscriber_max_buffer_size: 32,
-    max_publishers: 2,
+    max_publishers: 1,
     max_subscribers: 16,
     max_nodes: 32,
     initial_max_slice_len: 64 * 1024,
@@ -87,7 +99,7 @@ pub const MISSION_QOS: PubSubQos = PubSubQos {
 pub const PLAN_QOS: PubSubQos = PubSubQos {
     history_size: 1,
     subscriber_max_buffer_size: 4,
-    max_publishers: 2,
+    max_publishers: 1,
     max_subscribers: 16,
     max_nodes: 32,
     initial_max_slice_len: 16 * 1024,
@@ -98,7 +110,7 @@ pub const PLAN_QOS: PubSubQos = PubSubQos {
 pub const SWAP_STATUS_QOS: PubSubQos = PubSubQos {
     history_size: 64,
     subscriber_max_buffer_size: 64,
-    max_publishers: 2,
+    max_publishers: 1,
     max_subscribers: 16,
     max_nodes: 32,
     initial_max_slice_len: 0,
@@ -115,28 +127,45 @@ pub const EVENT_QOS: EventQos = EventQos {
 #[derive(Debug, thiserror::Error)]
 pub enum ServiceError {
     /// Opening or creating a publish-subscribe service failed.
-    #[error(
-        "cannot open or create publish-subscribe service {service:?}: {source}{}",
-        hint_pubsub(source)
-    )]
+    #[error("cannot open or create publish-subscribe service {service:?}: {source}{hint}")]
     PubSub {
         service: String,
         #[source]
         source: PublishSubscribeOpenOrCreateError,
+        /// What differs, or why the files could not be used; may be empty.
+        hint: String,
     },
     /// Opening or creating an event service failed.
-    #[error("cannot open or create event service {service:?}: {source}")]
+    #[error("cannot open or create event service {service:?}: {source}{hint}")]
     Event {
         service: String,
         #[source]
         source: EventOpenOrCreateError,
+        /// What differs, or why the files could not be used; may be empty.
+        hint: String,
+    },
+    /// The service exists with other limits than the contract's: another
+    /// process created it first.
+    #[error(
+        "service {service:?} ({pattern}) exists with other limits than the contract's: \
+         {differences}; another process created it first (stop it and remove the service, \
+         or use another --iox-prefix)"
+    )]
+    Limits {
+        service: String,
+        /// "publish-subscribe" or "event".
+        pattern: &'static str,
+        /// Each limit that differs, with the contract's value.
+        differences: String,
     },
     /// Creating a publisher failed.
-    #[error("cannot create publisher on {service:?}: {source}")]
+    #[error("cannot create publisher on {service:?}: {source}{holder}")]
     Publisher {
         service: String,
         #[source]
         source: PublisherCreateError,
+        /// Who holds the service's one publisher slot, when that is why.
+        holder: String,
     },
     /// Creating a subscriber failed.
     #[error("cannot create subscriber on {service:?}: {source}")]
@@ -145,26 +174,6 @@ pub enum ServiceError {
         #[source]
         source: SubscriberCreateError,
     },
-}
-
-fn hint_pubsub(e: &PublishSubscribeOpenOrCreateError) -> &'static str {
-    use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError as O;
-    match e {
-        PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(O::IncompatibleTypes) => {
-            " (the service exists with another payload type: a process built against another \
-             contract version, or a stale service left by a crashed one)"
-        }
-        PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
-            O::DoesNotSupportRequestedMinBufferSize
-            | O::DoesNotSupportRequestedMinHistorySize
-            | O::DoesNotSupportRequestedAmountOfPublishers
-            | O::DoesNotSupportRequestedAmountOfSubscribers
-            | O::DoesNotSupportRequestedAmountOfNodes,
-        ) => {
-            " (the service was created with smaller QoS: a process built against another contract version)"
-        }
-        _ => "",
-    }
 }
 
 macro_rules! open_pubsub {
@@ -182,12 +191,25 @@ macro_rules! open_pubsub {
             .open_or_create()
             .map_err(|source| ServiceError::PubSub {
                 service: name.as_str().to_owned(),
+                hint: limits::hint_pubsub(&source, &qos),
                 source,
+            })
+            .and_then(|svc| {
+                let differences = limits::pubsub_differences(svc.static_config(), &qos);
+                if differences.is_empty() {
+                    Ok(svc)
+                } else {
+                    Err(ServiceError::Limits {
+                        service: name.as_str().to_owned(),
+                        pattern: "publish-subscribe",
+                        differences,
+                    })
+                }
             })
     }};
 }
 
-/// `VehicleState` pub-sub service (`<prefix>v2/vehicle_state`).
+/// `VehicleState` pub-sub service (`<prefix>v3/vehicle_state`).
 pub fn vehicle_state_service<S: Service>(
     node: &Node<S>,
     names: &ServiceNames,
@@ -195,7 +217,7 @@ pub fn vehicle_state_service<S: Service>(
     open_pubsub!(node, names.vehicle_state(), VehicleState, VEHICLE_STATE_QOS)
 }
 
-/// `StationState` pub-sub service (`<prefix>v2/station_state`).
+/// `StationState` pub-sub service (`<prefix>v3/station_state`).
 pub fn station_state_service<S: Service>(
     node: &Node<S>,
     names: &ServiceNames,
@@ -203,7 +225,7 @@ pub fn station_state_service<S: Service>(
     open_pubsub!(node, names.station_state(), StationState, STATION_STATE_QOS)
 }
 
-/// `SwapStatus` pub-sub service (`<prefix>v2/swap_status`).
+/// `SwapStatus` pub-sub service (`<prefix>v3/swap_status`).
 pub fn swap_status_service<S: Service>(
     node: &Node<S>,
     names: &ServiceNames,
@@ -211,7 +233,7 @@ pub fn swap_status_service<S: Service>(
     open_pubsub!(node, names.swap_status(), SwapStatus, SWAP_STATUS_QOS)
 }
 
-/// `[u8]` service of postcard [`MissionMsg`](super::MissionMsg)s (`<prefix>v2/mission`).
+/// `[u8]` service of postcard [`MissionMsg`](super::MissionMsg)s (`<prefix>v3/mission`).
 pub fn mission_service<S: Service>(
     node: &Node<S>,
     names: &ServiceNames,
@@ -219,7 +241,7 @@ pub fn mission_service<S: Service>(
     open_pubsub!(node, names.mission(), [u8], MISSION_QOS)
 }
 
-/// `[u8]` service of postcard [`PlanMsg`](super::PlanMsg)s (`<prefix>v2/plan`).
+/// `[u8]` service of postcard [`PlanMsg`](super::PlanMsg)s (`<prefix>v3/plan`).
 pub fn plan_service<S: Service>(
     node: &Node<S>,
     names: &ServiceNames,
@@ -234,7 +256,8 @@ pub fn event_service<S: Service>(
     node: &Node<S>,
     name: &ServiceName,
 ) -> Result<EventPortFactory<S>, ServiceError> {
-    node.service_builder(name)
+    let svc = node
+        .service_builder(name)
         .event()
         .max_notifiers(EVENT_QOS.max_notifiers)
         .max_listeners(EVENT_QOS.max_listeners)
@@ -242,21 +265,27 @@ pub fn event_service<S: Service>(
         .open_or_create()
         .map_err(|source| ServiceError::Event {
             service: name.as_str().to_owned(),
+            hint: limits::hint_event(&source),
             source,
+        })?;
+    let differences = limits::event_differences(svc.static_config(), &EVENT_QOS);
+    if differences.is_empty() {
+        Ok(svc)
+    } else {
+        Err(ServiceError::Limits {
+            service: name.as_str().to_owned(),
+            pattern: "event",
+            differences,
         })
+    }
 }
 
-/// A publisher on a fixed-size service (defaults suffice).
+/// A publisher on a fixed-size service (defaults suffice). The service
+/// has one publisher slot: see [`create_publisher`].
 pub fn state_publisher<S: Service, T: Versioned + ZeroCopySend + Debug>(
     service: &PortFactory<S, T, ()>,
 ) -> Result<Publisher<S, T, ()>, ServiceError> {
-    service
-        .publisher_builder()
-        .create()
-        .map_err(|source| ServiceError::Publisher {
-            service: service.name().as_str().to_owned(),
-            source,
-        })
+    create_publisher(service, |s| s.publisher_builder().create())
 }
 
 /// A publisher on a `[u8]` service that grows its segment for messages
@@ -266,15 +295,91 @@ pub fn message_publisher<S: Service>(
     service: &PortFactory<S, [u8], ()>,
     qos: &PubSubQos,
 ) -> Result<Publisher<S, [u8], ()>, ServiceError> {
-    service
-        .publisher_builder()
-        .initial_max_slice_len(qos.initial_max_slice_len)
-        .allocation_strategy(AllocationStrategy::PowerOfTwo)
-        .create()
-        .map_err(|source| ServiceError::Publisher {
-            service: service.name().as_str().to_owned(),
-            source,
-        })
+    create_publisher(service, |s| {
+        s.publisher_builder()
+            .initial_max_slice_len(qos.initial_max_slice_len)
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .create()
+    })
+}
+
+/// Creates the service's one publisher with `make`. When the slot is
+/// taken, the dead nodes of the service are cleaned up first (a killed
+/// predecessor's port lingers until someone does) and `make` tried once
+/// more; still taken, the error names who holds it.
+fn create_publisher<S, P, F>(
+    service: &PortFactory<S, P, ()>,
+    make: F,
+) -> Result<Publisher<S, P, ()>, ServiceError>
+where
+    S: Service,
+    P: Debug + ZeroCopySend + IceoryxSend + ?Sized,
+    F: Fn(&PortFactory<S, P, ()>) -> Result<Publisher<S, P, ()>, PublisherCreateError>,
+{
+    let first = match make(service) {
+        Ok(p) => return Ok(p),
+        Err(e) => e,
+    };
+    let source = if first == PublisherCreateError::ExceedsMaxSupportedPublishers {
+        let cleaned = service.blocking_cleanup_dead_nodes(DEAD_NODE_CLEANUP);
+        tracing::info!(
+            service = service.name().as_str(),
+            cleanups = cleaned.cleanups,
+            failed = cleaned.failed_cleanups,
+            "publisher slot taken: dead nodes cleaned up, trying once more"
+        );
+        match make(service) {
+            Ok(p) => return Ok(p),
+            Err(e) => e,
+        }
+    } else {
+        first
+    };
+    let holder = if source == PublisherCreateError::ExceedsMaxSupportedPublishers {
+        publisher_holders(service)
+    } else {
+        String::new()
+    };
+    Err(ServiceError::Publisher {
+        service: service.name().as_str().to_owned(),
+        source,
+        holder,
+    })
+}
+
+/// How long a publisher's creation waits for the dead nodes' cleanup
+/// (another process may be cleaning up the same node).
+const DEAD_NODE_CLEANUP: core::time::Duration = core::time::Duration::from_millis(500);
+
+/// " (its publisher is node .. (pid .., exe, alive): ...)" for an error.
+fn publisher_holders<S: Service, P: Debug + ZeroCopySend + IceoryxSend + ?Sized>(
+    service: &PortFactory<S, P, ()>,
+) -> String {
+    let mut nodes = Vec::new();
+    service.dynamic_config().list_publishers(|p| {
+        nodes.push(p.node_id.value());
+        CallbackProgression::Continue
+    });
+    let mut who = Vec::new();
+    let listed = service.nodes(|state| {
+        if nodes.contains(&state.node_id().value()) {
+            who.push(super::origin::describe_state(&state));
+        }
+        CallbackProgression::Continue
+    });
+    if let Err(e) = listed {
+        tracing::debug!("cannot list the nodes of the service: {e:?}");
+    }
+    format!(
+        " (the service has {} publisher slot(s), held by {}: only the bridge publishes state and \
+         only the planner plans; stop the other process)",
+        service.static_config().max_publishers(),
+        if who.is_empty() {
+            "nobody listed".to_string()
+        } else {
+            who.join(", ")
+        }
+    )
 }
 
 /// A subscriber that asks for the whole history the service keeps, so a
@@ -345,11 +450,19 @@ pub enum ReceiveMsgError {
 pub fn receive_msg<S: Service, M: Message>(
     subscriber: &Subscriber<S, [u8], ()>,
 ) -> Result<Option<M>, ReceiveMsgError> {
+    Ok(receive_msg_from(subscriber)?.map(|(_, m)| m))
+}
+
+/// As [`receive_msg`], with who sent it (see [`SenderPin`](super::SenderPin)).
+pub fn receive_msg_from<S: Service, M: Message>(
+    subscriber: &Subscriber<S, [u8], ()>,
+) -> Result<Option<(Origin, M)>, ReceiveMsgError> {
     let Some(sample) = subscriber.receive()? else {
         return Ok(None);
     };
+    let origin = Origin::of(&sample);
     match decode::<M>(sample.payload()) {
-        Ok(msg) => Ok(Some(msg)),
+        Ok(msg) => Ok(Some((origin, msg))),
         Err(e) => {
             tracing::warn!("refused a sample on the {} service: {e}", M::KIND);
             Err(e.into())
@@ -381,13 +494,29 @@ pub fn receive_msg<S: Service, M: Message>(
 /// assert_eq!(seen, [1, 3]);
 /// # Ok::<_, Box<dyn std::error::Error>>(())
 /// ```
-pub fn drain_state<S: Service, T>(subscriber: &Subscriber<S, T, ()>, mut take: impl FnMut(T))
+pub fn drain_state<S: Service, T>(subscriber: &Subscriber<S, T, ()>, take: impl FnMut(T))
 where
     T: Versioned + Copy + Debug + ZeroCopySend,
 {
+    drain_state_from(subscriber, |_| true, take);
+}
+
+/// As [`drain_state`], taking only the samples whose sender `admit`
+/// believes (the others are consumed and dropped).
+pub fn drain_state_from<S: Service, T>(
+    subscriber: &Subscriber<S, T, ()>,
+    mut admit: impl FnMut(Origin) -> bool,
+    mut take: impl FnMut(T),
+) where
+    T: Versioned + Copy + Debug + ZeroCopySend,
+{
     loop {
-        match receive_state(subscriber) {
-            Ok(Some(x)) => take(x),
+        match receive_state_from(subscriber) {
+            Ok(Some((o, x))) => {
+                if admit(o) {
+                    take(x);
+                }
+            }
             Ok(None) => break,
             Err(ReceiveMsgError::Receive(e)) => {
                 tracing::error!("{e}");
@@ -403,9 +532,23 @@ where
 pub fn next_msg<M: Message>(
     subscriber: &Subscriber<iceoryx2::service::ipc::Service, [u8], ()>,
 ) -> Option<M> {
+    next_msg_from(subscriber, |_| true)
+}
+
+/// As [`next_msg`], skipping the messages whose sender `admit` does not
+/// believe.
+pub fn next_msg_from<M: Message>(
+    subscriber: &Subscriber<iceoryx2::service::ipc::Service, [u8], ()>,
+    mut admit: impl FnMut(Origin) -> bool,
+) -> Option<M> {
     loop {
-        match receive_msg::<_, M>(subscriber) {
-            Ok(x) => return x,
+        match receive_msg_from::<_, M>(subscriber) {
+            Ok(Some((o, m))) => {
+                if admit(o) {
+                    return Some(m);
+                }
+            }
+            Ok(None) => return None,
             Err(ReceiveMsgError::Receive(e)) => {
                 tracing::error!("{e}");
                 return None;
@@ -423,8 +566,19 @@ pub fn receive_state<S: Service, T>(
 where
     T: Versioned + Copy + Debug + ZeroCopySend,
 {
+    Ok(receive_state_from(subscriber)?.map(|(_, x)| x))
+}
+
+/// As [`receive_state`], with who sent it.
+pub fn receive_state_from<S: Service, T>(
+    subscriber: &Subscriber<S, T, ()>,
+) -> Result<Option<(Origin, T)>, ReceiveMsgError>
+where
+    T: Versioned + Copy + Debug + ZeroCopySend,
+{
     let Some(sample) = subscriber.receive()? else {
         return Ok(None);
     };
-    Ok(Some(*check_schema(sample.payload())?))
+    let origin = Origin::of(&sample);
+    Ok(Some((origin, *check_schema(sample.payload())?)))
 }

@@ -708,7 +708,7 @@ fn part_fanin(dom: &Domain, vehicles: u8, rate_hz: f64, seconds: f64) -> anyhow:
     );
     println!(
         "Subscribers of one row group run at once, on the contract's QoS (vehicle_state: buffer {} per \
-         publisher connection, history {}, at most {} publishers). `lost` = sent - received; \
+         publisher connection, history {}, publishers {}: the bridge alone). `lost` = sent - received; \
          `gaps` = holes in a vehicle's sample numbers (a lost sample before its last one seen).\n",
         VEHICLE_STATE_QOS.subscriber_max_buffer_size,
         VEHICLE_STATE_QOS.history_size,
@@ -718,7 +718,6 @@ fn part_fanin(dom: &Domain, vehicles: u8, rate_hz: f64, seconds: f64) -> anyhow:
         "| publishers | sending | subscriber | sent | received | lost | gaps | vehicles with loss | p50 | p90 | p99 | max | publisher max lag |"
     );
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
-    let half = vehicles.div_ceil(2);
     let contract = vec![(SubKind::Event, None), (SubKind::Tick, None)];
     type Layout<'a> = (&'a str, Vec<(u8, u8)>, bool, Vec<SubSpec>);
     let layouts: Vec<Layout> = vec![
@@ -732,16 +731,6 @@ fn part_fanin(dom: &Domain, vehicles: u8, rate_hz: f64, seconds: f64) -> anyhow:
             "1 (as the bridge)",
             vec![(1, vehicles)],
             true,
-            contract.clone(),
-        ),
-        (
-            "2 processes (QoS maximum)",
-            if vehicles > 1 {
-                vec![(1, half), (1 + half, vehicles - half)]
-            } else {
-                vec![(1, 1)]
-            },
-            false,
             contract.clone(),
         ),
     ];

@@ -16,14 +16,14 @@ use iceoryx2::waitset::WaitSetRunResult;
 use planner::live::{Deployment, LivePlanner, ThreadedPlanner};
 use planner::search::Limits;
 use shared_types::ipc::{
-    MISSION_QOS, MissionMsg, PLAN_QOS, STATION_STATE_QOS, SWAP_STATUS_QOS, ServiceNames,
-    VEHICLE_STATE_QOS, domain_config, event_service, message_publisher, mission_service,
-    plan_service, publish_msg, station_state_service, subscriber, swap_status_service,
+    MISSION_QOS, MissionMsg, Origin, PLAN_QOS, STATION_STATE_QOS, SWAP_STATUS_QOS, SenderPin,
+    ServiceNames, VEHICLE_STATE_QOS, domain_config, drain_state_from, event_service,
+    message_publisher, mission_service, next_msg_from, node_is_alive, plan_service, publish_msg,
+    restrict_to_owner, station_state_service, subscriber, swap_status_service,
     vehicle_state_service,
 };
 
 use crate::Outcome;
-use shared_types::ipc::{drain_state, next_msg};
 
 #[derive(Debug, Args)]
 pub struct RunArgs {
@@ -137,6 +137,10 @@ pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
     let plan_notifier = event_service(&node, names.plan())?
         .notifier_builder()
         .create()?;
+    restrict_to_owner(&cfg).context("making the iceoryx2 resources owner-only")?;
+    // The bridge believed: one sender for all its services, the first
+    // heard, until it dies (a restarted bridge is believed then).
+    let mut bridge = SenderPin::default();
     tracing::info!(deployment = %deployment_name, services = %names, epoch, "planner running");
 
     // Woken by the bridge's notification after each sample, so a change
@@ -197,10 +201,18 @@ pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
         }
         let live = core.live_mut();
         live.handle_timeout(now);
-        drain_state(&vehicles, |s| live.on_vehicle(now, &s));
-        drain_state(&stations, |s| live.on_station(now, &s));
-        drain_state(&swaps, |s| live.on_swap(now, &s));
-        while let Some(m) = next_msg::<MissionMsg>(&missions) {
+        let mut admit = |what: &str, o: Origin| {
+            let alive = |n| node_is_alive::<ipc::Service>(&cfg, n);
+            bridge.admit_logged::<ipc::Service>(&cfg, what, o, alive)
+        };
+        drain_state_from(&vehicles, |o| admit("vehicle state", o), |s| {
+            live.on_vehicle(now, &s)
+        });
+        drain_state_from(&stations, |o| admit("station state", o), |s| {
+            live.on_station(now, &s)
+        });
+        drain_state_from(&swaps, |o| admit("swap status", o), |s| live.on_swap(now, &s));
+        while let Some(m) = next_msg_from::<MissionMsg>(&missions, |o| admit("mission", o)) {
             live.on_mission(now, m);
         }
         let Some(msg) = core.poll(now)? else {
@@ -228,6 +240,12 @@ pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
                 "plan published"
             );
         }
+    }
+    if bridge.refusals() > 0 {
+        tracing::warn!(
+            refused = bridge.refusals(),
+            "samples of another process than the bridge believed were refused"
+        );
     }
     Ok(Outcome::Done)
 }
