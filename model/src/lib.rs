@@ -214,6 +214,21 @@ impl Station {
         }
     }
 
+    /// When a swap arriving at `arrive_s` has the pad to itself, margins
+    /// aside: from the landing to the end of the exchange. Two UAVs whose
+    /// occupancies overlap ([`windows_overlap`]) would be on the pad at once.
+    ///
+    /// ```
+    /// use droneport_model::{Point, Station, windows_overlap};
+    /// let st = Station::free(201, Point::zeros(), 2, 60.0);
+    /// assert_eq!(st.occupancy(100.0), [100.0, 160.0]);
+    /// assert!(windows_overlap(st.occupancy(100.0), st.occupancy(150.0)));
+    /// assert!(!windows_overlap(st.occupancy(100.0), st.occupancy(160.0)));
+    /// ```
+    pub fn occupancy(&self, arrive_s: f64) -> [f64; 2] {
+        [arrive_s, arrive_s + self.swap_time_s]
+    }
+
     /// When the pad is free for UAV `uav`: `free_at_s`, or 0 for its holder.
     pub fn free_at_for(&self, uav: u8) -> f64 {
         if self.held_by == Some(uav) {
@@ -398,12 +413,11 @@ impl Uav {
 }
 
 impl Scenario {
-    /// Blocking window of a swap that arrives at `station` at `arrive_s`.
+    /// Blocking window of a swap that arrives at `station` at `arrive_s`:
+    /// its [`Station::occupancy`] widened by the safety margin each side.
     pub fn window(&self, station: &Station, arrive_s: f64) -> [f64; 2] {
-        [
-            arrive_s - self.safety_margin_s,
-            arrive_s + station.swap_time_s + self.safety_margin_s,
-        ]
+        let [from, to] = station.occupancy(arrive_s);
+        [from - self.safety_margin_s, to + self.safety_margin_s]
     }
 
     /// Index of the station with this id.

@@ -13,6 +13,7 @@
 //! action for every UAV no plan covers ([`guard`]).
 
 pub mod guard;
+pub mod plan_check;
 pub mod reservations;
 pub mod restart;
 
@@ -410,7 +411,9 @@ impl Bridge {
     }
 
     /// Takes a plan from the planner. The newest counts; older or repeated
-    /// ones are ignored.
+    /// ones are ignored; one that fails the whole-plan check
+    /// ([`plan_check`]) is refused whole, logged and said on swap_status,
+    /// and the plan held before stays.
     pub fn handle_plan(&mut self, now: Millis, plan: PlanMsg) {
         self.now = now;
         tracing::info!(
@@ -452,10 +455,20 @@ impl Bridge {
                 );
             }
         }
+        let refused = plan_check::check_plan(&plan, &self.plan_facts(&plan));
+        if !refused.is_empty() {
+            self.refuse_plan(now, &plan, &refused);
+            return;
+        }
         self.latest_plan = Some(plan);
         self.pick_all(now);
         self.drain_out();
         self.save_state();
+    }
+
+    /// The plan held: the newest taken (a refused one never is).
+    pub fn latest_plan(&self) -> Option<&PlanMsg> {
+        self.latest_plan.as_ref()
     }
 
     /// Acts on everything due at `now`; call it at [`Self::poll_timeout`]
