@@ -150,6 +150,54 @@ fn bridge_publishes_simulated_fleet() {
                 logged = now.len() > log.len() && now.contains("plan_id=4242");
             }
             assert!(logged, "the bridge did not log the plan");
+            // A plan naming a UAV the deployment does not have is refused
+            // whole: logged, and said on swap_status (UAV 0, the plan's id).
+            let swap_sub =
+                subscriber(&swap_status_service(&node, &names).unwrap(), &SWAP_STATUS_QOS).unwrap();
+            let rogue = PlanMsg {
+                plan_id: 4243,
+                swaps: vec![PlanSwap {
+                    uav: 99,
+                    station: station_ids[0],
+                    after_waypoint: 1,
+                    mission_seq: Some(2),
+                    depart_s: 10.0,
+                    arrive_station_s: 40.0,
+                    resume_s: 130.0,
+                }],
+                ..plan.clone()
+            };
+            let t2 = Instant::now();
+            let mut said = None;
+            while t2.elapsed() < Duration::from_secs(10) && said.is_none() {
+                publish_msg(&plan_pub, &rogue).unwrap();
+                std::thread::sleep(Duration::from_millis(100));
+                while let Some(s) = receive_state(&swap_sub).unwrap() {
+                    if s.plan_id == 4243 {
+                        said = Some(s);
+                    }
+                }
+            }
+            let s = said.expect("no refusal on swap_status");
+            assert_eq!((s.uav, s.station, s.phase()), (0, 0, Some(SwapPhase::Failed)));
+            assert!(s.reason().contains("UAV 99"), "{}", s.reason());
+            let log = std::fs::read_to_string(&bridge_log).unwrap_or_default();
+            assert!(
+                log.lines().any(|l| l.contains("plan refused whole")
+                    && l.contains("plan_id=4243")
+                    && l.contains("uav=99")),
+                "{log}"
+            );
+            // Everything of the domain is its owner's alone, the global
+            // management segment (iceoryx2 makes it writable by all) too.
+            let mut files = shm_files(&cfg).unwrap();
+            files.extend(walk(&iox_root));
+            assert!(files.iter().any(|f| f.to_string_lossy().ends_with(".global_mgmt")));
+            for f in &files {
+                use std::os::unix::fs::MetadataExt;
+                let mode = std::fs::symlink_metadata(f).map_or(0, |m| m.mode());
+                assert_eq!(mode & 0o077, 0, "{} is {mode:o}", f.display());
+            }
         }
         (ok, vehicles, missions, stations, expected_items)
     };
@@ -224,4 +272,17 @@ fn bridge_publishes_simulated_fleet() {
     // SAFETY: the prefix is unique to this test process and every node of
     // the domain is gone.
     let _ = unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(&cfg) };
+}
+
+/// Every path under `dir`.
+fn walk(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
+    let mut out = vec![dir.to_path_buf()];
+    for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+        if e.file_type().is_ok_and(|t| t.is_dir()) {
+            out.extend(walk(&e.path()));
+        } else {
+            out.push(e.path());
+        }
+    }
+    out
 }
