@@ -62,7 +62,10 @@ fn a_plan_service_created_first_with_more_publishers_stops_the_bridge_naming_it(
             .create()
             .unwrap();
         let (ok, err) = run_bridge(&config, &root, &prefix);
-        assert!(!ok, "the bridge ran beside a plan service with 4 publisher slots:\n{err}");
+        assert!(
+            !ok,
+            "the bridge ran beside a plan service with 4 publisher slots:\n{err}"
+        );
         assert!(
             err.contains("\"droneport/v3/plan\"") && err.contains("max_publishers 4 (contract 1)"),
             "the error names the service and the limit:\n{err}"
@@ -86,7 +89,10 @@ fn a_vehicle_state_publisher_already_there_stops_the_bridge_naming_it() {
         let names = ServiceNames::default();
         let _rogue_pub = state_publisher(&vehicle_state_service(&rogue, &names).unwrap()).unwrap();
         let (ok, err) = run_bridge(&config, &root, &prefix);
-        assert!(!ok, "the bridge ran beside another vehicle state publisher:\n{err}");
+        assert!(
+            !ok,
+            "the bridge ran beside another vehicle state publisher:\n{err}"
+        );
         let pid = format!("pid {}", std::process::id());
         assert!(
             err.contains("droneport/v3/vehicle_state") && err.contains(&pid),

@@ -152,8 +152,11 @@ fn bridge_publishes_simulated_fleet() {
             assert!(logged, "the bridge did not log the plan");
             // A plan naming a UAV the deployment does not have is refused
             // whole: logged, and said on swap_status (UAV 0, the plan's id).
-            let swap_sub =
-                subscriber(&swap_status_service(&node, &names).unwrap(), &SWAP_STATUS_QOS).unwrap();
+            let swap_sub = subscriber(
+                &swap_status_service(&node, &names).unwrap(),
+                &SWAP_STATUS_QOS,
+            )
+            .unwrap();
             let rogue = PlanMsg {
                 plan_id: 4243,
                 swaps: vec![PlanSwap {
@@ -179,7 +182,10 @@ fn bridge_publishes_simulated_fleet() {
                 }
             }
             let s = said.expect("no refusal on swap_status");
-            assert_eq!((s.uav, s.station, s.phase()), (0, 0, Some(SwapPhase::Failed)));
+            assert_eq!(
+                (s.uav, s.station, s.phase()),
+                (0, 0, Some(SwapPhase::Failed))
+            );
             assert!(s.reason().contains("UAV 99"), "{}", s.reason());
             let log = std::fs::read_to_string(&bridge_log).unwrap_or_default();
             assert!(
@@ -192,7 +198,11 @@ fn bridge_publishes_simulated_fleet() {
             // management segment (iceoryx2 makes it writable by all) too.
             let mut files = shm_files(&cfg).unwrap();
             files.extend(walk(&iox_root));
-            assert!(files.iter().any(|f| f.to_string_lossy().ends_with(".global_mgmt")));
+            assert!(
+                files
+                    .iter()
+                    .any(|f| f.to_string_lossy().ends_with(".global_mgmt"))
+            );
             for f in &files {
                 use std::os::unix::fs::MetadataExt;
                 let mode = std::fs::symlink_metadata(f).map_or(0, |m| m.mode());

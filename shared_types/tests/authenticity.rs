@@ -37,7 +37,11 @@ impl Domain {
     }
 
     fn spec(&self) -> String {
-        format!("{}\n{}", self.cfg.global.root_path(), self.cfg.global.prefix)
+        format!(
+            "{}\n{}",
+            self.cfg.global.root_path(),
+            self.cfg.global.prefix
+        )
     }
 
     fn node(&self) -> Node<ipc::Service> {
@@ -79,7 +83,8 @@ fn every_service_has_one_publisher_and_a_second_is_refused_naming_the_holder() {
         matches!(
             e,
             ServiceError::Publisher {
-                source: iceoryx2::port::publisher::PublisherCreateError::ExceedsMaxSupportedPublishers,
+                source:
+                    iceoryx2::port::publisher::PublisherCreateError::ExceedsMaxSupportedPublishers,
                 ..
             }
         ),
@@ -248,9 +253,11 @@ fn a_killed_publishers_slot_is_taken_by_its_successor() {
     let mut pin = SenderPin::default();
     let alive = |n| node_is_alive::<ipc::Service>(&domain.cfg, n);
     let mut got = Vec::new();
-    drain_state_from(&sub, |o| pin.admit(o.node, alive).admitted(), |v| {
-        got.push(v.sysid)
-    });
+    drain_state_from(
+        &sub,
+        |o| pin.admit(o.node, alive).admitted(),
+        |v| got.push(v.sysid),
+    );
     assert_eq!(got, [1], "the first sender is believed");
     let first = pin.pinned().unwrap();
     assert_ne!(first, planner.id().value());
@@ -315,9 +322,11 @@ fn the_pin_refuses_a_second_sender_while_the_first_lives() {
     let mut pin = SenderPin::default();
     let take = |pin: &mut SenderPin| {
         let mut got = Vec::new();
-        drain_state_from(&sub, |o| pin.admit(o.node, alive).admitted(), |v: VehicleState| {
-            got.push(v.sysid)
-        });
+        drain_state_from(
+            &sub,
+            |o| pin.admit(o.node, alive).admitted(),
+            |v: VehicleState| got.push(v.sysid),
+        );
         got
     };
     bridge_pub.send_copy(VehicleState::unknown(1)).unwrap();
@@ -418,7 +427,9 @@ fn a_resource_of_another_user_is_refused_by_name() {
         eprintln!("skipped: not root, cannot hand a file to another user ({e})");
         return;
     }
-    let e = restrict_to_owner(&domain.cfg).err().expect("must be refused");
+    let e = restrict_to_owner(&domain.cfg)
+        .err()
+        .expect("must be refused");
     let msg = e.to_string();
     assert!(
         matches!(e, OwnerError::Foreign { owner: 65534, .. })

@@ -73,6 +73,9 @@ pub struct Invariants {
     pub swaps: u32,
     /// Decisions the bridge published with a reason (safe actions).
     pub decisions: Vec<(f64, u8, String)>,
+    /// Plans the bridge refused whole (its word on swap_status, UAV 0):
+    /// (simulated second, plan id, reason).
+    pub refused_plans: Vec<(f64, u64, String)>,
 }
 
 /// How a run ended.
@@ -358,6 +361,13 @@ impl Pair {
                 }
             }
             Publication::Swap(s) => {
+                if s.uav == 0 && s.reason().starts_with("plan refused") {
+                    self.invariants.refused_plans.push((
+                        self.now_ms as f64 / 1000.0,
+                        s.plan_id,
+                        s.reason().to_string(),
+                    ));
+                }
                 self.history.swaps.insert(s.uav, s);
                 if !s.reason().is_empty() {
                     self.last_reason.insert(s.uav, s.reason().to_string());

@@ -30,8 +30,15 @@ fn describe(seed: u64, c: &campaign::Case, out: &Outcome) -> String {
     )
 }
 
-/// Runs seeds `0..n` (`CAMPAIGN_SEEDS`, default [`SEEDS`]) on two threads.
-fn campaign_runs() -> Vec<(u64, campaign::Case, Outcome)> {
+/// Seeds `0..n` (`CAMPAIGN_SEEDS`, default [`SEEDS`]), run once per test
+/// binary on two threads and shared by the tests that judge them.
+fn campaign_runs() -> &'static [(u64, campaign::Case, Outcome)] {
+    static RUNS: std::sync::OnceLock<Vec<(u64, campaign::Case, Outcome)>> =
+        std::sync::OnceLock::new();
+    RUNS.get_or_init(run_campaign)
+}
+
+fn run_campaign() -> Vec<(u64, campaign::Case, Outcome)> {
     let n: u64 = std::env::var("CAMPAIGN_SEEDS")
         .ok()
         .and_then(|s| s.parse().ok())
@@ -64,6 +71,24 @@ fn campaign_runs() -> Vec<(u64, campaign::Case, Outcome)> {
         t.elapsed()
     );
     runs
+}
+
+/// The whole-plan check accepts what the live planner computes: in every
+/// seed, faults and restarts included, no plan of the planner is refused.
+#[test]
+fn the_bridge_refuses_no_plan_of_the_live_planner() {
+    let refused: Vec<String> = campaign_runs()
+        .iter()
+        .filter(|(_, _, out)| !out.invariants.refused_plans.is_empty())
+        .map(|(seed, c, out)| {
+            format!(
+                "{:?}\n{}",
+                out.invariants.refused_plans,
+                describe(*seed, c, out)
+            )
+        })
+        .collect();
+    assert!(refused.is_empty(), "{}", refused.join("\n"));
 }
 
 /// The pad and pack invariant, every seed: no two UAVs ever stand on or

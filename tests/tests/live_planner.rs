@@ -194,3 +194,77 @@ fn publish_until_planned(
         }
     }
 }
+
+/// A station state service created first by another process with fewer
+/// subscriber slots than the contract's stops `planner run` before it
+/// plans, naming the service and what differs; a plan publisher already
+/// there stops it naming the process that holds the slot.
+#[test]
+fn planner_stops_on_services_it_cannot_trust() {
+    let scn = droneport_model::survey::builtin_survey().unwrap();
+    let deployment = Deployment::for_scenario(&scn, 14540, 14600).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("deployment.toml");
+    std::fs::write(&config, toml::to_string(&deployment).unwrap()).unwrap();
+    let root = dir.path().join("iox");
+    std::fs::create_dir_all(&root).unwrap();
+    let root = format!("{}/", root.display());
+    let run = |prefix: &str| {
+        let out = Command::new(planner_bin())
+            .args(["run", "--config"])
+            .arg(&config)
+            .args(["--iox-root", &root, "--iox-prefix", prefix])
+            .args(["--duration-s", "20"])
+            .env("RUST_LOG", "planner=info")
+            .env("NO_COLOR", "1")
+            .output()
+            .unwrap();
+        (
+            out.status.success(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
+    };
+    let names = ServiceNames::default();
+    for (case, prefix) in [
+        ("limits", format!("dpt_lim_{}_", std::process::id())),
+        ("publisher", format!("dpt_pub_{}_", std::process::id())),
+    ] {
+        let cfg = domain_config(Some(&root), Some(&prefix)).unwrap();
+        {
+            let rogue = NodeBuilder::new()
+                .config(&cfg)
+                .signal_handling_mode(SignalHandlingMode::Disabled)
+                .create::<ipc::Service>()
+                .unwrap();
+            let (expect, _svc, _port) = if case == "limits" {
+                let svc = rogue
+                    .service_builder(names.station_state())
+                    .publish_subscribe::<StationState>()
+                    .max_subscribers(2)
+                    .create()
+                    .unwrap();
+                let want = vec![
+                    "droneport/v3/station_state".to_string(),
+                    "fewer subscribers than the contract's 16".to_string(),
+                ];
+                (want, Some(svc), None)
+            } else {
+                let svc = plan_service(&rogue, &names).unwrap();
+                let port = message_publisher(&svc, &PLAN_QOS).unwrap();
+                let want = vec![
+                    "droneport/v3/plan".to_string(),
+                    format!("pid {}", std::process::id()),
+                ];
+                (want, None, Some((svc, port)))
+            };
+            let (ok, err) = run(&prefix);
+            assert!(!ok, "{case}: the planner ran:\n{err}");
+            for e in &expect {
+                assert!(err.contains(e.as_str()), "{case}: {e:?} not in\n{err}");
+            }
+            assert!(!err.contains("planner running"), "{case}:\n{err}");
+        }
+        // SAFETY: the prefix is unique to this test process; its nodes are gone.
+        let _ = unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(&cfg) };
+    }
+}

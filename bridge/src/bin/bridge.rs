@@ -25,9 +25,8 @@ use iceoryx2::prelude::*;
 use shared_types::ipc::{
     MISSION_QOS, MissionMsg, PLAN_QOS, PlanMsg, ReceiveMsgError, SenderPin, ServiceNames,
     StationState, SwapStatus, VehicleState, domain_config, event_service, message_publisher,
-    mission_service, node_is_alive, plan_service, publish_msg, receive_msg_from,
-    restrict_to_owner, state_publisher, station_state_service, subscriber, swap_status_service,
-    vehicle_state_service,
+    mission_service, node_is_alive, plan_service, publish_msg, receive_msg_from, restrict_to_owner,
+    state_publisher, station_state_service, subscriber, swap_status_service, vehicle_state_service,
 };
 
 #[derive(Parser, Debug)]
@@ -180,10 +179,17 @@ impl Ipc {
             match receive_msg_from::<_, PlanMsg>(&self.plan_sub) {
                 Ok(Some((origin, p))) => {
                     let alive = |n| node_is_alive::<Svc>(cfg, n);
-                    if self.plan_pin.admit_logged::<Svc>(cfg, "plan", origin, alive) {
+                    if self
+                        .plan_pin
+                        .admit_logged::<Svc>(cfg, "plan", origin, alive)
+                    {
                         plans.push(p);
                     } else {
-                        tracing::debug!(plan_id = p.plan_id, epoch = p.planner_epoch, "plan dropped");
+                        tracing::debug!(
+                            plan_id = p.plan_id,
+                            epoch = p.planner_epoch,
+                            "plan dropped"
+                        );
                     }
                 }
                 Ok(None) => break,

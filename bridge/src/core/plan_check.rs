@@ -234,7 +234,11 @@ impl super::Bridge {
     /// What [`check_plan`] judges `plan` with, from the deployment, the
     /// live model and each UAV's tracker and executor.
     pub fn plan_facts(&self, plan: &PlanMsg) -> PlanFacts {
-        let live = self.world.scenario(&self.deployment).ok().map(|(scn, _)| scn);
+        let live = self
+            .world
+            .scenario(&self.deployment)
+            .ok()
+            .map(|(scn, _)| scn);
         let stations = self
             .deployment
             .stations

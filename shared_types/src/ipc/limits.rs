@@ -112,9 +112,11 @@ pub(super) fn hint_pubsub(e: &PublishSubscribeOpenOrCreateError, qos: &PubSubQos
                                  against another contract version, or a stale service left by a \
                                  crashed one)"
             .into(),
-        O::IncompatibleMessagingPattern => " (a service of this name exists with another messaging \
+        O::IncompatibleMessagingPattern => {
+            " (a service of this name exists with another messaging \
                                             pattern: created first by another program)"
-            .into(),
+                .into()
+        }
         O::IncompatibleAttributes => {
             " (the service exists with other attributes: created first by another program)".into()
         }
@@ -139,7 +141,9 @@ pub(super) fn hint_pubsub(e: &PublishSubscribeOpenOrCreateError, qos: &PubSubQos
              altered; remove the stale files or use another --iox-prefix)"
                 .into()
         }
-        O::VersionMismatch => " (created by a process built against another iceoryx2 version)".into(),
+        O::VersionMismatch => {
+            " (created by a process built against another iceoryx2 version)".into()
+        }
         _ => String::new(),
     }
 }

@@ -44,11 +44,11 @@ mod swap;
 mod vehicle;
 
 pub use domain::{DomainError, domain_config};
+pub use limits::{event_differences, pubsub_differences};
 pub use messages::{
     DecodeError, EncodeError, HEADER_LEN, Header, MAGIC, Message, MissionMsg, MsgKind, PlanMsg,
     PlanSwap, decode, encode, encode_to_vec, encoded_len, peek_header,
 };
-pub use limits::{event_differences, pubsub_differences};
 pub use names::{DEFAULT_PREFIX, PrefixError, ServiceNames};
 pub use origin::{Admission, Origin, SenderPin, describe_node, describe_state, node_is_alive};
 pub use owner::{OwnerError, Restricted, SHM_DIR, restrict_to_owner, shm_files};
@@ -57,8 +57,7 @@ pub use ports::{
     STATION_STATE_QOS, SWAP_STATUS_QOS, ServiceError, VEHICLE_STATE_QOS, drain_state,
     drain_state_from, event_service, message_publisher, mission_service, next_msg, next_msg_from,
     plan_service, publish_msg, receive_msg, receive_msg_from, receive_state, receive_state_from,
-    state_publisher, station_state_service, subscriber, swap_status_service,
-    vehicle_state_service,
+    state_publisher, station_state_service, subscriber, swap_status_service, vehicle_state_service,
 };
 pub use station::StationState;
 pub use swap::{SafeAction, SwapPhase, SwapStatus};

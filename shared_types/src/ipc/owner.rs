@@ -34,7 +34,11 @@ pub enum OwnerError {
          this iceoryx2 resource first and can write into it; remove it (or use an own \
          --iox-root/--iox-prefix) and run every Droneport process as one dedicated user"
     )]
-    Foreign { path: PathBuf, owner: u32, ours: u32 },
+    Foreign {
+        path: PathBuf,
+        owner: u32,
+        ours: u32,
+    },
     /// A file's mode could not be read or changed.
     #[error("{path}: cannot make it owner-only: {source}")]
     Io {

@@ -21,8 +21,8 @@ use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateE
 use iceoryx2::service::port_factory::event::PortFactory as EventPortFactory;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
 
-use super::messages::{DecodeError, EncodeError, Message, decode, encode, encoded_len};
 use super::limits;
+use super::messages::{DecodeError, EncodeError, Message, decode, encode, encoded_len};
 use super::names::ServiceNames;
 use super::origin::Origin;
 use super::{SchemaMismatch, StationState, SwapStatus, VehicleState, Versioned, check_schema};

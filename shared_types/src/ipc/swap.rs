@@ -161,7 +161,8 @@ impl SafeAction {
 pub struct SwapStatus {
     /// Always [`SwapStatus::SCHEMA_VERSION`] when written by a current publisher.
     pub schema_version: u16,
-    /// MAVLink system id of the UAV.
+    /// MAVLink system id of the UAV; 0 (no UAV, `station` 0): a plan the
+    /// bridge refused whole, `reason` says why.
     pub uav: u8,
     /// MAVLink system id of the station.
     pub station: u8,

@@ -62,7 +62,9 @@ fn a_plan_that_fits_is_accepted() {
 fn all_four_uavs_on_one_pad_is_refused() {
     let p = plan(
         1,
-        (1..=4).map(|u| swap(u, 201, 100.0 + f64::from(u))).collect(),
+        (1..=4)
+            .map(|u| swap(u, 201, 100.0 + f64::from(u)))
+            .collect(),
     );
     let r = check_plan(&p, &facts());
     // Every pair of the four.
@@ -75,8 +77,21 @@ fn all_four_uavs_on_one_pad_is_refused() {
             ..
         }
     )));
-    let two = check_plan(&plan(2, vec![swap(1, 201, 100.0), swap(2, 201, 159.0)]), &facts());
-    assert!(matches!(two[..], [PlanRefusal::PadShared { uav: 1, other: 2, .. }]), "{two:?}");
+    let two = check_plan(
+        &plan(2, vec![swap(1, 201, 100.0), swap(2, 201, 159.0)]),
+        &facts(),
+    );
+    assert!(
+        matches!(
+            two[..],
+            [PlanRefusal::PadShared {
+                uav: 1,
+                other: 2,
+                ..
+            }]
+        ),
+        "{two:?}"
+    );
 }
 
 #[test]
@@ -109,7 +124,10 @@ fn times_that_are_not_numbers_are_refused() {
     let mut s = swap(2, 201, 100.0);
     s.arrive_station_s = f64::NAN;
     let r = check_plan(&plan(1, vec![swap(1, 201, 100.0), s]), &facts());
-    assert!(matches!(r[..], [PlanRefusal::BadTimes { uav: 2, .. }]), "{r:?}");
+    assert!(
+        matches!(r[..], [PlanRefusal::BadTimes { uav: 2, .. }]),
+        "{r:?}"
+    );
     let mut s = swap(2, 201, 100.0);
     s.resume_s = 10.0; // back before it arrived
     let r = check_plan(&plan(1, vec![s]), &facts());
@@ -143,7 +161,10 @@ fn a_pad_held_for_another_uav_is_refused_until_it_is_free() {
     let st = f.stations.get_mut(&201).unwrap();
     st.free_at_s = f64::INFINITY;
     st.held_by = Some(3);
-    assert_eq!(check_plan(&plan(1, vec![swap(1, 201, 5000.0)]), &f).len(), 1);
+    assert_eq!(
+        check_plan(&plan(1, vec![swap(1, 201, 5000.0)]), &f).len(),
+        1
+    );
 }
 
 #[test]
@@ -233,7 +254,11 @@ fn the_bridge_keeps_the_plan_it_held_and_says_why_it_refused() {
     assert_eq!((s.uav, s.station, s.plan_id), (0, 0, 2));
     assert_eq!(s.phase(), Some(SwapPhase::Failed));
     assert_eq!(s.safe_action(), Some(SafeAction::ContinueMission));
-    assert!(s.reason().starts_with("plan refused: UAV 99"), "{}", s.reason());
+    assert!(
+        s.reason().starts_with("plan refused: UAV 99"),
+        "{}",
+        s.reason()
+    );
 
     // Every UAV onto one pad at once.
     let pile = plan(

@@ -205,13 +205,21 @@ pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
             let alive = |n| node_is_alive::<ipc::Service>(&cfg, n);
             bridge.admit_logged::<ipc::Service>(&cfg, what, o, alive)
         };
-        drain_state_from(&vehicles, |o| admit("vehicle state", o), |s| {
-            live.on_vehicle(now, &s)
-        });
-        drain_state_from(&stations, |o| admit("station state", o), |s| {
-            live.on_station(now, &s)
-        });
-        drain_state_from(&swaps, |o| admit("swap status", o), |s| live.on_swap(now, &s));
+        drain_state_from(
+            &vehicles,
+            |o| admit("vehicle state", o),
+            |s| live.on_vehicle(now, &s),
+        );
+        drain_state_from(
+            &stations,
+            |o| admit("station state", o),
+            |s| live.on_station(now, &s),
+        );
+        drain_state_from(
+            &swaps,
+            |o| admit("swap status", o),
+            |s| live.on_swap(now, &s),
+        );
         while let Some(m) = next_msg_from::<MissionMsg>(&missions, |o| admit("mission", o)) {
             live.on_mission(now, m);
         }
