@@ -108,8 +108,9 @@ pub struct PlanFacts {
     /// model's holds (`free_at_s`, `held_by`, seconds from now) when it has
     /// a scenario, free otherwise.
     pub stations: BTreeMap<u8, Station>,
-    /// Per UAV whose state and mission are known: the station of its next
-    /// swap in this plan and the SoC the model predicts on arriving there.
+    /// Per UAV whose state and mission are known and whose first swap in
+    /// this plan is still ahead ([`next_swap`]): its station and the SoC
+    /// the model predicts on arriving there.
     pub reach: BTreeMap<u8, (u8, f64)>,
 }
 
@@ -203,7 +204,7 @@ pub fn check_plan(plan: &PlanMsg, facts: &PlanFacts) -> Vec<PlanRefusal> {
         }
     }
     for (&uav, &(station, predicted_soc)) in &facts.reach {
-        if !(predicted_soc >= UNREACHABLE_SOC) {
+        if predicted_soc.is_nan() || predicted_soc < UNREACHABLE_SOC {
             out.push(PlanRefusal::Unreachable {
                 uav,
                 station,
@@ -219,15 +220,17 @@ fn times_in_order(s: &PlanSwap) -> bool {
     t.iter().all(|x| x.is_finite()) && t[0] <= t[1] && t[1] <= t[2]
 }
 
-/// The swap of `uav` in `plan` that the bridge would take on next, its
-/// mission at seq `current`: the first whose Pk is not passed (or one
-/// leaving at once). As `ExecContext::pick` chooses, less what it knows of
-/// finished swaps (a finished one is reached with a fresh pack).
+/// The swap of `uav` whose reach is judged: its first in `plan`, when the
+/// bridge would take it on now (its mission at seq `current`: Pk not
+/// passed, or one leaving at once). A later one is reached with the pack
+/// of the swaps before it; a first one already passed leaves the later
+/// ones to the per-swap SoC check at take-on (the UAV flew on while the
+/// plan was computed).
 pub fn next_swap(plan: &PlanMsg, uav: u8, current: u16) -> Option<&PlanSwap> {
     plan.swaps
         .iter()
-        .filter(|s| s.uav == uav)
-        .find(|s| s.mission_seq.is_none_or(|pk| pk >= current))
+        .find(|s| s.uav == uav)
+        .filter(|s| s.mission_seq.is_none_or(|pk| pk >= current))
 }
 
 impl super::Bridge {
@@ -260,8 +263,12 @@ impl super::Bridge {
             else {
                 continue;
             };
-            // A swap under way is finished before the plan is looked at.
-            if !v.is_seen() || ex.swap.as_ref().is_some_and(|s| s.phase().is_started()) {
+            // A swap under way is finished before the plan is looked at,
+            // and a UAV reconciled after a restart is not looked at yet.
+            if !v.is_seen()
+                || self.is_reconciling(vc.sysid)
+                || ex.swap.as_ref().is_some_and(|s| s.phase().is_started())
+            {
                 continue;
             }
             let state = v.current();

@@ -193,15 +193,24 @@ fn plans_that_execute_nothing_are_only_checked_for_names_and_times() {
 }
 
 #[test]
-fn the_next_swap_is_the_first_not_passed() {
+fn reach_is_judged_on_the_first_swap_of_a_uav_while_it_is_ahead() {
     let mut a = swap(1, 201, 100.0);
     a.mission_seq = Some(3);
     let mut b = swap(1, 202, 900.0);
     b.mission_seq = Some(9);
-    let p = plan(1, vec![a, b, swap(2, 201, 500.0)]);
+    let mut now = swap(2, 201, 500.0);
+    now.mission_seq = None;
+    let p = plan(1, vec![a, b, now]);
     assert_eq!(next_swap(&p, 1, 3).map(|s| s.station), Some(201));
-    assert_eq!(next_swap(&p, 1, 4).map(|s| s.station), Some(202));
-    assert_eq!(next_swap(&p, 1, 10), None);
+    // Its first swap passed while the plan was computed: the second one
+    // counts on the first one's pack, so it is not judged from the pack
+    // the UAV has now (the per-swap check at take-on judges it).
+    assert_eq!(next_swap(&p, 1, 4), None);
+    assert_eq!(
+        next_swap(&p, 2, 17).map(|s| s.station),
+        Some(201),
+        "leaves at once"
+    );
     assert_eq!(next_swap(&p, 3, 0), None);
 }
 
