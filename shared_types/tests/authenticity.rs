@@ -76,8 +76,7 @@ fn every_service_has_one_publisher_and_a_second_is_refused_naming_the_holder() {
     let svc = vehicle_state_service(&bridge, &names).unwrap();
     let _bridge_pub = state_publisher(&svc).unwrap();
     let e = state_publisher(&vehicle_state_service(&rogue, &names).unwrap())
-        .err()
-        .expect("a second publisher must be refused");
+        .expect_err("a second publisher must be refused");
     let msg = e.to_string();
     assert!(
         matches!(
@@ -116,8 +115,7 @@ fn every_service_has_one_publisher_and_a_second_is_refused_naming_the_holder() {
     let plans = plan_service(&bridge, &names).unwrap();
     let _planner = message_publisher(&plans, &PLAN_QOS).unwrap();
     let e = message_publisher(&plan_service(&rogue, &names).unwrap(), &PLAN_QOS)
-        .err()
-        .expect("a second plan publisher must be refused");
+        .expect_err("a second plan publisher must be refused");
     assert!(e.to_string().contains("droneport/v3/plan"), "{e}");
     let missions = mission_service(&bridge, &names).unwrap();
     let _m = message_publisher(&missions, &MISSION_QOS).unwrap();
@@ -140,9 +138,7 @@ fn a_service_created_first_with_more_publishers_is_refused_naming_the_limit() {
         .create()
         .unwrap();
     let bridge = domain.node();
-    let e = plan_service(&bridge, &names)
-        .err()
-        .expect("must be refused");
+    let e = plan_service(&bridge, &names).expect_err("must be refused");
     let msg = e.to_string();
     assert!(matches!(e, ServiceError::Limits { .. }), "{msg}");
     assert!(
@@ -172,18 +168,14 @@ fn a_service_created_first_with_smaller_limits_is_refused_naming_what_differs() 
         .create()
         .unwrap();
     let planner = domain.node();
-    let e = station_state_service(&planner, &names)
-        .err()
-        .expect("must be refused");
+    let e = station_state_service(&planner, &names).expect_err("must be refused");
     let msg = e.to_string();
     assert!(
         msg.contains("droneport/v3/station_state")
             && msg.contains("fewer subscribers than the contract's 16"),
         "{msg}"
     );
-    let e = event_service(&planner, names.vehicle_state())
-        .err()
-        .expect("must be refused");
+    let e = event_service(&planner, names.vehicle_state()).expect_err("must be refused");
     let msg = e.to_string();
     assert!(
         msg.contains("droneport/v3/vehicle_state")
@@ -265,7 +257,7 @@ fn a_killed_publishers_slot_is_taken_by_its_successor() {
     // While it lives, its slot is its own.
     let successor = domain.node();
     let svc2 = vehicle_state_service(&successor, &names).unwrap();
-    let e = state_publisher(&svc2).err().expect("the slot is taken");
+    let e = state_publisher(&svc2).expect_err("the slot is taken");
     assert!(
         e.to_string().contains(&format!("pid {}", child.id())),
         "names the holder: {e}"
@@ -427,9 +419,7 @@ fn a_resource_of_another_user_is_refused_by_name() {
         eprintln!("skipped: not root, cannot hand a file to another user ({e})");
         return;
     }
-    let e = restrict_to_owner(&domain.cfg)
-        .err()
-        .expect("must be refused");
+    let e = restrict_to_owner(&domain.cfg).expect_err("must be refused");
     let msg = e.to_string();
     assert!(
         matches!(e, OwnerError::Foreign { owner: 65534, .. })
