@@ -6,8 +6,9 @@
 //! It catches what no planner that saw the bridge's state can have
 //! computed: a UAV or station the deployment does not have, times that are
 //! not numbers, two UAVs on one pad at once, a UAV sent onto a pad the
-//! bridge holds for another one before that one has left, a swap the model
-//! says the UAV cannot reach at all. The rules are the model's
+//! bridge holds for another one before that one has left, a station the
+//! model says is beyond the UAV's range (not reached even with a full
+//! pack). The rules are the model's
 //! ([`Station::occupancy`], [`windows_overlap`], [`Station::pad_free_for`],
 //! [`crate::swap::predict_soc`]); disagreements of degree (a swap reached
 //! a little below the reserve) stay with the per-swap refusals at take-on
@@ -19,8 +20,8 @@ use droneport_model::{Station, windows_overlap};
 use shared_types::PlanStatus;
 use shared_types::ipc::{PlanMsg, PlanSwap};
 
-/// A predicted SoC at the pad below this: the pack is empty before the
-/// UAV gets there; no planner that saw its state sends it.
+/// A predicted SoC at the pad below this, starting with a full pack: the
+/// station is beyond the UAV's range; no planner that saw it sends it.
 pub const UNREACHABLE_SOC: f64 = 0.0;
 
 /// Why a plan was refused whole. Each names the UAV and station concerned.
@@ -72,11 +73,11 @@ pub enum PlanRefusal {
         arrive_s: f64,
         free_at_s: f64,
     },
-    /// The model predicts the pack empty before the pad (from where the
-    /// UAV is, via Pk).
+    /// The model predicts even a full pack empty before the pad (from where
+    /// the UAV is, via Pk): the station is beyond its range.
     #[error(
         "station {station} is out of reach of UAV {uav}: the model predicts SoC {predicted_soc:.3} \
-         on arrival"
+         on arrival with a full pack"
     )]
     Unreachable {
         uav: u8,
@@ -110,7 +111,7 @@ pub struct PlanFacts {
     pub stations: BTreeMap<u8, Station>,
     /// Per UAV whose state and mission are known and whose first swap in
     /// this plan is still ahead ([`next_swap`]): its station and the SoC
-    /// the model predicts on arriving there.
+    /// the model predicts on arriving there with a full pack.
     pub reach: BTreeMap<u8, (u8, f64)>,
 }
 
@@ -275,7 +276,18 @@ impl super::Bridge {
             let (Some(mission), Some(_)) = (v.mission(), v.home()) else {
                 continue;
             };
-            if mission.mission_version != state.mission_version || !state.soc.is_finite() {
+            // Judged only when the picker would take a swap of it now: state
+            // fully known, and a plan computed after its last swap ended.
+            let swap_ended_after = ex
+                .finished
+                .is_some_and(|f| plan.based_on_state_version <= f.at_state_version);
+            if mission.mission_version != state.mission_version
+                || ex.mission_version != Some(state.mission_version)
+                || v.is_downloading()
+                || state.link_ok == 0
+                || !state.soc.is_finite()
+                || swap_ended_after
+            {
                 continue;
             }
             let Some(next) = next_swap(plan, vc.sysid, state.mission_seq) else {
@@ -290,7 +302,12 @@ impl super::Bridge {
             else {
                 continue;
             };
-            let view = crate::swap::VehicleView::new(state, v.home());
+            // With a full pack: whatever the UAV has now (the planner's
+            // view of it is a moment older, and a swap refused for a low
+            // SoC is refused alone at take-on), a station not reached even
+            // so is out of its range.
+            let mut view = crate::swap::VehicleView::new(state, v.home());
+            view.soc = 1.0;
             let model = ctx.flight_model(vc, state);
             if let Ok(p) =
                 crate::swap::predict_soc(&view, &mission.items, next.mission_seq, pad, model)
