@@ -78,6 +78,9 @@ pub struct Invariants {
     /// believed at the next, is no such sample): the simulator must say
     /// only what a vehicle can.
     pub implausible: u64,
+    /// Plans the bridge refused whole (its word on swap_status, UAV 0):
+    /// (simulated second, plan id, reason).
+    pub refused_plans: Vec<(f64, u64, String)>,
 }
 
 /// What `b` dropped as implausible, first sightings of a mission change
@@ -370,6 +373,13 @@ impl Pair {
                 }
             }
             Publication::Swap(s) => {
+                if s.uav == 0 && s.reason().starts_with("plan refused") {
+                    self.invariants.refused_plans.push((
+                        self.now_ms as f64 / 1000.0,
+                        s.plan_id,
+                        s.reason().to_string(),
+                    ));
+                }
                 self.history.swaps.insert(s.uav, s);
                 if !s.reason().is_empty() {
                     self.last_reason.insert(s.uav, s.reason().to_string());
