@@ -38,7 +38,7 @@ pub fn uav_windows(scn: &Scenario, t: &UavTable, opts: &[u32], out: &mut Vec<(u1
 }
 
 /// The plan a UAV would fly alone: its relaxation's argmin, step by step.
-fn ideal(t: &UavTable) -> Vec<u32> {
+pub(crate) fn ideal(t: &UavTable) -> Vec<u32> {
     let mut out = Vec::new();
     let (mut next_k, mut budget, mut h) = (0u32, t.start_budget, t.start_h);
     while !t.can_finish(budget) {
@@ -55,7 +55,7 @@ fn ideal(t: &UavTable) -> Vec<u32> {
 }
 
 /// Time between two windows (0 when they overlap).
-fn gap(a: [f64; 2], b: [f64; 2]) -> f64 {
+pub(crate) fn gap(a: [f64; 2], b: [f64; 2]) -> f64 {
     (b[0] - a[1]).max(a[0] - b[1]).max(0.0)
 }
 

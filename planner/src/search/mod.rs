@@ -3,6 +3,7 @@
 //! status and, when there is no plan, the reason.
 
 mod clock;
+pub mod construct;
 mod explain;
 pub mod improve;
 pub mod joint;
@@ -45,6 +46,11 @@ pub struct SolveStats {
     pub relaxation_ms: f64,
     /// The clock expired: the plan (if any) is the best found by then.
     pub timed_out: bool,
+    /// Wall clock from the start of the solve to its first valid plan
+    /// (the construction's, else the dive's); `None` without one.
+    pub first_plan_ms: Option<f64>,
+    /// Whether the first plan came from [`construct`] (else the dive).
+    pub constructed: bool,
 }
 
 /// A reusable planner: keeps its search buffers between solves, so a live
@@ -144,7 +150,7 @@ impl Planner {
             return no_plan(PlanStatus::Infeasible, reason, stats, f64::INFINITY);
         }
         self.search.prepare(scn, &tables, &self.limits);
-        let (r, plan) = self.search_phases(scn, &tables, &mut stats, clock);
+        let (r, plan) = self.search_phases(scn, &tables, &mut stats, t0, clock);
         stats.timed_out = r.timed_out;
         let swaps = plan.map(|plan| {
             plan.iter()
@@ -233,26 +239,55 @@ impl Planner {
 }
 
 impl Planner {
-    /// Dive for a first plan; improve it by re-planning small groups of
-    /// UAVs; then A* from scratch with that plan as the incumbent, which
-    /// either proves it optimal, finds better, or leaves a proven bound.
-    /// When `clock` expires, the phases left are skipped: the plan is the
-    /// best so far, the bound the best proven by a whole-problem run.
+    /// Construct a first plan ([`construct`]); without one, dive for it.
+    /// Improve it by re-planning small groups of UAVs; then A* from
+    /// scratch with that plan as the incumbent, which either proves it
+    /// optimal, finds better, or leaves a proven bound. When `clock`
+    /// expires, the phases left are skipped: the plan is the best so far,
+    /// the bound the best proven by a whole-problem run.
     fn search_phases(
         &mut self,
         scn: &Scenario,
         tables: &[UavTable],
         stats: &mut SolveStats,
+        t0: Instant,
         clock: &mut dyn Clock,
     ) -> (SearchResult, Option<improve::Decisions>) {
-        let collect = |search: &Search| {
-            let mut plan = vec![Vec::new(); scn.uavs.len()];
-            for &(u, o) in search.best() {
-                plan[u as usize].push(o);
-            }
-            plan.iter_mut().for_each(|p| p.sort_unstable());
-            plan
+        let collect = |search: &Search| collect_best(scn, search);
+        let (built, effort) =
+            construct::construct(scn, tables, construct::Budget::default(), clock);
+        // The clock said its time is up once: every later run must know it.
+        let mut expired = || true;
+        let clock: &mut dyn Clock = if effort.timed_out {
+            &mut expired
+        } else {
+            clock
         };
+        if let Some(plan) = built {
+            stats.first_plan_ms = Some(t0.elapsed().as_secs_f64() * 1e3);
+            stats.constructed = true;
+            // The root alone: a proven bound of the whole problem, cheap.
+            let root_only = Limits {
+                max_nodes: 1,
+                dive_steps: 0,
+                ..self.limits
+            };
+            let mut r = self.search.run_until(scn, tables, &root_only, clock);
+            stats.expanded += r.expanded;
+            stats.generated += r.generated;
+            if r.complete && r.found {
+                // One node settled it: the A* itself proved its plan optimal.
+                return (r, Some(collect(&self.search)));
+            }
+            if r.complete {
+                // "No plan" against a plan in hand: a bug; keep the plan
+                // (it is validated below) with the relaxation's bound.
+                tracing::error!("the A* proved no plan exists, but one was constructed");
+                r.complete = false;
+                r.bound = tables.iter().map(|t| t.start_h).sum();
+            }
+            return self.improve_and_prove(scn, tables, stats, clock, plan, r);
+        }
         let dive_only = Limits {
             max_nodes: 1,
             ..self.limits
@@ -261,6 +296,9 @@ impl Planner {
         stats.expanded += r.expanded;
         stats.generated += r.generated;
         stats.peak_arena_bytes = stats.peak_arena_bytes.max(r.peak_bytes);
+        if r.found {
+            stats.first_plan_ms = Some(t0.elapsed().as_secs_f64() * 1e3);
+        }
         if r.complete || !r.found {
             // The dive settled it, or found nothing: A* alone decides.
             let limits = Limits {
@@ -275,14 +313,48 @@ impl Planner {
             stats.expanded += r.expanded;
             stats.generated += r.generated;
             stats.peak_arena_bytes = stats.peak_arena_bytes.max(r.peak_bytes);
+            if r.found && stats.first_plan_ms.is_none() {
+                stats.first_plan_ms = Some(t0.elapsed().as_secs_f64() * 1e3);
+            }
             let plan = r.found.then(|| collect(&self.search));
             return (r, plan);
         }
-        let mut plan = collect(&self.search);
+        let plan = collect(&self.search);
         if r.timed_out {
             return (r, Some(plan));
         }
-        let first = r;
+        self.improve_and_prove(scn, tables, stats, clock, plan, r)
+    }
+
+    /// Re-plan small groups of UAVs of `plan` ([`improve`]), then A* on
+    /// the whole problem with the result as its incumbent. `first` is the
+    /// result of the whole-problem run that gave (or accompanied) `plan`:
+    /// its bound is proven.
+    fn improve_and_prove(
+        &mut self,
+        scn: &Scenario,
+        tables: &[UavTable],
+        stats: &mut SolveStats,
+        clock: &mut dyn Clock,
+        mut plan: improve::Decisions,
+        first: SearchResult,
+    ) -> (SearchResult, Option<improve::Decisions>) {
+        let incumbent_of = |plan: &improve::Decisions| -> f64 {
+            plan.iter()
+                .enumerate()
+                .map(|(u, p)| improve::uav_energy(&tables[u], p))
+                .sum()
+        };
+        if self.search.timed_out() {
+            let r = SearchResult {
+                energy: incumbent_of(&plan),
+                found: true,
+                timed_out: true,
+                complete: false,
+                ..first
+            };
+            return (r, Some(plan));
+        }
         let sub_limits = Limits {
             max_nodes: self.limits.max_nodes.min(IMPROVE_NODES),
             dive_steps: self.limits.dive_steps.min(IMPROVE_DIVE),
@@ -303,15 +375,13 @@ impl Planner {
         );
         stats.expanded += e.expanded;
         stats.generated += e.generated;
-        let incumbent: f64 = plan
-            .iter()
-            .enumerate()
-            .map(|(u, p)| improve::uav_energy(&tables[u], p))
-            .sum();
+        let incumbent = incumbent_of(&plan);
         if self.search.timed_out() {
             let r = SearchResult {
                 energy: incumbent,
+                found: true,
                 timed_out: true,
+                complete: false,
                 ..first
             };
             return (r, Some(plan));
@@ -336,10 +406,20 @@ impl Planner {
         stats.generated += r.generated;
         stats.peak_arena_bytes = stats.peak_arena_bytes.max(r.peak_bytes);
         if r.found {
-            plan = collect(&self.search);
+            plan = collect_best(scn, &self.search);
         }
         (r, Some(plan))
     }
+}
+
+/// The last run's best plan, per UAV.
+fn collect_best(scn: &Scenario, search: &Search) -> improve::Decisions {
+    let mut plan = vec![Vec::new(); scn.uavs.len()];
+    for &(u, o) in search.best() {
+        plan[u as usize].push(o);
+    }
+    plan.iter_mut().for_each(|p| p.sort_unstable());
+    plan
 }
 
 /// Nodes per re-planning of a group of UAVs.

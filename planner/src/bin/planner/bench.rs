@@ -5,7 +5,8 @@ use std::time::Instant;
 
 use anyhow::Context;
 use clap::Args;
-use planner::generate::{RandomParams, random};
+use planner::generate::survey::survey_scenario;
+use planner::generate::{RandomParams, SurveyParams, random};
 use planner::model::Scenario;
 use planner::scenario::{MissionSource, build};
 use planner::search::{Limits, Planner, Solution};
@@ -23,6 +24,15 @@ pub struct BenchArgs {
     /// Only the shared scenarios and the random 6x50x5 seeds (skip the sweep).
     #[arg(long)]
     quick: bool,
+    /// Instead of the table above: fleets of 8-128 UAVs (the paper's random
+    /// family at issue 11's sizes, and surveys of 8-32 UAVs with one
+    /// station per two UAVs) solved once per time limit: time to the first plan, the plan
+    /// and its proven gap at each limit.
+    #[arg(long)]
+    fleets: bool,
+    /// Time limits of `--fleets`, milliseconds.
+    #[arg(long, value_delimiter = ',', default_value = "100,1000")]
+    limits_ms: Vec<u64>,
 }
 
 /// Default location of the shared data, as every tool of the project finds it.
@@ -36,6 +46,9 @@ pub fn run(a: BenchArgs) -> anyhow::Result<Outcome> {
     let mut limits = Limits::default();
     if let Some(n) = a.max_nodes {
         limits.max_nodes = n.max(1);
+    }
+    if a.fleets {
+        return fleets(limits, &a.limits_ms);
     }
     let mut cases: Vec<(String, Scenario)> = Vec::new();
     for (dir, file) in [
@@ -87,11 +100,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<Outcome> {
     for (name, scn) in &cases {
         let (sol, median, runs) = time_solve(&mut planner, scn);
         let swaps: usize = sol.swaps.iter().map(Vec::len).sum();
-        let gap = if sol.energy.is_finite() && sol.bound > 0.0 {
-            format!("{:.2}", 100.0 * (sol.energy - sol.bound) / sol.bound)
-        } else {
-            "-".into()
-        };
+        let gap = gap(&sol);
         println!(
             "| {name} | {} | {swaps} | {:.4} | {:.4} | {gap} | {} | {} | {} | {:.3} | {:.3} | {runs} |",
             sol.status.as_str(),
@@ -105,6 +114,90 @@ pub fn run(a: BenchArgs) -> anyhow::Result<Outcome> {
         );
     }
     Ok(Outcome::Done)
+}
+
+/// `--fleets`: each fleet solved once per time limit (one run each: the
+/// limits make them seconds long; the node counts are deterministic, the
+/// times are not).
+fn fleets(limits: Limits, limits_ms: &[u64]) -> anyhow::Result<Outcome> {
+    let mut cases: Vec<(String, Scenario)> = Vec::new();
+    // Issue 11's sizes, then the large ones with twice the stations (one
+    // per two UAVs; 54 is the generator's limit).
+    for (uavs, waypoints, stations) in [
+        (16, 100, 5),
+        (32, 200, 10),
+        (64, 300, 16),
+        (128, 500, 32),
+        (64, 300, 32),
+        (128, 500, 54),
+    ] {
+        let p = RandomParams {
+            seed: 1,
+            uavs,
+            waypoints,
+            stations,
+            ..RandomParams::default()
+        };
+        cases.push((
+            format!("random {uavs}x{waypoints}x{stations}"),
+            random_scenario(&p)?,
+        ));
+    }
+    // The survey generator stops at 100 UAVs and 54 stations, all on the
+    // block's outline: 8-32 UAVs here.
+    for uavs in [8, 16, 32] {
+        let p = SurveyParams {
+            uavs,
+            stations: uavs / 2,
+            batteries: 8,
+            ..SurveyParams::default()
+        };
+        let scn = survey_scenario(&p)?;
+        cases.push((format!("survey {uavs} UAVs, {} stations", uavs / 2), scn));
+    }
+    println!(
+        "| fleet | limit ms | status | first plan ms | first by | swaps | energy | bound | gap % | expanded | relaxation ms | solve ms |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for (name, scn) in &cases {
+        for &ms in limits_ms {
+            let mut planner = Planner::new(Limits {
+                time_limit: Some(std::time::Duration::from_millis(ms.max(1))),
+                ..limits
+            });
+            let sol = planner.solve(scn);
+            let swaps: usize = sol.swaps.iter().map(Vec::len).sum();
+            let first = sol
+                .stats
+                .first_plan_ms
+                .map_or("-".into(), |t| format!("{t:.1}"));
+            let by = match (sol.stats.first_plan_ms, sol.stats.constructed) {
+                (None, _) => "-",
+                (Some(_), true) => "construct",
+                (Some(_), false) => "dive",
+            };
+            println!(
+                "| {name} | {ms} | {} | {first} | {by} | {swaps} | {:.4} | {:.4} | {} | {} | {:.1} | {:.1} |",
+                sol.status.as_str(),
+                sol.energy,
+                sol.bound,
+                gap(&sol),
+                sol.stats.expanded,
+                sol.stats.relaxation_ms,
+                sol.stats.solve_ms,
+            );
+        }
+    }
+    Ok(Outcome::Done)
+}
+
+/// The proven gap in percent, "-" without a plan or bound.
+fn gap(sol: &Solution) -> String {
+    if sol.energy.is_finite() && sol.bound > 0.0 {
+        format!("{:.2}", 100.0 * (sol.energy - sol.bound) / sol.bound)
+    } else {
+        "-".into()
+    }
 }
 
 fn random_scenario(p: &RandomParams) -> anyhow::Result<Scenario> {
