@@ -182,3 +182,84 @@ fn improvement_never_makes_the_constructed_plan_worse() {
     let sol = Planner::new(Limits::default()).solve_until(&scn, &mut clock);
     assert!(sol.energy <= built + 1e-9, "{} > {built}", sol.energy);
 }
+
+/// Two UAVs on parallel lines 10 m apart, one station between them at
+/// P2: each can swap only there, from P2, arriving at the same time.
+const TWO_FOR_ONE_PAD: &str = r#"
+    frame = "local"
+    [planner]
+    min_soc = 0.2
+    safety_margin_s = 5.0
+    [[uav]]
+    id = 1
+    speed_mps = 1.0
+    max_flight_time_s = 100.0
+    soc = 1.0
+    position = [0.0, 0.0, 0.0]
+    waypoints = [[30.0, 0.0, 0.0], [60.0, 0.0, 0.0], [90.0, 0.0, 0.0], [120.0, 0.0, 0.0]]
+    [[uav]]
+    id = 2
+    speed_mps = 1.0
+    max_flight_time_s = 100.0
+    soc = 1.0
+    position = [0.0, 10.0, 0.0]
+    waypoints = [[30.0, 10.0, 0.0], [60.0, 10.0, 0.0], [90.0, 10.0, 0.0], [120.0, 10.0, 0.0]]
+    [[station]]
+    id = 201
+    position = [60.0, 5.0, 0.0]
+    batteries = 2
+    swap_time_s = 10.0
+"#;
+
+fn scenario(text: &str) -> Scenario {
+    planner::scenario::from_toml(text, "t.toml".as_ref(), ".".as_ref(), "t").expect("valid")
+}
+
+#[test]
+fn no_plan_when_the_only_windows_clash() {
+    let scn = scenario(TWO_FOR_ONE_PAD);
+    let tables = relax(&scn);
+    let (plan, effort) = construct(&scn, &tables, Budget::default(), &mut Never);
+    assert!(plan.is_none() && !effort.timed_out);
+    // The exact search agrees: no plan exists.
+    let sol = Planner::new(Limits::default()).solve(&scn);
+    assert_eq!(sol.status, PlanStatus::Infeasible, "{:?}", sol.reason);
+}
+
+#[test]
+fn the_second_uav_takes_the_other_station_and_the_search_mends_it() {
+    // A second station 5 m below UAV 1's line (15 m from UAV 2's): UAV 1
+    // decides first (equal deadlines, scenario order) and takes 201 (5 m,
+    // the tie to 202 broken by station order); UAV 2 must go to 202, its
+    // witness renewed by the forward check.
+    let text = TWO_FOR_ONE_PAD.to_string()
+        + r#"
+    [[station]]
+    id = 202
+    position = [60.0, -5.0, 0.0]
+    batteries = 1
+    swap_time_s = 10.0
+"#;
+    let scn = scenario(&text);
+    let tables = relax(&scn);
+    let (plan, _) = construct(&scn, &tables, Budget::default(), &mut Never);
+    let swaps = as_swaps(&tables, &plan.expect("a plan"));
+    let (violations, _) = validate(&scn, &swaps);
+    assert!(violations.is_empty(), "{violations:?}");
+    assert_eq!(swaps, vec![vec![(2, 0)], vec![(2, 1)]]);
+    // Greedy: 0.1 + 0.3. The optimum sends UAV 1 to 202 (as near for it)
+    // and UAV 2 to 201: 0.2, which the planner, starting from the built
+    // plan, finds and proves.
+    let (_, traces) = validate(&scn, &swaps);
+    let energy: f64 = traces
+        .iter()
+        .flatten()
+        .flat_map(|t| t.swaps.iter())
+        .map(|s| s.energy_soc)
+        .sum();
+    let sol = Planner::new(Limits::default()).solve(&scn);
+    assert_eq!(sol.status, PlanStatus::Optimal);
+    assert!((energy - 0.4).abs() < 1e-9, "{energy}");
+    assert!((sol.energy - 0.2).abs() < 1e-9, "{}", sol.energy);
+    assert_eq!(sol.swaps, vec![vec![(2, 1)], vec![(2, 0)]]);
+}

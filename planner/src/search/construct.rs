@@ -1,24 +1,25 @@
-//! A first plan for any fleet, before the exact search: prioritised
-//! planning with repair. UAVs are planned one at a time, most urgent
-//! first, each by a search of its own swaps against the windows and
-//! batteries given to the UAVs placed before it (their swaps fixed, the
-//! UAVs not yet placed absent). A UAV that finds no plan so takes out the
-//! placed UAVs whose windows stand nearest its own ideal ones, is placed,
-//! and they are put back, re-planned (repair); a UAV still left out goes
-//! first in the next round. The result is a plan for every UAV or none,
-//! never a partial one; [`super::improve`] then lowers its cost and the
-//! A* proves a bound.
+//! A first plan for any fleet, before the exact search. The fleet's swaps
+//! are decided one at a time, always for the UAV whose SoC would reach
+//! min_soc first (as the joint search branches), each taking its candidate
+//! of least key (its value in the UAV's table, energy plus its own
+//! cost-to-go, plus a price on station time its window leaves too short
+//! for another window) whose window and battery are still free. A forward
+//! check keeps every other UAV a valid next swap: each holds a witness,
+//! looked for again only when a booking takes its witness away. A UAV left
+//! with no candidate takes decisions back, last first, within a step
+//! budget. The result is a plan for every UAV or none, never a partial
+//! one; [`super::improve`] then lowers its cost and the A* proves a bound.
 //!
-//! Why: the joint search's dive decides one swap of the whole fleet per
-//! step, each step bounding every UAV, so at 64 UAVs and more a first
-//! plan took longer than any deadline (or never came). One insertion here
-//! searches one UAV, a step costs one pass over the options its battery
-//! reaches, and its table's cost-to-go steers it straight to its
-//! cheapest plan when nothing stands in the way.
+//! Why: the joint search's dive bounds every open UAV at every step,
+//! scanning every window given out, so at 64 UAVs a first plan took longer
+//! than any deadline (or never came). Here a step is one pass over the
+//! options the deciding UAV's battery reaches, with a binary search per
+//! candidate in the station's sorted book, and the forward
+//! check looks at the few UAVs whose witness the booking hit.
 //!
-//! Memory: the buffers are allocated once per call, O(UAVs + options of
-//! one UAV + swaps), and grow only while a UAV's plan is deeper than any
-//! before it; nothing is allocated per search step.
+//! Memory: the buffers are allocated once per call, O(UAVs + width x
+//! swaps), and grow only when more swaps are decided than the fleet needs
+//! at least; nothing is allocated per step.
 
 mod book;
 
@@ -330,7 +331,7 @@ impl Builder<'_> {
                 return false;
             }
             asked += 1;
-            if asked % super::CLOCK_EVERY == 0 && clock.expired() {
+            if asked.is_multiple_of(super::CLOCK_EVERY) && clock.expired() {
                 self.effort.timed_out = true;
                 return false;
             }

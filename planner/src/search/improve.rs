@@ -25,6 +25,14 @@ pub fn uav_energy(t: &UavTable, opts: &[u32]) -> f64 {
     opts.iter().map(|&o| t.options[o as usize].energy).sum()
 }
 
+/// Energy of a whole plan.
+pub fn plan_energy(tables: &[UavTable], plan: &Decisions) -> f64 {
+    plan.iter()
+        .enumerate()
+        .map(|(u, p)| uav_energy(&tables[u], p))
+        .sum()
+}
+
 /// Station windows of one UAV's plan: `(station, window)` in k order.
 pub fn uav_windows(scn: &Scenario, t: &UavTable, opts: &[u32], out: &mut Vec<(u16, [f64; 2])>) {
     let mut delay = 0.0;

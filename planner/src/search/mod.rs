@@ -266,25 +266,31 @@ impl Planner {
         if let Some(plan) = built {
             stats.first_plan_ms = Some(t0.elapsed().as_secs_f64() * 1e3);
             stats.constructed = true;
-            // The root alone: a proven bound of the whole problem, cheap.
+            // The root of the whole problem (a dive here would only eat the
+            // time of the improvement, measured): its proven bound.
             let root_only = Limits {
                 max_nodes: 1,
                 dive_steps: 0,
                 ..self.limits
             };
-            let mut r = self.search.run_until(scn, tables, &root_only, clock);
+            let active = vec![true; scn.uavs.len()];
+            let fixed_used = vec![0; scn.stations.len()];
+            let sub = SubProblem {
+                active: &active,
+                fixed: &[],
+                fixed_used: &fixed_used,
+                incumbent: improve::plan_energy(tables, &plan),
+            };
+            let r = self
+                .search
+                .run_sub_until(scn, tables, &root_only, &sub, clock);
             stats.expanded += r.expanded;
             stats.generated += r.generated;
-            if r.complete && r.found {
-                // One node settled it: the A* itself proved its plan optimal.
-                return (r, Some(collect(&self.search)));
-            }
+            stats.peak_arena_bytes = stats.peak_arena_bytes.max(r.peak_bytes);
+            let plan = if r.found { collect(&self.search) } else { plan };
             if r.complete {
-                // "No plan" against a plan in hand: a bug; keep the plan
-                // (it is validated below) with the relaxation's bound.
-                tracing::error!("the A* proved no plan exists, but one was constructed");
-                r.complete = false;
-                r.bound = tables.iter().map(|t| t.start_h).sum();
+                // Searched to the end: the plan in hand is optimal.
+                return (r, Some(plan));
             }
             return self.improve_and_prove(scn, tables, stats, clock, plan, r);
         }
@@ -339,12 +345,7 @@ impl Planner {
         mut plan: improve::Decisions,
         first: SearchResult,
     ) -> (SearchResult, Option<improve::Decisions>) {
-        let incumbent_of = |plan: &improve::Decisions| -> f64 {
-            plan.iter()
-                .enumerate()
-                .map(|(u, p)| improve::uav_energy(&tables[u], p))
-                .sum()
-        };
+        let incumbent_of = |plan: &improve::Decisions| improve::plan_energy(tables, plan);
         if self.search.timed_out() {
             let r = SearchResult {
                 energy: incumbent_of(&plan),

@@ -3,6 +3,7 @@
 
 use crate::model::TIME_EPS;
 
+/// Windows and batteries given out, per station.
 #[derive(Debug, Default)]
 pub(super) struct Book {
     /// Per station: blocking windows by start, each with its UAV index.
@@ -61,5 +62,42 @@ impl Book {
     /// Swaps booked at station `s`.
     pub(super) fn used(&self, s: usize) -> u32 {
         self.used[s]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn windows_clash_unless_they_at_most_touch() {
+        let mut b = Book::new(2);
+        b.book(0, [100.0, 280.0], 1);
+        b.book(0, [400.0, 580.0], 2);
+        assert_eq!(b.used(0), 2);
+        assert!(b.free(0, [280.0, 400.0]), "touching both neighbours");
+        assert!(!b.free(0, [279.0, 399.0]));
+        assert!(!b.free(0, [281.0, 401.0]));
+        assert!(!b.free(0, [0.0, 1000.0]), "covers both");
+        assert!(!b.free(0, [150.0, 200.0]), "inside one");
+        assert!(b.free(1, [150.0, 200.0]), "another station");
+        b.unbook(0, [100.0, 280.0], 2);
+        assert_eq!(b.used(0), 2, "not that UAV's window");
+        b.unbook(0, [100.0, 280.0], 1);
+        assert_eq!(b.used(0), 1);
+        assert!(b.free(0, [150.0, 200.0]));
+    }
+
+    #[test]
+    fn waste_is_the_gaps_too_short_for_another_window() {
+        let mut b = Book::new(1);
+        b.book(0, [0.0, 180.0], 1);
+        b.book(0, [500.0, 680.0], 2);
+        // 20 s after the first and 120 s before the second: both lost.
+        assert_eq!(b.waste(0, [200.0, 380.0], 180.0), 20.0 + 120.0);
+        // Packed against the first: only the 140 s before the second.
+        assert_eq!(b.waste(0, [180.0, 360.0], 180.0), 140.0);
+        // Room for a whole window on each side is no waste.
+        assert_eq!(b.waste(0, [1000.0, 1180.0], 180.0), 0.0);
     }
 }
