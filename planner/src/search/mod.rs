@@ -239,7 +239,8 @@ impl Planner {
 }
 
 impl Planner {
-    /// Construct a first plan ([`construct`]); without one, dive for it.
+    /// Construct a first plan ([`construct`]); without one, dive for it
+    /// (without a time limit, dive also after it, for a cheaper one).
     /// Improve it by re-planning small groups of UAVs; then A* from
     /// scratch with that plan as the incumbent, which either proves it
     /// optimal, finds better, or leaves a proven bound. When `clock`
@@ -266,11 +267,17 @@ impl Planner {
         if let Some(plan) = built {
             stats.first_plan_ms = Some(t0.elapsed().as_secs_f64() * 1e3);
             stats.constructed = true;
-            // The root of the whole problem (a dive here would only eat the
-            // time of the improvement, measured): its proven bound.
+            // The dive, for a plan cheaper than the one built, when there is
+            // no deadline (with one it mostly ate the improvement's time:
+            // BENCHMARKS.md, "First plan"); else the root alone. Either way
+            // a proven bound of the whole problem.
             let root_only = Limits {
                 max_nodes: 1,
-                dive_steps: 0,
+                dive_steps: if self.limits.time_limit.is_none() {
+                    self.limits.dive_steps
+                } else {
+                    0
+                },
                 ..self.limits
             };
             let active = vec![true; scn.uavs.len()];
