@@ -18,8 +18,8 @@
 //! check looks at the few UAVs whose witness the booking hit.
 //!
 //! Memory: the buffers are allocated once per call, O(UAVs + width x
-//! swaps), and grow only when more swaps are decided than the fleet needs
-//! at least; nothing is allocated per step.
+//! swaps + batteries), and grow only when more swaps are decided than the
+//! fleet needs at least; a step allocates nothing.
 
 mod book;
 
@@ -425,7 +425,10 @@ pub fn construct(
         scn,
         tables,
         budget,
-        book: Book::new(scn.stations.len()),
+        book: Book::new(
+            scn.stations.iter().map(|s| s.batteries),
+            tables.iter().map(|t| t.n).sum(),
+        ),
         states: Vec::with_capacity(n),
         frames: Vec::with_capacity(2 * swaps + n),
         cands: Vec::with_capacity(budget.width.max(1) * (swaps + n)),

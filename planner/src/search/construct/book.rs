@@ -13,11 +13,15 @@ pub(super) struct Book {
 }
 
 impl Book {
-    pub(super) fn new(stations: usize) -> Book {
-        Book {
-            windows: vec![Vec::new(); stations],
-            used: vec![0; stations],
-        }
+    /// A book for stations with these battery counts, each reserved for
+    /// at most `most` swaps (its batteries, if fewer): booking then never
+    /// allocates.
+    pub(super) fn new(batteries: impl Iterator<Item = u32>, most: usize) -> Book {
+        let windows: Vec<Vec<([f64; 2], u32)>> = batteries
+            .map(|b| Vec::with_capacity((b as usize).min(most)))
+            .collect();
+        let used = vec![0; windows.len()];
+        Book { windows, used }
     }
 
     /// Whether `win` clashes with no booked window of station `s`.
@@ -71,7 +75,7 @@ mod tests {
 
     #[test]
     fn windows_clash_unless_they_at_most_touch() {
-        let mut b = Book::new(2);
+        let mut b = Book::new([4, 4].into_iter(), 8);
         b.book(0, [100.0, 280.0], 1);
         b.book(0, [400.0, 580.0], 2);
         assert_eq!(b.used(0), 2);
@@ -90,7 +94,7 @@ mod tests {
 
     #[test]
     fn waste_is_the_gaps_too_short_for_another_window() {
-        let mut b = Book::new(1);
+        let mut b = Book::new([4].into_iter(), 8);
         b.book(0, [0.0, 180.0], 1);
         b.book(0, [500.0, 680.0], 2);
         // 20 s after the first and 120 s before the second: both lost.
