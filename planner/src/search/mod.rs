@@ -286,7 +286,9 @@ impl Planner {
                 active: &active,
                 fixed: &[],
                 fixed_used: &fixed_used,
-                incumbent: improve::plan_energy(tables, &plan),
+                // A dive plan as cheap as the built one wins the tie: without
+                // a deadline the plans stay those the dive-first search gave.
+                incumbent: improve::plan_energy(tables, &plan) + 2.0 * joint::ENERGY_EPS,
             };
             let r = self
                 .search
