@@ -25,6 +25,14 @@ pub fn uav_energy(t: &UavTable, opts: &[u32]) -> f64 {
     opts.iter().map(|&o| t.options[o as usize].energy).sum()
 }
 
+/// Energy of a whole plan.
+pub fn plan_energy(tables: &[UavTable], plan: &Decisions) -> f64 {
+    plan.iter()
+        .enumerate()
+        .map(|(u, p)| uav_energy(&tables[u], p))
+        .sum()
+}
+
 /// Station windows of one UAV's plan: `(station, window)` in k order.
 pub fn uav_windows(scn: &Scenario, t: &UavTable, opts: &[u32], out: &mut Vec<(u16, [f64; 2])>) {
     let mut delay = 0.0;
@@ -38,7 +46,7 @@ pub fn uav_windows(scn: &Scenario, t: &UavTable, opts: &[u32], out: &mut Vec<(u1
 }
 
 /// The plan a UAV would fly alone: its relaxation's argmin, step by step.
-fn ideal(t: &UavTable) -> Vec<u32> {
+pub(crate) fn ideal(t: &UavTable) -> Vec<u32> {
     let mut out = Vec::new();
     let (mut next_k, mut budget, mut h) = (0u32, t.start_budget, t.start_h);
     while !t.can_finish(budget) {
@@ -55,7 +63,7 @@ fn ideal(t: &UavTable) -> Vec<u32> {
 }
 
 /// Time between two windows (0 when they overlap).
-fn gap(a: [f64; 2], b: [f64; 2]) -> f64 {
+pub(crate) fn gap(a: [f64; 2], b: [f64; 2]) -> f64 {
     (b[0] - a[1]).max(a[0] - b[1]).max(0.0)
 }
 
