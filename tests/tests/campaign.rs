@@ -125,12 +125,12 @@ fn seeded_fault_campaign_keeps_pads_apart_and_min_soc() {
 }
 
 /// Completion too, every seed: each mission completes or its UAV waits
-/// on a pad with the reason reported. Known to fail today: 6 of 200 seeds
+/// on a pad with the reason reported. Known to fail today: 5 of 200 seeds
 /// leave a mission unfinished (fleets of three on one or two stations
 /// whose last UAV finds the pads held when it must leave, and lands where
 /// it is). Issue 9 stays open for it; run it with `--ignored`.
 #[test]
-#[ignore = "known failure, issue 9: 6 of 200 seeds leave a mission unfinished (none below min SoC)"]
+#[ignore = "known failure, issue 9: 5 of 200 seeds leave a mission unfinished (none below min SoC)"]
 fn campaign_completes_every_mission_or_waits_on_a_pad() {
     let failures: Vec<String> = campaign_runs()
         .iter()
