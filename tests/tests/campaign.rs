@@ -165,6 +165,25 @@ fn replay() {
         && pair.invariants.soc_violation.is_none()
     {
         pair.step();
+        if std::env::var("CAMPAIGN_DUMP").is_ok() && pair.now_ms % 20_000 == 0 {
+            if let Some(p) = &pair.planner {
+                if let Ok((scn, _)) = p.world().scenario(p.deployment()) {
+                    for u in &scn.uavs {
+                        eprintln!(
+                            "DUMP t={} planner uav {} soc {:.3} mft {:.1} left {:.1} end {:.3} min {:.3} pts {}",
+                            pair.now_ms / 1000,
+                            u.id,
+                            u.soc,
+                            u.max_flight_time_s,
+                            u.original_time(),
+                            u.soc - u.soc_use(u.original_time()),
+                            scn.min_soc,
+                            u.route.points.len()
+                        );
+                    }
+                }
+            }
+        }
         for v in &pair.world.vehicles {
             let key = (pair.phase(v.sysid), v.landed, v.mode);
             if last.insert(v.sysid, key) != Some(key) {

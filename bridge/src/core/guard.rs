@@ -112,7 +112,7 @@ pub fn safe_choice(
     if in_mission && mission_end >= scn.min_soc {
         return None; // it finishes its mission without a swap
     }
-    let choice = choose(scn, u, in_mission, avail, policy)?;
+    let choice = choose(scn, u, in_mission, &avail, policy)?;
     let no_better = in_mission
         && match &choice {
             // Going home or down leaves no more charge than the rest of
@@ -128,9 +128,12 @@ pub fn safe_choice(
             // end the mission better: a swap there only repeats itself
             // (after it the rest is as short of the reserve as before),
             // or it is back from a swap with no waypoint flown since.
+            // Or the pad is held by another UAV: the wait for it is a
+            // guess (its swap may overrun), the mission's end is not.
             SafeChoice::Swap { station, .. } | SafeChoice::WaitForPack { station, .. } => {
                 mission_end >= policy.min_soc
                     && (policy.just_swapped
+                        || !avail(*station).pad_free
                         || scn
                             .stations
                             .iter()
@@ -139,6 +142,62 @@ pub fn safe_choice(
             }
         };
     (!no_better).then_some(choice)
+}
+
+/// For a UAV holding near `station` for its pad ([`SwapPhase::WaitPad`]):
+/// another station to go to now, when the wait (the holder's swap and
+/// take-off, `free_at_s`) would end under the live reserve and that one has
+/// a free pad and a pack reached above it. Waiting on until the pad here is
+/// out of reach too would leave nothing (a UAV landed in a field while a
+/// second station stood free); `None` while waiting is as good.
+pub fn better_than_waiting(
+    scn: &Scenario,
+    uav: u8,
+    station: u8,
+    avail: impl Fn(u8) -> PadAvailability,
+) -> Option<SafeChoice> {
+    let u = &scn.uavs[scn.uav_index(uav)?];
+    let left_at = |st: &Station, wait: f64| {
+        let travel = u.time_to_station(0, st);
+        u.soc - u.soc_use(travel.max(wait))
+    };
+    let here = scn.stations.iter().find(|st| st.id == station)?;
+    let wait_here = if avail(station).pad_free {
+        0.0
+    } else {
+        here.free_at_for(uav)
+    };
+    let waited = if wait_here.is_finite() {
+        left_at(here, wait_here)
+    } else {
+        f64::NEG_INFINITY
+    };
+    tracing::debug!(
+        uav,
+        station,
+        wait_s = wait_here,
+        waited,
+        reserve = scn.min_soc,
+        others = ?scn
+            .stations
+            .iter()
+            .map(|st| (st.id, avail(st.id), left_at(st, 0.0)))
+            .collect::<Vec<_>>(),
+        "waiting for a pad: the options"
+    );
+    if waited >= scn.min_soc + RESERVE_MARGIN {
+        return None;
+    }
+    scn.stations
+        .iter()
+        .filter(|st| st.id != station && avail(st.id).can_swap())
+        .map(|st| (st.id, left_at(st, 0.0)))
+        .filter(|(_, left)| *left >= scn.min_soc && *left > waited)
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(station, predicted_soc)| SafeChoice::Swap {
+            station,
+            predicted_soc,
+        })
 }
 
 /// What the guard goes by besides the live scenario: the deployment's
@@ -173,7 +232,7 @@ fn choose(
     scn: &Scenario,
     u: &Uav,
     in_mission: bool,
-    avail: impl Fn(u8) -> PadAvailability,
+    avail: &impl Fn(u8) -> PadAvailability,
     policy: GuardPolicy,
 ) -> Option<SafeChoice> {
     let on_failure = policy.on_failure;
@@ -263,14 +322,23 @@ fn options(
         wait.is_finite()
             .then(|| u.soc - u.soc_use(travel.max(wait)))
     };
+    // The most charge left; among those keeping the reserve, a pad no
+    // other UAV's planned swap counts on first (taking that one breaks
+    // the other's plan, which may leave it nothing).
     let best = |ok: &dyn Fn(PadAvailability) -> bool| {
-        scn.stations
-            .iter()
-            .filter_map(|st| {
-                let a = avail(st.id);
-                ok(a).then(|| left_via(st, a)).flatten().map(|l| (st.id, l))
-            })
-            .max_by(|a, b| a.1.total_cmp(&b.1))
+        let all = scn.stations.iter().filter_map(|st| {
+            let a = avail(st.id);
+            ok(a)
+                .then(|| left_via(st, a))
+                .flatten()
+                .map(|l| (st.id, l, a.expected))
+        });
+        let most = |a: &(u8, f64, bool), b: &(u8, f64, bool)| a.1.total_cmp(&b.1);
+        all.clone()
+            .filter(|(_, l, expected)| !expected && *l >= scn.min_soc)
+            .max_by(most)
+            .or_else(|| all.max_by(most))
+            .map(|(id, l, _)| (id, l))
     };
     let swap = best(&|a| a.packs > 0).map(|(station, left)| SafeChoice::Swap {
         station,
@@ -357,14 +425,17 @@ mod tests {
     const ALL: PadAvailability = PadAvailability {
         pad_free: true,
         packs: 1,
+        expected: false,
     };
     const NO_PACK: PadAvailability = PadAvailability {
         pad_free: true,
         packs: 0,
+        expected: false,
     };
     const BUSY: PadAvailability = PadAvailability {
         pad_free: false,
         packs: 1,
+        expected: false,
     };
 
     /// A station `f` says is busy is held for good (`free_at_s` infinite).
@@ -506,6 +577,96 @@ mod tests {
                     ..
                 })
             ),
+            "{c:?}"
+        );
+    }
+
+    #[test]
+    fn a_wait_that_ends_under_the_reserve_goes_to_a_free_station_instead() {
+        // Waiting near 202 (600 m) whose pad is held for another 150 s:
+        // 0.45 - max(120 s, 150 s) = 0.20, under the reserve with margin;
+        // 201 (150 m) is free with a pack: 0.40 there.
+        let mut s = scn(0.45);
+        s.stations[1].free_at_s = 150.0;
+        s.stations[1].held_by = Some(2);
+        let busy_202 = |id| if id == 202 { BUSY } else { ALL };
+        let c = better_than_waiting(&s, 1, 202, busy_202);
+        assert!(
+            matches!(c, Some(SafeChoice::Swap { station: 201, predicted_soc }) if (predicted_soc - 0.40).abs() < 0.005),
+            "{c:?}"
+        );
+        // Held for only 30 s: the wait (inside the flight there) costs
+        // nothing; it waits on.
+        s.stations[1].free_at_s = 30.0;
+        assert_eq!(better_than_waiting(&s, 1, 202, busy_202), None);
+        // Held for 150 s again, but 201 has no pack (or no free pad):
+        // nothing better, it waits (the executor gives up at the reserve).
+        s.stations[1].free_at_s = 150.0;
+        let no_201 = |id| if id == 202 { BUSY } else { NO_PACK };
+        assert_eq!(better_than_waiting(&s, 1, 202, no_201), None);
+        let both = |_| BUSY;
+        assert_eq!(better_than_waiting(&s, 1, 202, both), None);
+    }
+
+    #[test]
+    fn a_pad_another_planned_swap_counts_on_is_taken_only_when_nothing_else_keeps_the_reserve() {
+        let expected_201 = |id| PadAvailability {
+            expected: id == 201,
+            ..ALL
+        };
+        let first = |soc: f64, f: &dyn Fn(u8) -> PadAvailability| {
+            let s = scn(soc);
+            options(&s, &s.uavs[0], 0, 0.0, &f, OnFailure::Rtl)
+                .into_iter()
+                .next()
+        };
+        // 201 0.40, 202 0.25: 202 keeps the reserve and leaves 201 to the
+        // UAV whose plan counts on it.
+        assert!(
+            matches!(
+                first(0.45, &expected_201),
+                Some(SafeChoice::Swap { station: 202, .. })
+            ),
+            "{:?}",
+            first(0.45, &expected_201)
+        );
+        assert!(matches!(
+            first(0.45, &|_| ALL),
+            Some(SafeChoice::Swap { station: 201, .. })
+        ));
+        // 202 would be 0.18, under the reserve: 201 it is.
+        assert!(matches!(
+            first(0.38, &expected_201),
+            Some(SafeChoice::Swap { station: 201, .. })
+        ));
+    }
+
+    #[test]
+    fn a_mission_that_ends_above_min_soc_is_flown_on_rather_than_waiting_for_a_held_pad() {
+        // One 1500 m leg left (0.5 SoC): from 0.72 it ends at 0.22, above
+        // min SoC (0.2) though under the live reserve (0.25); from the far
+        // end of the leg nothing is in reach, so the guard decides now.
+        let mut s = scn_legs(0.72, 1500.0);
+        s.min_soc = 0.25;
+        let c = safe_choice(&s, 1, true, |_| ALL, RTL);
+        assert!(
+            matches!(c, Some(SafeChoice::Swap { station: 201, .. })),
+            "{c:?}"
+        );
+        // 201 held for another 10 s: the wait is a guess, the mission's
+        // end is not: it flies on.
+        s.stations[0].free_at_s = 10.0;
+        s.stations[0].held_by = Some(2);
+        let busy_201 = |id| if id == 201 { BUSY } else { ALL };
+        assert_eq!(safe_choice(&s, 1, true, busy_201, RTL), None);
+        // Ending under min SoC, it takes the wait.
+        let mut s = scn_legs(0.68, 1500.0);
+        s.min_soc = 0.25;
+        s.stations[0].free_at_s = 10.0;
+        s.stations[0].held_by = Some(2);
+        let c = safe_choice(&s, 1, true, busy_201, RTL);
+        assert!(
+            matches!(c, Some(SafeChoice::Swap { station: 201, .. })),
             "{c:?}"
         );
     }

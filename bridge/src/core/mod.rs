@@ -33,7 +33,7 @@ use crate::protocol::{Command, CommandSender, Millis, Outbox, Peer, earliest};
 use crate::swap::{LANDED_IN_AIR, SwapPhase, SwapTimeouts, VehicleView};
 use crate::vehicle_tracker::Received;
 use crate::{StateCounter, StationTracker, VehicleTracker};
-use guard::{SafeChoice, safe_choice};
+use guard::{SafeChoice, better_than_waiting, safe_choice};
 use reservations::{
     Handover, PadAvailability, booked_packs, expire_handovers, holds_pad, pad_holder,
 };
@@ -412,6 +412,7 @@ impl Bridge {
             return PadAvailability {
                 pad_free: false,
                 packs: 0,
+                expected: false,
             };
         };
         // Its own hold is no obstacle; another UAV on or over the pad is,
@@ -433,10 +434,19 @@ impl Bridge {
             .is_some_and(|s| s.order().station == station && reservations::books_pack(s.phase()));
         let booked = booked_packs(station, others, &self.handovers);
         let packs = charged.saturating_sub(booked);
+        let expected = self.execs.iter().any(|(id, ex)| {
+            *id != uav
+                && ex.swap.as_ref().is_some_and(|s| {
+                    s.order().station == station
+                        && s.phase() == SwapPhase::WaitPk
+                        && !s.is_emergency()
+                })
+        });
         PadAvailability {
             pad_free,
             // Its own booked pack stays its own.
             packs: if own_booked { packs.max(1) } else { packs },
+            expected,
         }
     }
 
@@ -639,6 +649,7 @@ impl Bridge {
             }
         }
         if vehicle_due && self.opts.execute {
+            self.wait_pass(now);
             self.guard_pass(now);
         }
         self.pick_all(now);
@@ -874,6 +885,65 @@ impl Bridge {
             && !m.items.iter().any(|it| {
                 it.seq > r && it.seq < current && droneport_model::route::is_route_point(it)
             })
+    }
+
+    /// Every UAV holding for a held pad is sent to another free station
+    /// when its wait would end under the reserve and that one is reached
+    /// above it ([`guard::better_than_waiting`]): the executor alone waits
+    /// until its own pad is out of reach, when the others may be too.
+    fn wait_pass(&mut self, now: Millis) {
+        let waiting: Vec<(u8, u8)> = self
+            .execs
+            .iter()
+            .filter_map(|(id, ex)| {
+                let s = ex.swap.as_ref()?;
+                (s.phase() == SwapPhase::WaitPad).then_some((*id, s.order().station))
+            })
+            .collect();
+        for (id, station) in waiting {
+            let Ok((scn, _)) = self.world.scenario(&self.deployment) else {
+                return;
+            };
+            let Some(choice) =
+                better_than_waiting(&scn, id, station, |st| self.availability(st, id))
+            else {
+                continue;
+            };
+            let SafeChoice::Swap {
+                station: to,
+                predicted_soc,
+            } = choice
+            else {
+                continue;
+            };
+            let soc = f64::from(self.vehicles[&id].current().soc);
+            let reason = format!(
+                "the wait for the pad of station {station} would end under the reserve \
+                 (SoC {soc:.2}, min {:.2}): station {to} has a free pad and a pack, \
+                 {predicted_soc:.2} SoC on arrival",
+                self.deployment.planner.min_soc
+            );
+            tracing::warn!(uav = id, station, to, "{reason}");
+            let v = &self.vehicles[&id];
+            let (mission_version, state_version) =
+                (v.current().mission_version, self.counter.current());
+            let ctx = context(&self.deployment, &self.opts, self.timeouts, &self.world);
+            let ex = self.execs.get_mut(&id).expect("configured");
+            ex.on_outcome(
+                id,
+                crate::swap::SwapOutcome::Failed {
+                    phase: SwapPhase::WaitPad,
+                    reason: reason.clone(),
+                    action: shared_types::ipc::SafeAction::DivertToStation,
+                },
+                mission_version,
+                state_version,
+            );
+            ctx.guard(to, false, predicted_soc, &reason, &VehicleInput::of(v), ex);
+            ex.guard_at = now.saturating_add(GUARD_RETRY_MS);
+            self.set_pad_clear(id);
+            self.swap_changes(now, id);
+        }
     }
 
     /// The safe action for every airborne UAV no swap covers.

@@ -196,6 +196,10 @@ pub struct PadAvailability {
     pub pad_free: bool,
     /// Charged packs not booked by others.
     pub packs: u8,
+    /// Another UAV's swap taken on from a plan, not yet left for the
+    /// station (WaitPk), counts on this pad: a choice elsewhere that keeps
+    /// the reserve leaves that plan standing.
+    pub expected: bool,
 }
 
 impl PadAvailability {
