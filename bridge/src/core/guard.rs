@@ -15,9 +15,15 @@
 //!    `bridge.on_failure`, RTL when that is "hold"), before the vehicle's own
 //!    battery failsafe.
 //!
-//! The first of these it reaches above min SoC is taken once the reserve
-//! is near (or would be out of reach from its next waypoint); when none
-//! is, the least bad one is taken at once, landing where it is among them.
+//! The first of these it reaches above the live reserve is taken once the
+//! reserve is near (or would be out of reach from its next waypoint); a
+//! pad no other UAV's planned swap counts on first. When none is: a pad
+//! free now, then a held pad whose counted wait keeps min SoC by the
+//! guard's margin (an overrun wait ends down where the UAV is), else the
+//! least bad at once, landing where it is among them. A held pad's wait never beats a mission whose
+//! end keeps min SoC; a UAV already waiting for one is sent to a free
+//! station instead when its wait would end under the reserve
+//! ([`better_than_waiting`]).
 
 use droneport_model::deployment::OnFailure;
 use droneport_model::{LegShape, Point, Scenario, Station, Uav};
@@ -258,6 +264,16 @@ fn choose(
     let Some(first) = now.iter().find(|c| c.predicted_soc() >= scn.min_soc) else {
         if let Some(pad) = pad_now {
             return Some(pad.clone());
+        }
+        // Then a held pad whose counted wait keeps min SoC: should the
+        // holder overrun, the wait ends down where the UAV is, at about
+        // what landing here now would leave; kept to, the mission goes on.
+        // The holder leaving on time is a guess: with the guard's margin.
+        if let Some(wait) = now.iter().find(|c| {
+            !matches!(c, SafeChoice::Abort { .. })
+                && c.predicted_soc() >= policy.min_soc + RESERVE_MARGIN
+        }) {
+            return Some(wait.clone());
         }
         let p0 = u.route.points[0];
         let below = Station::free(0, Point::new(p0.x, p0.y, u.home.z), 0, 0.0);
@@ -510,8 +526,10 @@ mod tests {
             matches!(c, Some(SafeChoice::Swap { station: 201, predicted_soc }) if (0.2..0.25).contains(&predicted_soc)),
             "{c:?}"
         );
-        // The same pad held for 10 s more: a wait is a guess, not taken on
-        // less than the reserve; the least bad stands (down where it is).
+        // The same pad held for 10 s more (inside the 30 s flight there):
+        // a wait counts on the holder leaving on time, so it is taken under
+        // the reserve only with the guard's margin over min SoC (0.23);
+        // 0.22 is not: the least bad stands (down where it is).
         s.stations[0].free_at_s = 10.0;
         s.stations[0].held_by = Some(2);
         let busy_201 = |id| if id == 201 { BUSY } else { ALL };
@@ -524,6 +542,17 @@ mod tests {
                     ..
                 })
             ),
+            "{c:?}"
+        );
+        // 0.235 there (reserve 0.30): the wait, over landing in a field;
+        // should it overrun, it ends down where the UAV is then.
+        let mut s = scn(0.285);
+        s.min_soc = 0.30;
+        s.stations[0].free_at_s = 10.0;
+        s.stations[0].held_by = Some(2);
+        let c = safe_choice(&s, 1, true, busy_201, RTL);
+        assert!(
+            matches!(c, Some(SafeChoice::Swap { station: 201, predicted_soc }) if (0.23..0.24).contains(&predicted_soc)),
             "{c:?}"
         );
         // Below the deployment's min too: the least bad, as before.
@@ -545,7 +574,8 @@ mod tests {
             matches!(c, Some(SafeChoice::Swap { station: 201, .. })),
             "{c:?}"
         );
-        // 201's pad held (for 10 s): home it is, once near.
+        // 201's pad held (for 10 s): its wait (0.22) is under min SoC and
+        // the guard's margin: home or down, never the wait.
         s.stations[0].free_at_s = 10.0;
         s.stations[0].held_by = Some(2);
         let c = safe_choice(&s, 1, true, |id| if id == 201 { BUSY } else { ALL }, RTL);
