@@ -8,6 +8,7 @@
 //! from when that UAV is expected to leave it (`Station::free_at_s`), and
 //! packs promised to UAVs ([`booked_batteries`]) are not offered to others.
 
+mod charging;
 mod stations;
 
 pub use stations::{REPORT_LAG_US, booked_batteries, books_battery};
@@ -185,6 +186,8 @@ pub struct WorldModel {
     time_scale: f64,
     /// When each UAV's swap left Swapping (for [`booked_batteries`]).
     memory: stations::SwapMemory,
+    /// Each station's slots charging, and the rate seen ([`charging`]).
+    charging: BTreeMap<u8, charging::ChargeTrack>,
 }
 
 /// The inputs a plan was made from, to tell when to plan again.
@@ -403,6 +406,8 @@ impl WorldModel {
     }
 
     pub fn update_station(&mut self, s: &StationState) {
+        let scale = self.scale();
+        self.charging.entry(s.sysid).or_default().update(s, scale);
         self.stations.insert(s.sysid, *s);
     }
 

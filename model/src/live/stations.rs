@@ -178,6 +178,31 @@ pub(super) struct LiveStation {
     pub charged: u8,
 }
 
+/// The earliest any of `uavs` could land on the pad at `pad` (seconds from
+/// now): its flight there (a grounded UAV leaves only from its first route
+/// point) and, for all but the holder, the pad's hold.
+fn first_landing_s(uavs: &[Uav], pad: Point, id: u8, free_at_s: f64, held_by: Option<u8>) -> f64 {
+    let target = Station::free(id, pad, 0, 0.0);
+    uavs.iter()
+        .map(|u| {
+            let fly = if u.grounded {
+                if u.route.last() == 0 {
+                    return f64::INFINITY;
+                }
+                u.leg_time(1) + u.time_to_station(1, &target)
+            } else {
+                u.time_to_station(0, &target)
+            };
+            let hold = if held_by == Some(u.id) {
+                0.0
+            } else {
+                free_at_s
+            };
+            fly.max(hold)
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
 impl WorldModel {
     /// Station `st` now: its charged packs less those booked, and when its
     /// pad is free. `uavs`: the UAVs of the scenario being built (for the
@@ -203,6 +228,21 @@ impl WorldModel {
             .saturating_sub(u8::try_from(booked).unwrap_or(u8::MAX));
         let pad = enu.to_local(st.position[0], st.position[1], st.position[2]);
         let (free_at_s, held_by) = self.pad_hold(d, st, report, pad, uavs);
+        let soon = self.charging.get(&st.sysid).map_or(0, |c| {
+            let first = first_landing_s(uavs, pad, st.sysid, free_at_s, held_by);
+            let n = c.charged_within(d.bridge.charged_pct, first);
+            if n > 0 {
+                tracing::debug!(
+                    station = st.sysid,
+                    n,
+                    first_landing_s = first,
+                    rate_pct_per_s = ?c.rate(),
+                    "packs charged before anyone can land: counted"
+                );
+            }
+            n
+        });
+        let charged = charged.saturating_add(soon);
         if free_at_s > 0.0 {
             tracing::debug!(
                 station = st.sysid,
@@ -273,7 +313,7 @@ impl WorldModel {
     }
 
     /// Simulated seconds per second of the bridge clock.
-    fn scale(&self) -> f64 {
+    pub(super) fn scale(&self) -> f64 {
         if self.time_scale > 0.0 {
             self.time_scale
         } else {
@@ -666,6 +706,49 @@ mod tests {
         assert_eq!(scn.stations.len(), d.stations.len());
         assert_eq!(scn.stations[0].batteries, 0);
         assert_eq!(scn.stations[1].batteries, 0, "never reported: none known");
+    }
+
+    #[test]
+    fn a_pack_charged_before_anyone_can_land_is_counted() {
+        let (d, mut w, _) = survey_world();
+        let id = d.stations[0].sysid;
+        let first = {
+            let (scn, _) = w.scenario(&d).unwrap();
+            let st = scn.stations.iter().find(|s| s.id == id).unwrap().clone();
+            scn.uavs
+                .iter()
+                .map(|u| {
+                    if u.grounded {
+                        u.leg_time(1) + u.time_to_station(1, &st)
+                    } else {
+                        u.time_to_station(0, &st)
+                    }
+                })
+                .fold(f64::INFINITY, f64::min)
+        };
+        assert!(first.is_finite() && first > 10.0, "{first}");
+        let thr = d.bridge.charged_pct;
+        // One slot, charging at 1 %/s (seen over 10 s), none charged.
+        let slot = |w: &mut WorldModel, pct: u8, t_s: u64| {
+            let mut st = w.stations[&id];
+            st.slots = 1;
+            st.slot_charge_pct = [StationState::EMPTY_SLOT; 16];
+            st.slot_charge_pct[0] = pct;
+            st.charged = u8::from(pct >= thr);
+            st.stamp_us = t_s * S;
+            w.update_station(&st);
+        };
+        // Reaches the threshold after the first landing could be: not counted.
+        let far = thr - (first as u8 + 5);
+        slot(&mut w, far - 10, 0);
+        slot(&mut w, far, 10);
+        assert_eq!(station(&w, &d, id).batteries, 0);
+        // A pack that reaches it before: counted.
+        let mut w2 = survey_world().1;
+        let near = thr - (first as u8).saturating_sub(5).max(1);
+        slot(&mut w2, near - 10, 0);
+        slot(&mut w2, near, 10);
+        assert_eq!(station(&w2, &d, id).batteries, 1);
     }
 
     #[test]
