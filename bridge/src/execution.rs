@@ -486,6 +486,18 @@ impl ExecContext<'_> {
                 );
                 ex.swap = Some(s);
             }
+            Err(r) if !emergency && ex.swap.as_ref().is_some_and(|s| s.is_emergency()) => {
+                // The plan's swap does not cover the UAV: the reserve
+                // guard's stands (dropped, the UAV was left holding where
+                // it was, with no swap, until its own failsafe).
+                tracing::warn!(
+                    sysid,
+                    plan_id,
+                    station,
+                    ?mission_seq,
+                    "swap refused: {r}; the reserve guard's swap stands"
+                );
+            }
             Err(r) => {
                 tracing::warn!(sysid, plan_id, station, ?mission_seq, "swap refused: {r}");
                 ex.swap = None;

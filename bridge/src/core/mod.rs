@@ -752,7 +752,7 @@ impl Bridge {
             ) {
                 // The guard's own wait gave up: sent home or down, which
                 // the guard leaves alone (as after its own abort).
-                ex.guard_at = now.saturating_add(ABORT_RETRY_MS);
+                ex.guard_at = now.saturating_add(scaled_ms(ABORT_RETRY_MS, self.opts.time_scale));
             } else {
                 // It gave up waiting and holds where it is, for the guard.
                 ex.bridge_hold = true;
@@ -940,7 +940,6 @@ impl Bridge {
                 state_version,
             );
             ctx.guard(to, false, predicted_soc, &reason, &VehicleInput::of(v), ex);
-            ex.guard_at = now.saturating_add(GUARD_RETRY_MS);
             self.set_pad_clear(id);
             self.swap_changes(now, id);
         }
@@ -1049,7 +1048,7 @@ impl Bridge {
             let ctx = context(&self.deployment, &self.opts, self.timeouts, &self.world);
             let v = &self.vehicles[&id];
             let ex = self.execs.get_mut(&id).expect("configured");
-            ex.guard_at = now.saturating_add(GUARD_RETRY_MS);
+            ex.guard_at = now.saturating_add(scaled_ms(GUARD_RETRY_MS, self.opts.time_scale));
             match choice {
                 SafeChoice::Swap {
                     station,
@@ -1077,7 +1076,8 @@ impl Bridge {
                         CommandSender::new(Peer::autopilot(id), cmd, now, &mut self.out)
                             .with_local(self.opts.local),
                     );
-                    ex.guard_at = now.saturating_add(ABORT_RETRY_MS);
+                    ex.guard_at =
+                        now.saturating_add(scaled_ms(ABORT_RETRY_MS, self.opts.time_scale));
                     ex.report_decision(id, action, &reason);
                 }
             }
@@ -1093,6 +1093,17 @@ impl Bridge {
                 msg: o.msg,
             });
         }
+    }
+}
+
+/// `ms` of the vehicles' time on the bridge's clock at speed-up `scale`:
+/// the guard's retries as frequent in flight time as on real vehicles (5 s
+/// at 60x was 5 minutes of flight).
+fn scaled_ms(ms: Millis, scale: f64) -> Millis {
+    if scale > 1.0 && scale.is_finite() {
+        ((ms as f64 / scale) as Millis).max(1)
+    } else {
+        ms
     }
 }
 

@@ -521,6 +521,43 @@ fn a_guard_swap_stands_until_a_plan_covers_the_uav() {
     assert_eq!(t.pending(), Some((202, Some(5))), "the plan's own swap");
 }
 
+/// A plan's own swap for the UAV that is refused at take-on (its SoC no
+/// longer reaches the plan's station) does not cover it: the reserve
+/// guard's swap stands (dropped, the UAV was left holding with no swap
+/// until its own failsafe, in a process run at 60x).
+#[test]
+fn a_refused_plan_swap_leaves_the_guards_swap_standing() {
+    let mut t = T::new();
+    let mut s = state(3, 12);
+    s.soc = 0.21;
+    let ctx = ExecContext {
+        deployment: &t.d,
+        local: GCS,
+        timeouts: SwapTimeouts::default(),
+        time_scale: 1.0,
+        world: None,
+    };
+    let input = VehicleInput {
+        state: &s,
+        home: Some([49.72, 13.36, 0.0]),
+        mission: Some(&t.m),
+        downloading: false,
+        autopilot: None,
+    };
+    ctx.guard(201, false, 0.20, "test", &input, &mut t.ex);
+    assert_eq!(t.pending(), Some((201, None)), "taken on, SoC check or not");
+    t.pick(&plan(6, 12, vec![swap(202, 5)]), &s);
+    assert_eq!(
+        t.pending(),
+        Some((201, None)),
+        "the refused plan swap leaves it"
+    );
+    // Without the guard's swap, a refused swap leaves nothing.
+    let mut u = T::new();
+    u.pick(&plan(6, 12, vec![swap(202, 5)]), &s);
+    assert_eq!(u.pending(), None);
+}
+
 /// A plan with no swap for a UAV that cannot finish its mission without
 /// one has no plan for it (a partial plan): the pending swap of an earlier
 /// plan is kept. For a UAV that finishes without one, it is dropped.
