@@ -19,7 +19,8 @@
 //! the bound a lower bound, and the joint search refuses the early ones.
 //! Only a pad held for good (`free_at_s` infinite) drops its options.
 
-use crate::model::{SOC_EPS, Scenario, TIME_EPS};
+use super::clock::{Clock, Never};
+use crate::model::{SOC_EPS, Scenario, Station, TIME_EPS};
 
 /// A swap a UAV may make, with the static facts the search needs.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -81,36 +82,45 @@ impl UavTable {
     }
 }
 
-/// Prefix minimum over ranks, for "best option whose need fits the budget".
-struct MinFenwick<T: Copy + PartialOrd> {
-    tree: Vec<T>,
-    top: T,
+/// Prefix minimum over ranks, for "best option whose need fits the budget":
+/// the least value and, separately, the fewest swaps, in one walk.
+struct MinFenwick {
+    tree: Vec<(f64, u32)>,
+    top: (f64, u32),
 }
 
-impl<T: Copy + PartialOrd> MinFenwick<T> {
-    fn new(len: usize, top: T) -> Self {
+impl MinFenwick {
+    fn new(len: usize, top: (f64, u32)) -> Self {
         MinFenwick {
             tree: vec![top; len + 1],
             top,
         }
     }
     /// Offer `v` at 0-based rank `r`.
-    fn offer(&mut self, r: usize, v: T) {
+    fn offer(&mut self, r: usize, v: (f64, u32)) {
         let mut i = r + 1;
         while i < self.tree.len() {
-            if v < self.tree[i] {
-                self.tree[i] = v;
+            let t = &mut self.tree[i];
+            if v.0 < t.0 {
+                t.0 = v.0;
+            }
+            if v.1 < t.1 {
+                t.1 = v.1;
             }
             i += i & i.wrapping_neg();
         }
     }
-    /// Minimum over the first `count` ranks.
-    fn min_of_first(&self, count: usize) -> T {
+    /// Minima over the first `count` ranks.
+    fn min_of_first(&self, count: usize) -> (f64, u32) {
         let mut best = self.top;
         let mut i = count;
         while i > 0 {
-            if self.tree[i] < best {
-                best = self.tree[i];
+            let t = self.tree[i];
+            if t.0 < best.0 {
+                best.0 = t.0;
+            }
+            if t.1 < best.1 {
+                best.1 = t.1;
             }
             i &= i - 1;
         }
@@ -118,36 +128,151 @@ impl<T: Copy + PartialOrd> MinFenwick<T> {
     }
 }
 
+/// Buckets over a sorted list of needs, so that "how many needs are at
+/// most this budget" starts next to its answer instead of a binary search
+/// (one per option: the relaxation's hottest loop).
+struct NeedIndex {
+    lo: f64,
+    scale: f64,
+    /// `start[b]`: needs below bucket b's lower edge.
+    start: Vec<u32>,
+}
+
+impl NeedIndex {
+    /// Buckets per need, about.
+    const PER_NEED: usize = 4;
+
+    fn new(sorted: &[f64]) -> Self {
+        let (lo, hi) = match (sorted.first(), sorted.last()) {
+            (Some(&lo), Some(&hi)) if hi > lo && hi.is_finite() && lo.is_finite() => (lo, hi),
+            _ => {
+                return NeedIndex {
+                    lo: 0.0,
+                    scale: 0.0,
+                    start: vec![0],
+                };
+            }
+        };
+        let buckets = sorted.len() * Self::PER_NEED;
+        let scale = buckets as f64 / (hi - lo);
+        let mut start = Vec::with_capacity(buckets + 1);
+        let mut j = 0usize;
+        for b in 0..=buckets {
+            let edge = lo + b as f64 / scale;
+            while j < sorted.len() && sorted[j] < edge {
+                j += 1;
+            }
+            start.push(j as u32);
+        }
+        NeedIndex { lo, scale, start }
+    }
+
+    /// `sorted.partition_point(|&x| x <= budget)`, exactly.
+    #[inline]
+    fn fits(&self, sorted: &[f64], budget: f64) -> usize {
+        let b = ((budget - self.lo) * self.scale).max(0.0);
+        let b = if b.is_nan() {
+            0
+        } else {
+            (b as usize).min(self.start.len() - 1)
+        };
+        // Bucket edges are recomputed in floats: step back to be exact.
+        let mut j = self.start[b.saturating_sub(1)] as usize;
+        while j > 0 && sorted[j - 1] > budget {
+            j -= 1;
+        }
+        while j < sorted.len() && sorted[j] <= budget {
+            j += 1;
+        }
+        j
+    }
+}
+
+/// Route points between two questions to the clock while one UAV's options
+/// are built: about 0.1 ms of work at 54 stations, so an expired clock stops
+/// the relaxation within a fraction of a millisecond.
+const CLOCK_POINTS: usize = 32;
+
 /// Build every UAV's table.
+///
+/// ```
+/// use planner::generate::{RandomParams, random};
+/// use planner::scenario::{MissionSource, build};
+/// use planner::search::relax::relax;
+/// let file = random(&RandomParams::default()).unwrap();
+/// let scn = build(&file, "r".as_ref(), MissionSource::Memory(&[]), "r").unwrap();
+/// let tables = relax(&scn);
+/// assert_eq!(tables.len(), scn.uavs.len());
+/// // The sum of the UAVs' own optima is the joint search's first bound.
+/// assert!(tables.iter().all(|t| t.start_h.is_finite()));
+/// ```
 pub fn relax(scn: &Scenario) -> Vec<UavTable> {
-    (0..scn.uavs.len()).map(|u| relax_uav(scn, u)).collect()
+    relax_until(scn, &mut Never).unwrap_or_default()
+}
+
+/// [`relax`] until `clock` expires: `None` then. At 128 UAVs x 500 waypoints
+/// the tables take a large part of a second, so a solve with a deadline
+/// must be able to stop here too; the clock is asked every
+/// [`CLOCK_POINTS`] route points.
+///
+/// ```
+/// use planner::generate::{RandomParams, random};
+/// use planner::scenario::{MissionSource, build};
+/// use planner::search::relax::relax_until;
+/// let file = random(&RandomParams::default()).unwrap();
+/// let scn = build(&file, "r".as_ref(), MissionSource::Memory(&[]), "r").unwrap();
+/// assert!(relax_until(&scn, &mut || true).is_none());
+/// assert!(relax_until(&scn, &mut || false).is_some());
+/// ```
+pub fn relax_until(scn: &Scenario, clock: &mut dyn Clock) -> Option<Vec<UavTable>> {
+    let mut out = Vec::with_capacity(scn.uavs.len());
+    for ui in 0..scn.uavs.len() {
+        out.push(relax_uav_until(scn, ui, clock)?);
+    }
+    Some(out)
 }
 
 /// Build the table of UAV `ui` by dynamic programming over (k, station),
-/// from the route's end backwards: O(nS log nS).
+/// from the route's end backwards.
 pub fn relax_uav(scn: &Scenario, ui: usize) -> UavTable {
+    relax_uav_until(scn, ui, &mut Never).unwrap_or_default()
+}
+
+/// The options of UAV `ui` ordered by (k, station), and the ones that can
+/// be a best next swap: per k, those no other option at that k dominates.
+/// An option dominates another at the same k if it needs no more, costs no
+/// more and leaves no less budget: then every state that can take the other
+/// can take it, and its cost-to-go is no higher, so the other is never the
+/// unique cheapest next swap (it stays in the table: the joint search needs
+/// it when the better one's station is taken).
+fn build_options(
+    scn: &Scenario,
+    ui: usize,
+    cum_soc: &[f64],
+    clock: &mut dyn Clock,
+) -> Option<(Vec<SwapOption>, Vec<u32>)> {
     let u = &scn.uavs[ui];
-    let n = u.route.last();
-    let mut cum_soc = Vec::with_capacity(n + 1);
-    let mut cum_t = Vec::with_capacity(n + 1);
-    let (mut c, mut t) = (0.0, 0.0);
-    for k in 0..=n {
-        let leg = u.leg_time(k);
-        t += leg;
-        c += u.soc_use(leg);
-        cum_t.push(t);
-        cum_soc.push(c);
-    }
+    let n = cum_soc.len() - 1;
     let lim = scn.min_soc - SOC_EPS;
-    let mut options = Vec::new();
+    let usable: Vec<(usize, &Station)> = scn
+        .stations
+        .iter()
+        .enumerate()
+        // No pack, or a pad held for good (parked UAV): no options there.
+        .filter(|(_, st)| st.batteries > 0 && st.usable_for(u.id))
+        .collect();
+    let mut options = Vec::with_capacity(n * usable.len());
+    let mut front: Vec<u32> = Vec::with_capacity(usable.len());
+    let mut undominated = Vec::with_capacity(n * 2);
     for (k, &c_k) in cum_soc.iter().enumerate().take(n) {
+        if k % CLOCK_POINTS == CLOCK_POINTS - 1 && clock.expired() {
+            return None;
+        }
         if k == 0 && u.grounded {
             continue; // it leaves for a station only from the air
         }
-        for (si, st) in scn.stations.iter().enumerate() {
-            if st.batteries == 0 || !st.usable_for(u.id) {
-                continue; // no pack, or a pad held for good (parked UAV)
-            }
+        front.clear();
+        for &(si, st) in &usable {
             let to_t = u.time_to_station(k, st);
             if let Some(max) = scn.max_leg_to_station_s
                 && to_t > max + TIME_EPS
@@ -160,7 +285,7 @@ pub fn relax_uav(scn: &Scenario, ui: usize) -> UavTable {
             if 1.0 - back_soc < lim {
                 continue; // could not even fly back to Pk on a fresh battery
             }
-            options.push(SwapOption {
+            let o = SwapOption {
                 k: k as u32,
                 station: si as u16,
                 to_t,
@@ -170,29 +295,71 @@ pub fn relax_uav(scn: &Scenario, ui: usize) -> UavTable {
                 budget: c_k + (1.0 - back_soc) - scn.min_soc + SOC_EPS,
                 h: f64::INFINITY,
                 h_swaps: u32::MAX,
-            });
+            };
+            let dominates = |a: &SwapOption, b: &SwapOption| {
+                a.need <= b.need && a.energy <= b.energy && a.budget >= b.budget
+            };
+            if !front.iter().any(|&f| dominates(&options[f as usize], &o)) {
+                front.retain(|&f| !dominates(&o, &options[f as usize]));
+                front.push(options.len() as u32);
+            }
+            options.push(o);
         }
+        // `front` holds indices in push order: (k, station) order.
+        undominated.extend_from_slice(&front);
     }
-    // Ranks by need, so that "need <= budget" is a prefix.
-    let mut order: Vec<u32> = (0..options.len() as u32).collect();
-    order.sort_by(|&a, &b| {
-        options[a as usize]
-            .need
-            .total_cmp(&options[b as usize].need)
-    });
-    let sorted_need: Vec<f64> = order.iter().map(|&o| options[o as usize].need).collect();
-    let mut rank = vec![0usize; options.len()];
-    for (r, &o) in order.iter().enumerate() {
-        rank[o as usize] = r;
+    Some((options, undominated))
+}
+
+/// A key whose integer order is `f64::total_cmp`'s order.
+fn total_key(x: f64) -> i64 {
+    let b = x.to_bits() as i64;
+    b ^ ((((b >> 63) as u64) >> 1) as i64)
+}
+
+fn relax_uav_until(scn: &Scenario, ui: usize, clock: &mut dyn Clock) -> Option<UavTable> {
+    let u = &scn.uavs[ui];
+    let n = u.route.last();
+    let mut cum_soc = Vec::with_capacity(n + 1);
+    let mut cum_t = Vec::with_capacity(n + 1);
+    let (mut c, mut t) = (0.0, 0.0);
+    for k in 0..=n {
+        let leg = u.leg_time(k);
+        t += leg;
+        c += u.soc_use(leg);
+        cum_t.push(t);
+        cum_soc.push(c);
     }
-    let fits = |budget: f64| sorted_need.partition_point(|&x| x <= budget);
-    let mut best_energy = MinFenwick::new(options.len(), f64::INFINITY);
-    let mut best_swaps = MinFenwick::new(options.len(), u32::MAX);
+    let (mut options, undominated) = build_options(scn, ui, &cum_soc, clock)?;
+    // Ranks by need among the options that can be a best next swap, so
+    // that "need <= budget" is a prefix: a dominated option is never the
+    // cheapest one that fits (its dominator fits too and costs no more),
+    // so leaving it out changes no minimum.
+    let mut order: Vec<(i64, u32)> = undominated
+        .iter()
+        .map(|&o| (total_key(options[o as usize].need), o))
+        .collect();
+    order.sort_unstable();
+    let sorted_need: Vec<f64> = order
+        .iter()
+        .map(|&(_, o)| options[o as usize].need)
+        .collect();
+    let mut rank = vec![0u32; undominated.len()];
+    for (r, &(_, o)) in order.iter().enumerate() {
+        // undominated is increasing, so the position is a binary search.
+        let at = undominated.partition_point(|&x| x < o);
+        rank[at] = r as u32;
+    }
+    drop(order);
+    let index = NeedIndex::new(&sorted_need);
+    let fits = |budget: f64| index.fits(&sorted_need, budget);
+    let mut best = MinFenwick::new(sorted_need.len(), (f64::INFINITY, u32::MAX));
     let finish_energy = |b: f64| if cum_soc[n] <= b { 0.0 } else { f64::INFINITY };
     let finish_swaps = |b: f64| if cum_soc[n] <= b { 0 } else { u32::MAX };
 
     // Options at one k cannot follow each other: compute a whole k, then offer it.
     let mut hi = options.len();
+    let mut d_hi = undominated.len();
     while hi > 0 {
         let k = options[hi - 1].k;
         let mut lo = hi;
@@ -200,34 +367,38 @@ pub fn relax_uav(scn: &Scenario, ui: usize) -> UavTable {
             lo -= 1;
         }
         for o in &mut options[lo..hi] {
-            let r = fits(o.budget);
-            o.h = finish_energy(o.budget).min(best_energy.min_of_first(r));
-            o.h_swaps = finish_swaps(o.budget).min(best_swaps.min_of_first(r));
+            let (h, h_swaps) = best.min_of_first(fits(o.budget));
+            o.h = finish_energy(o.budget).min(h);
+            o.h_swaps = finish_swaps(o.budget).min(h_swaps);
         }
-        for (i, o) in options[lo..hi].iter().enumerate() {
+        let mut d_lo = d_hi;
+        while d_lo > 0 && undominated[d_lo - 1] as usize >= lo {
+            d_lo -= 1;
+        }
+        for d in d_lo..d_hi {
+            let o = &options[undominated[d] as usize];
             if o.h.is_finite() {
-                best_energy.offer(rank[lo + i], o.value());
-                best_swaps.offer(rank[lo + i], o.h_swaps.saturating_add(1));
+                best.offer(rank[d] as usize, (o.value(), o.h_swaps.saturating_add(1)));
             }
         }
-        hi = lo;
+        (hi, d_hi) = (lo, d_lo);
+    }
+    if clock.expired() {
+        return None;
     }
     let start_budget = u.soc - scn.min_soc + SOC_EPS;
-    let r = fits(start_budget);
-    let start_h = finish_energy(start_budget).min(best_energy.min_of_first(r));
-    let start_swaps = finish_swaps(start_budget).min(best_swaps.min_of_first(r));
+    let (h, swaps) = best.min_of_first(fits(start_budget));
+    let start_h = finish_energy(start_budget).min(h);
+    let start_swaps = finish_swaps(start_budget).min(swaps);
 
-    let mut by_value: Vec<u32> = (0..options.len() as u32)
+    // Increasing value, ties by (k, station): the index order.
+    let mut keyed: Vec<(i64, u32)> = (0..options.len() as u32)
         .filter(|&o| options[o as usize].h.is_finite())
+        .map(|o| (total_key(options[o as usize].value()), o))
         .collect();
-    by_value.sort_by(|&a, &b| {
-        let (x, y) = (&options[a as usize], &options[b as usize]);
-        x.value()
-            .total_cmp(&y.value())
-            .then(x.k.cmp(&y.k))
-            .then(x.station.cmp(&y.station))
-    });
-    UavTable {
+    keyed.sort_unstable();
+    let by_value = keyed.into_iter().map(|(_, o)| o).collect();
+    Some(UavTable {
         n,
         cum_soc,
         cum_t,
@@ -236,102 +407,8 @@ pub fn relax_uav(scn: &Scenario, ui: usize) -> UavTable {
         start_h,
         start_swaps,
         by_value,
-    }
+    })
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::scenario::from_toml;
-
-    fn scn(text: &str) -> Scenario {
-        from_toml(text, "t.toml".as_ref(), ".".as_ref(), "t").expect("valid scenario")
-    }
-
-    const LINE: &str = r#"
-        frame = "local"
-        [planner]
-        min_soc = 0.2
-        safety_margin_s = 0.0
-        [[uav]]
-        id = 1
-        speed_mps = 1.0
-        max_flight_time_s = 100.0
-        soc = 1.0
-        position = [0.0, 0.0, 0.0]
-        waypoints = [[30.0, 0.0, 0.0], [60.0, 0.0, 0.0], [90.0, 0.0, 0.0], [120.0, 0.0, 0.0], [150.0, 0.0, 0.0]]
-        [[station]]
-        id = 201
-        position = [60.0, 5.0, 0.0]
-        batteries = 5
-        swap_time_s = 10.0
-        [[station]]
-        id = 202
-        position = [120.0, 1.0, 0.0]
-        batteries = 5
-        swap_time_s = 10.0
-    "#;
-
-    #[test]
-    fn cost_to_go_is_the_cheapest_way_to_finish_alone() {
-        let t = relax_uav(&scn(LINE), 0);
-        assert_eq!(t.n, 5);
-        // 150 s of flight, 80 s usable per battery: one swap will not do
-        // unless it is at P2 or later... P2 (60 s used) to P5 is 90 s: too
-        // long; P4 at 120 s is beyond the first battery. So two swaps: P2 at
-        // 201 (0.1) and P4 at 202 (0.02).
-        assert!((t.start_h - 0.12).abs() < 1e-12, "{}", t.start_h);
-        assert_eq!(t.start_swaps, 2);
-        // After the swap at (P4, 202) the UAV finishes without another.
-        let o = t
-            .options
-            .iter()
-            .find(|o| o.k == 4 && o.station == 1)
-            .unwrap();
-        assert_eq!(o.h, 0.0);
-        assert_eq!(o.h_swaps, 0);
-        // by_value starts with the cheapest way on.
-        let first = &t.options[t.by_value[0] as usize];
-        assert!(
-            first.value()
-                <= t.options
-                    .iter()
-                    .filter(|o| o.h.is_finite())
-                    .map(|o| o.value())
-                    .fold(f64::INFINITY, f64::min)
-                    + 1e-15
-        );
-    }
-
-    #[test]
-    fn options_respect_batteries_and_the_leg_limit() {
-        let text = LINE.replace(
-            "batteries = 5\n        swap_time_s = 10.0\n        [[station]]",
-            "batteries = 0\n        swap_time_s = 10.0\n        [[station]]",
-        );
-        let t = relax_uav(&scn(&text), 0);
-        assert!(
-            t.options.iter().all(|o| o.station == 1),
-            "station 201 has no batteries"
-        );
-        let text = LINE.replace(
-            "safety_margin_s = 0.0",
-            "safety_margin_s = 0.0\n        max_leg_to_station_s = 2.0",
-        );
-        let t = relax_uav(&scn(&text), 0);
-        assert!(t.options.iter().all(|o| o.to_t <= 2.0));
-        assert!(
-            !t.start_h.is_finite(),
-            "only the 1 m leg at P4 is allowed: not enough"
-        );
-    }
-
-    #[test]
-    fn a_grounded_uav_leaves_only_from_the_air() {
-        let mut s = scn(LINE);
-        assert!(relax_uav(&s, 0).options.iter().any(|o| o.k == 0));
-        s.uavs[0].grounded = true;
-        let t = relax_uav(&s, 0);
-        assert!(!t.options.is_empty() && t.options.iter().all(|o| o.k >= 1));
-    }
-}
+mod tests;

@@ -1,0 +1,379 @@
+//! The relaxation against its reference (the full dynamic program over
+//! every option, as before the dominance pruning): the tables must be equal
+//! bit for bit, so the bound and the search are the same; and its own
+//! small cases.
+
+use super::*;
+use crate::generate::{RandomParams, random};
+use crate::scenario::{MissionSource, build, from_toml, load};
+use crate::search::{Limits, Search};
+
+/// The generic prefix minimum the reference used.
+struct RefFenwick<T: Copy + PartialOrd> {
+    tree: Vec<T>,
+    top: T,
+}
+
+impl<T: Copy + PartialOrd> RefFenwick<T> {
+    fn new(len: usize, top: T) -> Self {
+        RefFenwick {
+            tree: vec![top; len + 1],
+            top,
+        }
+    }
+    /// Offer `v` at 0-based rank `r`.
+    fn offer(&mut self, r: usize, v: T) {
+        let mut i = r + 1;
+        while i < self.tree.len() {
+            if v < self.tree[i] {
+                self.tree[i] = v;
+            }
+            i += i & i.wrapping_neg();
+        }
+    }
+    /// Minimum over the first `count` ranks.
+    fn min_of_first(&self, count: usize) -> T {
+        let mut best = self.top;
+        let mut i = count;
+        while i > 0 {
+            if self.tree[i] < best {
+                best = self.tree[i];
+            }
+            i &= i - 1;
+        }
+        best
+    }
+}
+
+/// The relaxation as it was before the dominance pruning and the clock
+/// (every option offered to the prefix minimum, ranks over all options):
+/// the reference the new one must equal bit for bit.
+fn reference_relax_uav(scn: &Scenario, ui: usize) -> UavTable {
+    let u = &scn.uavs[ui];
+    let n = u.route.last();
+    let mut cum_soc = Vec::with_capacity(n + 1);
+    let mut cum_t = Vec::with_capacity(n + 1);
+    let (mut c, mut t) = (0.0, 0.0);
+    for k in 0..=n {
+        let leg = u.leg_time(k);
+        t += leg;
+        c += u.soc_use(leg);
+        cum_t.push(t);
+        cum_soc.push(c);
+    }
+    let lim = scn.min_soc - SOC_EPS;
+    let mut options = Vec::new();
+    for (k, &c_k) in cum_soc.iter().enumerate().take(n) {
+        if k == 0 && u.grounded {
+            continue; // it leaves for a station only from the air
+        }
+        for (si, st) in scn.stations.iter().enumerate() {
+            if st.batteries == 0 || !st.usable_for(u.id) {
+                continue; // no pack, or a pad held for good (parked UAV)
+            }
+            let to_t = u.time_to_station(k, st);
+            if let Some(max) = scn.max_leg_to_station_s
+                && to_t > max + TIME_EPS
+            {
+                continue;
+            }
+            let to_soc = u.soc_use(to_t);
+            let back_t = u.time_from_station(k, st);
+            let back_soc = u.soc_use(back_t);
+            if 1.0 - back_soc < lim {
+                continue; // could not even fly back to Pk on a fresh battery
+            }
+            options.push(SwapOption {
+                k: k as u32,
+                station: si as u16,
+                to_t,
+                back_t,
+                energy: to_soc + back_soc,
+                need: c_k + to_soc,
+                budget: c_k + (1.0 - back_soc) - scn.min_soc + SOC_EPS,
+                h: f64::INFINITY,
+                h_swaps: u32::MAX,
+            });
+        }
+    }
+    // Ranks by need, so that "need <= budget" is a prefix.
+    let mut order: Vec<u32> = (0..options.len() as u32).collect();
+    order.sort_by(|&a, &b| {
+        options[a as usize]
+            .need
+            .total_cmp(&options[b as usize].need)
+    });
+    let sorted_need: Vec<f64> = order.iter().map(|&o| options[o as usize].need).collect();
+    let mut rank = vec![0usize; options.len()];
+    for (r, &o) in order.iter().enumerate() {
+        rank[o as usize] = r;
+    }
+    let fits = |budget: f64| sorted_need.partition_point(|&x| x <= budget);
+    let mut best_energy = RefFenwick::new(options.len(), f64::INFINITY);
+    let mut best_swaps = RefFenwick::new(options.len(), u32::MAX);
+    let finish_energy = |b: f64| if cum_soc[n] <= b { 0.0 } else { f64::INFINITY };
+    let finish_swaps = |b: f64| if cum_soc[n] <= b { 0 } else { u32::MAX };
+
+    // Options at one k cannot follow each other: compute a whole k, then offer it.
+    let mut hi = options.len();
+    while hi > 0 {
+        let k = options[hi - 1].k;
+        let mut lo = hi;
+        while lo > 0 && options[lo - 1].k == k {
+            lo -= 1;
+        }
+        for o in &mut options[lo..hi] {
+            let r = fits(o.budget);
+            o.h = finish_energy(o.budget).min(best_energy.min_of_first(r));
+            o.h_swaps = finish_swaps(o.budget).min(best_swaps.min_of_first(r));
+        }
+        for (i, o) in options[lo..hi].iter().enumerate() {
+            if o.h.is_finite() {
+                best_energy.offer(rank[lo + i], o.value());
+                best_swaps.offer(rank[lo + i], o.h_swaps.saturating_add(1));
+            }
+        }
+        hi = lo;
+    }
+    let start_budget = u.soc - scn.min_soc + SOC_EPS;
+    let r = fits(start_budget);
+    let start_h = finish_energy(start_budget).min(best_energy.min_of_first(r));
+    let start_swaps = finish_swaps(start_budget).min(best_swaps.min_of_first(r));
+
+    let mut by_value: Vec<u32> = (0..options.len() as u32)
+        .filter(|&o| options[o as usize].h.is_finite())
+        .collect();
+    by_value.sort_by(|&a, &b| {
+        let (x, y) = (&options[a as usize], &options[b as usize]);
+        x.value()
+            .total_cmp(&y.value())
+            .then(x.k.cmp(&y.k))
+            .then(x.station.cmp(&y.station))
+    });
+    UavTable {
+        n,
+        cum_soc,
+        cum_t,
+        options,
+        start_budget,
+        start_h,
+        start_swaps,
+        by_value,
+    }
+}
+
+fn scn(text: &str) -> Scenario {
+    from_toml(text, "t.toml".as_ref(), ".".as_ref(), "t").expect("valid scenario")
+}
+
+const LINE: &str = r#"
+    frame = "local"
+    [planner]
+    min_soc = 0.2
+    safety_margin_s = 0.0
+    [[uav]]
+    id = 1
+    speed_mps = 1.0
+    max_flight_time_s = 100.0
+    soc = 1.0
+    position = [0.0, 0.0, 0.0]
+    waypoints = [[30.0, 0.0, 0.0], [60.0, 0.0, 0.0], [90.0, 0.0, 0.0], [120.0, 0.0, 0.0], [150.0, 0.0, 0.0]]
+    [[station]]
+    id = 201
+    position = [60.0, 5.0, 0.0]
+    batteries = 5
+    swap_time_s = 10.0
+    [[station]]
+    id = 202
+    position = [120.0, 1.0, 0.0]
+    batteries = 5
+    swap_time_s = 10.0
+"#;
+
+#[test]
+fn cost_to_go_is_the_cheapest_way_to_finish_alone() {
+    let t = relax_uav(&scn(LINE), 0);
+    assert_eq!(t.n, 5);
+    // 150 s of flight, 80 s usable per battery: one swap will not do
+    // unless it is at P2 or later... P2 (60 s used) to P5 is 90 s: too
+    // long; P4 at 120 s is beyond the first battery. So two swaps: P2 at
+    // 201 (0.1) and P4 at 202 (0.02).
+    assert!((t.start_h - 0.12).abs() < 1e-12, "{}", t.start_h);
+    assert_eq!(t.start_swaps, 2);
+    // After the swap at (P4, 202) the UAV finishes without another.
+    let o = t
+        .options
+        .iter()
+        .find(|o| o.k == 4 && o.station == 1)
+        .unwrap();
+    assert_eq!(o.h, 0.0);
+    assert_eq!(o.h_swaps, 0);
+    // by_value starts with the cheapest way on.
+    let first = &t.options[t.by_value[0] as usize];
+    assert!(
+        first.value()
+            <= t.options
+                .iter()
+                .filter(|o| o.h.is_finite())
+                .map(|o| o.value())
+                .fold(f64::INFINITY, f64::min)
+                + 1e-15
+    );
+}
+
+#[test]
+fn options_respect_batteries_and_the_leg_limit() {
+    let text = LINE.replace(
+        "batteries = 5\n    swap_time_s = 10.0\n    [[station]]",
+        "batteries = 0\n    swap_time_s = 10.0\n    [[station]]",
+    );
+    let t = relax_uav(&scn(&text), 0);
+    assert!(
+        t.options.iter().all(|o| o.station == 1),
+        "station 201 has no batteries"
+    );
+    let text = LINE.replace(
+        "safety_margin_s = 0.0",
+        "safety_margin_s = 0.0\n        max_leg_to_station_s = 2.0",
+    );
+    let t = relax_uav(&scn(&text), 0);
+    assert!(t.options.iter().all(|o| o.to_t <= 2.0));
+    assert!(
+        !t.start_h.is_finite(),
+        "only the 1 m leg at P4 is allowed: not enough"
+    );
+}
+
+#[test]
+fn a_grounded_uav_leaves_only_from_the_air() {
+    let mut s = scn(LINE);
+    assert!(relax_uav(&s, 0).options.iter().any(|o| o.k == 0));
+    s.uavs[0].grounded = true;
+    let t = relax_uav(&s, 0);
+    assert!(!t.options.is_empty() && t.options.iter().all(|o| o.k >= 1));
+}
+
+/// Every field of two tables equal, floats bit for bit.
+fn assert_same(a: &UavTable, b: &UavTable, what: &str) {
+    assert_eq!(a.n, b.n, "{what}: n");
+    assert_eq!(a.cum_soc, b.cum_soc, "{what}: cum_soc");
+    assert_eq!(a.cum_t, b.cum_t, "{what}: cum_t");
+    assert_eq!(a.options.len(), b.options.len(), "{what}: option count");
+    for (x, y) in a.options.iter().zip(&b.options) {
+        assert_eq!(x, y, "{what}: option");
+        assert_eq!(x.h.to_bits(), y.h.to_bits(), "{what}: h of {x:?}");
+    }
+    assert_eq!(a.by_value, b.by_value, "{what}: by_value");
+    assert_eq!(a.start_h.to_bits(), b.start_h.to_bits(), "{what}: start_h");
+    assert_eq!(a.start_swaps, b.start_swaps, "{what}: start_swaps");
+    assert_eq!(a.start_budget, b.start_budget, "{what}: start_budget");
+}
+
+/// The tables of both relaxations equal, and the joint A* on each ends at
+/// the same optimum (or the same budget-stopped result).
+fn check_scenario(scn: &Scenario, what: &str) {
+    let new = relax(scn);
+    let old: Vec<UavTable> = (0..scn.uavs.len())
+        .map(|u| reference_relax_uav(scn, u))
+        .collect();
+    for (u, (a, b)) in new.iter().zip(&old).enumerate() {
+        assert_same(a, b, &format!("{what} UAV {u}"));
+    }
+    let limits = Limits {
+        max_nodes: 200_000,
+        ..Limits::default()
+    };
+    let mut energy = Vec::new();
+    for tables in [&new, &old] {
+        let mut search = Search::default();
+        search.prepare(scn, tables, &limits);
+        let r = search.run(scn, tables, &limits);
+        energy.push((r.found, r.complete, r.energy.to_bits(), r.bound.to_bits()));
+    }
+    assert_eq!(energy[0], energy[1], "{what}: search results differ");
+}
+
+fn shared_scenario(dir: &str, file: &str) -> Scenario {
+    let shared = std::env::var_os("DRONEPORT_SHARED")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| {
+            std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared")
+        });
+    let path = shared
+        .join("scenarios")
+        .join(dir)
+        .join(format!("{file}.toml"));
+    load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+#[test]
+fn equals_the_reference_on_the_shared_scenarios() {
+    for (dir, file) in [
+        ("park", "park"),
+        ("park", "park-px4"),
+        ("park-paper", "park-paper"),
+    ] {
+        let scn = shared_scenario(dir, file);
+        check_scenario(&scn, file);
+    }
+}
+
+#[test]
+fn equals_the_reference_on_random_instances() {
+    for seed in 1..=12 {
+        let p = RandomParams {
+            seed,
+            uavs: 2 + (seed as usize % 4),
+            waypoints: 20 + 10 * (seed as usize % 3),
+            stations: 2 + (seed as usize % 7),
+            ..RandomParams::default()
+        };
+        let file = random(&p).expect("generates");
+        let scn = build(&file, "r".as_ref(), MissionSource::Memory(&[]), "r").expect("valid");
+        check_scenario(&scn, &format!("random seed {seed}"));
+    }
+}
+
+#[test]
+fn equals_the_reference_at_many_stations() {
+    // 54 stations: most options are dominated, the case the pruning is for.
+    let p = RandomParams {
+        seed: 3,
+        uavs: 2,
+        waypoints: 120,
+        stations: 54,
+        ..RandomParams::default()
+    };
+    let file = random(&p).expect("generates");
+    let scn = build(&file, "r".as_ref(), MissionSource::Memory(&[]), "r").expect("valid");
+    let new = relax(&scn);
+    for (u, t) in new.iter().enumerate() {
+        assert_same(
+            t,
+            &reference_relax_uav(&scn, u),
+            &format!("54 stations UAV {u}"),
+        );
+    }
+}
+
+#[test]
+fn an_expired_clock_stops_it_within_a_few_route_points() {
+    let p = RandomParams {
+        seed: 1,
+        uavs: 3,
+        waypoints: 200,
+        stations: 10,
+        ..RandomParams::default()
+    };
+    let file = random(&p).expect("generates");
+    let scn = build(&file, "r".as_ref(), MissionSource::Memory(&[]), "r").expect("valid");
+    let mut checks = 0u32;
+    let mut clock = || {
+        checks += 1;
+        checks > 3
+    };
+    assert!(relax_until(&scn, &mut clock).is_none());
+    // Asked every CLOCK_POINTS route points: 3 answers of "go on" cover
+    // 3 * 32 of the first UAV's 200 points, the 4th stops it.
+    assert_eq!(checks, 4);
+}
