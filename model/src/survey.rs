@@ -1,7 +1,11 @@
 //! Lawn-mower coverage missions over rectangles, one per UAV, the way
 //! QGroundControl's Survey pattern flies them: take off, set the camera
 //! trigger distance, fly parallel transects at a fixed spacing, stop
-//! triggering, return to launch. Stations stand around the surveyed block.
+//! triggering, return to launch. Stations stand around the surveyed block
+//! ([`StationLayout::Outline`]), or between the rectangles, one per two
+//! UAVs ([`StationLayout::Between`]), the layout that scales to large
+//! fleets: with every station on the outline an inner UAV of a 32-UAV block
+//! reaches none.
 
 use serde::{Deserialize, Serialize};
 use shared_types::{MavCmd, MavFrame, MissionItem};
@@ -43,6 +47,25 @@ pub struct SurveyParams {
     pub swap_time_s: f64,
     pub safety_margin_s: f64,
     pub min_soc: f64,
+    /// Where the stations stand.
+    pub station_layout: StationLayout,
+    /// A waypoint every this many metres along each transect (a survey
+    /// that triggers the camera by waypoint), else only the transects'
+    /// ends: how large fleets get ~500-waypoint missions.
+    pub waypoint_every_m: Option<f64>,
+}
+
+/// Where a survey's stations stand.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum StationLayout {
+    /// Evenly along the block's outline, just outside it.
+    #[default]
+    Outline,
+    /// In the gap between the two rectangles of a pair of UAVs (the block
+    /// then has an even number of columns), at mid-height: at most one per
+    /// two UAVs, spread evenly over the pairs when there are fewer.
+    Between,
 }
 
 impl Default for SurveyParams {
@@ -66,9 +89,15 @@ impl Default for SurveyParams {
             swap_time_s: 60.0,
             safety_margin_s: 30.0,
             min_soc: 0.2,
+            station_layout: StationLayout::Outline,
+            waypoint_every_m: None,
         }
     }
 }
+
+/// Most UAVs a survey may have (MAVLink system ids are shared with the
+/// stations: 1..=255 for both).
+pub const MAX_UAVS: usize = 200;
 
 /// A generated scenario with its mission files' contents.
 #[derive(Debug, Clone)]
@@ -92,17 +121,48 @@ pub fn survey(p: &SurveyParams) -> Result<Generated, String> {
     positive("spacing_m", p.spacing_m)?;
     positive("speed_mps", p.speed_mps)?;
     positive("max_flight_time_s", p.max_flight_time_s)?;
-    if !(1..=100).contains(&p.uavs) {
-        return Err(format!("uavs: expected 1..=100, got {}", p.uavs));
+    if !(1..=MAX_UAVS).contains(&p.uavs) {
+        return Err(format!("uavs: expected 1..={MAX_UAVS}, got {}", p.uavs));
     }
-    if p.stations > 54 {
-        return Err(format!("stations: expected 0..=54, got {}", p.stations));
+    if let Some(every) = p.waypoint_every_m {
+        positive("waypoint_every_m", every)?;
+        if p.width_m / every > 10_000.0 {
+            return Err(format!(
+                "waypoint_every_m: expected at most 10000 waypoints per transect, got {every} m over {} m",
+                p.width_m
+            ));
+        }
+    }
+    // MAVLink system ids: UAVs 1..=uavs, stations 201.. as the park's, or
+    // right after the UAVs when that would not fit.
+    let first_station = if p.uavs <= 200 && p.stations <= 54 {
+        201
+    } else {
+        p.uavs + 1
+    };
+    if first_station + p.stations > 256 {
+        return Err(format!(
+            "stations: expected at most {} with {} UAVs (MAVLink system ids 1..=255 for both), got {}",
+            255 - p.uavs,
+            p.uavs,
+            p.stations
+        ));
+    }
+    let pairs = p.uavs.div_ceil(2);
+    if p.station_layout == StationLayout::Between && p.stations > pairs {
+        return Err(format!(
+            "stations: expected at most {pairs} (one per two UAVs) with station_layout = \"between\", got {}",
+            p.stations
+        ));
     }
     if !(p.gap_m.is_finite() && p.gap_m >= 0.0) {
         return Err(format!("gap_m: expected a number >= 0, got {}", p.gap_m));
     }
     let enu = EnuFrame::new(p.origin);
-    let cols = (p.uavs as f64).sqrt().ceil() as usize;
+    let mut cols = (p.uavs as f64).sqrt().ceil() as usize;
+    if p.station_layout == StationLayout::Between && p.uavs > 1 {
+        cols += cols % 2; // pairs side by side in a row
+    }
     let rows = p.uavs.div_ceil(cols);
     let total_w = cols as f64 * p.width_m + (cols - 1) as f64 * p.gap_m;
     let total_h = rows as f64 * p.height_m + (rows - 1) as f64 * p.gap_m;
@@ -131,22 +191,38 @@ pub fn survey(p: &SurveyParams) -> Result<Generated, String> {
         });
         missions.push((file_name, items));
     }
-    // Stations evenly along the block's outline, just outside it.
-    let (hw, hh) = (total_w / 2.0 + p.gap_m / 2.0, total_h / 2.0 + p.gap_m / 2.0);
-    let perimeter = 4.0 * (hw + hh);
-    let stations = (0..p.stations)
-        .map(|j| {
-            let s = perimeter * (j as f64 + 0.5) / p.stations as f64;
-            let (x, y) = along_outline(hw, hh, s);
-            let g = geo(x, y);
-            StationEntry {
-                id: 201 + j as i64,
-                position: vec![g[0], g[1], 0.0],
-                batteries: i64::from(p.batteries),
-                swap_time_s: p.swap_time_s,
-            }
-        })
-        .collect();
+    let station_at = |j: usize, (x, y): (f64, f64)| {
+        let g = geo(x, y);
+        StationEntry {
+            id: (first_station + j) as i64,
+            position: vec![g[0], g[1], 0.0],
+            batteries: i64::from(p.batteries),
+            swap_time_s: p.swap_time_s,
+        }
+    };
+    let stations = match p.station_layout {
+        StationLayout::Outline => {
+            // Evenly along the block's outline, just outside it.
+            let (hw, hh) = (total_w / 2.0 + p.gap_m / 2.0, total_h / 2.0 + p.gap_m / 2.0);
+            let perimeter = 4.0 * (hw + hh);
+            (0..p.stations)
+                .map(|j| {
+                    let s = perimeter * (j as f64 + 0.5) / p.stations as f64;
+                    station_at(j, along_outline(hw, hh, s))
+                })
+                .collect()
+        }
+        StationLayout::Between => (0..p.stations)
+            .map(|j| {
+                // Pair q: the UAVs 2q and 2q + 1, side by side in one row.
+                let q = j * pairs / p.stations;
+                let (c, r) = ((2 * q) % cols, (2 * q) / cols);
+                let x = -total_w / 2.0 + (c + 1) as f64 * p.width_m + (c as f64 + 0.5) * p.gap_m;
+                let y = -total_h / 2.0 + r as f64 * (p.height_m + p.gap_m) + p.height_m / 2.0;
+                station_at(j, (x, y))
+            })
+            .collect(),
+    };
     Ok(Generated {
         scenario: ScenarioFile {
             name: Some(p.name.clone()),
@@ -227,12 +303,23 @@ fn lawn_mower(
                 [p.spacing_m, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0],
             );
         }
-        let b = geo(xb, y);
-        push(
-            MavCmd::NAV_WAYPOINT,
-            MavFrame::GLOBAL_RELATIVE_ALT,
-            [0.0, 0.0, 0.0, nan, b[0], b[1], p.altitude_m],
-        );
+        // Points along the transect, then its far end.
+        let steps = p
+            .waypoint_every_m
+            .map_or(1, |every| (p.width_m / every).ceil().max(1.0) as usize);
+        for i in 1..=steps {
+            let x = if i == steps {
+                xb
+            } else {
+                xa + (xb - xa) * i as f64 / steps as f64
+            };
+            let b = geo(x, y);
+            push(
+                MavCmd::NAV_WAYPOINT,
+                MavFrame::GLOBAL_RELATIVE_ALT,
+                [0.0, 0.0, 0.0, nan, b[0], b[1], p.altitude_m],
+            );
+        }
     }
     push(
         MavCmd::DO_SET_CAM_TRIGG_DIST,

@@ -131,7 +131,7 @@ impl Planner {
     /// ```
     pub fn solve_until(&mut self, scn: &Scenario, clock: &mut dyn Clock) -> Solution {
         let t0 = Instant::now();
-        let tables = relax::relax(scn);
+        let tables = relax::relax_until(scn, clock);
         let relaxation_ms = t0.elapsed().as_secs_f64() * 1e3;
         let mut stats = SolveStats {
             relaxation_ms,
@@ -144,6 +144,16 @@ impl Planner {
             bound,
             reason: Some(reason),
             stats,
+        };
+        let Some(tables) = tables else {
+            stats.timed_out = true;
+            stats.solve_ms = relaxation_ms;
+            let reason = format!(
+                "the {} ran out during the per-UAV relaxation, before any search; \
+                 raise --time-limit-ms",
+                self.time_given()
+            );
+            return no_plan(PlanStatus::Unsolved, reason, stats, 0.0);
         };
         if let Some(reason) = explain::before_search(scn, &tables) {
             stats.solve_ms = t0.elapsed().as_secs_f64() * 1e3;
@@ -175,15 +185,10 @@ impl Planner {
                     f64::INFINITY,
                 )
             } else if r.timed_out {
-                let limit = self
-                    .limits
-                    .time_limit
-                    .map_or("time given".to_string(), |t| {
-                        format!("time limit of {} ms", t.as_millis())
-                    });
                 let reason = format!(
-                    "the {limit} ran out before a valid plan was found \
+                    "the {} ran out before a valid plan was found \
                      (proven lower bound {:.6} SoC); raise --time-limit-ms",
+                    self.time_given(),
                     r.bound
                 );
                 no_plan(PlanStatus::Unsolved, reason, stats, r.bound)
@@ -239,6 +244,15 @@ impl Planner {
 }
 
 impl Planner {
+    /// "time limit of N ms", or "time given" for a caller's own clock.
+    fn time_given(&self) -> String {
+        self.limits
+            .time_limit
+            .map_or("time given".to_string(), |t| {
+                format!("time limit of {} ms", t.as_millis())
+            })
+    }
+
     /// Construct a first plan ([`construct`]); without one, dive for it
     /// (without a time limit, dive also after it, for a cheaper one).
     /// Improve it by re-planning small groups of UAVs; then A* from

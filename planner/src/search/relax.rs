@@ -238,7 +238,8 @@ pub fn relax_uav(scn: &Scenario, ui: usize) -> UavTable {
     relax_uav_until(scn, ui, &mut Never).unwrap_or_default()
 }
 
-/// The options of UAV `ui` ordered by (k, station), and the ones that can
+/// The options of UAV `ui` ordered by (k, station) (those out of reach of
+/// every state left out: no plan could take them), and the ones that can
 /// be a best next swap: per k, those no other option at that k dominates.
 /// An option dominates another at the same k if it needs no more, costs no
 /// more and leaves no less budget: then every state that can take the other
@@ -261,6 +262,11 @@ fn build_options(
         // No pack, or a pad held for good (parked UAV): no options there.
         .filter(|(_, st)| st.batteries > 0 && st.usable_for(u.id))
         .collect();
+    // No state at Pk has more than this left above min_soc (a fresh pack
+    // after a swap at an earlier point, or the start): an option that needs
+    // more is never taken, and never fits another's budget. The margin
+    // keeps that true through rounding.
+    let reach_cap = (u.soc - scn.min_soc).max(1.0 - scn.min_soc) + SOC_EPS + 1e-9;
     let mut options = Vec::with_capacity(n * usable.len());
     let mut front: Vec<u32> = Vec::with_capacity(usable.len());
     let mut undominated = Vec::with_capacity(n * 2);
@@ -280,6 +286,9 @@ fn build_options(
                 continue;
             }
             let to_soc = u.soc_use(to_t);
+            if c_k + to_soc > c_k + reach_cap {
+                continue; // out of reach from any state at Pk
+            }
             let back_t = u.time_from_station(k, st);
             let back_soc = u.soc_use(back_t);
             if 1.0 - back_soc < lim {

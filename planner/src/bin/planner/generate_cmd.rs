@@ -4,6 +4,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use clap::{Args, Subcommand};
+use planner::generate::survey::StationLayout;
 use planner::generate::{RandomParams, SurveyParams, random, survey};
 use planner::mission::wpl::write_wpl;
 use planner::scenario::{ScenarioFile, to_toml};
@@ -56,6 +57,13 @@ pub struct RandomArgs {
     output: PathBuf,
 }
 
+/// `--layout` of `gen survey`.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum LayoutArg {
+    Outline,
+    Between,
+}
+
 #[derive(Debug, Args)]
 pub struct SurveyArgs {
     /// Survey parameters (TOML, the fields of config/survey.toml); flags override them.
@@ -77,6 +85,17 @@ pub struct SurveyArgs {
     /// Flight time on one battery, seconds.
     #[arg(long)]
     max_flight_time_s: Option<f64>,
+    /// Charged batteries per station.
+    #[arg(long)]
+    batteries: Option<u32>,
+    /// Where the stations stand: around the block (`outline`) or between
+    /// the rectangles, one per two UAVs at most (`between`: large fleets).
+    #[arg(long, value_enum)]
+    layout: Option<LayoutArg>,
+    /// A waypoint every this many metres along each transect (default:
+    /// only the transects' ends).
+    #[arg(long)]
+    waypoint_every_m: Option<f64>,
     /// Scenario file to write; missions go beside it as STEM-uavN.waypoints.
     #[arg(short, long)]
     output: PathBuf,
@@ -112,6 +131,14 @@ pub fn run(cmd: GenCommand) -> anyhow::Result<Outcome> {
             p.height_m = a.height_m.unwrap_or(p.height_m);
             p.spacing_m = a.spacing_m.unwrap_or(p.spacing_m);
             p.max_flight_time_s = a.max_flight_time_s.unwrap_or(p.max_flight_time_s);
+            p.batteries = a.batteries.unwrap_or(p.batteries);
+            if let Some(layout) = a.layout {
+                p.station_layout = match layout {
+                    LayoutArg::Outline => StationLayout::Outline,
+                    LayoutArg::Between => StationLayout::Between,
+                };
+            }
+            p.waypoint_every_m = a.waypoint_every_m.or(p.waypoint_every_m);
             p.name = stem(&a.output);
             let g = survey(&p).map_err(anyhow::Error::msg)?;
             let dir = a.output.parent().unwrap_or(Path::new("."));

@@ -253,6 +253,57 @@ fn a_grounded_uav_leaves_only_from_the_air() {
     assert!(!t.options.is_empty() && t.options.iter().all(|o| o.k >= 1));
 }
 
+/// The reference table without the options no state can reach (more SoC
+/// to the station than any state at Pk has left), which the relaxation
+/// leaves out; checks that none of them could be taken from any state
+/// the reference's own options lead to.
+fn reachable(scn: &Scenario, ui: usize, mut t: UavTable) -> UavTable {
+    let u = &scn.uavs[ui];
+    let cap = (u.soc - scn.min_soc).max(1.0 - scn.min_soc) + SOC_EPS + 1e-9;
+    // The most budget any state that may swap at Pk can have: the start's,
+    // or a fresh pack's after a swap at an earlier point.
+    let mut most_before = vec![t.start_budget; t.n + 2];
+    for o in &t.options {
+        let k = o.k as usize + 1;
+        most_before[k] = most_before[k].max(o.budget);
+    }
+    for k in 1..most_before.len() {
+        most_before[k] = most_before[k].max(most_before[k - 1]);
+    }
+    let keep: Vec<bool> = t
+        .options
+        .iter()
+        .map(|o| {
+            let kept = o.need <= t.cum_soc[o.k as usize] + cap;
+            assert!(
+                kept || o.need > most_before[o.k as usize],
+                "left out but reachable: {o:?}"
+            );
+            kept
+        })
+        .collect();
+    let mut new_index = vec![u32::MAX; t.options.len()];
+    let mut next = 0u32;
+    for (i, &k) in keep.iter().enumerate() {
+        if k {
+            new_index[i] = next;
+            next += 1;
+        }
+    }
+    let mut i = 0;
+    t.options.retain(|_| {
+        i += 1;
+        keep[i - 1]
+    });
+    t.by_value = t
+        .by_value
+        .iter()
+        .filter(|&&o| keep[o as usize])
+        .map(|&o| new_index[o as usize])
+        .collect();
+    t
+}
+
 /// Every field of two tables equal, floats bit for bit.
 fn assert_same(a: &UavTable, b: &UavTable, what: &str) {
     assert_eq!(a.n, b.n, "{what}: n");
@@ -274,7 +325,7 @@ fn assert_same(a: &UavTable, b: &UavTable, what: &str) {
 fn check_scenario(scn: &Scenario, what: &str) {
     let new = relax(scn);
     let old: Vec<UavTable> = (0..scn.uavs.len())
-        .map(|u| reference_relax_uav(scn, u))
+        .map(|u| reachable(scn, u, reference_relax_uav(scn, u)))
         .collect();
     for (u, (a, b)) in new.iter().zip(&old).enumerate() {
         assert_same(a, b, &format!("{what} UAV {u}"));
