@@ -69,6 +69,19 @@ impl Planner {
         }
     }
 
+    /// Bytes the search's node arena and open list hold reserved (what
+    /// [`Limits::max_nodes`] costs; the peak in use is
+    /// [`SolveStats::peak_arena_bytes`]).
+    ///
+    /// ```
+    /// use planner::search::{Limits, Planner};
+    /// let planner = Planner::new(Limits::default());
+    /// assert_eq!(planner.reserved_bytes(), 0); // reserved by the first solve
+    /// ```
+    pub fn reserved_bytes(&self) -> usize {
+        self.search.reserved_bytes()
+    }
+
     /// Plan battery swaps for a scenario.
     ///
     /// ```

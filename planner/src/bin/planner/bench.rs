@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use clap::Args;
-use planner::generate::survey::survey_scenario;
+use planner::generate::survey::{StationLayout, survey_scenario};
 use planner::generate::{RandomParams, SurveyParams, random};
 use planner::model::Scenario;
 use planner::scenario::{MissionSource, build};
@@ -25,9 +25,10 @@ pub struct BenchArgs {
     #[arg(long)]
     quick: bool,
     /// Instead of the table above: fleets of 8-128 UAVs (the paper's random
-    /// family at issue 11's sizes, and surveys of 8-32 UAVs with one
-    /// station per two UAVs) solved once per time limit: time to the first plan, the plan
-    /// and its proven gap at each limit.
+    /// family at issue 11's sizes, and surveys of 8-128 UAVs with one
+    /// station per two UAVs among them) solved once per time limit: time to
+    /// the first plan, the plan and its proven gap at each limit, the node
+    /// arena and the process's peak memory.
     #[arg(long)]
     fleets: bool,
     /// Time limits of `--fleets`, milliseconds.
@@ -143,29 +144,31 @@ fn fleets(limits: Limits, limits_ms: &[u64]) -> anyhow::Result<Outcome> {
             random_scenario(&p)?,
         ));
     }
-    // The survey generator stops at 100 UAVs and 54 stations, all on the
-    // block's outline: 8-32 UAVs here.
-    for uavs in [8, 16, 32] {
-        let p = SurveyParams {
-            uavs,
-            stations: uavs / 2,
-            batteries: 8,
-            ..SurveyParams::default()
-        };
-        let scn = survey_scenario(&p)?;
+    // The realistic family: surveys with one station per two UAVs among
+    // the rectangles, 8 packs each, a waypoint every 9 m (~510 route points
+    // per UAV).
+    for uavs in [8, 16, 32, 64, 128] {
+        let scn = survey_scenario(&fleet_survey(uavs))?;
         cases.push((format!("survey {uavs} UAVs, {} stations", uavs / 2), scn));
     }
     println!(
-        "| fleet | limit ms | status | first plan ms | first by | swaps | energy | bound | gap % | expanded | relaxation ms | solve ms |"
+        "| fleet | limit ms | status | first plan ms | first by | swaps | energy | bound | gap % | expanded | relaxation ms | solve ms | arena peak / reserved | peak RSS |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for (name, scn) in &cases {
         for &ms in limits_ms {
             let mut planner = Planner::new(Limits {
                 time_limit: Some(std::time::Duration::from_millis(ms.max(1))),
                 ..limits
             });
+            reset_peak_rss();
             let sol = planner.solve(scn);
+            let rss = peak_rss().map_or("-".into(), human_bytes);
+            let arena = format!(
+                "{} / {}",
+                human_bytes(sol.stats.peak_arena_bytes),
+                human_bytes(planner.reserved_bytes())
+            );
             let swaps: usize = sol.swaps.iter().map(Vec::len).sum();
             let first = sol
                 .stats
@@ -177,7 +180,7 @@ fn fleets(limits: Limits, limits_ms: &[u64]) -> anyhow::Result<Outcome> {
                 (Some(_), false) => "dive",
             };
             println!(
-                "| {name} | {ms} | {} | {first} | {by} | {swaps} | {:.4} | {:.4} | {} | {} | {:.1} | {:.1} |",
+                "| {name} | {ms} | {} | {first} | {by} | {swaps} | {:.4} | {:.4} | {} | {} | {:.1} | {:.1} | {arena} | {rss} |",
                 sol.status.as_str(),
                 sol.energy,
                 sol.bound,
@@ -189,6 +192,36 @@ fn fleets(limits: Limits, limits_ms: &[u64]) -> anyhow::Result<Outcome> {
         }
     }
     Ok(Outcome::Done)
+}
+
+/// The survey fleet of the scale benchmarks (issue 11 item 6): `uavs`
+/// rectangles of 400 m x 250 m in 25 m transects with a waypoint every 9 m,
+/// one station per two UAVs between the rectangles, 8 packs each.
+fn fleet_survey(uavs: usize) -> SurveyParams {
+    SurveyParams {
+        name: format!("survey-{uavs}"),
+        uavs,
+        stations: uavs / 2,
+        batteries: 8,
+        station_layout: StationLayout::Between,
+        waypoint_every_m: Some(9.0),
+        ..SurveyParams::default()
+    }
+}
+
+/// Start a new peak for [`peak_rss`] (Linux: `clear_refs` 5 resets the
+/// resident high-water mark); a no-op where that is not available.
+fn reset_peak_rss() {
+    let _ = std::fs::write("/proc/self/clear_refs", "5");
+}
+
+/// The process's peak resident memory since [`reset_peak_rss`] (VmHWM of
+/// /proc/self/status), in bytes; `None` off Linux.
+fn peak_rss() -> Option<usize> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: usize = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
 }
 
 /// The proven gap in percent, "-" without a plan or bound.
