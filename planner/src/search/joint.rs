@@ -10,7 +10,10 @@
 //! Nodes live in an arena reserved once; each holds its parent's index and
 //! the one decision it adds, and the state of a node (where each UAV is, the
 //! windows and batteries each station has given out) is read by walking its
-//! chain to the root. The open list is a binary heap of small cursors
+//! chain to the root. That walk is over the chain only: the UAVs that do
+//! not plan in a run (improving 4 of 128) are set up once per run, their
+//! fixed windows sorted per station once ([`windows`]), and a clash test
+//! reads only its station's windows near its own, by binary search. The open list is a binary heap of small cursors
 //! `(key, depth, node, next)`: "node's children from position `next` of its
 //! UAV's candidate list". Candidates are sorted once per UAV by the bound
 //! they add, so a node generates one child per pop, best first, and a
@@ -33,6 +36,7 @@ use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
 mod scratch;
+mod windows;
 
 use super::clock::{Clock, Never, Timer};
 use super::relax::UavTable;
@@ -235,8 +239,11 @@ pub struct Search {
 #[derive(Debug, Default)]
 struct Scratch {
     states: Vec<UavState>,
-    /// Blocking windows given out, with their station.
-    windows: Vec<(u16, [f64; 2])>,
+    /// The UAVs that plan in this run: only their states are read off a
+    /// chain and bounded (improving 4 UAVs of 128 costs 4, not 128).
+    active: Vec<u16>,
+    /// Blocking windows given out (fixed and the chain's), by station.
+    windows: windows::StationWindows,
     /// Swaps given out per station.
     used: Vec<u32>,
     refusals: Refusals,
@@ -282,7 +289,8 @@ impl Search {
         reserve_exact(&mut self.dive, max_depth + 1);
         reserve_exact(&mut self.dive_next, max_depth + 1);
         // One more than the swaps, for the window a lookahead tries out.
-        reserve_exact(&mut self.sc.windows, max_swaps + 1);
+        self.sc.windows.reserve(scn.stations.len(), max_swaps + 1);
+        reserve_exact(&mut self.sc.active, scn.uavs.len());
         reserve_exact(&mut self.best, max_depth);
         self.sc.states.clear();
         self.sc.states.resize(scn.uavs.len(), UavState::START);
@@ -393,6 +401,7 @@ impl Search {
         self.peak_heap = 0;
         self.peak_dive = 0;
         self.sc.lookahead_scan = limits.lookahead_scan.max(1);
+        self.sc.start_run(w);
         let root = self.root(w);
         let mut result = SearchResult {
             found: false,

@@ -73,9 +73,25 @@ pub struct UavTable {
     /// Option indices with finite h, by increasing value (ties: k, station):
     /// the order in which the search tries a UAV's next swap.
     pub by_value: Vec<u32>,
+    /// `(k, need)` of each `by_value` entry, side by side: the search skips
+    /// most entries on these two (too early, or out of the state's reach),
+    /// and reading them here instead of the 64-byte option saves a cache
+    /// miss per skipped entry.
+    pub by_value_reach: Vec<(u32, f64)>,
 }
 
 impl UavTable {
+    /// Fill [`UavTable::by_value_reach`] from `options` and `by_value`.
+    pub fn index_by_value(&mut self) {
+        self.by_value_reach.clear();
+        let options = &self.options;
+        self.by_value_reach.extend(
+            self.by_value
+                .iter()
+                .map(|&o| (options[o as usize].k, options[o as usize].need)),
+        );
+    }
+
     /// Can a UAV in a state with this budget reach Pn without another swap?
     pub fn can_finish(&self, budget: f64) -> bool {
         self.cum_soc[self.n] <= budget
@@ -407,7 +423,7 @@ fn relax_uav_until(scn: &Scenario, ui: usize, clock: &mut dyn Clock) -> Option<U
         .collect();
     keyed.sort_unstable();
     let by_value = keyed.into_iter().map(|(_, o)| o).collect();
-    Some(UavTable {
+    let mut table = UavTable {
         n,
         cum_soc,
         cum_t,
@@ -416,7 +432,10 @@ fn relax_uav_until(scn: &Scenario, ui: usize, clock: &mut dyn Clock) -> Option<U
         start_h,
         start_swaps,
         by_value,
-    })
+        by_value_reach: Vec::new(),
+    };
+    table.index_by_value();
+    Some(table)
 }
 
 #[cfg(test)]

@@ -6,7 +6,6 @@ use super::{
     Cand, DeadEnd, ENERGY_EPS, FINISH, NO_UAV, Node, ROOT, Refusals, Scratch, SearchResult, UNSET,
     UavState, UavTable, World,
 };
-use crate::model::TIME_EPS;
 
 impl UavState {
     pub(super) const START: UavState = UavState {
@@ -54,14 +53,30 @@ enum Scan {
 }
 
 impl Scratch {
-    /// Read the state of the chain ending at `from` (UNSET: the root).
-    pub(super) fn walk(&mut self, w: World, nodes: &[Node], from: u32) {
+    /// Set up a run: its active UAVs, the others finished for good, the
+    /// fixed windows by station.
+    pub(super) fn start_run(&mut self, w: World) {
+        self.active.clear();
         for (ui, s) in self.states.iter_mut().enumerate() {
             *s = UavState::start(&w.tables[ui], w.scn.uavs[ui].max_flight_time_s);
-            s.finished |= !w.sub.active[ui];
+            if w.sub.active[ui] {
+                self.active.push(ui as u16);
+            } else {
+                s.finished = true;
+            }
         }
-        self.windows.clear();
-        self.windows.extend_from_slice(w.sub.fixed);
+        self.windows.set_fixed(w.sub.fixed);
+    }
+
+    /// Read the state of the chain ending at `from` (UNSET: the root):
+    /// the active UAVs' states and the chain's windows (the rest was set
+    /// by [`Scratch::start_run`]).
+    pub(super) fn walk(&mut self, w: World, nodes: &[Node], from: u32) {
+        for &ui in &self.active {
+            let ui = ui as usize;
+            self.states[ui] = UavState::start(&w.tables[ui], w.scn.uavs[ui].max_flight_time_s);
+        }
+        self.windows.clear_chain();
         self.used.copy_from_slice(w.sub.fixed_used);
         self.refusals = Refusals::default();
         let mut i = from;
@@ -84,7 +99,7 @@ impl Scratch {
                 if n.opt != FINISH {
                     let o = &w.tables[u].options[n.opt as usize];
                     let st = &w.scn.stations[o.station as usize];
-                    self.windows.push((o.station, w.scn.window(st, n.arrive)));
+                    self.windows.push(o.station, w.scn.window(st, n.arrive));
                     self.used[o.station as usize] += 1;
                 }
             }
@@ -111,16 +126,17 @@ impl Scratch {
             pos = 1;
         }
         let mut examined = 0u32;
-        while let Some(&oi) = t.by_value.get(pos as usize - 1) {
-            let o = &t.options[oi as usize];
+        while let Some(&(k, need)) = t.by_value_reach.get(pos as usize - 1) {
+            let oi = t.by_value[pos as usize - 1];
             if examined >= limit {
-                return Scan::Limit(o.value());
+                return Scan::Limit(t.options[oi as usize].value());
             }
             examined += 1;
-            if o.k < st.next_k || o.need > st.budget {
+            if k < st.next_k || need > st.budget {
                 pos += 1;
                 continue;
             }
+            let o = &t.options[oi as usize];
             let si = o.station as usize;
             let station = &w.scn.stations[si];
             if self.used[si] >= station.batteries {
@@ -139,10 +155,7 @@ impl Scratch {
                 pos += 1;
                 continue;
             }
-            let clash = self.windows.iter().any(|&(s, x)| {
-                s == o.station && x[0] < win[1] - TIME_EPS && win[0] < x[1] - TIME_EPS
-            });
-            if clash {
+            if self.windows.clash(o.station, win) {
                 self.refusals.window += 1;
                 pos += 1;
                 continue;
@@ -167,7 +180,8 @@ impl Scratch {
         let mut branch = NO_UAV;
         let mut branch_deadline = f64::INFINITY;
         let mut branch_look = 0.0;
-        for ui in 0..self.states.len() {
+        for i in 0..self.active.len() {
+            let ui = self.active[i] as usize;
             let st = match changed {
                 Some((cu, cs)) if cu as usize == ui => cs,
                 _ => self.states[ui],
@@ -231,16 +245,16 @@ impl Scratch {
                     Some((s, win)),
                 )
             };
-            if let Some(win) = window {
-                self.windows.push(win);
-                self.used[win.0 as usize] += 1;
+            if let Some((s, win)) = window {
+                self.windows.push(s, win);
+                self.used[s as usize] += 1;
             }
             let saved = self.refusals;
             let (look, branch, branch_look) = self.bound(w, Some((u, next)));
             self.refusals = saved;
-            if let Some(win) = window {
+            if let Some((s, _)) = window {
                 self.windows.pop();
-                self.used[win.0 as usize] -= 1;
+                self.used[s as usize] -= 1;
             }
             let g = node.g + c.energy;
             let f = g + look;

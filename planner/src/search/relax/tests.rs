@@ -159,6 +159,7 @@ fn reference_relax_uav(scn: &Scenario, ui: usize) -> UavTable {
         start_h,
         start_swaps,
         by_value,
+        by_value_reach: Vec::new(),
     }
 }
 
@@ -301,6 +302,7 @@ fn reachable(scn: &Scenario, ui: usize, mut t: UavTable) -> UavTable {
         .filter(|&&o| keep[o as usize])
         .map(|&o| new_index[o as usize])
         .collect();
+    t.index_by_value();
     t
 }
 
@@ -315,6 +317,7 @@ fn assert_same(a: &UavTable, b: &UavTable, what: &str) {
         assert_eq!(x.h.to_bits(), y.h.to_bits(), "{what}: h of {x:?}");
     }
     assert_eq!(a.by_value, b.by_value, "{what}: by_value");
+    assert_eq!(a.by_value_reach, b.by_value_reach, "{what}: by_value_reach");
     assert_eq!(a.start_h.to_bits(), b.start_h.to_bits(), "{what}: start_h");
     assert_eq!(a.start_swaps, b.start_swaps, "{what}: start_swaps");
     assert_eq!(a.start_budget, b.start_budget, "{what}: start_budget");
@@ -401,7 +404,7 @@ fn equals_the_reference_at_many_stations() {
     for (u, t) in new.iter().enumerate() {
         assert_same(
             t,
-            &reference_relax_uav(&scn, u),
+            &reachable(&scn, u, reference_relax_uav(&scn, u)),
             &format!("54 stations UAV {u}"),
         );
     }
