@@ -366,3 +366,111 @@ pub enum BuiltinError {
     #[error(transparent)]
     Load(#[from] LoadError),
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn local(g: &Generated, p: &SurveyParams) -> Vec<Point> {
+        let enu = EnuFrame::new(p.origin);
+        g.scenario
+            .stations
+            .iter()
+            .map(|s| enu.to_local(s.position[0], s.position[1], s.position[2]))
+            .collect()
+    }
+
+    #[test]
+    fn between_stands_in_the_gap_of_each_pair_at_mid_height() {
+        let p = SurveyParams {
+            uavs: 12,
+            stations: 6,
+            station_layout: StationLayout::Between,
+            ..SurveyParams::default()
+        };
+        let g = survey(&p).expect("generates");
+        // ceil(sqrt 12) = 4 columns (already even), 3 rows.
+        let (w, h, gap) = (p.width_m, p.height_m, p.gap_m);
+        let (total_w, total_h) = (4.0 * w + 3.0 * gap, 3.0 * h + 2.0 * gap);
+        for (j, s) in local(&g, &p).iter().enumerate() {
+            let (c, r) = ((2 * j) % 4, (2 * j) / 4);
+            let x = -total_w / 2.0 + (c + 1) as f64 * w + (c as f64 + 0.5) * gap;
+            let y = -total_h / 2.0 + r as f64 * (h + gap) + h / 2.0;
+            assert!(
+                (s.x - x).abs() < 1e-3 && (s.y - y).abs() < 1e-3,
+                "{j}: {s:?}"
+            );
+        }
+        let ids: Vec<i64> = g.scenario.stations.iter().map(|s| s.id).collect();
+        assert_eq!(ids, (201..207).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn large_fleets_get_station_ids_after_the_uavs() {
+        let p = SurveyParams {
+            uavs: 128,
+            stations: 64,
+            station_layout: StationLayout::Between,
+            ..SurveyParams::default()
+        };
+        let g = survey(&p).expect("generates");
+        assert_eq!(g.scenario.stations.first().map(|s| s.id), Some(129));
+        assert_eq!(g.scenario.stations.last().map(|s| s.id), Some(192));
+    }
+
+    #[test]
+    fn bad_layouts_name_the_field() {
+        let too_many = SurveyParams {
+            uavs: 8,
+            stations: 5,
+            station_layout: StationLayout::Between,
+            ..SurveyParams::default()
+        };
+        let e = survey(&too_many).unwrap_err();
+        assert!(e.starts_with("stations: expected at most 4"), "{e}");
+        let ids = SurveyParams {
+            uavs: 200,
+            stations: 60,
+            ..SurveyParams::default()
+        };
+        let e = survey(&ids).unwrap_err();
+        assert!(e.starts_with("stations: expected at most 55"), "{e}");
+        let every = SurveyParams {
+            waypoint_every_m: Some(0.0),
+            ..SurveyParams::default()
+        };
+        assert!(survey(&every).unwrap_err().starts_with("waypoint_every_m"));
+        let uavs = SurveyParams {
+            uavs: 201,
+            ..SurveyParams::default()
+        };
+        assert!(
+            survey(&uavs)
+                .unwrap_err()
+                .starts_with("uavs: expected 1..=200")
+        );
+    }
+
+    #[test]
+    fn waypoints_along_the_transects_keep_the_corners() {
+        let plain = SurveyParams::default();
+        let dense = SurveyParams {
+            waypoint_every_m: Some(100.0),
+            ..SurveyParams::default()
+        };
+        let (a, b) = (survey(&plain).unwrap(), survey(&dense).unwrap());
+        let nav = |g: &Generated| -> Vec<[f64; 2]> {
+            g.missions[0]
+                .1
+                .iter()
+                .filter(|i| i.command == MavCmd::NAV_WAYPOINT)
+                .map(|i| [i.params[4], i.params[5]])
+                .collect()
+        };
+        let (a, b) = (nav(&a), nav(&b));
+        // 400 m in 100 m steps: 3 more points per transect, 11 transects.
+        assert_eq!(b.len(), a.len() + 3 * 11);
+        // Every corner of the plain survey is still flown, bit for bit.
+        assert!(a.iter().all(|p| b.contains(p)));
+    }
+}
