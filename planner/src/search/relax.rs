@@ -73,23 +73,46 @@ pub struct UavTable {
     /// Option indices with finite h, by increasing value (ties: k, station):
     /// the order in which the search tries a UAV's next swap.
     pub by_value: Vec<u32>,
-    /// `(k, need)` of each `by_value` entry, side by side: the search skips
-    /// most entries on these two (too early, or out of the state's reach),
-    /// and reading them here instead of the 64-byte option saves a cache
-    /// miss per skipped entry.
-    pub by_value_reach: Vec<(u32, f64)>,
+    /// k of each `by_value` entry, side by side: the search skips most
+    /// entries on it (too early, or beyond the state's reach), and 4 bytes
+    /// in a row instead of a 64-byte option each make that a stream.
+    pub by_value_k: Vec<u32>,
+    /// `need` of each `by_value` entry, for the same reason.
+    pub by_value_need: Vec<f64>,
 }
 
 impl UavTable {
-    /// Fill [`UavTable::by_value_reach`] from `options` and `by_value`.
+    /// Fill [`UavTable::by_value_k`] and [`UavTable::by_value_need`] from
+    /// `options` and `by_value`.
     pub fn index_by_value(&mut self) {
-        self.by_value_reach.clear();
         let options = &self.options;
-        self.by_value_reach.extend(
-            self.by_value
+        self.by_value_k.clear();
+        self.by_value_k
+            .extend(self.by_value.iter().map(|&o| options[o as usize].k));
+        self.by_value_need.clear();
+        self.by_value_need
+            .extend(self.by_value.iter().map(|&o| options[o as usize].need));
+    }
+
+    /// The first `by_value` position in `from..from + max` whose k lies in
+    /// `lo..=hi`, else the end of that span (at most the list's length).
+    pub(crate) fn skip_out_of_reach(&self, from: usize, max: usize, lo: u32, hi: u32) -> usize {
+        let end = from.saturating_add(max).min(self.by_value_k.len());
+        let ks = &self.by_value_k[from.min(end)..end];
+        let inside = |k: u32| k >= lo && k <= hi;
+        let mut i = 0;
+        // Whole chunks without a branch per entry, then the exact place.
+        for chunk in ks.chunks_exact(16) {
+            if chunk.iter().fold(false, |a, &k| a | inside(k)) {
+                break;
+            }
+            i += 16;
+        }
+        from + i
+            + ks[i..]
                 .iter()
-                .map(|&o| (options[o as usize].k, options[o as usize].need)),
-        );
+                .position(|&k| inside(k))
+                .unwrap_or(ks.len() - i)
     }
 
     /// Can a UAV in a state with this budget reach Pn without another swap?
@@ -432,7 +455,8 @@ fn relax_uav_until(scn: &Scenario, ui: usize, clock: &mut dyn Clock) -> Option<U
         start_h,
         start_swaps,
         by_value,
-        by_value_reach: Vec::new(),
+        by_value_k: Vec::new(),
+        by_value_need: Vec::new(),
     };
     table.index_by_value();
     Some(table)

@@ -125,17 +125,34 @@ impl Scratch {
             }
             pos = 1;
         }
+        // need >= C[k], so no option beyond the last point the budget
+        // reaches without a swap fits it: k in next_k..=k_max, or skipped.
+        let reach = t.cum_soc.partition_point(|&c| c <= st.budget);
+        let (lo, hi) = match reach {
+            0 => (1, 0), // nothing fits
+            r => (st.next_k, r as u32 - 1),
+        };
+        let len = t.by_value.len();
         let mut examined = 0u32;
-        while let Some(&(k, need)) = t.by_value_reach.get(pos as usize - 1) {
-            let oi = t.by_value[pos as usize - 1];
+        while (pos as usize - 1) < len {
+            let i = pos as usize - 1;
             if examined >= limit {
-                return Scan::Limit(t.options[oi as usize].value());
+                return Scan::Limit(t.options[t.by_value[i] as usize].value());
+            }
+            // Skip the entries out of the k range as the loop would, one
+            // examined each, never past the limit.
+            let j = t.skip_out_of_reach(i, (limit - examined) as usize, lo, hi);
+            examined += (j - i) as u32;
+            pos += (j - i) as u32;
+            if j >= len || examined >= limit {
+                continue;
             }
             examined += 1;
-            if k < st.next_k || need > st.budget {
+            if t.by_value_need[j] > st.budget {
                 pos += 1;
                 continue;
             }
+            let oi = t.by_value[j];
             let o = &t.options[oi as usize];
             let si = o.station as usize;
             let station = &w.scn.stations[si];

@@ -159,7 +159,8 @@ fn reference_relax_uav(scn: &Scenario, ui: usize) -> UavTable {
         start_h,
         start_swaps,
         by_value,
-        by_value_reach: Vec::new(),
+        by_value_k: Vec::new(),
+        by_value_need: Vec::new(),
     }
 }
 
@@ -317,7 +318,8 @@ fn assert_same(a: &UavTable, b: &UavTable, what: &str) {
         assert_eq!(x.h.to_bits(), y.h.to_bits(), "{what}: h of {x:?}");
     }
     assert_eq!(a.by_value, b.by_value, "{what}: by_value");
-    assert_eq!(a.by_value_reach, b.by_value_reach, "{what}: by_value_reach");
+    assert_eq!(a.by_value_k, b.by_value_k, "{what}: by_value_k");
+    assert_eq!(a.by_value_need, b.by_value_need, "{what}: by_value_need");
     assert_eq!(a.start_h.to_bits(), b.start_h.to_bits(), "{what}: start_h");
     assert_eq!(a.start_swaps, b.start_swaps, "{what}: start_swaps");
     assert_eq!(a.start_budget, b.start_budget, "{what}: start_budget");
