@@ -228,9 +228,10 @@ impl NeedIndex {
 }
 
 /// Route points between two questions to the clock while one UAV's options
-/// are built: about 0.1 ms of work at 54 stations, so an expired clock stops
-/// the relaxation within a fraction of a millisecond.
-const CLOCK_POINTS: usize = 32;
+/// are built: well under 0.1 ms of work at 64 stations, so an expired clock
+/// stops the relaxation within the few ms its dynamic program and sort of
+/// one UAV take.
+const CLOCK_POINTS: usize = 16;
 
 /// Build every UAV's table.
 ///
@@ -432,7 +433,7 @@ fn relax_uav_until(scn: &Scenario, ui: usize, clock: &mut dyn Clock) -> Option<U
         (hi, d_hi) = (lo, d_lo);
     }
     if clock.expired() {
-        return None;
+        return None; // before the sort: the last few ms of a UAV's table
     }
     let start_budget = u.soc - scn.min_soc + SOC_EPS;
     let (h, swaps) = best.min_of_first(fits(start_budget));

@@ -430,6 +430,6 @@ fn an_expired_clock_stops_it_within_a_few_route_points() {
     };
     assert!(relax_until(&scn, &mut clock).is_none());
     // Asked every CLOCK_POINTS route points: 3 answers of "go on" cover
-    // 3 * 32 of the first UAV's 200 points, the 4th stops it.
+    // 3 * 16 of the first UAV's 200 points, the 4th stops it.
     assert_eq!(checks, 4);
 }
