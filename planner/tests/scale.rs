@@ -130,7 +130,7 @@ fn a_deadline_during_the_relaxation_ends_unsolved_and_says_where() {
     };
     let file = random(&p).expect("generates");
     let scn = build(&file, "r".as_ref(), MissionSource::Memory(&[]), "r").expect("valid");
-    // The relaxation asks every 16 route points: 18 times per UAV here.
+    // The relaxation asks every 2048 options: about 23 times here.
     let sol = solve_for(&scn, 5);
     assert_eq!(sol.status, PlanStatus::Unsolved);
     assert!(sol.stats.timed_out);

@@ -227,11 +227,31 @@ impl NeedIndex {
     }
 }
 
-/// Route points between two questions to the clock while one UAV's options
-/// are built: well under 0.1 ms of work at 64 stations, so an expired clock
-/// stops the relaxation within the few ms its dynamic program and sort of
-/// one UAV take.
-const CLOCK_POINTS: usize = 16;
+/// Options built (or put through the dynamic program and the sort) between
+/// two questions to the clock: well under a millisecond of work, so an
+/// expired clock stops the relaxation within about that; and small
+/// fleets (16 UAVs x 50 waypoints x 5 stations: 4 000 options) ask only
+/// a few times, as tests that expire a clock after a set number of
+/// questions expect.
+const CLOCK_WORK: usize = 2048;
+
+/// Counts the relaxation's work and asks the clock every [`CLOCK_WORK`].
+struct Pace<'a> {
+    clock: &'a mut dyn Clock,
+    work: usize,
+}
+
+impl Pace<'_> {
+    /// Count `n` units of work; whether the time is up.
+    fn spend(&mut self, n: usize) -> bool {
+        self.work += n;
+        if self.work < CLOCK_WORK {
+            return false;
+        }
+        self.work = 0;
+        self.clock.expired()
+    }
+}
 
 /// Build every UAV's table.
 ///
@@ -253,7 +273,7 @@ pub fn relax(scn: &Scenario) -> Vec<UavTable> {
 /// [`relax`] until `clock` expires: `None` then. At 128 UAVs x 500 waypoints
 /// the tables take a large part of a second, so a solve with a deadline
 /// must be able to stop here too; the clock is asked every
-/// [`CLOCK_POINTS`] route points.
+/// [`CLOCK_WORK`] options.
 ///
 /// ```
 /// use planner::generate::{RandomParams, random};
@@ -266,8 +286,9 @@ pub fn relax(scn: &Scenario) -> Vec<UavTable> {
 /// ```
 pub fn relax_until(scn: &Scenario, clock: &mut dyn Clock) -> Option<Vec<UavTable>> {
     let mut out = Vec::with_capacity(scn.uavs.len());
+    let mut pace = Pace { clock, work: 0 };
     for ui in 0..scn.uavs.len() {
-        out.push(relax_uav_until(scn, ui, clock)?);
+        out.push(relax_uav_until(scn, ui, &mut pace)?);
     }
     Some(out)
 }
@@ -275,7 +296,11 @@ pub fn relax_until(scn: &Scenario, clock: &mut dyn Clock) -> Option<Vec<UavTable
 /// Build the table of UAV `ui` by dynamic programming over (k, station),
 /// from the route's end backwards.
 pub fn relax_uav(scn: &Scenario, ui: usize) -> UavTable {
-    relax_uav_until(scn, ui, &mut Never).unwrap_or_default()
+    let mut pace = Pace {
+        clock: &mut Never,
+        work: 0,
+    };
+    relax_uav_until(scn, ui, &mut pace).unwrap_or_default()
 }
 
 /// The options of UAV `ui` ordered by (k, station) (those out of reach of
@@ -290,7 +315,7 @@ fn build_options(
     scn: &Scenario,
     ui: usize,
     cum_soc: &[f64],
-    clock: &mut dyn Clock,
+    pace: &mut Pace,
 ) -> Option<(Vec<SwapOption>, Vec<u32>)> {
     let u = &scn.uavs[ui];
     let n = cum_soc.len() - 1;
@@ -311,7 +336,7 @@ fn build_options(
     let mut front: Vec<u32> = Vec::with_capacity(usable.len());
     let mut undominated = Vec::with_capacity(n * 2);
     for (k, &c_k) in cum_soc.iter().enumerate().take(n) {
-        if k % CLOCK_POINTS == CLOCK_POINTS - 1 && clock.expired() {
+        if pace.spend(usable.len()) {
             return None;
         }
         if k == 0 && u.grounded {
@@ -366,7 +391,7 @@ fn total_key(x: f64) -> i64 {
     b ^ ((((b >> 63) as u64) >> 1) as i64)
 }
 
-fn relax_uav_until(scn: &Scenario, ui: usize, clock: &mut dyn Clock) -> Option<UavTable> {
+fn relax_uav_until(scn: &Scenario, ui: usize, pace: &mut Pace) -> Option<UavTable> {
     let u = &scn.uavs[ui];
     let n = u.route.last();
     let mut cum_soc = Vec::with_capacity(n + 1);
@@ -379,7 +404,7 @@ fn relax_uav_until(scn: &Scenario, ui: usize, clock: &mut dyn Clock) -> Option<U
         cum_t.push(t);
         cum_soc.push(c);
     }
-    let (mut options, undominated) = build_options(scn, ui, &cum_soc, clock)?;
+    let (mut options, undominated) = build_options(scn, ui, &cum_soc, pace)?;
     // Ranks by need among the options that can be a best next swap, so
     // that "need <= budget" is a prefix: a dominated option is never the
     // cheapest one that fits (its dominator fits too and costs no more),
@@ -432,7 +457,7 @@ fn relax_uav_until(scn: &Scenario, ui: usize, clock: &mut dyn Clock) -> Option<U
         }
         (hi, d_hi) = (lo, d_lo);
     }
-    if clock.expired() {
+    if pace.spend(options.len()) {
         return None; // before the sort: the last few ms of a UAV's table
     }
     let start_budget = u.soc - scn.min_soc + SOC_EPS;

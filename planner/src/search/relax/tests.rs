@@ -413,7 +413,7 @@ fn equals_the_reference_at_many_stations() {
 }
 
 #[test]
-fn an_expired_clock_stops_it_within_a_few_route_points() {
+fn an_expired_clock_stops_it_at_once() {
     let p = RandomParams {
         seed: 1,
         uavs: 3,
@@ -423,13 +423,23 @@ fn an_expired_clock_stops_it_within_a_few_route_points() {
     };
     let file = random(&p).expect("generates");
     let scn = build(&file, "r".as_ref(), MissionSource::Memory(&[]), "r").expect("valid");
+    let mut asked = 0u32;
+    let mut never = || {
+        asked += 1;
+        false
+    };
+    assert!(relax_until(&scn, &mut never).is_some());
+    // About 6 000 options, built then sorted: asked every CLOCK_WORK.
+    let options: usize = relax(&scn).iter().map(|t| t.options.len()).sum();
+    assert!(
+        asked >= 2 && asked as usize <= 2 * options / CLOCK_WORK + 1,
+        "{asked}"
+    );
     let mut checks = 0u32;
     let mut clock = || {
         checks += 1;
-        checks > 3
+        true
     };
     assert!(relax_until(&scn, &mut clock).is_none());
-    // Asked every CLOCK_POINTS route points: 3 answers of "go on" cover
-    // 3 * 16 of the first UAV's 200 points, the 4th stops it.
-    assert_eq!(checks, 4);
+    assert_eq!(checks, 1, "stopped at the first question");
 }
