@@ -3,6 +3,7 @@
 //! status and, when there is no plan, the reason.
 
 mod clock;
+pub mod bound;
 pub mod construct;
 mod explain;
 pub mod improve;
@@ -150,7 +151,7 @@ impl Planner {
             return no_plan(PlanStatus::Infeasible, reason, stats, f64::INFINITY);
         }
         self.search.prepare(scn, &tables, &self.limits);
-        let (r, plan) = self.search_phases(scn, &tables, &mut stats, t0, clock);
+        let (r, plan) = self.search_then_bound(scn, &tables, &mut stats, t0, clock);
         stats.timed_out = r.timed_out;
         let swaps = plan.map(|plan| {
             plan.iter()

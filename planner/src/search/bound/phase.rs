@@ -1,0 +1,53 @@
+//! The bound's place in a solve: the search gets [`SEARCH_SHARE`] of a
+//! time limit, the station bound the rest (or [`Budget::default`]'s
+//! iterations without a limit), and the reported bound is the larger of
+//! the two proven ones.
+
+use std::time::Instant;
+
+use super::{Budget, SEARCH_SHARE, station_bound};
+use crate::model::Scenario;
+use crate::search::joint::ENERGY_EPS;
+use crate::search::{Clock, Planner, SearchResult, SolveStats, UavTable, improve};
+
+impl Planner {
+    /// [`Planner::search_phases`], then, unless the search proved its plan
+    /// optimal or the clock expired, the station bound on what is left of
+    /// the time: `r.bound` becomes the best of both.
+    pub(in crate::search) fn search_then_bound(
+        &mut self,
+        scn: &Scenario,
+        tables: &[UavTable],
+        stats: &mut SolveStats,
+        t0: Instant,
+        clock: &mut dyn Clock,
+    ) -> (SearchResult, Option<improve::Decisions>) {
+        let split = self
+            .limits
+            .time_limit
+            .and_then(|l| t0.checked_add(l.mul_f64(SEARCH_SHARE)));
+        let mut expired = false;
+        let (mut r, plan) = {
+            let mut search_clock = || {
+                if clock.expired() {
+                    expired = true;
+                    return true;
+                }
+                split.is_some_and(|at| Instant::now() >= at)
+            };
+            self.search_phases(scn, tables, stats, t0, &mut search_clock)
+        };
+        if r.complete || expired {
+            return (r, plan);
+        }
+        let incumbent = plan
+            .as_ref()
+            .map_or(f64::INFINITY, |p| improve::plan_energy(tables, p));
+        if incumbent <= r.bound + ENERGY_EPS {
+            return (r, plan); // proven optimal already
+        }
+        let report = station_bound(scn, tables, incumbent, Budget::default(), clock);
+        r.bound = r.bound.max(report.bound.min(incumbent));
+        (r, plan)
+    }
+}
