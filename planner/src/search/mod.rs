@@ -2,8 +2,8 @@
 //! ([`joint`]), and turning its result into a checked [`Solution`] with a
 //! status and, when there is no plan, the reason.
 
-mod clock;
 pub mod bound;
+mod clock;
 pub mod construct;
 mod explain;
 pub mod improve;

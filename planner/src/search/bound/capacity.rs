@@ -41,7 +41,12 @@ pub(super) struct Capacity {
 impl Capacity {
     /// Slots for every station, spanning the latest arrival any UAV can
     /// make there with at most `max_delay_s` of delay from earlier swaps.
-    pub(super) fn new(scn: &Scenario, tables: &[UavTable], grids: usize, max_delay_s: f64) -> Capacity {
+    pub(super) fn new(
+        scn: &Scenario,
+        tables: &[UavTable],
+        grids: usize,
+        max_delay_s: f64,
+    ) -> Capacity {
         let grids = grids.max(1);
         let mut horizon = vec![0.0f64; scn.stations.len()];
         for t in tables {
@@ -86,7 +91,11 @@ impl Capacity {
     /// 0 when windows have (almost) no length.
     pub(super) fn width_of(scn: &Scenario, st: &crate::model::Station) -> f64 {
         let spacing = st.swap_time_s + 2.0 * scn.safety_margin_s;
-        if spacing < 1e-3 { 0.0 } else { spacing - SLOT_SLACK_S }
+        if spacing < 1e-3 {
+            0.0
+        } else {
+            spacing - SLOT_SLACK_S
+        }
     }
 
     /// Time price of an arrival at `station` somewhere in `[lo, hi]`: per
@@ -109,7 +118,14 @@ impl Capacity {
     }
 
     /// Per grid: the cheapest slot in `[lo, hi]` and its price.
-    fn each_grid(&self, station: usize, lo: f64, hi: f64, mu: &[f64], mut f: impl FnMut(Option<u32>, f64)) {
+    fn each_grid(
+        &self,
+        station: usize,
+        lo: f64,
+        hi: f64,
+        mu: &[f64],
+        mut f: impl FnMut(Option<u32>, f64),
+    ) {
         let g = self.stations[station];
         if g.width == 0.0 {
             return;

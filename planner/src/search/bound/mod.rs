@@ -65,16 +65,24 @@ const STALL: u32 = 3;
 /// The ascent stops when the scale falls below this.
 const THETA_MIN: f64 = 1e-4;
 
-/// How long the subgradient ascent may go on.
+/// How long the subgradient ascent may go on (besides the clock).
 #[derive(Debug, Clone, Copy)]
 pub struct Budget {
     /// Dual evaluations at most (one solve of every UAV's subproblem each).
     pub iterations: u32,
+    /// Option-states (a swap option in one delay state) all evaluations
+    /// may visit together: about 10 ns each, so the default is about half
+    /// a second on one quiet core. A 16x100x5 fleet has 70 000 per
+    /// evaluation, 64x300x32 5.5 million.
+    pub work: u64,
 }
 
 impl Default for Budget {
     fn default() -> Self {
-        Budget { iterations: 300 }
+        Budget {
+            iterations: 300,
+            work: 50_000_000,
+        }
     }
 }
 
@@ -162,6 +170,12 @@ impl StationBound {
         })
     }
 
+    /// Option-states one evaluation visits.
+    pub fn work(&self) -> u64 {
+        let options: usize = self.uavs.iter().map(UavDp::options).sum();
+        (options * (self.delays.count + 1)) as u64
+    }
+
     /// Bytes of the buffers: the ascent allocates nothing more.
     pub fn bytes(&self) -> usize {
         self.uavs.iter().map(UavDp::bytes).sum::<usize>()
@@ -190,7 +204,11 @@ impl StationBound {
         };
         let mut theta = THETA_START;
         let mut stall = 0;
-        while report.iterations < budget.iterations {
+        let per_evaluation = self.work().max(1);
+        let iterations = budget
+            .iterations
+            .min((budget.work / per_evaluation).clamp(1, u64::from(u32::MAX)) as u32);
+        while report.iterations < iterations {
             let Some(value) = self.evaluate(scn, tables, clock) else {
                 report.timed_out = true;
                 break;
@@ -258,7 +276,14 @@ impl StationBound {
                 return None;
             }
             let c = dp.solve(&tables[u], p, &mut self.scratch);
-            dp.count(&tables[u], p, &self.scratch, c, &mut self.used, &mut self.hits);
+            dp.count(
+                &tables[u],
+                p,
+                &self.scratch,
+                c,
+                &mut self.used,
+                &mut self.hits,
+            );
             value += c.value;
         }
         let battery: f64 = scn
@@ -334,4 +359,3 @@ pub fn station_bound(
         },
     }
 }
-

@@ -1,7 +1,7 @@
 //! The bound's place in a solve: the search gets [`SEARCH_SHARE`] of a
-//! time limit, the station bound the rest (or [`Budget::default`]'s
-//! iterations without a limit), and the reported bound is the larger of
-//! the two proven ones.
+//! time limit, the station bound the rest (without a limit, the work of
+//! [`Budget::default`]), and the reported bound is the larger of the two
+//! proven ones.
 
 use std::time::Instant;
 
@@ -46,7 +46,15 @@ impl Planner {
         if incumbent <= r.bound + ENERGY_EPS {
             return (r, plan); // proven optimal already
         }
-        let report = station_bound(scn, tables, incumbent, Budget::default(), clock);
+        // With a limit the clock bounds the ascent; without one its work.
+        let budget = match self.limits.time_limit {
+            Some(_) => Budget {
+                work: u64::MAX,
+                ..Budget::default()
+            },
+            None => Budget::default(),
+        };
+        let report = station_bound(scn, tables, incumbent, budget, clock);
         r.bound = r.bound.max(report.bound.min(incumbent));
         (r, plan)
     }

@@ -216,7 +216,11 @@ impl UavDp {
             }
         }
         let mut best = Choice {
-            value: if self.start_finish { 0.0 } else { f64::INFINITY },
+            value: if self.start_finish {
+                0.0
+            } else {
+                f64::INFINITY
+            },
             first: NONE,
         };
         for &o in &self.first {

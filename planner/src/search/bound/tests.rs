@@ -8,18 +8,104 @@ fn scenario(p: &RandomParams) -> Scenario {
     build(&file, "r".as_ref(), MissionSource::Memory(&[]), "r").expect("valid")
 }
 
+fn congested() -> Scenario {
+    scenario(&RandomParams {
+        seed: 3,
+        uavs: 8,
+        waypoints: 30,
+        stations: 2,
+        ..RandomParams::default()
+    })
+}
+
 #[test]
-#[ignore = "experiment: prints the bound on the issue's fleets"]
-fn experiment() {
-    for (u, w, k, inc) in [(16, 100, 5, 2.2681), (32, 200, 10, 2.7684)] {
-        let p = RandomParams { seed: 1, uavs: u, waypoints: w, stations: k, ..RandomParams::default() };
-        let scn = scenario(&p);
-        let tables = relax(&scn);
-        let alone: f64 = tables.iter().map(|t| t.start_h).sum();
-        for iters in [5, 10, 20, 40] {
-            let t0 = std::time::Instant::now();
-            let r = station_bound(&scn, &tables, inc, Budget { iterations: iters }, &mut Never);
-            eprintln!("{u}x{w}x{k}: alone {alone:.4} iters {iters}: {:.4} ({} it) {:.1} ms", r.bound, r.iterations, t0.elapsed().as_secs_f64() * 1e3);
-        }
+fn at_zero_prices_it_is_the_per_uav_relaxation() {
+    let scn = congested();
+    let tables = relax(&scn);
+    let alone: f64 = tables.iter().map(|t| t.start_h).sum();
+    let r = station_bound(
+        &scn,
+        &tables,
+        f64::INFINITY,
+        Budget {
+            iterations: 1,
+            ..Budget::default()
+        },
+        &mut Never,
+    );
+    assert_eq!(r.iterations, 1);
+    assert!(
+        (r.bound - alone).abs() < 1e-12,
+        "{} against {alone}",
+        r.bound
+    );
+    let r = station_bound(
+        &scn,
+        &tables,
+        f64::INFINITY,
+        Budget {
+            iterations: 60,
+            ..Budget::default()
+        },
+        &mut Never,
+    );
+    assert!(r.bound > alone + 1e-3, "{} against {alone}", r.bound);
+}
+
+#[test]
+fn an_expired_clock_stops_it_with_what_it_proved() {
+    let scn = congested();
+    let tables = relax(&scn);
+    let r = station_bound(&scn, &tables, f64::INFINITY, Budget::default(), &mut || {
+        true
+    });
+    assert!(r.timed_out && r.iterations == 0 && r.bound == f64::NEG_INFINITY);
+    // Asked once per UAV while sizing and once per UAV solve: 8 + 5 * 8
+    // checks are the tables and five evaluations.
+    let mut checks = 0;
+    let mut clock = || {
+        checks += 1;
+        checks > 8 + 5 * 8
+    };
+    let r = station_bound(&scn, &tables, f64::INFINITY, Budget::default(), &mut clock);
+    assert!(r.timed_out);
+    assert_eq!(r.iterations, 5);
+    assert!(r.bound.is_finite());
+}
+
+#[test]
+fn it_stops_once_it_meets_the_incumbent() {
+    let scn = congested();
+    let tables = relax(&scn);
+    let alone: f64 = tables.iter().map(|t| t.start_h).sum();
+    let r = station_bound(&scn, &tables, alone, Budget::default(), &mut Never);
+    assert_eq!(r.iterations, 1, "the relaxation already meets it");
+}
+
+#[test]
+fn arrivals_a_window_apart_never_share_a_slot() {
+    let scn = congested();
+    let tables = relax(&scn);
+    let cap = Capacity::new(&scn, &tables, GRIDS, 0.0);
+    let st = &scn.stations[0];
+    let spacing = st.swap_time_s + 2.0 * scn.safety_margin_s;
+    let mu = vec![0.0; cap.slots];
+    let mut shared_close = 0;
+    for i in 0..200 {
+        let a = 3.7 * f64::from(i);
+        let mut hits = vec![0u32; cap.slots];
+        cap.charge(0, a, a, &mu, &mut hits);
+        // The closest two windows may be: touching, less FORMAT.md's 1e-9 s.
+        cap.charge(0, a + spacing - 1e-9, a + spacing - 1e-9, &mu, &mut hits);
+        assert!(
+            hits.iter().all(|&h| h <= 1),
+            "arrivals {a} and one window on"
+        );
+        let mut hits = vec![0u32; cap.slots];
+        cap.charge(0, a, a, &mu, &mut hits);
+        cap.charge(0, a + spacing / 3.0, a + spacing / 3.0, &mu, &mut hits);
+        shared_close += hits.iter().filter(|&&h| h == 2).count();
     }
+    // A third of a window apart: they share a slot in about 2 of 3 grids.
+    assert!(shared_close > 200 * GRIDS / 2, "{shared_close}");
 }
