@@ -17,11 +17,13 @@
 //!   estimating a UAV's penalised cost that way keeps the bound valid.
 //!
 //! For prices `lambda, mu >= 0` the dual function
-//! `L = sum over UAVs of (cheapest penalised plan alone)
-//!      - sum_s lambda[s] * batteries[s] - sum over slots of mu`
+//!
+//! `L = sum_u (cheapest penalised plan of u alone)
+//!     - sum_s lambda[s] batteries[s] - sum_slots mu`
+//!
 //! is a lower bound on the optimum (weak duality: every joint plan is a
-//! plan per UAV, and on a feasible one each priced constraint's slack is
-//! >= 0). Each UAV's penalised problem is solved exactly by the dynamic
+//! plan per UAV, and on a feasible one no priced constraint has a negative
+//! slack). Each UAV's penalised problem is solved exactly by the dynamic
 //! program of [`subproblem`] (exact on its delay grid). Prices are raised
 //! by projected subgradient steps (Polyak's step towards the incumbent's
 //! energy, its scale grown after a gain and halved when the bound stalls)
@@ -31,8 +33,9 @@
 //! What it cannot see: windows are relaxed to slots (two arrivals in
 //! neighbouring slots may still be closer than a window), delays past the
 //! grid go unpriced, and the dual of a scheduling problem has a gap of its
-//! own; on the paper's congested family it roughly closes a third to a half
-//! of the distance between the per-UAV relaxation and the best plans.
+//! own. On the paper's congested family it closes a fifth (16 and 32
+//! UAVs) to three fifths (64x300x32) of the distance between the per-UAV
+//! relaxation and the best plan known, in 10 s (BENCHMARKS.md).
 
 mod capacity;
 mod phase;
@@ -52,7 +55,7 @@ pub const GRIDS: usize = 6;
 /// Delay states with a time price; each is half a slot wide.
 pub const DELAY_STATES: usize = 8;
 /// Share of a time limit the search keeps; the bound gets the rest.
-pub const SEARCH_SHARE: f64 = 0.5;
+pub const SEARCH_SHARE: f64 = 0.7;
 
 /// Step scale of the first step: small, so that the first few steps
 /// (all a short limit allows at 32 UAVs) do not overshoot.
