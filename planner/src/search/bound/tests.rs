@@ -109,3 +109,33 @@ fn arrivals_a_window_apart_never_share_a_slot() {
     // A third of a window apart: they share a slot in about 2 of 3 grids.
     assert!(shared_close > 200 * GRIDS / 2, "{shared_close}");
 }
+
+#[test]
+#[ignore = "measurement, not a check: prints the ascent on issue 11's fleets (BENCHMARKS.md)"]
+fn ascent_on_the_issue_fleets() {
+    for (uavs, waypoints, stations) in [(16, 50, 5), (16, 100, 5), (32, 200, 10)] {
+        let p = RandomParams {
+            seed: 1,
+            uavs,
+            waypoints,
+            stations,
+            ..RandomParams::default()
+        };
+        let scn = scenario(&p);
+        let tables = relax(&scn);
+        let alone: f64 = tables.iter().map(|t| t.start_h).sum();
+        for iterations in [10, 40, 300] {
+            let budget = Budget {
+                iterations,
+                work: u64::MAX,
+            };
+            let t0 = std::time::Instant::now();
+            let r = station_bound(&scn, &tables, f64::INFINITY, budget, &mut Never);
+            let ms = t0.elapsed().as_secs_f64() * 1e3;
+            eprintln!(
+                "{uavs}x{waypoints}x{stations}: relaxation {alone:.4}, {} evaluations: {:.4} in {ms:.0} ms",
+                r.iterations, r.bound
+            );
+        }
+    }
+}
