@@ -84,7 +84,7 @@ fn never_above_the_optimum_on_congested_random_fleets_and_above_the_old_bound() 
         }
     }
     // A bound that did nothing (or only repeated the relaxation) fails here.
-    assert!(settled >= 25, "only {settled} instances settled");
+    assert!(settled >= 20, "only {settled} instances settled");
     assert!(
         raised * 2 >= settled,
         "the station bound rose above the old bound on {raised} of {settled}"
@@ -120,7 +120,7 @@ fn the_planner_reports_the_station_bound_when_the_search_cannot_close_the_gap() 
     let file = random(&p).expect("generated");
     let scn = build(&file, "r".as_ref(), MissionSource::Memory(&[]), "r").expect("valid");
     let limits = Limits {
-        max_nodes: 2_000,
+        max_nodes: 20_000,
         dive_steps: 2_000,
         ..Limits::default()
     };

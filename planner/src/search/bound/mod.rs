@@ -337,14 +337,16 @@ impl StationBound {
 /// use planner::generate::{RandomParams, random};
 /// use planner::scenario::{MissionSource, build};
 /// use planner::search::{Never, bound, relax::relax};
-/// let p = RandomParams { seed: 1, uavs: 16, waypoints: 100, ..RandomParams::default() };
+/// let p = RandomParams { seed: 1, uavs: 16, ..RandomParams::default() };
 /// let file = random(&p).unwrap();
 /// let scn = build(&file, "r".as_ref(), MissionSource::Memory(&[]), "r").unwrap();
 /// let tables = relax(&scn);
 /// let alone: f64 = tables.iter().map(|t| t.start_h).sum();
-/// let r = bound::station_bound(&scn, &tables, f64::INFINITY, bound::Budget::default(), &mut Never);
-/// // 16 UAVs on 5 stations compete for windows: well above each UAV alone.
-/// assert!(r.bound > alone * 1.1, "{} against {alone}", r.bound);
+/// let budget = bound::Budget { iterations: 40, ..bound::Budget::default() };
+/// let r = bound::station_bound(&scn, &tables, f64::INFINITY, budget, &mut Never);
+/// // 16 UAVs on 5 stations compete for windows: well above each UAV alone
+/// // (1.60; 2.24 after these 40 evaluations, 2.43 after 300).
+/// assert!(r.bound > alone * 1.2, "{} against {alone}", r.bound);
 /// ```
 pub fn station_bound(
     scn: &Scenario,

@@ -1,7 +1,7 @@
 //! The bound's place in a solve: the search gets [`SEARCH_SHARE`] of a
 //! time limit, the station bound the rest (without a limit, the work of
-//! [`Budget::default`]), and the reported bound is the larger of the two
-//! proven ones.
+//! [`Budget::default`], less with a small node budget), and the reported
+//! bound is the larger of the two proven ones.
 
 use std::time::Instant;
 
@@ -9,6 +9,10 @@ use super::{Budget, SEARCH_SHARE, station_bound};
 use crate::model::Scenario;
 use crate::search::joint::ENERGY_EPS;
 use crate::search::{Clock, Planner, SearchResult, SolveStats, UavTable, improve};
+
+/// Option-states of the ascent per node of the search's budget, without a
+/// time limit.
+const WORK_PER_NODE: u64 = 64;
 
 impl Planner {
     /// [`Planner::search_phases`], then, unless the search proved its plan
@@ -46,13 +50,18 @@ impl Planner {
         if incumbent <= r.bound + ENERGY_EPS {
             return (r, plan); // proven optimal already
         }
-        // With a limit the clock bounds the ascent; without one its work.
-        let budget = match self.limits.time_limit {
-            Some(_) => Budget {
-                work: u64::MAX,
-                ..Budget::default()
-            },
-            None => Budget::default(),
+        // With a limit the clock bounds the ascent; without one its work,
+        // at most in proportion to the search's own node budget (64
+        // option-states per node: the default budget gives the default).
+        let work = match self.limits.time_limit {
+            Some(_) => u64::MAX,
+            None => Budget::default()
+                .work
+                .min((self.limits.max_nodes as u64).saturating_mul(WORK_PER_NODE)),
+        };
+        let budget = Budget {
+            work,
+            ..Budget::default()
         };
         let report = station_bound(scn, tables, incumbent, budget, clock);
         r.bound = r.bound.max(report.bound.min(incumbent));
