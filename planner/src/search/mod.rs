@@ -2,6 +2,7 @@
 //! ([`joint`]), and turning its result into a checked [`Solution`] with a
 //! status and, when there is no plan, the reason.
 
+pub mod bound;
 mod clock;
 pub mod construct;
 mod explain;
@@ -173,7 +174,7 @@ impl Planner {
             return no_plan(PlanStatus::Infeasible, reason, stats, f64::INFINITY);
         }
         self.search.prepare(scn, &tables, &self.limits);
-        let (r, plan) = self.search_phases(scn, &tables, &mut stats, t0, clock);
+        let (r, plan) = self.search_then_bound(scn, &tables, &mut stats, t0, clock);
         stats.timed_out = r.timed_out;
         let swaps = plan.map(|plan| {
             plan.iter()
