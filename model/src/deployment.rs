@@ -70,6 +70,11 @@ pub struct PlannerConfig {
     /// found and its proven bound (default: the node budget alone).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub time_limit_ms: Option<f64>,
+    /// Seconds ahead within which a replan keeps the last plan's swaps as
+    /// they are: a swap leaving this soon is committed (the bridge has
+    /// taken it on), so a new plan does not move it at the last moment.
+    #[serde(default = "default_commit_horizon")]
+    pub commit_horizon_s: f64,
 }
 
 /// The longest `planner.time_limit_ms`: ten minutes, far beyond any replan
@@ -81,6 +86,10 @@ fn default_soc_delta() -> f64 {
 }
 
 fn default_replan_period() -> f64 {
+    30.0
+}
+
+fn default_commit_horizon() -> f64 {
     30.0
 }
 
@@ -667,6 +676,12 @@ impl Deployment {
                 (1.0..=MAX_TIME_LIMIT_MS).contains(&v),
             );
         }
+        c.number(
+            "planner.commit_horizon_s",
+            p.commit_horizon_s,
+            "seconds >= 0",
+            p.commit_horizon_s >= 0.0,
+        );
 
         let b = &self.bridge;
         if !(1..=100).contains(&b.charged_pct) {
@@ -806,6 +821,7 @@ impl Deployment {
                 replan_period_s: default_replan_period(),
                 max_nodes: None,
                 time_limit_ms: None,
+                commit_horizon_s: default_commit_horizon(),
             },
             vehicles: scn
                 .uavs
@@ -1161,6 +1177,16 @@ swap_time_s = 60.0
                 margin,
                 "safety_margin_s = 1.0\ntime_limit_ms = 600001.0",
                 "planner.time_limit_ms: expected milliseconds in [1, 600000], got 600001",
+            ),
+            (
+                margin,
+                "safety_margin_s = 1.0\ncommit_horizon_s = -1.0",
+                "planner.commit_horizon_s: expected seconds >= 0, got -1",
+            ),
+            (
+                margin,
+                "safety_margin_s = 1.0\ncommit_horizon_s = nan",
+                "planner.commit_horizon_s: expected seconds >= 0, got NaN",
             ),
             (
                 "origin = [49.72, 13.36, 0.0]",

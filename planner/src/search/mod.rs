@@ -9,6 +9,7 @@ pub mod improve;
 pub mod joint;
 pub mod partial;
 pub mod relax;
+pub mod replan;
 
 use std::time::Instant;
 
