@@ -411,6 +411,12 @@ impl WorldModel {
         self.swaps.insert(s.uav, *s);
     }
 
+    /// The latest swap status of each UAV that has one, by UAV id: what
+    /// the planner keeps of swaps the bridge has started.
+    pub fn swap_statuses(&self) -> impl Iterator<Item = &SwapStatus> {
+        self.swaps.values()
+    }
+
     /// The swap `sysid` is in between leaving its mission and taking off
     /// from the station again, if any (and its station is configured).
     fn swap_at_station(&self, d: &Deployment, sysid: u8) -> Option<(&SwapStatus, SwapPhase)> {

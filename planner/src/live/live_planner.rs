@@ -11,13 +11,15 @@ use std::time::Duration;
 
 use droneport_model::deployment::Problem;
 use shared_types::PlanStatus;
-use shared_types::ipc::{MissionMsg, PlanMsg, PlanSwap, StationState, SwapStatus, VehicleState};
+use shared_types::ipc::{
+    MissionMsg, PlanMsg, PlanSwap, StationState, SwapPhase, SwapStatus, VehicleState,
+};
 
 use super::failsafe::{SeenThresholds, check_failsafe};
 use super::{Deployment, ReplanReason, Snapshot, WorldModel};
 use crate::model::Scenario;
-use crate::search::partial::solve_leaving_out;
-use crate::search::{Limits, Planner, Solution, SolveStats};
+use crate::search::replan::{Freeze, LastPlan, ReplanStats, Replanner, UnderWay};
+use crate::search::{Limits, Solution, SolveStats};
 
 /// At most one plan per this interval: a burst of changes (a fleet coming
 /// up, every vehicle's state at once) is planned for once, at its end; a
@@ -65,6 +67,10 @@ pub struct SolveJob {
     /// When: [`MIN_PLAN_INTERVAL`] counts from here, so a change that came
     /// during a long solve is solved for as soon as it is finished.
     started: Duration,
+    /// The last plan, to replan from (`None`: there is none).
+    previous: Option<LastPlan>,
+    /// What the replan keeps as the last plan had it.
+    freeze: Freeze,
 }
 
 impl SolveJob {
@@ -76,6 +82,14 @@ impl SolveJob {
     /// What its plan will be based on (see [`SolveJob`]).
     pub fn state_version(&self) -> u64 {
         self.state_version
+    }
+
+    /// Solve it with `replanner`: incrementally from the last plan, with
+    /// its swaps under way and within the commit horizon kept; without a
+    /// last plan, or when that finds none, cold, leaving out the UAVs that
+    /// keep the fleet infeasible ([`crate::search::partial::solve_leaving_out`]).
+    pub fn solve(&self, replanner: &mut Replanner) -> (Solution, ReplanStats) {
+        replanner.replan(&self.scenario, self.previous.as_ref(), &self.freeze)
     }
 }
 
@@ -98,6 +112,9 @@ pub struct PlanInfo {
     pub state_version: u64,
     /// The search's counters and times.
     pub stats: SolveStats,
+    /// How the replan went (tables relaxed, swaps kept, churn); `None`
+    /// for a solve by another solver.
+    pub replan: Option<ReplanStats>,
 }
 
 /// Which kind of sample a `state_version` came from (vehicles and stations
@@ -113,7 +130,7 @@ enum Source {
 #[derive(Debug)]
 pub struct LivePlanner {
     deployment: Deployment,
-    planner: Planner,
+    planner: Replanner,
     world: WorldModel,
     epoch: u64,
     period: Duration,
@@ -122,6 +139,8 @@ pub struct LivePlanner {
     now: Duration,
     /// What the last plan was made from, when.
     last: Option<(Snapshot, Duration)>,
+    /// The last plan with a plan in it, to replan from.
+    last_plan: Option<LastPlan>,
     last_info: Option<PlanInfo>,
     /// When the periodic replan is next due; `None` before the first plan
     /// and while it is due.
@@ -200,13 +219,14 @@ impl LivePlanner {
         }
         Ok(Self {
             deployment,
-            planner: Planner::new(limits),
+            planner: Replanner::new(limits),
             world: WorldModel::default(),
             epoch,
             period,
             plan_id: 0,
             now: Duration::ZERO,
             last: None,
+            last_plan: None,
             last_info: None,
             next_periodic: None,
             periodic_due: false,
@@ -246,9 +266,9 @@ impl LivePlanner {
     }
 
     /// The search limits its solves use (the deployment's applied): what a
-    /// worker's own [`Planner`] is made with.
+    /// worker's own [`Replanner`] is made with.
     pub fn limits(&self) -> Limits {
-        self.planner.limits
+        self.planner.limits()
     }
 
     /// Whether a job from [`Self::start_solve`] is out, not yet finished.
@@ -382,8 +402,8 @@ impl LivePlanner {
     /// ```
     pub fn poll_plan(&mut self, now: Duration) -> Option<PlanMsg> {
         let job = self.start_solve(now)?;
-        let sol = solve_leaving_out(&mut self.planner, &job.scenario);
-        self.finish_solve(now, job, sol)
+        let (sol, stats) = job.solve(&mut self.planner);
+        self.finish_replan(now, job, sol, Some(stats))
     }
 
     /// The solve due at `now`, if any, as [`Self::poll_plan`] decides, for
@@ -452,7 +472,29 @@ impl LivePlanner {
             reason,
             seq: self.jobs,
             started: now,
+            previous: self.last_plan.clone(),
+            freeze: self.freeze(),
         })
+    }
+
+    /// What a replan now keeps: swaps leaving within the commit horizon,
+    /// and those the bridge has started whose UAV is not on its way to
+    /// the pad or on it (those the live scenario already places on the
+    /// pad): a UAV waiting near a held pad keeps that station.
+    fn freeze(&self) -> Freeze {
+        let under_way = self
+            .world
+            .swap_statuses()
+            .filter(|s| s.phase() == Some(SwapPhase::WaitPad))
+            .map(|s| UnderWay {
+                uav: s.uav,
+                station: s.station,
+            })
+            .collect();
+        Freeze {
+            horizon_s: self.deployment.planner.commit_horizon_s,
+            under_way,
+        }
     }
 
     /// The plan of a job from [`Self::start_solve`], solved as `sol`,
@@ -460,6 +502,18 @@ impl LivePlanner {
     /// the newest one now (the bridge judges staleness by it). `None` for
     /// a job that is not the one out (finished already).
     pub fn finish_solve(&mut self, now: Duration, job: SolveJob, sol: Solution) -> Option<PlanMsg> {
+        self.finish_replan(now, job, sol, None)
+    }
+
+    /// [`Self::finish_solve`] of a job solved by [`SolveJob::solve`], with
+    /// how its replan went (for [`PlanInfo::replan`]).
+    pub fn finish_replan(
+        &mut self,
+        now: Duration,
+        job: SolveJob,
+        sol: Solution,
+        replan: Option<ReplanStats>,
+    ) -> Option<PlanMsg> {
         if self.out != Some(job.seq) {
             tracing::warn!(
                 job = job.seq,
@@ -500,7 +554,18 @@ impl LivePlanner {
             energy_soc: msg.energy_soc,
             state_version: msg.based_on_state_version,
             stats: sol.stats,
+            replan,
         });
+        self.last_plan =
+            matches!(sol.status, PlanStatus::Optimal | PlanStatus::Feasible).then(|| {
+                let plan = LastPlan::new(&scn, &sol.swaps);
+                // A partial plan's bound is that of a smaller fleet.
+                if sol.reason.is_none() {
+                    plan.with_bound(&scn, sol.bound)
+                } else {
+                    plan
+                }
+            });
         self.last = Some((snapshot, started));
         self.next_periodic = Some(now + self.period);
         Some(msg)

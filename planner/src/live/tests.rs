@@ -369,3 +369,30 @@ fn a_short_replan_period_is_raised_to_the_minimum() {
     p.poll_plan(ms(0)).unwrap();
     assert_eq!(p.poll_timeout(), Some(MIN_REPLAN_PERIOD));
 }
+
+/// The first plan is cold; the replans after it start from it: nothing
+/// relaxed again when nothing changed, the same swaps, no churn; with a
+/// commit horizon beyond every departure, every UAV with a swap is frozen.
+#[test]
+fn replans_start_from_the_last_plan() {
+    let f = Fleet::survey();
+    let (mut p, first) = first_plan(&f, ms(0));
+    let info = p.last_plan().unwrap().replan.expect("replan stats");
+    assert!(info.cold, "no last plan yet: {info:?}");
+    let period = Duration::from_secs_f64(f.deployment.planner.replan_period_s);
+    let again = p.poll_plan(period).expect("periodic");
+    let info = p.last_plan().unwrap().replan.unwrap();
+    assert!(!info.cold && info.relaxed == 0 && info.churn == 0, "{info:?}");
+    assert_eq!(again.swaps, first.swaps);
+
+    let mut d = f.deployment.clone();
+    d.planner.commit_horizon_s = 1e9;
+    let mut q = LivePlanner::new(d, Limits::default(), EPOCH).unwrap();
+    f.publish(&mut q, ms(0));
+    let first = q.poll_plan(ms(0)).unwrap();
+    let again = q.poll_plan(period).expect("periodic");
+    let info = q.last_plan().unwrap().replan.unwrap();
+    let with_swaps: std::collections::BTreeSet<u8> = first.swaps.iter().map(|s| s.uav).collect();
+    assert_eq!(info.frozen, with_swaps.len(), "{info:?}");
+    assert_eq!(again.swaps, first.swaps);
+}

@@ -11,7 +11,8 @@ use shared_types::ipc::PlanMsg;
 
 use super::live_planner::{LivePlanner, SolveJob};
 use crate::model::Scenario;
-use crate::search::{Planner, Solution};
+use crate::search::Solution;
+use crate::search::replan::{ReplanStats, Replanner};
 
 /// Why the worker cannot solve.
 #[derive(Debug, thiserror::Error)]
@@ -24,8 +25,8 @@ pub enum WorkerError {
     Stopped,
 }
 
-/// A solved job, handed back by the worker.
-type Solved = (SolveJob, Solution);
+/// A solved job, handed back by the worker, with how its replan went.
+type Solved = (SolveJob, Solution, Option<ReplanStats>);
 
 /// A live planner whose solves run on a worker thread. Feed samples through
 /// [`ThreadedPlanner::live_mut`]; call [`ThreadedPlanner::poll`] after
@@ -41,8 +42,9 @@ pub struct ThreadedPlanner {
 }
 
 impl ThreadedPlanner {
-    /// `live`'s solves on a thread with a [`Planner`] of its limits (the
-    /// deployment's deadline per replan included).
+    /// `live`'s solves on a thread with a [`Replanner`] of its limits (the
+    /// deployment's deadline per replan included): incremental replans
+    /// from the last plan ([`SolveJob::solve`]).
     ///
     /// ```
     /// use planner::live::{Deployment, LivePlanner, ThreadedPlanner};
@@ -87,10 +89,13 @@ impl ThreadedPlanner {
         live: LivePlanner,
         make_waker: impl FnOnce() -> Box<dyn FnMut()> + Send + 'static,
     ) -> Result<Self, WorkerError> {
-        let mut planner = Planner::new(live.limits());
+        let mut replanner = Replanner::new(live.limits());
         Self::spawn(
             live,
-            move |scn| crate::search::partial::solve_leaving_out(&mut planner, scn),
+            move |job| {
+                let (sol, stats) = job.solve(&mut replanner);
+                (sol, Some(stats))
+            },
             make_waker,
         )
     }
@@ -118,14 +123,18 @@ impl ThreadedPlanner {
     /// ```
     pub fn with_solver(
         live: LivePlanner,
-        solve: impl FnMut(&Scenario) -> Solution + Send + 'static,
+        mut solve: impl FnMut(&Scenario) -> Solution + Send + 'static,
     ) -> Result<Self, WorkerError> {
-        Self::spawn(live, solve, || Box::new(|| {}))
+        Self::spawn(
+            live,
+            move |job| (solve(job.scenario()), None),
+            || Box::new(|| {}),
+        )
     }
 
     fn spawn(
         live: LivePlanner,
-        mut solve: impl FnMut(&Scenario) -> Solution + Send + 'static,
+        mut solve: impl FnMut(&SolveJob) -> (Solution, Option<ReplanStats>) + Send + 'static,
         make_waker: impl FnOnce() -> Box<dyn FnMut()> + Send + 'static,
     ) -> Result<Self, WorkerError> {
         // Capacity 1 and one job out at a time: a send never waits.
@@ -136,8 +145,8 @@ impl ThreadedPlanner {
             .spawn(move || {
                 let mut wake = make_waker();
                 while let Ok(job) = todo.recv() {
-                    let sol = solve(job.scenario());
-                    if done.send((job, sol)).is_err() {
+                    let (sol, stats) = solve(&job);
+                    if done.send((job, sol, stats)).is_err() {
                         break; // the planner is gone
                     }
                     wake();
@@ -171,7 +180,7 @@ impl ThreadedPlanner {
     /// is out, starts the solve due at `now`, if any. Never waits.
     pub fn poll(&mut self, now: Duration) -> Result<Option<PlanMsg>, WorkerError> {
         let plan = match self.solved.try_recv() {
-            Ok((job, sol)) => self.live.finish_solve(now, job, sol),
+            Ok((job, sol, stats)) => self.live.finish_replan(now, job, sol, stats),
             Err(TryRecvError::Empty) => None,
             Err(TryRecvError::Disconnected) => return Err(WorkerError::Stopped),
         };
@@ -188,8 +197,8 @@ impl ThreadedPlanner {
     ) -> Result<Option<PlanMsg>, WorkerError> {
         if self.is_solving() {
             match self.solved.recv_timeout(max) {
-                Ok((job, sol)) => {
-                    let plan = self.live.finish_solve(now, job, sol);
+                Ok((job, sol, stats)) => {
+                    let plan = self.live.finish_replan(now, job, sol, stats);
                     self.start(now)?;
                     return Ok(plan);
                 }

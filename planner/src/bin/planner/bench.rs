@@ -33,6 +33,19 @@ pub struct BenchArgs {
     /// Time limits of `--fleets`, milliseconds.
     #[arg(long, value_delimiter = ',', default_value = "100,1000")]
     limits_ms: Vec<u64>,
+    /// Instead of the tables above: replan latency after small changes
+    /// (one UAV 5 % lower, one waypoint on, a pack gone, nothing),
+    /// incremental against cold on the same states, and plan churn, on
+    /// park-px4 and surveys of 8 and 16 UAVs.
+    #[arg(long)]
+    replan: bool,
+    /// Changes of each kind per case for `--replan`.
+    #[arg(long, default_value_t = 100)]
+    repeats: usize,
+    /// Time limit per replan of the surveys in `--replan`, milliseconds
+    /// (park-px4 has none: it is solved to the end).
+    #[arg(long, default_value_t = 100)]
+    fleet_limit_ms: u64,
 }
 
 /// Default location of the shared data, as every tool of the project finds it.
@@ -49,6 +62,9 @@ pub fn run(a: BenchArgs) -> anyhow::Result<Outcome> {
     }
     if a.fleets {
         return fleets(limits, &a.limits_ms);
+    }
+    if a.replan {
+        return crate::bench_replan::run(&shared, limits, a.repeats, a.fleet_limit_ms);
     }
     let mut cases: Vec<(String, Scenario)> = Vec::new();
     for (dir, file) in [

@@ -245,6 +245,9 @@ pub fn run(a: RunArgs) -> anyhow::Result<Outcome> {
                 timed_out = p.stats.timed_out,
                 state_version = p.state_version,
                 why_not = p.why_not.as_deref().unwrap_or(""),
+                incremental = p.replan.is_some_and(|r| !r.cold),
+                churn = p.replan.map_or(0, |r| r.churn),
+                frozen = p.replan.map_or(0, |r| r.frozen),
                 "plan published"
             );
         }

@@ -5,6 +5,7 @@
 
 use std::collections::BTreeMap;
 
+use super::proof::Proof;
 use crate::model::{Scenario, Uav, windows_overlap};
 use crate::search::improve::{Decisions, uav_windows};
 use crate::search::relax::UavTable;
@@ -67,9 +68,10 @@ pub struct KeyedSwap {
 /// assert_eq!(last.swaps()[0].uav, 7);
 /// assert_eq!(last.swaps()[0].station, 201);
 /// ```
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default)]
 pub struct LastPlan {
     swaps: Vec<KeyedSwap>,
+    proof: Option<Proof>,
 }
 
 impl LastPlan {
@@ -89,7 +91,26 @@ impl LastPlan {
             }
         }
         out.sort_unstable();
-        LastPlan { swaps: out }
+        LastPlan {
+            swaps: out,
+            proof: None,
+        }
+    }
+
+    /// The plan with the lower bound its solve proved on `scn`'s optimum
+    /// (`Solution::bound`): a replan of a scenario that only restricts
+    /// `scn` reuses it ([`Proof`]).
+    pub fn with_bound(mut self, scn: &Scenario, bound: f64) -> LastPlan {
+        self.proof = Some(Proof {
+            scenario: scn.clone(),
+            bound,
+        });
+        self
+    }
+
+    /// The bound of [`LastPlan::with_bound`], if given.
+    pub fn proof(&self) -> Option<&Proof> {
+        self.proof.as_ref()
     }
 
     /// Its swaps, sorted.

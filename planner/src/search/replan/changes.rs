@@ -14,15 +14,19 @@ pub enum Change {
     Advance(usize),
     /// Station (index) has one charged pack less.
     LoseBattery(usize),
+    /// Nothing changed (a periodic replan).
+    Nothing,
 }
 
 impl Change {
-    /// A short name for tables: "soc -5 %", "waypoint on", "battery gone".
+    /// A short name for tables: "soc -5 %", "waypoint on", "battery gone",
+    /// "nothing".
     pub fn kind(&self) -> &'static str {
         match self {
             Change::LowerSoc(..) => "soc -5 %",
             Change::Advance(_) => "waypoint on",
             Change::LoseBattery(_) => "battery gone",
+            Change::Nothing => "nothing",
         }
     }
 
@@ -74,6 +78,7 @@ impl Change {
                 let st = s.stations.get_mut(st)?;
                 st.batteries = st.batteries.checked_sub(1)?;
             }
+            Change::Nothing => {}
         }
         Some(s)
     }

@@ -27,12 +27,14 @@
 mod cache;
 mod carry;
 mod changes;
+mod proof;
 
 use std::time::Instant;
 
 pub use cache::TableCache;
 pub use carry::{Carried, KeyedSwap, LastPlan, PointKey, UnderWay, alone_ok, carry, point_keys};
 pub use changes::Change;
+pub use proof::{Proof, restricts};
 use shared_types::PlanStatus;
 
 use super::clock::{Clock, Deadline};
@@ -110,6 +112,13 @@ impl Replanner {
             planner: Planner::new(limits),
             cache: TableCache::default(),
         }
+    }
+
+    /// Remember the tables of `scn`, as a replan of it would: the next
+    /// replan relaxes only the UAVs that changed since (benchmarks replan
+    /// one state many times).
+    pub fn remember(&mut self, scn: &Scenario) {
+        self.cache.update(scn);
     }
 
     /// Its search limits.
@@ -243,21 +252,30 @@ impl Replanner {
             fixed_used: &used,
             incumbent,
         };
-        let prove = Limits {
-            dive_steps: 0,
-            ..limits
-        };
-        let r = search.run_sub_until(scn, tables, &prove, &sub, clock);
-        solve.expanded += r.expanded;
-        solve.generated += r.generated;
-        solve.peak_arena_bytes = solve.peak_arena_bytes.max(r.peak_bytes);
-        solve.timed_out = r.timed_out;
-        if r.found {
-            let best = collect_best(scn, search);
-            for u in (0..scn.uavs.len()).filter(|&u| active[u]) {
-                plan[u] = best[u].clone();
+        // The last solve's bound, when the change only restricts its
+        // scenario: a carried plan that reaches it needs no proof search.
+        let known = last.proof().and_then(|p| p.bound_for(scn));
+        let total = incumbent + frozen_energy;
+        let (active_bound, complete) = if known.is_some_and(|b| total <= b + ENERGY_EPS) {
+            (incumbent, true)
+        } else {
+            let prove = Limits {
+                dive_steps: 0,
+                ..limits
+            };
+            let r = search.run_sub_until(scn, tables, &prove, &sub, clock);
+            solve.expanded += r.expanded;
+            solve.generated += r.generated;
+            solve.peak_arena_bytes = solve.peak_arena_bytes.max(r.peak_bytes);
+            solve.timed_out = r.timed_out;
+            if r.found {
+                let best = collect_best(scn, search);
+                for u in (0..scn.uavs.len()).filter(|&u| active[u]) {
+                    plan[u] = best[u].clone();
+                }
             }
-        }
+            (r.bound, r.complete)
+        };
         let swaps: Vec<Vec<(usize, usize)>> = plan
             .iter()
             .enumerate()
@@ -281,8 +299,8 @@ impl Replanner {
             .flat_map(|t| t.swaps.iter())
             .map(|s| s.energy_soc)
             .sum();
-        let bound = frozen_energy + r.bound;
-        let status = if r.complete || energy <= bound + ENERGY_EPS {
+        let bound = (frozen_energy + active_bound).max(known.unwrap_or(f64::NEG_INFINITY));
+        let status = if complete || energy <= bound + ENERGY_EPS {
             PlanStatus::Optimal
         } else {
             PlanStatus::Feasible

@@ -110,10 +110,11 @@ fn nothing_changed_means_no_churn() {
     for scn in [park_px4(), random_small(1)] {
         let mut r = Replanner::new(Limits::default());
         let (first, _) = r.replan(&scn, None, &no_freeze());
-        let last = LastPlan::new(&scn, &first.swaps);
+        let last = LastPlan::new(&scn, &first.swaps).with_bound(&scn, first.bound);
         let (again, stats) = r.replan(&scn, Some(&last), &no_freeze());
         assert_eq!(again.swaps, first.swaps);
         assert_eq!(again.status, PlanStatus::Optimal);
+        assert_eq!(again.stats.expanded, 0, "the last proof holds: no search");
         assert_eq!(
             stats,
             ReplanStats {
@@ -256,4 +257,24 @@ fn a_swap_under_way_stays() {
     checked(&scn, &sol);
     assert!(!stats.cold && stats.frozen >= 1, "{stats:?}");
     assert_eq!(sol.swaps[u].first(), Some(&(0, si)));
+}
+
+/// Less charge or fewer packs restrict a scenario (the last bound holds);
+/// a UAV further on does not.
+#[test]
+fn only_restrictions_keep_the_last_bound() {
+    let base = random_small(1);
+    for (c, keeps) in [
+        (Change::LowerSoc(0, 0.05), true),
+        (Change::LoseBattery(1), true),
+        (Change::Nothing, true),
+        (Change::Advance(0), false),
+    ] {
+        let scn = c.apply(&base).unwrap();
+        assert_eq!(restricts(&scn, &base), keeps, "{c:?}");
+    }
+    let mut more = base.clone();
+    more.uavs[2].soc = 1.0;
+    more.stations[0].batteries += 1;
+    assert!(!restricts(&more, &base) || base.stations[0].batteries == u32::MAX);
 }
