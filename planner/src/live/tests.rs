@@ -382,7 +382,10 @@ fn replans_start_from_the_last_plan() {
     let period = Duration::from_secs_f64(f.deployment.planner.replan_period_s);
     let again = p.poll_plan(period).expect("periodic");
     let info = p.last_plan().unwrap().replan.unwrap();
-    assert!(!info.cold && info.relaxed == 0 && info.churn == 0, "{info:?}");
+    assert!(
+        !info.cold && info.relaxed == 0 && info.churn == 0,
+        "{info:?}"
+    );
     assert_eq!(again.swaps, first.swaps);
 
     let mut d = f.deployment.clone();

@@ -39,12 +39,15 @@ pub struct BenchArgs {
     /// park-px4 and surveys of 8 and 16 UAVs.
     #[arg(long)]
     replan: bool,
-    /// Changes of each kind per case for `--replan`.
+    /// Changes of each kind on park-px4 for `--replan`.
     #[arg(long, default_value_t = 100)]
     repeats: usize,
+    /// Changes of each kind on the surveys for `--replan`.
+    #[arg(long, default_value_t = 20)]
+    fleet_repeats: usize,
     /// Time limit per replan of the surveys in `--replan`, milliseconds
     /// (park-px4 has none: it is solved to the end).
-    #[arg(long, default_value_t = 100)]
+    #[arg(long, default_value_t = 1000)]
     fleet_limit_ms: u64,
 }
 
@@ -64,7 +67,13 @@ pub fn run(a: BenchArgs) -> anyhow::Result<Outcome> {
         return fleets(limits, &a.limits_ms);
     }
     if a.replan {
-        return crate::bench_replan::run(&shared, limits, a.repeats, a.fleet_limit_ms);
+        return crate::bench_replan::run(
+            &shared,
+            limits,
+            a.repeats,
+            a.fleet_repeats,
+            a.fleet_limit_ms,
+        );
     }
     let mut cases: Vec<(String, Scenario)> = Vec::new();
     for (dir, file) in [

@@ -22,18 +22,23 @@ struct Row {
     warm: Vec<f64>,
     churn: Vec<usize>,
     relaxed: usize,
-    same_energy: usize,
     cold_fallbacks: usize,
     optimal: [usize; 2],
+    expanded: [u64; 2],
+    /// Incremental energy against cold: lower, equal, higher.
+    versus: [usize; 3],
+    first: [Vec<f64>; 2],
 }
 
 /// Run the replan benchmark: park-px4 (from `shared`) and surveys of 8 and
-/// 16 UAVs with one station per two UAVs; `repeats` changes of each kind
-/// per case, each replanned cold and incrementally from the base plan.
+/// 16 UAVs with one station per two UAVs; `repeats` (`fleet_repeats` for
+/// the surveys) changes of each kind per case, each replanned cold and
+/// incrementally from the base plan.
 pub fn run(
     shared: &Path,
     limits: Limits,
     repeats: usize,
+    fleet_repeats: usize,
     fleet_limit_ms: u64,
 ) -> anyhow::Result<Outcome> {
     let path = shared.join("scenarios/park/park-px4.toml");
@@ -61,9 +66,9 @@ pub fn run(
         ));
     }
     println!(
-        "| case | change | runs | cold p50 ms | cold p99 ms | incremental p50 ms | incremental p99 ms | speed-up p50 | speed-up p99 | churn mean | churn max | tables relaxed | same energy | optimal cold / incr | cold fallbacks |"
+        "| case | change | runs | cold p50 ms | cold p99 ms | incremental p50 ms | incremental p99 ms | speed-up p50 | speed-up p99 | churn mean | churn max | tables relaxed | incr energy lower / same / higher | optimal cold / incr | first plan p50 ms cold / incr | expanded cold / incr (mean) | cold fallbacks |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for (name, base, limits) in &cases {
         let mut planner = Planner::new(*limits);
         let mut replanner = Replanner::new(*limits);
@@ -74,12 +79,18 @@ pub fn run(
         }
         let last = LastPlan::new(base, &first.swaps).with_bound(base, first.bound);
         let (nu, ns) = (base.uavs.len(), base.stations.len());
-        let kinds: [&dyn Fn(usize) -> Change; 4] = [
+        let kinds: [&dyn Fn(usize) -> Change; 5] = [
             &|i| Change::LowerSoc(i % nu, 0.05),
             &|i| Change::Advance(i % nu),
             &|i| Change::LoseBattery(i % ns),
+            &|_| Change::AdvanceAll,
             &|_| Change::Nothing,
         ];
+        let repeats = if name == "park-px4" {
+            repeats
+        } else {
+            fleet_repeats
+        };
         for kind in kinds {
             let mut row = Row::default();
             let mut label = "";
@@ -99,9 +110,21 @@ pub fn run(
                 row.churn.push(stats.churn);
                 row.relaxed += stats.relaxed;
                 row.cold_fallbacks += usize::from(stats.cold);
-                row.same_energy += usize::from((warm.energy - cold.energy).abs() < 1e-6);
+                let d = warm.energy - cold.energy;
+                row.versus[if d < -1e-6 {
+                    0
+                } else if d > 1e-6 {
+                    2
+                } else {
+                    1
+                }] += 1;
+                for (i, s) in [&cold, &warm].into_iter().enumerate() {
+                    row.first[i].push(s.stats.first_plan_ms.unwrap_or(f64::INFINITY));
+                }
                 row.optimal[0] += usize::from(cold.status == PlanStatus::Optimal);
                 row.optimal[1] += usize::from(warm.status == PlanStatus::Optimal);
+                row.expanded[0] += cold.stats.expanded;
+                row.expanded[1] += warm.stats.expanded;
             }
             print_row(name, label, &mut row);
         }
@@ -120,13 +143,19 @@ fn print_row(name: &str, change: &str, row: &mut Row) {
     let churn_mean = row.churn.iter().sum::<usize>() as f64 / n as f64;
     let churn_max = row.churn.iter().max().copied().unwrap_or(0);
     println!(
-        "| {name} | {change} | {n} | {c50:.3} | {c99:.3} | {w50:.3} | {w99:.3} | {:.1}x | {:.1}x | {churn_mean:.2} | {churn_max} | {:.2} per replan | {}/{n} | {}/{n} / {}/{n} | {} |",
+        "| {name} | {change} | {n} | {c50:.3} | {c99:.3} | {w50:.3} | {w99:.3} | {:.1}x | {:.1}x | {churn_mean:.2} | {churn_max} | {:.2} per replan | {} / {} / {} | {}/{n} / {}/{n} | {:.3} / {:.3} | {} / {} | {} |",
         c50 / w50,
         c99 / w99,
         row.relaxed as f64 / n as f64,
-        row.same_energy,
+        row.versus[0],
+        row.versus[1],
+        row.versus[2],
         row.optimal[0],
         row.optimal[1],
+        percentiles(&mut row.first[0]).0,
+        percentiles(&mut row.first[1]).0,
+        row.expanded[0] / n as u64,
+        row.expanded[1] / n as u64,
         row.cold_fallbacks,
     );
 }

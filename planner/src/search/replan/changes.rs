@@ -2,7 +2,7 @@
 //! scenario: what the incremental replan's tests and `planner bench
 //! --replan` replan after.
 
-use crate::model::Scenario;
+use crate::model::{Scenario, Uav};
 
 /// One small change of the world.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -14,18 +14,22 @@ pub enum Change {
     Advance(usize),
     /// Station (index) has one charged pack less.
     LoseBattery(usize),
+    /// Every UAV reached its next route point (as [`Change::Advance`]):
+    /// what a live replan sees, the whole fleet a little further on.
+    AdvanceAll,
     /// Nothing changed (a periodic replan).
     Nothing,
 }
 
 impl Change {
     /// A short name for tables: "soc -5 %", "waypoint on", "battery gone",
-    /// "nothing".
+    /// "all waypoint on", "nothing".
     pub fn kind(&self) -> &'static str {
         match self {
             Change::LowerSoc(..) => "soc -5 %",
             Change::Advance(_) => "waypoint on",
             Change::LoseBattery(_) => "battery gone",
+            Change::AdvanceAll => "all waypoint on",
             Change::Nothing => "nothing",
         }
     }
@@ -57,22 +61,11 @@ impl Change {
                 let u = s.uavs.get_mut(u)?;
                 u.soc = (u.soc - by).max(0.0);
             }
-            Change::Advance(u) => {
-                let u = s.uavs.get_mut(u)?;
-                if u.route.points.len() < 3 {
-                    return None;
+            Change::Advance(u) => advance(s.uavs.get_mut(u)?)?,
+            Change::AdvanceAll => {
+                for u in &mut s.uavs {
+                    advance(u)?;
                 }
-                let used = u.soc_use(u.leg_time(1));
-                let r = &mut u.route;
-                r.points.remove(0);
-                r.seqs.remove(0);
-                r.speeds.remove(0);
-                r.holds.remove(0);
-                // Now at what was P1: where it is, no item, no hold left.
-                r.seqs[0] = None;
-                r.holds[0] = 0.0;
-                u.soc = (u.soc - used).max(0.0);
-                u.grounded = false;
             }
             Change::LoseBattery(st) => {
                 let st = s.stations.get_mut(st)?;
@@ -82,4 +75,24 @@ impl Change {
         }
         Some(s)
     }
+}
+
+/// `u` at its P1 now, with the SoC the leg used; `None` when it has fewer
+/// than two legs left.
+fn advance(u: &mut Uav) -> Option<()> {
+    if u.route.points.len() < 3 {
+        return None;
+    }
+    let used = u.soc_use(u.leg_time(1));
+    let r = &mut u.route;
+    r.points.remove(0);
+    r.seqs.remove(0);
+    r.speeds.remove(0);
+    r.holds.remove(0);
+    // Now at what was P1: where it is, no item, no hold left.
+    r.seqs[0] = None;
+    r.holds[0] = 0.0;
+    u.soc = (u.soc - used).max(0.0);
+    u.grounded = false;
+    Some(())
 }

@@ -15,10 +15,17 @@
 //! 4. Repair: the broken UAVs are planned again by the joint search
 //!    against everyone else's carried swaps, as [`super::improve`] does
 //!    for a group.
-//! 5. Proof: A* over the UAVs not frozen with the repaired plan as its
-//!    incumbent. It replaces the incumbent only by a plan cheaper by more
-//!    than [`super::joint::ENERGY_EPS`], so between plans of equal energy
-//!    the previous one stays: swaps do not flip between equal plans.
+//! 5. Proof: when the new scenario only restricts the last one (less
+//!    charge, fewer packs, a pad held longer: [`restricts`]) the last
+//!    solve's bound still holds ([`Proof`]), and a carried plan that
+//!    reaches it is optimal with no search. Otherwise A* over the UAVs not
+//!    frozen with the repaired plan as its incumbent. It replaces the
+//!    incumbent only by a plan cheaper by more than
+//!    [`super::joint::ENERGY_EPS`], so between plans of equal energy the
+//!    previous one stays: swaps do not flip between equal plans.
+//!
+//! `Optimal` then means optimal given the frozen UAVs' plans (with none
+//! frozen, optimal outright).
 //!
 //! Anything that fails (no last plan, a repair that finds nothing, a plan
 //! the model refuses) falls back to the cold solve, as before: never worse
@@ -175,11 +182,10 @@ impl Replanner {
                 sol
             }
         };
-        sol.stats.relaxation_ms = relaxation_ms.max(if stats.cold {
-            sol.stats.relaxation_ms
-        } else {
-            0.0
-        });
+        if !stats.cold {
+            // The cold solve counts its own relaxation.
+            sol.stats.relaxation_ms = relaxation_ms;
+        }
         sol.stats.solve_ms = t0.elapsed().as_secs_f64() * 1e3;
         tracing::debug!(?stats, solve_ms = sol.stats.solve_ms, "replanned");
         (sol, stats)
@@ -246,12 +252,6 @@ impl Replanner {
             .sum();
         let incumbent = plan_energy(tables, &plan) - frozen_energy;
         let (fx, used) = fixed_of(scn, tables, &plan, |u| frozen[u]);
-        let sub = SubProblem {
-            active: &active,
-            fixed: &fx,
-            fixed_used: &used,
-            incumbent,
-        };
         // The last solve's bound, when the change only restricts its
         // scenario: a carried plan that reaches it needs no proof search.
         let known = last.proof().and_then(|p| p.bound_for(scn));
@@ -259,6 +259,12 @@ impl Replanner {
         let (active_bound, complete) = if known.is_some_and(|b| total <= b + ENERGY_EPS) {
             (incumbent, true)
         } else {
+            let sub = SubProblem {
+                active: &active,
+                fixed: &fx,
+                fixed_used: &used,
+                incumbent,
+            };
             let prove = Limits {
                 dive_steps: 0,
                 ..limits

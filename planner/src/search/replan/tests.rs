@@ -33,6 +33,9 @@ fn random_small(seed: u64) -> Scenario {
     build(&file, "r".as_ref(), MissionSource::Memory(&[]), "r").unwrap()
 }
 
+/// A plan per UAV: `(k, station index)`.
+type Swaps = Vec<Vec<(usize, usize)>>;
+
 fn no_freeze() -> Freeze {
     Freeze::default()
 }
@@ -127,7 +130,7 @@ fn nothing_changed_means_no_churn() {
 
 /// The plan `sol` with its earliest swap moved to another Pk or station
 /// the model accepts (dearer or equal): a valid plan that is not the optimum.
-fn moved_first_swap(scn: &Scenario, sol: &Solution) -> Option<(Vec<Vec<(usize, usize)>>, usize)> {
+fn moved_first_swap(scn: &Scenario, sol: &Solution) -> Option<(Swaps, usize)> {
     let (u, i) = (0..scn.uavs.len())
         .flat_map(|u| (0..sol.swaps[u].len()).map(move |i| (u, i)))
         .min_by(|a, b| {
@@ -274,7 +277,6 @@ fn only_restrictions_keep_the_last_bound() {
         assert_eq!(restricts(&scn, &base), keeps, "{c:?}");
     }
     let mut more = base.clone();
-    more.uavs[2].soc = 1.0;
     more.stations[0].batteries += 1;
-    assert!(!restricts(&more, &base) || base.stations[0].batteries == u32::MAX);
+    assert!(!restricts(&more, &base), "a pack more");
 }
