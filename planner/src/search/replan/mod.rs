@@ -45,7 +45,7 @@ pub use proof::{Proof, restricts};
 use shared_types::PlanStatus;
 
 use super::clock::{Clock, Deadline};
-use super::improve::{Decisions, plan_energy, uav_energy, uav_windows};
+use super::improve::{self, Decisions, plan_energy, uav_energy, uav_windows};
 use super::joint::{ENERGY_EPS, Limits, SubProblem};
 use super::partial::solve_leaving_out;
 use super::relax::UavTable;
@@ -259,6 +259,31 @@ impl Replanner {
         let (active_bound, complete) = if known.is_some_and(|b| total <= b + ENERGY_EPS) {
             (incumbent, true)
         } else {
+            if stats.broken > 0 && stats.frozen == 0 {
+                // A repaired plan is a first plan for the broken UAVs:
+                // improve it as the cold solve improves its first plan, so
+                // the proof prunes with a cheaper incumbent.
+                let e = improve::improve(
+                    scn,
+                    tables,
+                    search,
+                    &Limits {
+                        max_nodes: limits.max_nodes.min(super::IMPROVE_NODES),
+                        dive_steps: limits.dive_steps.min(super::IMPROVE_DIVE),
+                        ..limits
+                    },
+                    &mut plan,
+                    improve::Budget {
+                        group: super::IMPROVE_GROUP,
+                        passes: super::IMPROVE_PASSES,
+                        expansions: super::IMPROVE_BUDGET,
+                    },
+                    clock,
+                );
+                solve.expanded += e.expanded;
+                solve.generated += e.generated;
+            }
+            let incumbent = plan_energy(tables, &plan) - frozen_energy;
             let sub = SubProblem {
                 active: &active,
                 fixed: &fx,
