@@ -76,6 +76,7 @@ fn key(scn: &Scenario, ui: usize, out: &mut Vec<u64>) {
 pub struct TableCache {
     tables: Vec<UavTable>,
     keys: Vec<Vec<u64>>,
+    ids: Vec<u8>,
     /// Tables by UAV id, taken out while a new scenario is keyed.
     spare: Vec<(u8, Vec<u64>, UavTable)>,
     scratch: Vec<u64>,
@@ -87,9 +88,12 @@ impl TableCache {
     /// relaxed. UAVs gone are forgotten.
     pub fn update(&mut self, scn: &Scenario) -> usize {
         self.spare.clear();
-        for (t, k) in self.tables.drain(..).zip(self.keys.drain(..)) {
-            // The UAV id is the key's third word.
-            let id = k.get(2).copied().unwrap_or(u64::MAX) as u8;
+        for ((t, k), id) in self
+            .tables
+            .drain(..)
+            .zip(self.keys.drain(..))
+            .zip(self.ids.drain(..))
+        {
             self.spare.push((id, k, t));
         }
         let mut relaxed = 0;
@@ -109,6 +113,7 @@ impl TableCache {
             };
             self.tables.push(table);
             self.keys.push(self.scratch.clone());
+            self.ids.push(id);
         }
         self.spare.clear();
         relaxed
