@@ -125,12 +125,12 @@ fn seeded_fault_campaign_keeps_pads_apart_and_min_soc() {
 }
 
 /// Completion too, every seed: each mission completes or its UAV waits
-/// on a pad with the reason reported. Known to fail today: 5 of 200 seeds
+/// on a pad with the reason reported. Known to fail today: 4 of 200 seeds
 /// leave a mission unfinished (fleets of three on one or two stations
 /// whose last UAV finds the pads held when it must leave, and lands where
 /// it is). Issue 9 stays open for it; run it with `--ignored`.
 #[test]
-#[ignore = "known failure, issue 9: 5 of 200 seeds leave a mission unfinished (none below min SoC)"]
+#[ignore = "known failure, issue 9: 4 of 200 seeds leave a mission unfinished (none below min SoC)"]
 fn campaign_completes_every_mission_or_waits_on_a_pad() {
     let failures: Vec<String> = campaign_runs()
         .iter()
@@ -165,6 +165,8 @@ fn replay() {
         && pair.invariants.soc_violation.is_none()
     {
         pair.step();
+        // CAMPAIGN_DUMP=1: the live planner's view of each UAV every 20 s
+        // (SoC, flight time, mission left and the SoC it ends with).
         if std::env::var("CAMPAIGN_DUMP").is_ok() && pair.now_ms % 20_000 == 0 {
             if let Some(p) = &pair.planner {
                 if let Ok((scn, _)) = p.world().scenario(p.deployment()) {
