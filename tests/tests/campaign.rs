@@ -167,23 +167,23 @@ fn replay() {
         pair.step();
         // CAMPAIGN_DUMP=1: the live planner's view of each UAV every 20 s
         // (SoC, flight time, mission left and the SoC it ends with).
-        if std::env::var("CAMPAIGN_DUMP").is_ok() && pair.now_ms % 20_000 == 0 {
-            if let Some(p) = &pair.planner {
-                if let Ok((scn, _)) = p.world().scenario(p.deployment()) {
-                    for u in &scn.uavs {
-                        eprintln!(
-                            "DUMP t={} planner uav {} soc {:.3} mft {:.1} left {:.1} end {:.3} min {:.3} pts {}",
-                            pair.now_ms / 1000,
-                            u.id,
-                            u.soc,
-                            u.max_flight_time_s,
-                            u.original_time(),
-                            u.soc - u.soc_use(u.original_time()),
-                            scn.min_soc,
-                            u.route.points.len()
-                        );
-                    }
-                }
+        if std::env::var("CAMPAIGN_DUMP").is_ok()
+            && pair.now_ms % 20_000 == 0
+            && let Some(p) = &pair.planner
+            && let Ok((scn, _)) = p.world().scenario(p.deployment())
+        {
+            for u in &scn.uavs {
+                eprintln!(
+                    "DUMP t={} planner uav {} soc {:.3} mft {:.1} left {:.1} end {:.3} min {:.3} pts {}",
+                    pair.now_ms / 1000,
+                    u.id,
+                    u.soc,
+                    u.max_flight_time_s,
+                    u.original_time(),
+                    u.soc - u.soc_use(u.original_time()),
+                    scn.min_soc,
+                    u.route.points.len()
+                );
             }
         }
         for v in &pair.world.vehicles {
