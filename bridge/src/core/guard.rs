@@ -20,10 +20,10 @@
 //! pad no other UAV's planned swap counts on first. When none is: a pad
 //! free now, then a held pad whose counted wait keeps min SoC by the
 //! guard's margin (an overrun wait ends down where the UAV is), else the
-//! least bad at once, landing where it is among them. A held pad's wait never beats a mission whose
-//! end keeps min SoC; a UAV already waiting for one is sent to a free
-//! station instead when its wait would end under the reserve
-//! ([`better_than_waiting`]).
+//! least bad at once, landing where it is among them. A held pad's wait
+//! never beats a mission whose end keeps min SoC; a UAV already waiting for
+//! one is sent to a free station instead when its wait would end under the
+//! reserve ([`better_than_waiting`]).
 
 use droneport_model::deployment::OnFailure;
 use droneport_model::{LegShape, Point, Scenario, Station, Uav};
@@ -151,45 +151,27 @@ pub fn safe_choice(
 }
 
 /// For a UAV holding near `station` for its pad ([`SwapPhase::WaitPad`]):
-/// another station to go to now, when the wait (the holder's swap and
-/// take-off, `free_at_s`) would end under the live reserve and that one has
-/// a free pad and a pack reached above it. Waiting on until the pad here is
-/// out of reach too would leave nothing (a UAV landed in a field while a
-/// second station stood free); `None` while waiting is as good.
+/// another station to go to now, `(station, SoC predicted there)`, when the
+/// wait (the holder's swap and take-off, `free_at_s`) would end under the
+/// live reserve and that one has a free pad and a pack reached above it.
+/// Waiting on until the pad here is out of reach too would leave nothing (a
+/// UAV landed in a field while a second station stood free); `None` while
+/// waiting is as good.
 pub fn better_than_waiting(
     scn: &Scenario,
     uav: u8,
     station: u8,
     avail: impl Fn(u8) -> PadAvailability,
-) -> Option<SafeChoice> {
+) -> Option<(u8, f64)> {
     let u = &scn.uavs[scn.uav_index(uav)?];
-    let left_at = |st: &Station, wait: f64| {
-        let travel = u.time_to_station(0, st);
-        u.soc - u.soc_use(travel.max(wait))
-    };
     let here = scn.stations.iter().find(|st| st.id == station)?;
-    let wait_here = if avail(station).pad_free {
-        0.0
-    } else {
-        here.free_at_for(uav)
-    };
-    let waited = if wait_here.is_finite() {
-        left_at(here, wait_here)
-    } else {
-        f64::NEG_INFINITY
-    };
+    let waited = left_via(u, 0, 0.0, here, avail(station)).unwrap_or(f64::NEG_INFINITY);
     tracing::debug!(
         uav,
         station,
-        wait_s = wait_here,
         waited,
         reserve = scn.min_soc,
-        others = ?scn
-            .stations
-            .iter()
-            .map(|st| (st.id, avail(st.id), left_at(st, 0.0)))
-            .collect::<Vec<_>>(),
-        "waiting for a pad: the options"
+        "waiting for a pad: SoC predicted there"
     );
     if waited >= scn.min_soc + RESERVE_MARGIN {
         return None;
@@ -197,13 +179,24 @@ pub fn better_than_waiting(
     scn.stations
         .iter()
         .filter(|st| st.id != station && avail(st.id).can_swap())
-        .map(|st| (st.id, left_at(st, 0.0)))
+        .filter_map(|st| Some((st.id, left_via(u, 0, 0.0, st, avail(st.id))?)))
         .filter(|(_, left)| *left >= scn.min_soc && *left > waited)
         .max_by(|a, b| a.1.total_cmp(&b.1))
-        .map(|(station, predicted_soc)| SafeChoice::Swap {
-            station,
-            predicted_soc,
-        })
+}
+
+/// SoC left at `st` flying there from Pk, reached `t_k` s from now, or
+/// holding until its pad is free (`free_at_s` of the live scenario: the
+/// holder's swap and take-off, counted from now) and then flying: airborne
+/// for the longer of the two. `None` for a pad held for good.
+fn left_via(u: &Uav, k: usize, t_k: f64, st: &Station, a: PadAvailability) -> Option<f64> {
+    let travel = t_k + u.time_to_station(k, st);
+    let wait = if a.pad_free {
+        0.0
+    } else {
+        st.free_at_for(u.id)
+    };
+    wait.is_finite()
+        .then(|| u.soc - u.soc_use(travel.max(wait)))
 }
 
 /// What the guard goes by besides the live scenario: the deployment's
@@ -243,7 +236,7 @@ fn choose(
 ) -> Option<SafeChoice> {
     let on_failure = policy.on_failure;
     let near = |left: f64| left <= scn.min_soc + RESERVE_MARGIN;
-    let now = options(scn, u, 0, 0.0, &avail, on_failure);
+    let now = options(scn, u, 0, 0.0, avail, on_failure);
     tracing::debug!(uav = u.id, reserve = scn.min_soc, options = ?now, "reserve guard: options now");
     // The first of these the UAV reaches above min SoC, once it is near;
     // none: the least bad at once, landing where it is among them (RTL
@@ -291,7 +284,7 @@ fn choose(
         // good is still there, with margin, from the next route point.
         let ahead = in_mission && u.route.last() > 0 && !u.ends_mission_at(1);
         let still = ahead
-            && options(scn, u, 1, u.leg_time(1), &avail, on_failure)
+            && options(scn, u, 1, u.leg_time(1), avail, on_failure)
                 .iter()
                 .any(|c| c.rank() <= pad.rank() && !near(c.predicted_soc()));
         return (!still).then(|| pad.clone());
@@ -308,7 +301,7 @@ fn choose(
     if u.route.last() == 0 || u.ends_mission_at(1) {
         return Some(first.clone());
     }
-    let later = options(scn, u, 1, u.leg_time(1), &avail, on_failure);
+    let later = options(scn, u, 1, u.leg_time(1), avail, on_failure);
     let still = later
         .iter()
         .any(|c| c.rank() <= first.rank() && !near(c.predicted_soc()));
@@ -325,19 +318,6 @@ fn options(
     avail: &impl Fn(u8) -> PadAvailability,
     on_failure: OnFailure,
 ) -> Vec<SafeChoice> {
-    // Flying there from Pk, or holding there until the pad is free
-    // (`free_at_s` of the live scenario: the holder's swap and take-off,
-    // counted from now) and then flying: airborne for the longer of the two.
-    let left_via = |st: &Station, a: PadAvailability| {
-        let travel = t_k + u.time_to_station(k, st);
-        let wait = if a.pad_free {
-            0.0
-        } else {
-            st.free_at_for(u.id)
-        };
-        wait.is_finite()
-            .then(|| u.soc - u.soc_use(travel.max(wait)))
-    };
     // The most charge left; among those keeping the reserve, a pad no
     // other UAV's planned swap counts on first (taking that one breaks
     // the other's plan, which may leave it nothing).
@@ -345,7 +325,7 @@ fn options(
         let all = scn.stations.iter().filter_map(|st| {
             let a = avail(st.id);
             ok(a)
-                .then(|| left_via(st, a))
+                .then(|| left_via(u, k, t_k, st, a))
                 .flatten()
                 .map(|l| (st.id, l, a.expected))
         });
@@ -622,7 +602,7 @@ mod tests {
         let busy_202 = |id| if id == 202 { BUSY } else { ALL };
         let c = better_than_waiting(&s, 1, 202, busy_202);
         assert!(
-            matches!(c, Some(SafeChoice::Swap { station: 201, predicted_soc }) if (predicted_soc - 0.40).abs() < 0.005),
+            matches!(c, Some((201, predicted_soc)) if (predicted_soc - 0.40).abs() < 0.005),
             "{c:?}"
         );
         // Held for only 30 s: the wait (inside the flight there) costs

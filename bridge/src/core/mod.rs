@@ -904,15 +904,8 @@ impl Bridge {
             let Ok((scn, _)) = self.world.scenario(&self.deployment) else {
                 return;
             };
-            let Some(choice) =
+            let Some((to, predicted_soc)) =
                 better_than_waiting(&scn, id, station, |st| self.availability(st, id))
-            else {
-                continue;
-            };
-            let SafeChoice::Swap {
-                station: to,
-                predicted_soc,
-            } = choice
             else {
                 continue;
             };

@@ -136,6 +136,25 @@ impl T {
         ctx.pick(p, &input, &mut self.ex);
     }
 
+    /// The reserve guard's swap to `station`, leaving now.
+    fn guard(&mut self, station: u8, predicted_soc: f64, s: &VehicleState) {
+        let ctx = ExecContext {
+            deployment: &self.d,
+            local: GCS,
+            timeouts: SwapTimeouts::default(),
+            time_scale: 1.0,
+            world: None,
+        };
+        let input = VehicleInput {
+            state: s,
+            home: Some([49.72, 13.36, 0.0]),
+            mission: Some(&self.m),
+            downloading: false,
+            autopilot: None,
+        };
+        ctx.guard(station, false, predicted_soc, "test", &input, &mut self.ex);
+    }
+
     fn pending(&self) -> Option<(u8, Option<u16>)> {
         self.ex
             .swap
@@ -495,21 +514,7 @@ fn swap_status_is_reported_once_per_change_and_at_the_end() {
 fn a_guard_swap_stands_until_a_plan_covers_the_uav() {
     let mut t = T::new();
     let s = state(3, 12);
-    let ctx = ExecContext {
-        deployment: &t.d,
-        local: GCS,
-        timeouts: SwapTimeouts::default(),
-        time_scale: 1.0,
-        world: None,
-    };
-    let input = VehicleInput {
-        state: &s,
-        home: Some([49.72, 13.36, 0.0]),
-        mission: Some(&t.m),
-        downloading: false,
-        autopilot: None,
-    };
-    ctx.guard(201, false, 0.25, "test", &input, &mut t.ex);
+    t.guard(201, 0.25, &s);
     assert_eq!(t.pending(), Some((201, None)), "leaves at once");
     t.pick(&plan(5, 12, vec![]), &s);
     assert_eq!(
@@ -530,21 +535,7 @@ fn a_refused_plan_swap_leaves_the_guards_swap_standing() {
     let mut t = T::new();
     let mut s = state(3, 12);
     s.soc = 0.21;
-    let ctx = ExecContext {
-        deployment: &t.d,
-        local: GCS,
-        timeouts: SwapTimeouts::default(),
-        time_scale: 1.0,
-        world: None,
-    };
-    let input = VehicleInput {
-        state: &s,
-        home: Some([49.72, 13.36, 0.0]),
-        mission: Some(&t.m),
-        downloading: false,
-        autopilot: None,
-    };
-    ctx.guard(201, false, 0.20, "test", &input, &mut t.ex);
+    t.guard(201, 0.20, &s);
     assert_eq!(t.pending(), Some((201, None)), "taken on, SoC check or not");
     t.pick(&plan(6, 12, vec![swap(202, 5)]), &s);
     assert_eq!(
