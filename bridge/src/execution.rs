@@ -83,6 +83,16 @@ pub struct VehicleExec {
     /// The bridge's own safe action in flight (RTL or land when no
     /// station is left), kept to drive its retries.
     pub safe_cmd: Option<CommandSender>,
+    /// `safe_cmd` is a relaunch's MISSION_START ([`crate::core::relaunch`]).
+    pub launch_cmd: bool,
+    /// The bridge sent it home or down (RTL or land, no pad in reach)
+    /// with its mission unfinished: once on the ground it may be sent out
+    /// again ([`crate::core::relaunch`]).
+    pub sent_down: bool,
+    /// Seen on the ground, disarmed, since `sent_down` was set.
+    pub down_seen: bool,
+    /// A relaunch toward a station, climbing.
+    pub relaunch: Option<crate::core::relaunch::Relaunch>,
     /// Why the bridge itself took on the current swap (safe action and
     /// reason), put on its first published status.
     note: Option<(SafeAction, String)>,
@@ -116,6 +126,7 @@ impl VehicleExec {
                     reason,
                     action,
                 } => {
+                    self.sent_down |= sends_down(*action);
                     let mut st = status_of(s, SwapPhase::Failed);
                     st.safe_action = *action as u8;
                     st.set_reason(&format!("{phase:?}: {reason}"));
@@ -170,6 +181,7 @@ impl VehicleExec {
     /// or land when no station is left): `uav`, station 0, phase Failed,
     /// with the action and the reason.
     pub fn report_decision(&mut self, uav: u8, action: SafeAction, reason: &str) {
+        self.sent_down |= sends_down(action);
         let mut st = SwapStatus::new(uav, 0, GUARD_PLAN_ID, None);
         st.phase = SwapPhase::Failed as u8;
         st.safe_action = action as u8;
@@ -198,6 +210,11 @@ impl VehicleExec {
             }
         }
     }
+}
+
+/// RTL or land: the UAV ends on the ground with its mission unfinished.
+fn sends_down(action: SafeAction) -> bool {
+    matches!(action, SafeAction::ReturnToLaunch | SafeAction::LandInPlace)
 }
 
 fn status_of(s: &SwapExecutor, phase: SwapPhase) -> SwapStatus {

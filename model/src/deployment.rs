@@ -120,6 +120,13 @@ pub struct BridgeConfig {
     /// PX4 moves home to the pad on arming. `false` leaves it there.
     #[serde(default = "default_true")]
     pub restore_home: bool,
+    /// Send a UAV the bridge itself sent home or down, with its mission
+    /// unfinished, back out once a station it reaches from the ground
+    /// with the reserve to spare has a free pad and a pack (or a plan has
+    /// a swap for it): take off, swap, resume. `false` leaves it on the
+    /// ground for the operator.
+    #[serde(default = "default_true")]
+    pub relaunch: bool,
     /// Where the bridge keeps its execution state across restarts
     /// (`bridge-state.json`) and, when a link signs, the signing timestamp
     /// reserved ahead (`signing-timestamp`, never to be lowered); a
@@ -142,6 +149,7 @@ impl Default for BridgeConfig {
             timeouts: SwapTimeoutsConfig::default(),
             heartbeat_type: HeartbeatType::default(),
             restore_home: true,
+            relaunch: true,
             state_dir: default_state_dir(),
             plausibility: PlausibilityConfig::default(),
         }

@@ -335,6 +335,29 @@ impl Uav {
             .leg_time(&r.points[k], &station.position, LegShape::LevelThenVertical)
     }
 
+    /// One-way flight time from standing at P0 to a station: straight up
+    /// to `cruise_z` (PX4's take-off to the resume waypoint's altitude,
+    /// where the bridge then turns it to the station), level, down onto
+    /// the pad. How a UAV sent home with its mission unfinished goes back
+    /// out for a swap.
+    ///
+    /// ```
+    /// use droneport_model::{Point, Station, Uav, VerticalRates};
+    /// let mut u = Uav::on_points(1, 5.0, 600.0, 0.4, vec![Point::zeros(), Point::new(0.0, 0.0, 30.0)]);
+    /// u.vertical = Some(VerticalRates { climb_mps: 1.5, descent_mps: 1.0 });
+    /// u.route.speeds.iter_mut().for_each(|s| s.vertical = u.vertical);
+    /// let st = Station::free(201, Point::new(100.0, 0.0, 0.0), 1, 60.0);
+    /// assert_eq!(u.time_to_station_from_ground(30.0, &st), 20.0 + 20.0 + 30.0);
+    /// ```
+    pub fn time_to_station_from_ground(&self, cruise_z: f64, station: &Station) -> f64 {
+        let r = &self.route;
+        let speeds = r.departure_speeds(0);
+        let p0 = r.points[0];
+        let up = Point::new(p0.x, p0.y, cruise_z.max(p0.z));
+        speeds.leg_time(&p0, &up, LegShape::VerticalThenLevel)
+            + speeds.leg_time(&up, &station.position, LegShape::LevelThenVertical)
+    }
+
     /// Flight time back from a station to Pk after the swap.
     pub fn time_from_station(&self, k: usize, station: &Station) -> f64 {
         let r = &self.route;

@@ -208,6 +208,20 @@ impl Pair {
         self
     }
 
+    /// The deployment changed by `f` before anything runs (the bridge
+    /// and planner started again on it, at time 0).
+    pub fn configure(mut self, f: impl FnOnce(&mut Deployment)) -> Pair {
+        assert_eq!(self.now_ms, 0, "configured before the run");
+        f(&mut self.deployment);
+        let with_planner = self.planner.is_some();
+        self.start_bridge();
+        if with_planner {
+            self.epoch = 0;
+            self.start_planner();
+        }
+        self
+    }
+
     /// The deployment the bridge and planner run.
     pub fn deployment(&self) -> &Deployment {
         &self.deployment

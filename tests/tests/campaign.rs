@@ -261,3 +261,72 @@ fn bridge_restarts_in_every_swap_phase_resume_the_swap() {
         assert!(out.invariants.soc_violation.is_none(), "{phase:?}: {out:?}");
     }
 }
+
+/// Two UAVs on one station whose swaps take twice as long as configured,
+/// no planner: the reserve guard sends UAV 2 home when the pad it needs
+/// stays held past its reach; once the pad frees it is sent out again
+/// from home (take-off, swap, resume) and finishes. With
+/// `bridge.relaunch = false` it stays at home, its mission unfinished.
+fn sent_home_case(relaunch: bool) -> Outcome {
+    use droneport_model::survey::{SurveyParams, survey_scenario};
+    let params = SurveyParams {
+        name: "sent-home".into(),
+        uavs: 2,
+        stations: 1,
+        width_m: 230.0,
+        height_m: 100.0,
+        spacing_m: 20.0,
+        altitude_m: 30.0,
+        max_flight_time_s: 540.0,
+        batteries: 3,
+        swap_time_s: 30.0,
+        safety_margin_s: 10.0,
+        ..SurveyParams::default()
+    };
+    let scn = survey_scenario(&params).expect("a valid survey");
+    let config = simulator::WorldConfig {
+        charge_time_s: 240.0,
+        faults: simulator::Faults {
+            swap_time_factor: 2.0,
+            ..simulator::Faults::default()
+        },
+        ..simulator::WorldConfig::default()
+    };
+    let mut pair = droneport_tests::pair::Pair::new(&scn, config)
+        .without_planner()
+        .configure(|d| d.bridge.relaunch = relaunch);
+    pair.run(4000.0)
+}
+
+#[test]
+fn a_uav_sent_home_goes_back_out_once_a_pad_frees() {
+    let out = sent_home_case(true);
+    let inv = &out.invariants;
+    assert!(inv.soc_violation.is_none(), "{out:?}");
+    assert!(inv.pad_violation.is_none(), "{out:?}");
+    // Reasons are published cut to 64 bytes.
+    let sent_home = |r: &str| r.starts_with("no free pad is in reach");
+    let (t_home, uav, _) = inv
+        .decisions
+        .iter()
+        .find(|(_, _, r)| sent_home(r))
+        .unwrap_or_else(|| panic!("nobody was sent home or down: {out:?}"));
+    let relaunched = inv
+        .decisions
+        .iter()
+        .any(|(t, u, r)| u == uav && t > t_home && r.starts_with("sent home or down earlier"));
+    assert!(relaunched, "UAV {uav} never sent out again: {out:?}");
+    assert_eq!(out.done, vec![1, 2], "{out:?}");
+    eprintln!("decisions: {:?}", inv.decisions);
+
+    let off = sent_home_case(false);
+    assert!(off.invariants.soc_violation.is_none(), "{off:?}");
+    assert!(off.unfinished.contains(uav), "relaunch off: {off:?}");
+    assert!(
+        !off.invariants
+            .decisions
+            .iter()
+            .any(|(_, _, r)| r.starts_with("sent home or down earlier")),
+        "{off:?}"
+    );
+}

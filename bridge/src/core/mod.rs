@@ -14,6 +14,7 @@
 
 pub mod guard;
 pub mod plan_check;
+pub mod relaunch;
 pub mod reservations;
 pub mod restart;
 
@@ -29,7 +30,7 @@ use shared_types::ipc::{MissionMsg, PlanMsg, StationState, SwapStatus, VehicleSt
 use crate::execution::{ExecContext, VehicleExec, VehicleInput, maybe_start, on_start_outcome};
 use crate::link::Frame;
 use crate::plausibility::{Limits, Rejections};
-use crate::protocol::{Command, CommandSender, Millis, Outbox, Peer, earliest};
+use crate::protocol::{Command, CommandOutcome, CommandSender, Millis, Outbox, Peer, earliest};
 use crate::swap::{LANDED_IN_AIR, SwapPhase, SwapTimeouts, VehicleView};
 use crate::vehicle_tracker::Received;
 use crate::{StateCounter, StationTracker, VehicleTracker};
@@ -482,8 +483,10 @@ impl Bridge {
                     && let Some(o) = c.on_message(now, from, &frame.msg, &mut self.out)
                 {
                     tracing::info!(uav = sysid, ?o, "safe action command answered");
-                    ex.safe_cmd = None;
+                    self.on_safe_cmd_outcome(now, sysid, o == CommandOutcome::Accepted);
                 }
+                let ex = self.execs.get_mut(&sysid).expect("configured");
+                let v = self.vehicles.get(&sysid).expect("configured");
                 let before = ex.swap.as_ref().map(|s| s.phase());
                 if let Some(s) = &mut ex.swap {
                     let view = VehicleView::new(v.current(), v.home());
@@ -593,8 +596,10 @@ impl Bridge {
                 && let Some(o) = c.on_tick(now, &mut self.out)
             {
                 tracing::warn!(uav = sysid, ?o, "safe action command not answered");
-                ex.safe_cmd = None;
+                self.on_safe_cmd_outcome(now, sysid, false);
             }
+            let ex = self.execs.get_mut(&sysid).expect("configured");
+            let v = self.vehicles.get_mut(&sysid).expect("configured");
             let reconciling = self.persist.as_ref().is_some_and(|p| p.is_pending(sysid));
             if self.opts.start_missions && self.opts.execute && v.is_seen() && !reconciling {
                 maybe_start(
@@ -651,6 +656,7 @@ impl Bridge {
         if vehicle_due && self.opts.execute {
             self.wait_pass(now);
             self.guard_pass(now);
+            self.relaunch_pass(now);
         }
         self.pick_all(now);
         self.drain_out();
@@ -964,6 +970,9 @@ impl Bridge {
             return;
         }
         for (id, in_mission) in candidates {
+            if self.relaunch_step(now, id) {
+                continue;
+            }
             // Judged on the scenario of now, made again for each UAV: a
             // decision for the one before reserves a pad and a pack.
             let scn = match self.world.scenario(&self.deployment) {
