@@ -134,9 +134,9 @@ pub struct Bridge {
 }
 
 /// What a save is keyed on per UAV: (sysid, (phase, station, plan id) of
-/// its swap, mission started, measured drain in steps of
-/// [`DRAIN_SAVE_STEP`] of the configured).
-type SavedKey = (u8, Option<(SwapPhase, u8, u64)>, bool, Option<i64>);
+/// its swap, mission started, sent home or down, measured drain in steps
+/// of [`DRAIN_SAVE_STEP`] of the configured).
+type SavedKey = (u8, Option<(SwapPhase, u8, u64)>, bool, bool, Option<i64>);
 
 /// A change of the measured drain (over the configured) that is saved:
 /// coarse, so that the state file is not rewritten at every SoC step.
@@ -336,7 +336,7 @@ impl Bridge {
                     .swap
                     .as_ref()
                     .map(|s| (s.phase(), s.order().station, s.order().plan_id));
-                (*id, swap, ex.started, drain_step(*id))
+                (*id, swap, ex.started, ex.sent_down, drain_step(*id))
             })
             .collect();
         if now != self.saved {

@@ -178,6 +178,7 @@ impl Persistence {
             }
         }
         ex.started = rec.mission_started;
+        ex.sent_down = rec.sent_down;
         self.pending.remove(&uav);
         self.dirty = true;
         Some(r)
@@ -197,5 +198,6 @@ pub fn record_of(sysid: u8, ex: &VehicleExec) -> UavRecord {
         reserved_battery: at(books_pack),
         mission_started: ex.started,
         drain_rate_per_s: None,
+        sent_down: ex.sent_down,
     }
 }

@@ -68,6 +68,10 @@ pub struct UavRecord {
     /// configured flight time, until a new pack has evidence of its own.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub drain_rate_per_s: Option<f64>,
+    /// The bridge sent it home or down with its mission unfinished: a
+    /// restarted bridge may still send it out again (`core::relaunch`).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub sent_down: bool,
 }
 
 impl UavRecord {
@@ -79,6 +83,7 @@ impl UavRecord {
             reserved_pad: None,
             reserved_battery: None,
             mission_started: false,
+            sent_down: false,
             drain_rate_per_s: None,
         }
     }

@@ -51,7 +51,13 @@ fn sample() -> BridgeRecord {
     BridgeRecord {
         format_version: FORMAT_VERSION,
         saved_at_unix_ms: 1_700_000_000_000,
-        uavs: vec![uav1, UavRecord::idle(2)],
+        uavs: vec![
+            uav1,
+            UavRecord {
+                sent_down: true,
+                ..UavRecord::idle(2)
+            },
+        ],
     }
 }
 
