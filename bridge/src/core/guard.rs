@@ -185,18 +185,18 @@ pub fn better_than_waiting(
 }
 
 /// SoC left at `st` flying there from Pk, reached `t_k` s from now, or
-/// holding until its pad is free (`free_at_s` of the live scenario: the
-/// holder's swap and take-off, counted from now) and then flying: airborne
-/// for the longer of the two. `None` for a pad held for good.
+/// holding near it until its pad is free (`free_at_s` of the live
+/// scenario: the holder's swap and take-off, counted from now) and then
+/// making the approach ([`Uav::time_to_held_station`]). `None` for a pad
+/// held for good.
 fn left_via(u: &Uav, k: usize, t_k: f64, st: &Station, a: PadAvailability) -> Option<f64> {
-    let travel = t_k + u.time_to_station(k, st);
     let wait = if a.pad_free {
         0.0
     } else {
         st.free_at_for(u.id)
     };
     wait.is_finite()
-        .then(|| u.soc - u.soc_use(travel.max(wait)))
+        .then(|| u.soc - u.soc_use(t_k + u.time_to_held_station(k, st, wait - t_k)))
 }
 
 /// What the guard goes by besides the live scenario: the deployment's
@@ -564,15 +564,18 @@ mod tests {
 
     #[test]
     fn waiting_for_a_near_pad_counts_its_wait() {
-        // 201 (150 m, 30 s) is held for another 60 s: waiting there costs
-        // 60 s (0.1), still better than 202 (600 m, 0.2).
+        // 201 (150 m, 30 s) is held for another 60 s: waiting 25 m from it
+        // and then the approach (25 m level and 30 m down, 3-D: 7.8 s)
+        // costs 0.113, still better than 202 (600 m, 0.2).
         let mut s = scn(0.32);
         s.stations[0].free_at_s = 60.0;
         s.stations[0].held_by = Some(2);
         let busy_201 = |id| if id == 201 { BUSY } else { ALL };
         let c = safe_choice(&s, 1, true, busy_201, RTL);
+        let approach = 25f64.hypot(30.0) / 5.0;
+        let counted = 0.32 - (60.0 + approach) / 600.0;
         assert!(
-            matches!(c, Some(SafeChoice::Swap { station: 201, predicted_soc }) if (predicted_soc - 0.22).abs() < 1e-6),
+            matches!(c, Some(SafeChoice::Swap { station: 201, predicted_soc }) if (predicted_soc - counted).abs() < 1e-6),
             "{c:?}"
         );
         // Held for 200 s: 201 would be -0.01, 202 0.12; home (0.22) is the
