@@ -509,6 +509,8 @@ pub struct SwapExecutor {
     emergency: bool,
     /// See [`SwapExecutor::set_emergency_counted`].
     emergency_counted: f64,
+    /// See [`SwapExecutor::set_land_floor`].
+    land_floor: Option<f64>,
     /// Why the swap waits where it is (published with its phase).
     note: Option<String>,
     /// Land and wait on the pad for a pack to charge: no time limit on
@@ -665,6 +667,7 @@ impl SwapExecutor {
             pad_clear: true,
             emergency,
             emergency_counted: f64::INFINITY,
+            land_floor: None,
             note: None,
             wait_for_pack: false,
             planner_epoch: 0,
@@ -1151,6 +1154,19 @@ impl SwapExecutor {
     fn on_view(&mut self, now: Millis, view: &VehicleView, out: &mut Outbox) {
         match self.phase {
             SwapPhase::WaitPad if self.pad_clear => self.leave(now, view, out),
+            SwapPhase::WaitPad if self.emergency && self.land_floor.is_some() => {
+                let floor = self.land_floor.unwrap_or(f64::INFINITY);
+                if f64::from(view.soc) <= floor || !view.soc.is_finite() {
+                    let reason = format!(
+                        "the pad of station {} is still held and the charge is down to what \
+                         landing here and the hop onto the pad need ({:.2}): landing where it \
+                         holds, to hop onto the pad once it is free",
+                        self.order.station, view.soc
+                    );
+                    self.on_failure = OnFailure::Land;
+                    self.fail(now, reason, view, out);
+                }
+            }
             SwapPhase::WaitPad if self.emergency => {
                 let left = predict_soc(view, &[], None, self.order.pad, self.model);
                 // Counted on min SoC or more: not below it. Counted on less
@@ -1387,6 +1403,14 @@ impl SwapExecutor {
 
     /// The reserve guard's swap: the SoC it counted on at the pad (a wait
     /// there that takes longer gives up, [`EMERGENCY_WAIT_SLIP`]).
+    /// The guard's hold by a held pad ([`crate::core::hold_or_land`]):
+    /// while it waits there, it lands where it holds once the reported SoC
+    /// is at or below `floor` (the charge to land and hop onto the pad
+    /// later), instead of the counted-wait floor.
+    pub fn set_land_floor(&mut self, floor: f64) {
+        self.land_floor = floor.is_finite().then_some(floor);
+    }
+
     pub fn set_emergency_counted(&mut self, soc: f64) {
         self.emergency_counted = soc;
     }

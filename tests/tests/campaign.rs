@@ -263,10 +263,12 @@ fn bridge_restarts_in_every_swap_phase_resume_the_swap() {
 }
 
 /// Two UAVs on one station whose swaps take twice as long as configured,
-/// no planner: the reserve guard sends UAV 2 home when the pad it needs
-/// stays held past its reach; once the pad frees it is sent out again
-/// from home (take-off, swap, resume) and finishes. With
-/// `bridge.relaunch = false` it stays at home, its mission unfinished.
+/// no planner: the pad UAV 2 needs stays held past its reach; the reserve
+/// guard holds it 25 m from the pad and lands it there when its charge is
+/// down to the landing and the hop; once the pad frees it is sent onto it
+/// (take-off, swap, resume) and finishes. With `bridge.relaunch = false`
+/// it goes down (no hold by the pad is offered) and stays there, its
+/// mission unfinished.
 fn sent_home_case(relaunch: bool) -> Outcome {
     use droneport_model::survey::{SurveyParams, survey_scenario};
     let params = SurveyParams {
@@ -304,8 +306,11 @@ fn a_uav_sent_home_goes_back_out_once_a_pad_frees() {
     let inv = &out.invariants;
     assert!(inv.soc_violation.is_none(), "{out:?}");
     assert!(inv.pad_violation.is_none(), "{out:?}");
-    // Reasons are published cut to 64 bytes.
-    let sent_home = |r: &str| r.starts_with("no free pad is in reach");
+    // Reasons are published cut to 64 bytes: home or down, or down where
+    // it held by the pad.
+    let sent_home = |r: &str| {
+        r.starts_with("no free pad is in reach") || r.contains("still held and the charge")
+    };
     let (t_home, uav, _) = inv
         .decisions
         .iter()

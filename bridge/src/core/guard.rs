@@ -31,7 +31,18 @@ use shared_types::ipc::SafeAction;
 #[cfg(doc)]
 use shared_types::ipc::SwapPhase;
 
+use super::hold_or_land::{HoldOrLand, hold_or_land};
 use super::reservations::PadAvailability;
+
+impl From<HoldOrLand> for SafeChoice {
+    fn from(h: HoldOrLand) -> Self {
+        SafeChoice::HoldOrLand {
+            station: h.station,
+            predicted_soc: h.counted_soc,
+            land_floor: h.land_floor,
+        }
+    }
+}
 
 /// How close to the reserve a UAV without a swap may come before the
 /// guard acts: SoC above min_soc at the pad (or home). Telemetry is whole
@@ -46,6 +57,15 @@ pub enum SafeChoice {
     Swap { station: u8, predicted_soc: f64 },
     /// No pack reachable: land on this free pad, wait for one to charge.
     WaitForPack { station: u8, predicted_soc: f64 },
+    /// No station keeps the reserve with its wait: hold by this one's
+    /// held pad, land there at `land_floor` if the wait outlasts it, and
+    /// hop onto the pad once free ([`super::hold_or_land`]).
+    /// `predicted_soc`: on the pad if the holder leaves when counted.
+    HoldOrLand {
+        station: u8,
+        predicted_soc: f64,
+        land_floor: f64,
+    },
     /// No free pad reachable: RTL or land now.
     Abort {
         action: SafeAction,
@@ -59,16 +79,19 @@ impl SafeChoice {
         match self {
             SafeChoice::Swap { predicted_soc, .. }
             | SafeChoice::WaitForPack { predicted_soc, .. }
+            | SafeChoice::HoldOrLand { predicted_soc, .. }
             | SafeChoice::Abort { predicted_soc, .. } => *predicted_soc,
         }
     }
 
-    /// Preference: a swap, then waiting for a pack, then abort.
+    /// Preference: a swap, then waiting for a pack, then holding by a
+    /// held pad (landing there if need be), then abort.
     fn rank(&self) -> u8 {
         match self {
             SafeChoice::Swap { .. } => 0,
             SafeChoice::WaitForPack { .. } => 1,
-            SafeChoice::Abort { .. } => 2,
+            SafeChoice::HoldOrLand { .. } => 2,
+            SafeChoice::Abort { .. } => 3,
         }
     }
 
@@ -89,6 +112,15 @@ impl SafeChoice {
             } => format!(
                 "no station with a pack is in reach (SoC {soc:.2}): landing on the free pad of \
                  station {station} ({predicted_soc:.2} SoC on arrival) to wait for one to charge"
+            ),
+            SafeChoice::HoldOrLand {
+                station,
+                predicted_soc,
+                land_floor,
+            } => format!(
+                "no station keeps the reserve with its wait (SoC {soc:.2}): holding by the held \
+                 pad of station {station} ({predicted_soc:.2} SoC on it if its holder leaves \
+                 when counted), landing there at {land_floor:.2} to hop onto it once free"
             ),
             SafeChoice::Abort {
                 action,
@@ -128,6 +160,9 @@ pub fn safe_choice(
             SafeChoice::Abort { predicted_soc, .. } => {
                 mission_end >= predicted_soc - ABORT_NO_BETTER || mission_end >= policy.min_soc
             }
+            // It leaves the mission on a guess: never when its end keeps
+            // min SoC.
+            SafeChoice::HoldOrLand { .. } => mission_end >= policy.min_soc,
             // Flying on keeps min SoC (planned one report step low, with
             // the worse of learned and configured drain; only the live
             // reserve's allowance is missing) and a fresh pack would not
@@ -211,6 +246,9 @@ pub struct GuardPolicy {
     /// Back from a swap with no waypoint flown since: another pack now
     /// would leave the mission just as short (a swap after every swap).
     pub just_swapped: bool,
+    /// `bridge.relaunch`: a UAV landed by a held pad is sent onto it
+    /// later ([`SafeChoice::HoldOrLand`] is offered only then).
+    pub relaunch: bool,
 }
 
 /// How much more charge an abort must leave than finishing the mission to
@@ -249,7 +287,7 @@ fn choose(
         SafeChoice::Swap { station, .. } | SafeChoice::WaitForPack { station, .. } => {
             avail(*station).pad_free
         }
-        SafeChoice::Abort { .. } => false,
+        SafeChoice::HoldOrLand { .. } | SafeChoice::Abort { .. } => false,
     };
     let pad_now = now
         .iter()
@@ -267,6 +305,9 @@ fn choose(
                 && c.predicted_soc() >= policy.min_soc + RESERVE_MARGIN
         }) {
             return Some(wait.clone());
+        }
+        if let Some(h) = hold_or_land(scn, u, 0, 0.0, avail).filter(|_| policy.relaunch) {
+            return Some(h.into());
         }
         let p0 = u.route.points[0];
         let below = Station::free(0, Point::new(p0.x, p0.y, u.home.z), 0, 0.0);
@@ -288,6 +329,19 @@ fn choose(
                 .iter()
                 .any(|c| c.rank() <= pad.rank() && !near(c.predicted_soc()));
         return (!still).then(|| pad.clone());
+    }
+    if let SafeChoice::Abort { .. } = first
+        && policy.relaunch
+        && let Some(h) = hold_or_land(scn, u, 0, 0.0, avail)
+    {
+        // Only home or down keeps the reserve: holding by a held pad
+        // instead, now, or once it would be out of reach from the next
+        // route point (or the abort near).
+        let ahead = in_mission && u.route.last() > 0 && !u.ends_mission_at(1);
+        let still = ahead
+            && !near(first.predicted_soc())
+            && hold_or_land(scn, u, 1, u.leg_time(1), avail).is_some();
+        return (!still).then(|| h.into());
     }
     if near(first.predicted_soc()) || !in_mission {
         return near(first.predicted_soc()).then(|| first.clone());
@@ -381,6 +435,7 @@ mod tests {
         on_failure: OnFailure::Rtl,
         min_soc: 0.2,
         just_swapped: false,
+        relaunch: false,
     };
     const LAND: GuardPolicy = GuardPolicy {
         on_failure: OnFailure::Land,
@@ -592,6 +647,28 @@ mod tests {
             ),
             "{c:?}"
         );
+        // With relaunches: holding 25 m from 201 (reached at 0.28) beats
+        // home, landing there when the charge is down to what the landing
+        // and the hop onto the pad need.
+        let relaunch = GuardPolicy {
+            relaunch: true,
+            ..RTL
+        };
+        let c = safe_choice(&s, 1, true, busy_201, relaunch);
+        let Some(SafeChoice::HoldOrLand {
+            station: 201,
+            land_floor,
+            ..
+        }) = c
+        else {
+            panic!("{c:?}");
+        };
+        // Without vertical rates, 3-D legs at 5 m/s: down 30 m (6 s), up
+        // 30 m (6 s), 25 m across and 30 m down (7.8 s).
+        let land_and_hop = 6.0 + 6.0 + 25f64.hypot(30.0) / 5.0;
+        let floor =
+            0.2 + RESERVE_MARGIN + land_and_hop / 600.0 + droneport_model::live::SOC_REPORT_STEP;
+        assert!((land_floor - floor).abs() < 1e-9, "{land_floor} vs {floor}");
     }
 
     #[test]

@@ -13,6 +13,7 @@
 //! action for every UAV no plan covers ([`guard`]).
 
 pub mod guard;
+pub mod hold_or_land;
 pub mod plan_check;
 pub mod relaunch;
 pub mod reservations;
@@ -991,6 +992,7 @@ impl Bridge {
                     on_failure: self.deployment.bridge.on_failure,
                     min_soc: self.deployment.planner.min_soc,
                     just_swapped: self.no_waypoint_since_swap(id),
+                    relaunch: self.deployment.bridge.relaunch,
                 },
             ) else {
                 if let Some(u) = scn.uav_index(id).map(|i| &scn.uavs[i]) {
@@ -1067,6 +1069,23 @@ impl Bridge {
                     &VehicleInput::of(v),
                     ex,
                 ),
+                SafeChoice::HoldOrLand {
+                    station,
+                    predicted_soc,
+                    land_floor,
+                } => {
+                    ctx.guard(
+                        station,
+                        false,
+                        predicted_soc,
+                        &reason,
+                        &VehicleInput::of(v),
+                        ex,
+                    );
+                    if let Some(s) = ex.swap.as_mut() {
+                        s.set_land_floor(land_floor);
+                    }
+                }
                 SafeChoice::Abort { action, .. } => {
                     tracing::warn!(uav = id, ?action, "reserve guard: {reason}");
                     let cmd = if action == shared_types::ipc::SafeAction::LandInPlace {

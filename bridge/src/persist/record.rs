@@ -134,6 +134,10 @@ pub struct UavSwapRecord {
     /// it ends below min SoC.
     #[serde(default)]
     pub survey_flown: bool,
+    /// The guard's hold by a held pad: lands where it holds at this SoC
+    /// (`SwapExecutor::set_land_floor`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub land_floor: Option<f64>,
 }
 
 /// The bridge's copy of a vehicle's mission.

@@ -40,6 +40,7 @@ fn sample() -> BridgeRecord {
         },
         emergency: true,
         wait_for_pack: false,
+        land_floor: Some(0.31),
         survey_flown: false,
     };
     let mut uav1 = UavRecord::idle(1);

@@ -147,6 +147,7 @@ impl SwapExecutor {
             pad_clear: true,
             emergency: rec.emergency,
             emergency_counted: f64::INFINITY,
+            land_floor: rec.land_floor,
             note: None,
             wait_for_pack: rec.wait_for_pack,
             survey_flown: rec.survey_flown,
@@ -178,6 +179,7 @@ impl SwapExecutor {
             emergency: self.emergency,
             wait_for_pack: self.wait_for_pack,
             survey_flown: self.survey_flown,
+            land_floor: self.land_floor,
         }
     }
 

@@ -46,6 +46,7 @@ fn record(phase: Option<SwapPhase>) -> UavRecord {
         },
         emergency: false,
         wait_for_pack: false,
+        land_floor: None,
         survey_flown: false,
     });
     r

@@ -1,0 +1,101 @@
+//! The guard's last choice before home or down: wait by a station whose
+//! pad another UAV holds, and land right there if the wait outlasts the
+//! charge, to hop onto the pad once it frees ([`super::relaunch`]).
+//!
+//! When no station keeps the reserve with its counted wait, the guard's
+//! other choices leave the mission unfinished where the UAV ends: home
+//! (an RTL across the whole area, 0.25 SoC in the built-in survey) or a
+//! field. Waiting 25 m from a held pad (the bridge's WaitPad) costs only
+//! the hover: if the holder leaves in time the swap goes on as any other;
+//! if not, the UAV lands where it holds while it still has the charge for
+//! the hop (take-off, 25 m, down onto the pad) above the live reserve by
+//! the guard's margin, and the relaunch takes it there once the pad is
+//! free. Its mission goes on either way.
+
+use droneport_model::live::{HOLD_STANDOFF_M, SOC_REPORT_STEP};
+use droneport_model::{LegShape, Point, Scenario, Uav};
+
+use super::guard::RESERVE_MARGIN;
+use super::reservations::PadAvailability;
+
+/// Waiting by `station`'s held pad, landing there at `land_floor`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HoldOrLand {
+    pub station: u8,
+    /// SoC on arrival at the holding point.
+    pub at_hold_soc: f64,
+    /// Land where it holds once the reported SoC is at or below this:
+    /// enough to land and then hop onto the pad above the live reserve by
+    /// the guard's margin, one report step to spare.
+    pub land_floor: f64,
+    /// SoC on the pad if the holder leaves when counted (`free_at_s`).
+    pub counted_soc: f64,
+}
+
+/// Where the UAV at `from` waits for `pad`: [`HOLD_STANDOFF_M`] from it on
+/// the side it comes from, at `z` (the bridge's WaitPad reposition).
+pub fn hold_point(pad: Point, from: Point, z: f64) -> Point {
+    let d = (from.xy() - pad.xy()).norm();
+    let (ux, uy) = if d > 1.0 {
+        ((from.x - pad.x) / d, (from.y - pad.y) / d)
+    } else {
+        (1.0, 0.0)
+    };
+    Point::new(
+        pad.x + ux * HOLD_STANDOFF_M,
+        pad.y + uy * HOLD_STANDOFF_M,
+        z,
+    )
+}
+
+/// The best [`HoldOrLand`] for UAV `u` leaving from Pk, reached `t_k` s
+/// from now: among stations whose pad another UAV holds (not for good)
+/// with a pack for it, the one where the most hover is left after the
+/// counted wait; `None` when no holding point is reached with charge to
+/// hover at all above the landing floor.
+pub fn hold_or_land(
+    scn: &Scenario,
+    u: &Uav,
+    k: usize,
+    t_k: f64,
+    avail: &impl Fn(u8) -> PadAvailability,
+) -> Option<HoldOrLand> {
+    let pk = u.route.points[k];
+    let speeds = u.route.departure_speeds(k);
+    scn.stations
+        .iter()
+        .filter(|st| {
+            let a = avail(st.id);
+            !a.pad_free && a.packs > 0 && st.free_at_for(u.id).is_finite()
+        })
+        .filter_map(|st| {
+            let pad = st.position;
+            let air = hold_point(pad, pk, pk.z);
+            let ground = Point::new(air.x, air.y, pad.z);
+            let arrive = t_k + speeds.leg_time(&pk, &air, LegShape::LevelThenVertical);
+            let at_hold_soc = u.soc - u.soc_use(arrive);
+            let land = speeds.leg_time(&air, &ground, LegShape::LevelThenVertical);
+            let hop = speeds.leg_time(&ground, &air, LegShape::VerticalThenLevel)
+                + speeds.leg_time(&air, &pad, LegShape::LevelThenVertical);
+            let land_floor = scn.min_soc + RESERVE_MARGIN + u.soc_use(hop + land) + SOC_REPORT_STEP;
+            // Hover left at the holding point, then the approach.
+            let hover_s = (at_hold_soc - land_floor) * u.max_flight_time_s;
+            let approach = speeds.leg_time(&air, &pad, LegShape::LevelThenVertical);
+            let wait_s = (st.free_at_for(u.id) - arrive).max(0.0);
+            let counted_soc = at_hold_soc - u.soc_use(wait_s + approach);
+            (hover_s > 0.0).then_some((
+                hover_s - wait_s,
+                HoldOrLand {
+                    station: st.id,
+                    at_hold_soc,
+                    land_floor,
+                    counted_soc,
+                },
+            ))
+        })
+        .max_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, h)| h)
+}
+
+#[cfg(test)]
+mod tests;

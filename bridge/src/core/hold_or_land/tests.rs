@@ -1,0 +1,86 @@
+use droneport_model::{Point, Scenario, Station, Uav, VerticalRates};
+
+use super::*;
+
+const HELD: PadAvailability = PadAvailability {
+    pad_free: false,
+    packs: 1,
+    expected: false,
+};
+
+/// At 30 m over the origin, flying north; 5 m/s, 600 s a pack, climbing
+/// 1.5 m/s, descending 1 m/s; station 201 300 m east, its pad held for
+/// `free_at_s` more.
+fn scn(soc: f64, free_at_s: f64) -> Scenario {
+    let points = (0..=10)
+        .map(|i| Point::new(0.0, i as f64 * 300.0, 30.0))
+        .collect();
+    let mut u = Uav::on_points(1, 5.0, 600.0, soc, points);
+    u.vertical = Some(VerticalRates {
+        climb_mps: 1.5,
+        descent_mps: 1.0,
+    });
+    u.route
+        .speeds
+        .iter_mut()
+        .for_each(|s| s.vertical = u.vertical);
+    let mut st = Station::free(201, Point::new(300.0, 0.0, 0.0), 1, 60.0);
+    st.free_at_s = free_at_s;
+    st.held_by = Some(2);
+    Scenario {
+        name: "hold".into(),
+        origin: None,
+        min_soc: 0.2,
+        safety_margin_s: 30.0,
+        max_leg_to_station_s: None,
+        uavs: vec![u],
+        stations: vec![st],
+    }
+}
+
+#[test]
+fn the_hold_point_is_25_m_from_the_pad_on_the_side_the_uav_comes_from() {
+    let pad = Point::new(300.0, 0.0, 0.0);
+    let h = hold_point(pad, Point::new(0.0, 0.0, 30.0), 30.0);
+    assert!((h - Point::new(275.0, 0.0, 30.0)).norm() < 1e-9, "{h:?}");
+    // Over the pad: a fixed side, never the pad itself.
+    let h = hold_point(pad, pad, 30.0);
+    assert!(((h.xy() - pad.xy()).norm() - HOLD_STANDOFF_M).abs() < 1e-9);
+}
+
+#[test]
+fn the_floor_leaves_the_landing_and_the_hop_above_the_reserve_and_margin() {
+    let s = scn(0.6, 400.0);
+    let u = &s.uavs[0];
+    let h = hold_or_land(&s, u, 0, 0.0, &|_| HELD).expect("a hold");
+    assert_eq!(h.station, 201);
+    // 275 m level: 55 s. Landing 30 s; the hop: up 20 s, 25 m 5 s, down 30 s.
+    assert!((h.at_hold_soc - (0.6 - 55.0 / 600.0)).abs() < 1e-9, "{h:?}");
+    let floor = 0.2 + RESERVE_MARGIN + (30.0 + 55.0) / 600.0 + SOC_REPORT_STEP;
+    assert!((h.land_floor - floor).abs() < 1e-9, "{h:?}");
+    // Holder gone at 400 s: 345 s of hover and the approach (35 s).
+    assert!((h.counted_soc - (h.at_hold_soc - (345.0 + 35.0) / 600.0)).abs() < 1e-9);
+    // Landed at the floor, the hop leaves the reserve and margin and a step.
+    let after_hop = h.land_floor - (30.0 + 55.0) / 600.0;
+    assert!(after_hop >= s.min_soc + RESERVE_MARGIN + SOC_REPORT_STEP - 1e-9);
+}
+
+#[test]
+fn no_hold_without_hover_left_a_pack_or_a_pad_that_will_free() {
+    // Arriving under the floor: nothing.
+    let s = scn(0.40, 100.0);
+    assert_eq!(hold_or_land(&s, &s.uavs[0], 0, 0.0, &|_| HELD), None);
+    let s = scn(0.6, 100.0);
+    let u = &s.uavs[0];
+    let no_pack = PadAvailability { packs: 0, ..HELD };
+    assert_eq!(hold_or_land(&s, u, 0, 0.0, &|_| no_pack), None);
+    // A free pad is a swap, not a hold.
+    let free = PadAvailability {
+        pad_free: true,
+        ..HELD
+    };
+    assert_eq!(hold_or_land(&s, u, 0, 0.0, &|_| free), None);
+    let mut parked = scn(0.6, f64::INFINITY);
+    parked.stations[0].free_at_s = f64::INFINITY;
+    assert_eq!(hold_or_land(&parked, u, 0, 0.0, &|_| HELD), None);
+}
