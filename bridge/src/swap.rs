@@ -67,6 +67,9 @@ pub const DISARM_AFTER_MS: Millis = 5000;
 pub const LANDED_ON_GROUND: u8 = 1;
 /// MAV_LANDED_STATE_IN_AIR.
 pub const LANDED_IN_AIR: u8 = 2;
+/// EXTENDED_SYS_STATE landed state: taking off (PX4's climb before it
+/// flies on, from a pad or from the ground).
+pub const LANDED_TAKEOFF: u8 = 3;
 /// HEARTBEAT `autopilot` of PX4 (MAV_AUTOPILOT_PX4).
 pub const AUTOPILOT_PX4: u8 = 12;
 /// Camera commands PX4 never acknowledges (SET_CAMERA_MODE,
@@ -617,7 +620,9 @@ impl SwapExecutor {
                 (pk, cruise_alt_amsl(it, home))
             }
             None => {
-                if view.landed_state != LANDED_IN_AIR || !view.armed {
+                // Climbing off the ground is airborne too: a relaunch
+                // turns to its station on the way up.
+                if !matches!(view.landed_state, LANDED_IN_AIR | LANDED_TAKEOFF) || !view.armed {
                     return Err(Refusal::NotAirborne);
                 }
                 (resume_point(&mission, view.mission_seq), view.alt_amsl_m)

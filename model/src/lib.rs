@@ -122,6 +122,21 @@ impl Speeds {
     /// let flat = Speeds { vertical: None, ..v };
     /// assert_eq!(flat.leg_time(&pad, &Point::new(30.0, 40.0, 0.0), LegShape::Straight), 10.0);
     /// ```
+    /// Flight time from standing at `ground` to landing on `pad`: up to
+    /// `cruise_z`, level, down (a take-off to a station, or a hop).
+    ///
+    /// ```
+    /// use droneport_model::{Point, Speeds, VerticalRates};
+    /// let v = Speeds { horizontal_mps: 5.0, vertical: Some(VerticalRates { climb_mps: 1.5, descent_mps: 1.0 }) };
+    /// let (ground, pad) = (Point::new(25.0, 0.0, 0.0), Point::zeros());
+    /// assert_eq!(v.from_ground(&ground, 15.0, &pad), 10.0 + 5.0 + 15.0);
+    /// ```
+    pub fn from_ground(&self, ground: &Point, cruise_z: f64, pad: &Point) -> f64 {
+        let up = Point::new(ground.x, ground.y, cruise_z.max(ground.z));
+        self.leg_time(ground, &up, LegShape::VerticalThenLevel)
+            + self.leg_time(&up, pad, LegShape::LevelThenVertical)
+    }
+
     pub fn leg_time(&self, a: &Point, b: &Point, shape: LegShape) -> f64 {
         let Some(r) = self.vertical else {
             return (b - a).norm() / self.horizontal_mps;
@@ -385,11 +400,8 @@ impl Uav {
     /// ```
     pub fn time_to_station_from_ground(&self, cruise_z: f64, station: &Station) -> f64 {
         let r = &self.route;
-        let speeds = r.departure_speeds(0);
-        let p0 = r.points[0];
-        let up = Point::new(p0.x, p0.y, cruise_z.max(p0.z));
-        speeds.leg_time(&p0, &up, LegShape::VerticalThenLevel)
-            + speeds.leg_time(&up, &station.position, LegShape::LevelThenVertical)
+        r.departure_speeds(0)
+            .from_ground(&r.points[0], cruise_z, &station.position)
     }
 
     /// Flight time back from a station to Pk after the swap.

@@ -270,6 +270,10 @@ fn bridge_restarts_in_every_swap_phase_resume_the_swap() {
 /// it goes down (no hold by the pad is offered) and stays there, its
 /// mission unfinished.
 fn sent_home_case(relaunch: bool) -> Outcome {
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
+        .with_test_writer()
+        .try_init();
     use droneport_model::survey::{SurveyParams, survey_scenario};
     let params = SurveyParams {
         name: "sent-home".into(),
@@ -334,4 +338,19 @@ fn a_uav_sent_home_goes_back_out_once_a_pad_frees() {
             .any(|(_, _, r)| r.starts_with("sent home or down earlier")),
         "{off:?}"
     );
+}
+
+/// The built-in survey (4 UAVs, 3 stations) with no planner at all: the
+/// four UAVs reach their reserve together, three get pads; the fourth
+/// holds by one and lands there, and hops onto it once it frees. Every
+/// mission completes, above min SoC, one UAV per pad.
+#[test]
+fn the_built_in_survey_completes_on_the_guard_alone() {
+    let scn = droneport_model::survey::builtin_survey().unwrap();
+    let mut pair =
+        droneport_tests::pair::Pair::new(&scn, simulator::WorldConfig::default()).without_planner();
+    let out = pair.run(6000.0);
+    assert!(out.invariants.soc_violation.is_none(), "{out:?}");
+    assert!(out.invariants.pad_violation.is_none(), "{out:?}");
+    assert_eq!(out.done, vec![1, 2, 3, 4], "{out:?}");
 }

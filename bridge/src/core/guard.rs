@@ -647,14 +647,22 @@ mod tests {
             ),
             "{c:?}"
         );
-        // With relaunches: holding 25 m from 201 (reached at 0.28) beats
-        // home, landing there when the charge is down to what the landing
-        // and the hop onto the pad need.
+        // With relaunches, from 0.34: holding 25 m from 201 (reached at
+        // 0.30) beats home, landing there when the charge is down to what
+        // the landing and the hop onto the pad need.
         let relaunch = GuardPolicy {
             relaunch: true,
             ..RTL
         };
         let c = safe_choice(&s, 1, true, busy_201, relaunch);
+        assert!(
+            matches!(c, Some(SafeChoice::Abort { .. })),
+            "0.32: no hover left: {c:?}"
+        );
+        // (Off its mission: on it, it flies on while the hold is still
+        // there from its next waypoint.)
+        s.uavs[0].soc = 0.34;
+        let c = safe_choice(&s, 1, false, busy_201, relaunch);
         let Some(SafeChoice::HoldOrLand {
             station: 201,
             land_floor,
@@ -663,11 +671,13 @@ mod tests {
         else {
             panic!("{c:?}");
         };
-        // Without vertical rates, 3-D legs at 5 m/s: down 30 m (6 s), up
-        // 30 m (6 s), 25 m across and 30 m down (7.8 s).
-        let land_and_hop = 6.0 + 6.0 + 25f64.hypot(30.0) / 5.0;
-        let floor =
-            0.2 + RESERVE_MARGIN + land_and_hop / 600.0 + droneport_model::live::SOC_REPORT_STEP;
+        // Without vertical rates, 3-D legs at 5 m/s: down 30 m (6 s), the
+        // hop up 10 m (2 s), 25 m across and 10 m down (5.4 s).
+        let land_and_hop = 6.0 + 2.0 + 25f64.hypot(10.0) / 5.0;
+        let floor = 0.2
+            + RESERVE_MARGIN
+            + land_and_hop / 600.0
+            + 3.0 * droneport_model::live::SOC_REPORT_STEP;
         assert!((land_floor - floor).abs() < 1e-9, "{land_floor} vs {floor}");
     }
 

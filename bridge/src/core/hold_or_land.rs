@@ -8,15 +8,22 @@
 //! field. Waiting 25 m from a held pad (the bridge's WaitPad) costs only
 //! the hover: if the holder leaves in time the swap goes on as any other;
 //! if not, the UAV lands where it holds while it still has the charge for
-//! the hop (take-off, 25 m, down onto the pad) above the live reserve by
+//! the hop (take-off to `HOP_ALT_M`, 25 m, down onto the pad) above the
+//! live reserve by
 //! the guard's margin, and the relaunch takes it there once the pad is
 //! free. Its mission goes on either way.
 
-use droneport_model::live::{HOLD_STANDOFF_M, SOC_REPORT_STEP};
+use droneport_model::live::{HOLD_STANDOFF_M, SOC_REPORT_STEP, hop_cruise_z};
 use droneport_model::{LegShape, Point, Scenario, Uav};
 
 use super::guard::RESERVE_MARGIN;
 use super::reservations::PadAvailability;
+
+/// Report steps kept above the landing and the hop: the reported SoC is
+/// whole percent (the true one up to a step higher), the live model plans
+/// a step under the report, and PX4 lands slower than its descent rate
+/// below 10 m.
+const LAND_FLOOR_STEPS: f64 = 3.0 * SOC_REPORT_STEP;
 
 /// Waiting by `station`'s held pad, landing there at `land_floor`.
 #[derive(Debug, Clone, PartialEq)]
@@ -26,7 +33,7 @@ pub struct HoldOrLand {
     pub at_hold_soc: f64,
     /// Land where it holds once the reported SoC is at or below this:
     /// enough to land and then hop onto the pad above the live reserve by
-    /// the guard's margin, one report step to spare.
+    /// the guard's margin, [`LAND_FLOOR_STEPS`] to spare.
     pub land_floor: f64,
     /// SoC on the pad if the holder leaves when counted (`free_at_s`).
     pub counted_soc: f64,
@@ -75,9 +82,9 @@ pub fn hold_or_land(
             let arrive = t_k + speeds.leg_time(&pk, &air, LegShape::LevelThenVertical);
             let at_hold_soc = u.soc - u.soc_use(arrive);
             let land = speeds.leg_time(&air, &ground, LegShape::LevelThenVertical);
-            let hop = speeds.leg_time(&ground, &air, LegShape::VerticalThenLevel)
-                + speeds.leg_time(&air, &pad, LegShape::LevelThenVertical);
-            let land_floor = scn.min_soc + RESERVE_MARGIN + u.soc_use(hop + land) + SOC_REPORT_STEP;
+            let hop = speeds.from_ground(&ground, hop_cruise_z(ground, pad, pk.z), &pad);
+            let land_floor =
+                scn.min_soc + RESERVE_MARGIN + u.soc_use(hop + land) + LAND_FLOOR_STEPS;
             // Hover left at the holding point, then the approach.
             let hover_s = (at_hold_soc - land_floor) * u.max_flight_time_s;
             let approach = speeds.leg_time(&air, &pad, LegShape::LevelThenVertical);

@@ -658,6 +658,7 @@ impl Bridge {
             self.wait_pass(now);
             self.guard_pass(now);
             self.relaunch_pass(now);
+            self.relaunch_steps(now);
         }
         self.pick_all(now);
         self.drain_out();
@@ -971,8 +972,8 @@ impl Bridge {
             return;
         }
         for (id, in_mission) in candidates {
-            if self.relaunch_step(now, id) {
-                continue;
+            if self.execs[&id].relaunch.is_some() {
+                continue; // climbing off the ground: the relaunch decides
             }
             // Judged on the scenario of now, made again for each UAV: a
             // decision for the one before reserves a pad and a pack.

@@ -10,7 +10,8 @@
 //!   the charge it has: its mission is started;
 //! - a station no other UAV's planned swap counts on has a free pad and a
 //!   pack, reached from the ground (take-off to the resume waypoint's
-//!   altitude, level, down) above the live reserve by the guard's margin:
+//!   altitude, or `HOP_ALT_M` for a pad within `HOP_RADIUS_M`, level,
+//!   down) above the live reserve by the guard's margin:
 //!   its mission is started (PX4 takes off vertically to the resume
 //!   waypoint's altitude), and once it is up there the guard's swap to
 //!   that station is taken on ([`Relaunch`]), as for any airborne UAV;
@@ -21,6 +22,7 @@
 //! turns it off.
 
 use droneport_model::Scenario;
+use droneport_model::live::hop_cruise_z;
 use shared_types::ipc::SafeAction;
 
 use super::guard::RESERVE_MARGIN;
@@ -56,7 +58,8 @@ pub enum RelaunchChoice {
     Swap {
         station: u8,
         predicted_soc: f64,
-        /// The take-off altitude (the live scenario's z of P1).
+        /// The take-off altitude: the live scenario's z of P1, or a hop's
+        /// (`droneport_model::live::HOP_ALT_M` over a pad close by).
         cruise_z: f64,
     },
 }
@@ -78,8 +81,8 @@ pub fn relaunch_choice(
     if end >= floor {
         return Some(RelaunchChoice::Resume { predicted_end: end });
     }
-    let cruise_z = u.route.points[1].z;
-    let options: Vec<(u8, f64)> = scn
+    let (p0, mission_z) = (u.route.points[0], u.route.points[1].z);
+    let options: Vec<(u8, f64, f64)> = scn
         .stations
         .iter()
         .filter(|st| {
@@ -87,8 +90,9 @@ pub fn relaunch_choice(
             a.can_swap() && !a.expected
         })
         .map(|st| {
+            let cruise_z = hop_cruise_z(p0, st.position, mission_z);
             let left = u.soc - u.soc_use(u.time_to_station_from_ground(cruise_z, st));
-            (st.id, left)
+            (st.id, left, cruise_z)
         })
         .collect();
     tracing::debug!(
@@ -100,9 +104,9 @@ pub fn relaunch_choice(
     );
     options
         .into_iter()
-        .filter(|(_, left)| *left >= floor)
+        .filter(|(_, left, _)| *left >= floor)
         .max_by(|a, b| a.1.total_cmp(&b.1))
-        .map(|(station, predicted_soc)| RelaunchChoice::Swap {
+        .map(|(station, predicted_soc, cruise_z)| RelaunchChoice::Swap {
             station,
             predicted_soc,
             cruise_z,
@@ -236,24 +240,38 @@ impl Bridge {
         }
     }
 
-    /// For a UAV relaunched toward a station ([`Relaunch`]), airborne and
-    /// judged by the guard: `true` while the relaunch still decides (the
-    /// climb goes on, or the guard's swap was just taken on); `false` once
-    /// it is dropped (a plan's swap took over, or the climb overran) and
-    /// the guard judges the UAV as any other.
-    pub(super) fn relaunch_step(&mut self, now: Millis, id: u8) -> bool {
+    /// Every UAV relaunched toward a station ([`Relaunch`]) whose MISSION_START
+    /// was accepted: [`Self::relaunch_step`].
+    pub(super) fn relaunch_steps(&mut self, now: Millis) {
+        let ids: Vec<u8> = self
+            .execs
+            .iter()
+            .filter(|(_, ex)| ex.relaunch.is_some() && ex.safe_cmd.is_none())
+            .map(|(id, _)| *id)
+            .collect();
+        for id in ids {
+            self.relaunch_step(now, id);
+        }
+    }
+
+    /// A UAV relaunched toward a station, climbing (PX4 reports it taking
+    /// off): once up at the relaunch's altitude, the guard's swap to its
+    /// station is taken on. Dropped (the guard judges the UAV as any
+    /// other) when a plan's swap took over or the climb overran.
+    fn relaunch_step(&mut self, now: Millis, id: u8) {
         let ex = self.execs.get_mut(&id).expect("configured");
         let Some(r) = ex.relaunch.clone() else {
-            return false;
+            return;
         };
         if ex.swap.is_some() {
             ex.relaunch = None; // a plan's swap took over
-            return false;
+            return;
         }
         let v = &self.vehicles[&id];
-        if v.current().rel_alt_m + CLIMBED_WITHIN_M < r.climb_to_rel_m {
+        let s = v.current();
+        if s.armed == 0 || s.rel_alt_m + CLIMBED_WITHIN_M < r.climb_to_rel_m {
             if now < r.until {
-                return true;
+                return;
             }
             tracing::warn!(
                 uav = id,
@@ -262,7 +280,7 @@ impl Bridge {
                 "relaunch: the take-off climb overran; the guard judges it"
             );
             ex.relaunch = None;
-            return false;
+            return;
         }
         ex.relaunch = None;
         let ctx = context(&self.deployment, &self.opts, self.timeouts, &self.world);
@@ -276,7 +294,6 @@ impl Bridge {
         );
         self.set_pad_clear(id);
         self.swap_changes(now, id);
-        true
     }
 
     /// A safe-action command ended, `accepted` or not: a relaunch whose

@@ -60,6 +60,32 @@ pub fn live_reserve(d: &Deployment) -> f64 {
 /// its way there at cruise altitude, clear of the pad the holder lands on
 /// and climbs off (the bridge's WaitPad).
 pub const HOLD_STANDOFF_M: f64 = 25.0;
+/// A UAV standing within [`HOP_RADIUS_M`] of a pad (landed by it to wait,
+/// [`HOLD_STANDOFF_M`] away) hops onto it this high above the pad, not at
+/// its mission's altitude: the take-off and the descent are most of the
+/// hop, and the charge for them is what decides whether it can wait
+/// landed there at all.
+pub const HOP_ALT_M: f64 = 10.0;
+/// See [`HOP_ALT_M`].
+pub const HOP_RADIUS_M: f64 = 2.0 * HOLD_STANDOFF_M;
+
+/// The altitude a UAV standing at `ground` flies to `pad` at: its
+/// mission's `mission_z`, or [`HOP_ALT_M`] over the pad for a hop.
+///
+/// ```
+/// use droneport_model::{Point, live};
+/// let pad = Point::new(0.0, 0.0, 0.0);
+/// assert_eq!(live::hop_cruise_z(Point::new(25.0, 0.0, 0.0), pad, 30.0), 10.0);
+/// assert_eq!(live::hop_cruise_z(Point::new(300.0, 0.0, 0.0), pad, 30.0), 30.0);
+/// ```
+pub fn hop_cruise_z(ground: Point, pad: Point, mission_z: f64) -> f64 {
+    if (ground.xy() - pad.xy()).norm() <= HOP_RADIUS_M {
+        mission_z.min(pad.z.max(ground.z) + HOP_ALT_M)
+    } else {
+        mission_z
+    }
+}
+
 /// Horizontal distance from a pad within which an airborne UAV is in the
 /// pad's air column (taking off from it, landing on it, hovering over it):
 /// the pad is not free for another UAV until it is out of it.

@@ -121,3 +121,26 @@ fn an_airborne_uav_is_no_relaunch() {
     assert_eq!(relaunch_choice(&s, 1, |_| FREE), None);
     assert_eq!(relaunch_choice(&scn(0.6), 9, |_| FREE), None);
 }
+
+#[test]
+fn landed_by_a_pad_it_hops_onto_it_low() {
+    // Landed 25 m from 201 (moved next to it): up 10 m (6.7 s), 25 m
+    // (5 s), down 10 m (10 s), not up to the mission's 30 m.
+    let mut s = scn(0.3);
+    s.stations[0].position = Point::new(25.0, 0.0, 0.0);
+    let got = relaunch_choice(&s, 1, |_| FREE);
+    let Some(RelaunchChoice::Swap {
+        station: 201,
+        predicted_soc,
+        cruise_z,
+    }) = got
+    else {
+        panic!("{got:?}");
+    };
+    assert_eq!(cruise_z, 10.0);
+    let hop = 10.0 / 1.5 + 5.0 + 10.0;
+    assert!(
+        (predicted_soc - (0.3 - hop / 600.0)).abs() < 1e-9,
+        "{got:?}"
+    );
+}
