@@ -56,10 +56,11 @@ pub fn hold_point(pad: Point, from: Point, z: f64) -> Point {
 }
 
 /// The best [`HoldOrLand`] for UAV `u` leaving from Pk, reached `t_k` s
-/// from now: among stations whose pad another UAV holds (not for good)
-/// with a pack for it, the one where the most hover is left after the
-/// counted wait; `None` when no holding point is reached with charge to
-/// hover at all above the landing floor.
+/// from now: among stations whose pad another UAV holds, the one where
+/// the most hover is left after the counted wait (a held pad that frees
+/// when counted with a pack for it before one that does not); `None` when
+/// no holding point is reached with charge to hover at all above the
+/// landing floor.
 pub fn hold_or_land(
     scn: &Scenario,
     u: &Uav,
@@ -73,7 +74,10 @@ pub fn hold_or_land(
         .iter()
         .filter(|st| {
             let a = avail(st.id);
-            !a.pad_free && a.packs > 0 && st.free_at_for(u.id).is_finite()
+            // Held by one waiting on it for a charge too (`free_at_s`
+            // infinite): landed by it, the UAV is as safe as at home, and
+            // goes onto the pad once it is free.
+            !a.pad_free
         })
         .filter_map(|st| {
             let pad = st.position;
@@ -90,8 +94,16 @@ pub fn hold_or_land(
             let approach = speeds.leg_time(&air, &pad, LegShape::LevelThenVertical);
             let wait_s = (st.free_at_for(u.id) - arrive).max(0.0);
             let counted_soc = at_hold_soc - u.soc_use(wait_s + approach);
+            // A pad that frees when counted, with a pack for it, first:
+            // the most hover left after the wait; then the nearest.
+            let counted = wait_s.is_finite() && avail(st.id).packs > 0;
+            let score = if counted {
+                hover_s - wait_s
+            } else {
+                at_hold_soc
+            };
             (hover_s > 0.0).then_some((
-                hover_s - wait_s,
+                (counted, score),
                 HoldOrLand {
                     station: st.id,
                     at_hold_soc,
@@ -100,7 +112,7 @@ pub fn hold_or_land(
                 },
             ))
         })
-        .max_by(|a, b| a.0.total_cmp(&b.0))
+        .max_by(|a, b| a.0.0.cmp(&b.0.0).then(a.0.1.total_cmp(&b.0.1)))
         .map(|(_, h)| h)
 }
 

@@ -15,6 +15,8 @@
 //!   its mission is started (PX4 takes off vertically to the resume
 //!   waypoint's altitude), and once it is up there the guard's swap to
 //!   that station is taken on ([`Relaunch`]), as for any airborne UAV;
+//!   with no pack anywhere, a free pad reached so is taken to wait on for
+//!   one to charge;
 //! - else it stays where it is, safe on the ground, looked at again later.
 //!
 //! Only UAVs the bridge itself sent home or down (`VehicleExec::sent_down`):
@@ -37,6 +39,8 @@ use crate::swap::{LANDED_ON_GROUND, SwapPhase};
 #[derive(Debug, Clone, PartialEq)]
 pub struct Relaunch {
     pub station: u8,
+    /// No pack there when chosen: it waits on the pad for one to charge.
+    pub wait_for_pack: bool,
     /// SoC predicted on arrival, counted when it was chosen.
     pub predicted_soc: f64,
     /// Altitude above home (`rel_alt_m`) the take-off climbs to.
@@ -61,6 +65,8 @@ pub enum RelaunchChoice {
         /// The take-off altitude: the live scenario's z of P1, or a hop's
         /// (`droneport_model::live::HOP_ALT_M` over a pad close by).
         cruise_z: f64,
+        /// No pack there now: land on the pad and wait for one to charge.
+        wait_for_pack: bool,
     },
 }
 
@@ -82,17 +88,18 @@ pub fn relaunch_choice(
         return Some(RelaunchChoice::Resume { predicted_end: end });
     }
     let (p0, mission_z) = (u.route.points[0], u.route.points[1].z);
-    let options: Vec<(u8, f64, f64)> = scn
+    // (station, SoC on arrival, altitude, no pack: wait on the pad).
+    let options: Vec<(u8, f64, f64, bool)> = scn
         .stations
         .iter()
         .filter(|st| {
             let a = avail(st.id);
-            a.can_swap() && !a.expected
+            a.pad_free && !a.expected
         })
         .map(|st| {
             let cruise_z = hop_cruise_z(p0, st.position, mission_z);
             let left = u.soc - u.soc_use(u.time_to_station_from_ground(cruise_z, st));
-            (st.id, left, cruise_z)
+            (st.id, left, cruise_z, avail(st.id).packs == 0)
         })
         .collect();
     tracing::debug!(
@@ -102,15 +109,19 @@ pub fn relaunch_choice(
         ?options,
         "relaunch: stations free, SoC on arrival"
     );
+    // A pack first; else a free pad to wait on for one to charge.
     options
         .into_iter()
-        .filter(|(_, left, _)| *left >= floor)
-        .max_by(|a, b| a.1.total_cmp(&b.1))
-        .map(|(station, predicted_soc, cruise_z)| RelaunchChoice::Swap {
-            station,
-            predicted_soc,
-            cruise_z,
-        })
+        .filter(|o| o.1 >= floor)
+        .max_by(|a, b| b.3.cmp(&a.3).then(a.1.total_cmp(&b.1)))
+        .map(
+            |(station, predicted_soc, cruise_z, wait_for_pack)| RelaunchChoice::Swap {
+                station,
+                predicted_soc,
+                cruise_z,
+                wait_for_pack,
+            },
+        )
 }
 
 impl Bridge {
@@ -194,10 +205,11 @@ impl Bridge {
                         station,
                         predicted_soc,
                         cruise_z,
+                        wait_for_pack,
                     }) => {
                         let reason = format!(
                             "sent home or down earlier with its mission unfinished (SoC \
-                             {soc:.2}): station {station} has a free pad and a pack, \
+                             {soc:.2}): station {station} has a free pad (and a pack, or one to charge), \
                              {predicted_soc:.2} SoC on arrival from the ground: taking off \
                              for it"
                         );
@@ -211,6 +223,7 @@ impl Bridge {
                         ));
                         let r = Relaunch {
                             station,
+                            wait_for_pack,
                             predicted_soc,
                             climb_to_rel_m: s.rel_alt_m + climb,
                             until,
@@ -286,7 +299,7 @@ impl Bridge {
         let ctx = context(&self.deployment, &self.opts, self.timeouts, &self.world);
         ctx.guard(
             r.station,
-            false,
+            r.wait_for_pack,
             r.predicted_soc,
             &r.reason,
             &VehicleInput::of(v),

@@ -68,21 +68,38 @@ fn the_floor_leaves_the_landing_and_the_hop_above_the_reserve_and_margin() {
 }
 
 #[test]
-fn no_hold_without_hover_left_a_pack_or_a_pad_that_will_free() {
+fn no_hold_without_hover_left_or_by_a_free_pad() {
     // Arriving under the floor: nothing.
     let s = scn(0.40, 100.0);
     assert_eq!(hold_or_land(&s, &s.uavs[0], 0, 0.0, &|_| HELD), None);
-    let s = scn(0.6, 100.0);
-    let u = &s.uavs[0];
-    let no_pack = PadAvailability { packs: 0, ..HELD };
-    assert_eq!(hold_or_land(&s, u, 0, 0.0, &|_| no_pack), None);
     // A free pad is a swap, not a hold.
+    let s = scn(0.6, 100.0);
     let free = PadAvailability {
         pad_free: true,
         ..HELD
     };
-    assert_eq!(hold_or_land(&s, u, 0, 0.0, &|_| free), None);
-    let mut parked = scn(0.6, f64::INFINITY);
-    parked.stations[0].free_at_s = f64::INFINITY;
-    assert_eq!(hold_or_land(&parked, u, 0, 0.0, &|_| HELD), None);
+    assert_eq!(hold_or_land(&s, &s.uavs[0], 0, 0.0, &|_| free), None);
+}
+
+#[test]
+fn a_pad_that_frees_with_a_pack_is_held_by_first_else_the_nearest_held_one() {
+    // 202, 600 m west, held until 100 s with a pack; 201 (300 m east)
+    // held by a UAV waiting on it for a charge, or with no pack left.
+    let mut s = scn(0.7, f64::INFINITY);
+    let mut far = Station::free(202, Point::new(-600.0, 0.0, 0.0), 1, 60.0);
+    far.free_at_s = 100.0;
+    far.held_by = Some(3);
+    s.stations.push(far);
+    let u = &s.uavs[0];
+    let h = hold_or_land(&s, u, 0, 0.0, &|_| HELD).expect("a hold");
+    assert_eq!(h.station, 202, "{h:?}");
+    // 202 with no pack for it: neither counts, landed by the nearer (as
+    // safe as at home, onto the pad once it frees).
+    let no_pack = PadAvailability { packs: 0, ..HELD };
+    let h = hold_or_land(&s, u, 0, 0.0, &|id| if id == 202 { no_pack } else { HELD });
+    assert_eq!(h.map(|h| h.station), Some(201));
+    // Both free when counted: the one with the most hover left after it.
+    s.stations[0].free_at_s = 60.0;
+    let h = hold_or_land(&s, u, 0, 0.0, &|_| HELD).expect("a hold");
+    assert_eq!(h.station, 201, "{h:?}");
 }

@@ -47,6 +47,7 @@ fn a_station_reached_from_the_ground_with_the_margin_is_taken() {
         station,
         predicted_soc,
         cruise_z,
+        wait_for_pack: false,
     } = choice
     else {
         panic!("{choice:?}");
@@ -64,14 +65,13 @@ fn no_station_above_the_reserve_and_its_margin_keeps_it_on_the_ground() {
 }
 
 #[test]
-fn a_busy_pad_a_station_with_no_pack_or_one_a_plan_counts_on_is_not_taken() {
+fn a_busy_pad_or_one_a_plan_counts_on_is_not_taken_a_pad_with_no_pack_last() {
     let s = scn(0.6);
     for a in [
         PadAvailability {
             pad_free: false,
             ..FREE
         },
-        PadAvailability { packs: 0, ..FREE },
         PadAvailability {
             expected: true,
             ..FREE
@@ -90,6 +90,33 @@ fn a_busy_pad_a_station_with_no_pack_or_one_a_plan_counts_on_is_not_taken() {
     let got = relaunch_choice(&scn(0.7), 1, |id| if id == 201 { expected } else { FREE });
     assert!(
         matches!(got, Some(RelaunchChoice::Swap { station: 202, .. })),
+        "{got:?}"
+    );
+    // 201 free with no pack: the pack at 202 first; without it, onto
+    // 201's pad to wait for one to charge.
+    let no_pack = PadAvailability { packs: 0, ..FREE };
+    let got = relaunch_choice(&scn(0.7), 1, |id| if id == 201 { no_pack } else { FREE });
+    assert!(
+        matches!(
+            got,
+            Some(RelaunchChoice::Swap {
+                station: 202,
+                wait_for_pack: false,
+                ..
+            })
+        ),
+        "{got:?}"
+    );
+    let got = relaunch_choice(&scn(0.7), 1, |_| no_pack);
+    assert!(
+        matches!(
+            got,
+            Some(RelaunchChoice::Swap {
+                station: 201,
+                wait_for_pack: true,
+                ..
+            })
+        ),
         "{got:?}"
     );
 }
@@ -133,6 +160,7 @@ fn landed_by_a_pad_it_hops_onto_it_low() {
         station: 201,
         predicted_soc,
         cruise_z,
+        ..
     }) = got
     else {
         panic!("{got:?}");
