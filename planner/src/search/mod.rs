@@ -6,6 +6,7 @@ pub mod bound;
 mod clock;
 pub mod construct;
 mod explain;
+pub mod first;
 pub mod improve;
 pub mod joint;
 pub mod partial;
@@ -61,6 +62,9 @@ pub struct SolveStats {
 pub struct Planner {
     search: Search,
     pub limits: Limits,
+    /// This solve's first plan from [`first::quick_plan`] on the full
+    /// tables, for [`Planner::search_phases`] to start from.
+    seed: Option<improve::Decisions>,
 }
 
 impl Planner {
@@ -68,6 +72,7 @@ impl Planner {
         Planner {
             search: Search::default(),
             limits,
+            seed: None,
         }
     }
 
@@ -146,12 +151,20 @@ impl Planner {
     /// ```
     pub fn solve_until(&mut self, scn: &Scenario, clock: &mut dyn Clock) -> Solution {
         let t0 = Instant::now();
-        let tables = relax::relax_until(scn, clock);
-        let relaxation_ms = t0.elapsed().as_secs_f64() * 1e3;
-        let mut stats = SolveStats {
-            relaxation_ms,
-            ..SolveStats::default()
+        let mut stats = SolveStats::default();
+        // Large fleets under a deadline: a first plan before the tables.
+        let quick = if self.limits.time_limit.is_some() && first::worth_it(scn) {
+            first::quick_plan(scn, clock)
+        } else {
+            None
         };
+        if quick.is_some() {
+            stats.first_plan_ms = Some(t0.elapsed().as_secs_f64() * 1e3);
+            stats.constructed = true;
+        }
+        let t_relax = Instant::now();
+        let (tables, complete) = relax::relax_some_until(scn, clock);
+        stats.relaxation_ms = t_relax.elapsed().as_secs_f64() * 1e3;
         let no_plan = |status, reason: String, stats: SolveStats, bound| Solution {
             status,
             swaps: vec![Vec::new(); scn.uavs.len()],
@@ -160,36 +173,36 @@ impl Planner {
             reason: Some(reason),
             stats,
         };
-        let Some(tables) = tables else {
+        if !complete {
             stats.timed_out = true;
-            stats.solve_ms = relaxation_ms;
+            stats.solve_ms = t0.elapsed().as_secs_f64() * 1e3;
+            if let Some(swaps) = quick {
+                // The tables of the UAVs done so far bound it.
+                let bound = first::finished_bound(&tables);
+                return checked_solution(scn, swaps, false, bound, stats);
+            }
             let reason = format!(
                 "the {} ran out during the per-UAV relaxation, before any search; \
                  raise --time-limit-ms",
                 self.time_given()
             );
             return no_plan(PlanStatus::Unsolved, reason, stats, 0.0);
-        };
+        }
         if let Some(reason) = explain::before_search(scn, &tables) {
             stats.solve_ms = t0.elapsed().as_secs_f64() * 1e3;
             return no_plan(PlanStatus::Infeasible, reason, stats, f64::INFINITY);
         }
+        self.seed = quick.as_ref().and_then(|q| first::onto(&tables, q));
         self.search.prepare(scn, &tables, &self.limits);
-        let (r, plan) = self.search_then_bound(scn, &tables, &mut stats, t0, clock);
+        let (mut r, plan) = self.search_then_bound(scn, &tables, &mut stats, t0, clock);
+        self.seed = None;
+        if !r.complete {
+            // The relaxation's own sum is proven too, and is sometimes
+            // higher than what a short search settled for.
+            r.bound = r.bound.max(first::finished_bound(&tables));
+        }
         stats.timed_out = r.timed_out;
-        let swaps = plan.map(|plan| {
-            plan.iter()
-                .enumerate()
-                .map(|(u, opts)| {
-                    opts.iter()
-                        .map(|&o| {
-                            let o = &tables[u].options[o as usize];
-                            (o.k as usize, o.station as usize)
-                        })
-                        .collect::<Vec<_>>()
-                })
-                .collect::<Vec<_>>()
-        });
+        let swaps = plan.map(|plan| first::swaps_of(&tables, &plan));
         stats.solve_ms = t0.elapsed().as_secs_f64() * 1e3;
         let Some(swaps) = swaps else {
             return if r.complete {
@@ -216,45 +229,61 @@ impl Planner {
                 no_plan(PlanStatus::Unsolved, reason, stats, r.bound)
             };
         };
-        let (violations, traces) = validate(scn, &swaps);
-        if !violations.is_empty() {
-            // The search and the model disagree: a bug, never a plan to fly.
-            let list: Vec<String> = violations.iter().map(|v| v.to_string()).collect();
-            tracing::error!(violations = ?list, "planner produced an invalid plan");
-            return no_plan(
-                PlanStatus::Unsolved,
-                format!(
-                    "internal error: the plan found breaks the model: {}",
-                    list.join("; ")
-                ),
-                stats,
-                r.bound,
-            );
-        }
-        let energy = traces
-            .iter()
-            .flatten()
-            .flat_map(|t| t.swaps.iter())
-            .map(|s| s.energy_soc)
-            .sum::<f64>();
-        let status = if r.complete || energy <= r.bound + joint::ENERGY_EPS {
-            PlanStatus::Optimal
-        } else {
-            PlanStatus::Feasible
-        };
-        let bound = if status == PlanStatus::Optimal {
-            energy
-        } else {
-            r.bound
-        };
-        Solution {
-            status,
-            swaps,
-            energy,
+        checked_solution(scn, swaps, r.complete, r.bound, stats)
+    }
+}
+
+/// `swaps` checked by the model (a plan it refuses is an internal error,
+/// reported `Unsolved`, never flown), with its energy and status:
+/// `Optimal` when the search was `complete` or the proven `bound` reaches
+/// the energy, else `Feasible`.
+fn checked_solution(
+    scn: &Scenario,
+    swaps: first::Swaps,
+    complete: bool,
+    bound: f64,
+    stats: SolveStats,
+) -> Solution {
+    let (violations, traces) = validate(scn, &swaps);
+    if !violations.is_empty() {
+        // The search and the model disagree: a bug, never a plan to fly.
+        let list: Vec<String> = violations.iter().map(|v| v.to_string()).collect();
+        tracing::error!(violations = ?list, "planner produced an invalid plan");
+        return Solution {
+            status: PlanStatus::Unsolved,
+            swaps: vec![Vec::new(); scn.uavs.len()],
+            energy: f64::INFINITY,
             bound,
-            reason: None,
+            reason: Some(format!(
+                "internal error: the plan found breaks the model: {}",
+                list.join("; ")
+            )),
             stats,
-        }
+        };
+    }
+    let energy = traces
+        .iter()
+        .flatten()
+        .flat_map(|t| t.swaps.iter())
+        .map(|s| s.energy_soc)
+        .sum::<f64>();
+    let status = if complete || energy <= bound + joint::ENERGY_EPS {
+        PlanStatus::Optimal
+    } else {
+        PlanStatus::Feasible
+    };
+    let bound = if status == PlanStatus::Optimal {
+        energy
+    } else {
+        bound
+    };
+    Solution {
+        status,
+        swaps,
+        energy,
+        bound,
+        reason: None,
+        stats,
     }
 }
 
@@ -286,6 +315,17 @@ impl Planner {
         let collect = |search: &Search| collect_best(scn, search);
         let (built, effort) =
             construct::construct(scn, tables, construct::Budget::default(), clock);
+        // The first plan before the tables, if cheaper (or the only one).
+        let built = match (built, self.seed.take()) {
+            (Some(b), Some(s)) => Some(
+                if improve::plan_energy(tables, &s) < improve::plan_energy(tables, &b) {
+                    s
+                } else {
+                    b
+                },
+            ),
+            (b, s) => b.or(s),
+        };
         // The clock said its time is up once: every later run must know it.
         let mut expired = || true;
         let clock: &mut dyn Clock = if effort.timed_out {
@@ -294,7 +334,9 @@ impl Planner {
             clock
         };
         if let Some(plan) = built {
-            stats.first_plan_ms = Some(t0.elapsed().as_secs_f64() * 1e3);
+            stats
+                .first_plan_ms
+                .get_or_insert(t0.elapsed().as_secs_f64() * 1e3);
             stats.constructed = true;
             // The dive, for a plan cheaper than the one built, when there is
             // no deadline (with one it mostly ate the improvement's time:

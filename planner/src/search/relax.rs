@@ -285,12 +285,92 @@ pub fn relax(scn: &Scenario) -> Vec<UavTable> {
 /// assert!(relax_until(&scn, &mut || false).is_some());
 /// ```
 pub fn relax_until(scn: &Scenario, clock: &mut dyn Clock) -> Option<Vec<UavTable>> {
+    let (tables, complete) = relax_some_until(scn, clock);
+    complete.then_some(tables)
+}
+
+/// [`relax_until`], keeping what was done: the tables of the first UAVs
+/// (scenario order) finished before `clock` expired, and whether that is
+/// every UAV. Each finished table's `start_h` is that UAV's own optimum,
+/// so their sum is a proven lower bound even when the rest is missing
+/// (a UAV's detour energy is never negative): what a solve whose deadline
+/// came during the relaxation can still report with its first plan.
+///
+/// ```
+/// use planner::generate::{RandomParams, random};
+/// use planner::scenario::{MissionSource, build};
+/// use planner::search::relax::{relax, relax_some_until};
+/// let file = random(&RandomParams::default()).unwrap();
+/// let scn = build(&file, "r".as_ref(), MissionSource::Memory(&[]), "r").unwrap();
+/// let (none, complete) = relax_some_until(&scn, &mut || true);
+/// assert!(!complete && none.len() < scn.uavs.len());
+/// let (all, complete) = relax_some_until(&scn, &mut || false);
+/// assert!(complete && all.len() == scn.uavs.len());
+/// assert_eq!(all[0].start_h, relax(&scn)[0].start_h);
+/// ```
+pub fn relax_some_until(scn: &Scenario, clock: &mut dyn Clock) -> (Vec<UavTable>, bool) {
     let mut out = Vec::with_capacity(scn.uavs.len());
     let mut pace = Pace { clock, work: 0 };
     for ui in 0..scn.uavs.len() {
-        out.push(relax_uav_until(scn, ui, &mut pace)?);
+        match relax_uav_until(scn, ui, &mut pace, Reach::Every) {
+            Some(t) => out.push(t),
+            None => return (out, false),
+        }
+    }
+    (out, true)
+}
+
+/// Tables for a first plan only, much cheaper than [`relax_until`] at
+/// scale: per route point only the `nearest` stations (horizontal
+/// distance, the cheap part of the geometry) are options, the cost-to-go is over those alone (so it is no
+/// lower bound: a UAV may do better through a station left out), and
+/// `by_value` stays empty (the joint search cannot use them; the
+/// construction can: [`super::construct`] reads only the options, their
+/// cost-to-go and the route sums). Every option is one the full table
+/// has too, with the same fields except `h` and `h_swaps`, so a plan built
+/// on them is a plan of the full problem. `None` when `clock` expired.
+///
+/// ```
+/// use planner::generate::{RandomParams, random};
+/// use planner::scenario::{MissionSource, build};
+/// use planner::search::relax::{relax, relax_nearest_until};
+/// let p = RandomParams { uavs: 4, stations: 10, ..RandomParams::default() };
+/// let file = random(&p).unwrap();
+/// let scn = build(&file, "r".as_ref(), MissionSource::Memory(&[]), "r").unwrap();
+/// let quick = relax_nearest_until(&scn, 2, &mut || false).unwrap();
+/// let full = relax(&scn);
+/// for (q, f) in quick.iter().zip(&full) {
+///     assert!(q.options.len() < f.options.len());
+///     // Fewer ways to finish: never cheaper than the true cost-to-go.
+///     assert!(q.start_h >= f.start_h);
+/// }
+/// ```
+pub fn relax_nearest_until(
+    scn: &Scenario,
+    nearest: usize,
+    clock: &mut dyn Clock,
+) -> Option<Vec<UavTable>> {
+    let mut out = Vec::with_capacity(scn.uavs.len());
+    let mut pace = Pace { clock, work: 0 };
+    for ui in 0..scn.uavs.len() {
+        out.push(relax_uav_until(
+            scn,
+            ui,
+            &mut pace,
+            Reach::Nearest(nearest.max(1)),
+        )?);
     }
     Some(out)
+}
+
+/// Which stations a table offers at each route point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Reach {
+    /// Every one the UAV can use: the relaxation proper.
+    Every,
+    /// Only this many nearest (horizontal distance; ties: station order)
+    /// at each route point: first-plan tables.
+    Nearest(usize),
 }
 
 /// Build the table of UAV `ui` by dynamic programming over (k, station),
@@ -300,7 +380,7 @@ pub fn relax_uav(scn: &Scenario, ui: usize) -> UavTable {
         clock: &mut Never,
         work: 0,
     };
-    relax_uav_until(scn, ui, &mut pace).unwrap_or_default()
+    relax_uav_until(scn, ui, &mut pace, Reach::Every).unwrap_or_default()
 }
 
 /// The options of UAV `ui` ordered by (k, station) (those out of reach of
@@ -316,6 +396,7 @@ fn build_options(
     ui: usize,
     cum_soc: &[f64],
     pace: &mut Pace,
+    reach: Reach,
 ) -> Option<(Vec<SwapOption>, Vec<u32>)> {
     let u = &scn.uavs[ui];
     let n = cum_soc.len() - 1;
@@ -332,7 +413,19 @@ fn build_options(
     // more is never taken, and never fits another's budget. The margin
     // keeps that true through rounding.
     let reach_cap = (u.soc - scn.min_soc).max(1.0 - scn.min_soc) + SOC_EPS + 1e-9;
-    let mut options = Vec::with_capacity(n * usable.len());
+    let per_k = match reach {
+        Reach::Every => usable.len(),
+        Reach::Nearest(m) => m.min(usable.len()),
+    };
+    let every: Vec<usize> = (0..usable.len()).collect();
+    let usable_xy: Vec<[f64; 2]> = usable
+        .iter()
+        .map(|(_, st)| [st.position.x, st.position.y])
+        .collect();
+    // Nearest: (squared horizontal distance, usable index) at this k.
+    let mut near: Vec<(f64, usize)> = Vec::with_capacity(usable.len());
+    let mut picked: Vec<usize> = Vec::with_capacity(per_k);
+    let mut options = Vec::with_capacity(n * per_k);
     let mut front: Vec<u32> = Vec::with_capacity(usable.len());
     let mut undominated = Vec::with_capacity(n * 2);
     for (k, &c_k) in cum_soc.iter().enumerate().take(n) {
@@ -343,7 +436,37 @@ fn build_options(
             continue; // it leaves for a station only from the air
         }
         front.clear();
-        for &(si, st) in &usable {
+        let stations: &[usize] = if per_k < usable.len() {
+            // Only the geometry's cheap part for all: the nearest few by
+            // horizontal distance get their options computed.
+            let p = u.route.points[k].xy();
+            near.clear();
+            // The per_k least (distance, index), kept sorted: most stations
+            // fail the first comparison.
+            for (i, xy) in usable_xy.iter().enumerate() {
+                let d = (xy[0] - p.x) * (xy[0] - p.x) + (xy[1] - p.y) * (xy[1] - p.y);
+                if near.len() == per_k {
+                    if near.last().is_some_and(|&(worst, _)| d >= worst) {
+                        continue;
+                    }
+                    near.pop();
+                }
+                let mut at = near.len();
+                near.push((d, i));
+                while at > 0 && near[at - 1].0 > d {
+                    near[at] = near[at - 1];
+                    at -= 1;
+                }
+                near[at] = (d, i);
+            }
+            picked.clear();
+            picked.extend(near.iter().map(|&(_, i)| i));
+            picked.sort_unstable(); // (k, station) order
+            &picked
+        } else {
+            &every
+        };
+        for &(si, st) in stations.iter().map(|&i| &usable[i]) {
             let to_t = u.time_to_station(k, st);
             if let Some(max) = scn.max_leg_to_station_s
                 && to_t > max + TIME_EPS
@@ -391,7 +514,7 @@ fn total_key(x: f64) -> i64 {
     b ^ ((((b >> 63) as u64) >> 1) as i64)
 }
 
-fn relax_uav_until(scn: &Scenario, ui: usize, pace: &mut Pace) -> Option<UavTable> {
+fn relax_uav_until(scn: &Scenario, ui: usize, pace: &mut Pace, reach: Reach) -> Option<UavTable> {
     let u = &scn.uavs[ui];
     let n = u.route.last();
     let mut cum_soc = Vec::with_capacity(n + 1);
@@ -404,7 +527,7 @@ fn relax_uav_until(scn: &Scenario, ui: usize, pace: &mut Pace) -> Option<UavTabl
         cum_t.push(t);
         cum_soc.push(c);
     }
-    let (mut options, undominated) = build_options(scn, ui, &cum_soc, pace)?;
+    let (mut options, undominated) = build_options(scn, ui, &cum_soc, pace, reach)?;
     // Ranks by need among the options that can be a best next swap, so
     // that "need <= budget" is a prefix: a dominated option is never the
     // cheapest one that fits (its dominator fits too and costs no more),
@@ -465,13 +588,18 @@ fn relax_uav_until(scn: &Scenario, ui: usize, pace: &mut Pace) -> Option<UavTabl
     let start_h = finish_energy(start_budget).min(h);
     let start_swaps = finish_swaps(start_budget).min(swaps);
 
-    // Increasing value, ties by (k, station): the index order.
-    let mut keyed: Vec<(i64, u32)> = (0..options.len() as u32)
-        .filter(|&o| options[o as usize].h.is_finite())
-        .map(|o| (total_key(options[o as usize].value()), o))
-        .collect();
-    keyed.sort_unstable();
-    let by_value = keyed.into_iter().map(|(_, o)| o).collect();
+    // Increasing value, ties by (k, station): the index order. The
+    // construction alone does not need it.
+    let by_value = if reach == Reach::Every {
+        let mut keyed: Vec<(i64, u32)> = (0..options.len() as u32)
+            .filter(|&o| options[o as usize].h.is_finite())
+            .map(|o| (total_key(options[o as usize].value()), o))
+            .collect();
+        keyed.sort_unstable();
+        keyed.into_iter().map(|(_, o)| o).collect()
+    } else {
+        Vec::new()
+    };
     let mut table = UavTable {
         n,
         cum_soc,

@@ -1,0 +1,158 @@
+//! A first plan before the relaxation, for fleets whose per-UAV tables
+//! take longer than a short deadline (128 UAVs x 500 waypoints x 54
+//! stations: 3.5 million options, 0.3-0.6 s on this machine).
+//!
+//! The construction ([`super::construct`]) reads only a table's options,
+//! their cost-to-go and the route sums, so it can run on tables with only
+//! the few nearest stations per route point
+//! ([`relax::relax_nearest_until`]): about a tenth of the options, no
+//! sort, a plan in tens of milliseconds. Every option of those tables is
+//! one of the full tables with the same fields, so the plan is a plan of
+//! the full problem: [`onto`] maps it onto the full tables (by route
+//! point and station), where it is the search's incumbent once the
+//! relaxation is done; when the deadline comes first the plan is returned
+//! with the bound of the UAVs whose tables were finished
+//! ([`finished_bound`]).
+
+use super::clock::Clock;
+use super::construct;
+use super::improve::Decisions;
+use super::relax::{self, UavTable};
+use crate::model::Scenario;
+
+/// Stations per route point in the first-plan tables: the nearest few
+/// leave the construction a choice when the nearest one's windows or
+/// packs are taken.
+pub const NEAREST_STATIONS: usize = 4;
+
+/// Fleets with at least this many route points x usable stations (over
+/// all UAVs) get a first plan before the relaxation when a time limit is
+/// set: about where the relaxation takes 30 ms here. Below it the full
+/// tables come soon enough and the construction on them gives the same or
+/// a better plan.
+pub const QUICK_FROM_OPTIONS: usize = 300_000;
+
+/// A plan as `(k, station index)` per UAV, k increasing: what
+/// [`super::Solution::swaps`] holds.
+pub type Swaps = Vec<Vec<(usize, usize)>>;
+
+/// Whether `scn` is large enough for [`quick_plan`] to pay: its route
+/// points x usable stations reach [`QUICK_FROM_OPTIONS`].
+///
+/// ```
+/// use planner::generate::{RandomParams, random};
+/// use planner::scenario::{MissionSource, build};
+/// use planner::search::first::worth_it;
+/// let small = random(&RandomParams::default()).unwrap(); // 6 x 50 x 5
+/// let scn = build(&small, "r".as_ref(), MissionSource::Memory(&[]), "r").unwrap();
+/// assert!(!worth_it(&scn));
+/// ```
+pub fn worth_it(scn: &Scenario) -> bool {
+    let mut total = 0usize;
+    for u in &scn.uavs {
+        let usable = scn
+            .stations
+            .iter()
+            .filter(|st| st.batteries > 0 && st.usable_for(u.id))
+            .count();
+        total = total.saturating_add(u.route.last().saturating_mul(usable));
+        if total >= QUICK_FROM_OPTIONS {
+            return true;
+        }
+    }
+    false
+}
+
+/// A valid plan from the construction on the first-plan tables of
+/// [`NEAREST_STATIONS`] stations per route point, or `None` (none found,
+/// or `clock` expired). The construction checks it with the model's
+/// validator before it is returned. Deterministic.
+///
+/// ```
+/// use planner::generate::{RandomParams, random};
+/// use planner::model::validate;
+/// use planner::scenario::{MissionSource, build};
+/// use planner::search::first::quick_plan;
+/// let p = RandomParams { seed: 1, uavs: 8, stations: 10, ..RandomParams::default() };
+/// let file = random(&p).unwrap();
+/// let scn = build(&file, "r".as_ref(), MissionSource::Memory(&[]), "r").unwrap();
+/// let swaps = quick_plan(&scn, &mut || false).expect("8 UAVs on 10 stations");
+/// assert!(validate(&scn, &swaps).0.is_empty());
+/// ```
+pub fn quick_plan(scn: &Scenario, clock: &mut dyn Clock) -> Option<Swaps> {
+    let tables = relax::relax_nearest_until(scn, NEAREST_STATIONS, clock)?;
+    let (plan, effort) = construct::construct(scn, &tables, construct::Budget::default(), clock);
+    tracing::debug!(
+        found = plan.is_some(),
+        steps = effort.steps,
+        backtracks = effort.backtracks,
+        timed_out = effort.timed_out,
+        "first plan on the nearest stations"
+    );
+    plan.map(|p| swaps_of(&tables, &p))
+}
+
+/// `plan` as `(k, station index)` per UAV.
+pub fn swaps_of(tables: &[UavTable], plan: &Decisions) -> Swaps {
+    plan.iter()
+        .zip(tables)
+        .map(|(p, t)| {
+            p.iter()
+                .map(|&o| {
+                    let o = &t.options[o as usize];
+                    (o.k as usize, o.station as usize)
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// `swaps` as option indices of `tables` (each ordered by (k, station)),
+/// `None` when one of them is not an option there or leaves its UAV no way
+/// to finish (never for a plan of [`quick_plan`] on the full tables).
+///
+/// ```
+/// use planner::generate::{RandomParams, random};
+/// use planner::scenario::{MissionSource, build};
+/// use planner::search::first::{onto, quick_plan, swaps_of};
+/// use planner::search::relax::relax;
+/// let p = RandomParams { seed: 1, uavs: 8, stations: 10, ..RandomParams::default() };
+/// let file = random(&p).unwrap();
+/// let scn = build(&file, "r".as_ref(), MissionSource::Memory(&[]), "r").unwrap();
+/// let swaps = quick_plan(&scn, &mut || false).unwrap();
+/// let tables = relax(&scn);
+/// let plan = onto(&tables, &swaps).expect("every option is in the full tables");
+/// assert_eq!(swaps_of(&tables, &plan), swaps);
+/// ```
+pub fn onto(tables: &[UavTable], swaps: &Swaps) -> Option<Decisions> {
+    if tables.len() != swaps.len() {
+        return None;
+    }
+    let mut plan = Vec::with_capacity(swaps.len());
+    for (t, s) in tables.iter().zip(swaps) {
+        let mut mine = Vec::with_capacity(s.len());
+        for &(k, st) in s {
+            let key = (k as u32, st as u16);
+            let at = t
+                .options
+                .binary_search_by(|o| (o.k, o.station).cmp(&key))
+                .ok()?;
+            if !t.options[at].h.is_finite() {
+                return None;
+            }
+            mine.push(at as u32);
+        }
+        plan.push(mine);
+    }
+    Some(plan)
+}
+
+/// A proven lower bound from the tables of some UAVs (each finished, as
+/// [`relax::relax_some_until`] leaves them): the sum of their own optima;
+/// a UAV without a table adds nothing, as no detour costs less than 0.
+pub fn finished_bound(tables: &[UavTable]) -> f64 {
+    tables.iter().map(|t| t.start_h).sum()
+}
+
+#[cfg(test)]
+mod tests;
