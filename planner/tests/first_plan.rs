@@ -80,7 +80,8 @@ fn quick_checks(scn: &Scenario) -> u64 {
         asked: 0,
         at: u64::MAX,
     };
-    assert!(quick_plan(scn, &mut c).is_some(), "a first plan");
+    let first = quick_plan(scn, &mut c).expect("no deadline");
+    assert!(first.swaps.is_some(), "a first plan");
     c.asked
 }
 
@@ -112,23 +113,27 @@ fn a_deadline_in_the_relaxation_returns_the_first_plan() {
         asked: 0,
         at: u64::MAX,
     };
-    assert_eq!(Some(&sol.swaps), quick_plan(&scn, &mut again).as_ref());
+    let first = quick_plan(&scn, &mut again).expect("no deadline");
+    assert_eq!(Some(&sol.swaps), first.swaps.as_ref());
     let (violations, _) = validate(&scn, &sol.swaps);
     assert!(violations.is_empty(), "{violations:?}");
     let (code, out) = check_plan_py(&file, &scn, &sol);
     assert_eq!(code, 0, "check_plan.py: {out}");
-    // The bound is the sum over the UAVs relaxed by then, in scenario
-    // order: the same tables an uninterrupted relaxation gives.
+    // The bound: the tables of the UAVs relaxed by then, in scenario
+    // order (the same an uninterrupted relaxation gives), and the first
+    // plan's lower bounds for the others.
     let full = relax(&scn);
+    let lower = Some(&first.lower[..]);
     let done = (0..=full.len())
-        .find(|&m| finished_bound(&full[..m]).to_bits() == sol.bound.to_bits())
+        .find(|&m| finished_bound(&full[..m], lower).to_bits() == sol.bound.to_bits())
         .expect("the bound of the first UAVs' tables");
     assert!(
         done > 0 && done < full.len(),
         "{done} of {} tables",
         full.len()
     );
-    assert!(sol.bound > 0.0 && sol.bound < finished_bound(&full));
+    assert!(sol.bound > finished_bound(&full[..done], None));
+    assert!(sol.bound <= finished_bound(&full, None) + 1e-9);
     assert!(sol.bound <= sol.energy);
 }
 
@@ -154,7 +159,9 @@ fn with_the_tables_the_search_starts_from_the_first_plan() {
         asked: 0,
         at: u64::MAX,
     };
-    let first = quick_plan(&scn, &mut c).expect("a first plan");
+    let first = quick_plan(&scn, &mut c)
+        .and_then(|f| f.swaps)
+        .expect("a first plan");
     let (_, traces) = validate(&scn, &first);
     let first_energy: f64 = traces
         .iter()
@@ -170,10 +177,10 @@ fn with_the_tables_the_search_starts_from_the_first_plan() {
     // The whole relaxation's bound at least.
     let full = relax(&scn);
     assert!(
-        sol.bound >= finished_bound(&full) - 1e-9,
+        sol.bound >= finished_bound(&full, None) - 1e-9,
         "{} < {}: {:?}",
         sol.bound,
-        finished_bound(&full),
+        finished_bound(&full, None),
         sol.stats
     );
     let (violations, _) = validate(&scn, &sol.swaps);
@@ -191,4 +198,5 @@ fn a_deadline_before_the_first_plan_is_unsolved() {
     assert!(sol.stats.timed_out && sol.stats.first_plan_ms.is_none());
     let reason = sol.reason.expect("a reason");
     assert!(reason.contains("relaxation"), "{reason}");
+    assert_eq!(sol.bound, 0.0, "nothing proven yet");
 }

@@ -134,7 +134,19 @@ fn a_deadline_during_the_relaxation_ends_unsolved_and_says_where() {
     let sol = solve_for(&scn, 5);
     assert_eq!(sol.status, PlanStatus::Unsolved);
     assert!(sol.stats.timed_out);
-    assert_eq!(sol.bound, 0.0, "nothing proven yet");
+    // Proven so far: the own optima of the UAVs relaxed by then (scenario
+    // order), not yet all of them.
+    let tables = planner::search::relax::relax(&scn);
+    let sums: Vec<f64> = (0..=tables.len())
+        .map(|m| tables[..m].iter().map(|t| t.start_h).sum())
+        .collect();
+    assert!(
+        sums[..tables.len()]
+            .iter()
+            .any(|b| b.to_bits() == sol.bound.to_bits()),
+        "{} is no sum of the first tables: {sums:?}",
+        sol.bound
+    );
     let reason = sol.reason.unwrap_or_default();
     assert!(reason.contains("relaxation"), "{reason}");
     // With time for the tables the same fleet has a plan.

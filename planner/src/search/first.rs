@@ -11,7 +11,8 @@
 //! the full problem: [`onto`] maps it onto the full tables (by route
 //! point and station), where it is the search's incumbent once the
 //! relaxation is done; when the deadline comes first the plan is returned
-//! with the bound of the UAVs whose tables were finished
+//! with the bound of the UAVs whose tables were finished and, for the
+//! others, the lower bound the first-plan tables come with
 //! ([`finished_bound`]).
 
 use super::clock::Clock;
@@ -63,25 +64,42 @@ pub fn worth_it(scn: &Scenario) -> bool {
     false
 }
 
+/// What [`quick_plan`] found: a plan, if any, and per UAV a proven lower
+/// bound on its share of any plan.
+#[derive(Debug, Clone)]
+pub struct First {
+    /// A valid plan of the whole fleet, or `None` when the construction
+    /// found none.
+    pub swaps: Option<Swaps>,
+    /// [`relax::FirstTables::lower`].
+    pub lower: Vec<f64>,
+}
+
 /// A valid plan from the construction on the first-plan tables of
-/// [`NEAREST_STATIONS`] stations per route point, or `None` (none found,
-/// or `clock` expired). The construction checks it with the model's
-/// validator before it is returned. Deterministic.
+/// [`NEAREST_STATIONS`] stations per route point, and the lower bounds
+/// that come with those tables; `None` when `clock` expired first. The
+/// construction checks the plan with the model's validator before it is
+/// returned. Deterministic.
 ///
 /// ```
 /// use planner::generate::{RandomParams, random};
 /// use planner::model::validate;
 /// use planner::scenario::{MissionSource, build};
 /// use planner::search::first::quick_plan;
+/// use planner::search::relax::relax;
 /// let p = RandomParams { seed: 1, uavs: 8, stations: 10, ..RandomParams::default() };
 /// let file = random(&p).unwrap();
 /// let scn = build(&file, "r".as_ref(), MissionSource::Memory(&[]), "r").unwrap();
-/// let swaps = quick_plan(&scn, &mut || false).expect("8 UAVs on 10 stations");
+/// let first = quick_plan(&scn, &mut || false).expect("no deadline");
+/// let swaps = first.swaps.expect("8 UAVs on 10 stations");
 /// assert!(validate(&scn, &swaps).0.is_empty());
+/// let exact: f64 = relax(&scn).iter().map(|t| t.start_h).sum();
+/// assert!(first.lower.iter().sum::<f64>() <= exact);
 /// ```
-pub fn quick_plan(scn: &Scenario, clock: &mut dyn Clock) -> Option<Swaps> {
-    let tables = relax::relax_nearest_until(scn, NEAREST_STATIONS, clock)?;
-    let (plan, effort) = construct::construct(scn, &tables, construct::Budget::default(), clock);
+pub fn quick_plan(scn: &Scenario, clock: &mut dyn Clock) -> Option<First> {
+    let first = relax::relax_nearest_until(scn, NEAREST_STATIONS, clock)?;
+    let (plan, effort) =
+        construct::construct(scn, &first.tables, construct::Budget::default(), clock);
     tracing::debug!(
         found = plan.is_some(),
         steps = effort.steps,
@@ -89,7 +107,10 @@ pub fn quick_plan(scn: &Scenario, clock: &mut dyn Clock) -> Option<Swaps> {
         timed_out = effort.timed_out,
         "first plan on the nearest stations"
     );
-    plan.map(|p| swaps_of(&tables, &p))
+    Some(First {
+        swaps: plan.map(|p| swaps_of(&first.tables, &p)),
+        lower: first.lower,
+    })
 }
 
 /// `plan` as `(k, station index)` per UAV.
@@ -119,7 +140,7 @@ pub fn swaps_of(tables: &[UavTable], plan: &Decisions) -> Swaps {
 /// let p = RandomParams { seed: 1, uavs: 8, stations: 10, ..RandomParams::default() };
 /// let file = random(&p).unwrap();
 /// let scn = build(&file, "r".as_ref(), MissionSource::Memory(&[]), "r").unwrap();
-/// let swaps = quick_plan(&scn, &mut || false).unwrap();
+/// let swaps = quick_plan(&scn, &mut || false).unwrap().swaps.unwrap();
 /// let tables = relax(&scn);
 /// let plan = onto(&tables, &swaps).expect("every option is in the full tables");
 /// assert_eq!(swaps_of(&tables, &plan), swaps);
@@ -147,11 +168,20 @@ pub fn onto(tables: &[UavTable], swaps: &Swaps) -> Option<Decisions> {
     Some(plan)
 }
 
-/// A proven lower bound from the tables of some UAVs (each finished, as
-/// [`relax::relax_some_until`] leaves them): the sum of their own optima;
-/// a UAV without a table adds nothing, as no detour costs less than 0.
-pub fn finished_bound(tables: &[UavTable]) -> f64 {
-    tables.iter().map(|t| t.start_h).sum()
+/// A proven lower bound from the tables of the first UAVs (each finished,
+/// as [`relax::relax_some_until`] leaves them): the sum of their own
+/// optima, and for every UAV after them its `lower` bound if given
+/// ([`First::lower`]), else nothing (no detour costs less than 0).
+///
+/// ```
+/// use planner::search::first::finished_bound;
+/// assert_eq!(finished_bound(&[], Some(&[0.5, 0.25])), 0.75);
+/// assert_eq!(finished_bound(&[], None), 0.0);
+/// ```
+pub fn finished_bound(tables: &[UavTable], lower: Option<&[f64]>) -> f64 {
+    let done: f64 = tables.iter().map(|t| t.start_h).sum();
+    let rest: f64 = lower.map_or(0.0, |l| l.iter().skip(tables.len()).sum());
+    done + rest
 }
 
 #[cfg(test)]

@@ -158,7 +158,7 @@ impl Planner {
         } else {
             None
         };
-        if quick.is_some() {
+        if quick.as_ref().is_some_and(|q| q.swaps.is_some()) {
             stats.first_plan_ms = Some(t0.elapsed().as_secs_f64() * 1e3);
             stats.constructed = true;
         }
@@ -176,30 +176,34 @@ impl Planner {
         if !complete {
             stats.timed_out = true;
             stats.solve_ms = t0.elapsed().as_secs_f64() * 1e3;
-            if let Some(swaps) = quick {
-                // The tables of the UAVs done so far bound it.
-                let bound = first::finished_bound(&tables);
+            // The tables of the UAVs done so far, and the first plan's
+            // lower bounds for the others.
+            let lower = quick.as_ref().map(|q| &q.lower[..]);
+            let bound = first::finished_bound(&tables, lower);
+            if let Some(swaps) = quick.and_then(|q| q.swaps) {
                 return checked_solution(scn, swaps, false, bound, stats);
             }
             let reason = format!(
-                "the {} ran out during the per-UAV relaxation, before any search; \
-                 raise --time-limit-ms",
+                "the {} ran out during the per-UAV relaxation, before any search \
+                 (proven lower bound {bound:.6} SoC); raise --time-limit-ms",
                 self.time_given()
             );
-            return no_plan(PlanStatus::Unsolved, reason, stats, 0.0);
+            return no_plan(PlanStatus::Unsolved, reason, stats, bound);
         }
         if let Some(reason) = explain::before_search(scn, &tables) {
             stats.solve_ms = t0.elapsed().as_secs_f64() * 1e3;
             return no_plan(PlanStatus::Infeasible, reason, stats, f64::INFINITY);
         }
-        self.seed = quick.as_ref().and_then(|q| first::onto(&tables, q));
+        self.seed = quick
+            .and_then(|q| q.swaps)
+            .and_then(|q| first::onto(&tables, &q));
         self.search.prepare(scn, &tables, &self.limits);
         let (mut r, plan) = self.search_then_bound(scn, &tables, &mut stats, t0, clock);
         self.seed = None;
         if !r.complete {
             // The relaxation's own sum is proven too, and is sometimes
             // higher than what a short search settled for.
-            r.bound = r.bound.max(first::finished_bound(&tables));
+            r.bound = r.bound.max(first::finished_bound(&tables, None));
         }
         stats.timed_out = r.timed_out;
         let swaps = plan.map(|plan| first::swaps_of(&tables, &plan));

@@ -20,7 +20,7 @@
 //! Only a pad held for good (`free_at_s` infinite) drops its options.
 
 use super::clock::{Clock, Never};
-use crate::model::{SOC_EPS, Scenario, Station, TIME_EPS};
+use crate::model::{SOC_EPS, Scenario, Uav};
 
 /// A swap a UAV may make, with the static facts the search needs.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -312,65 +312,12 @@ pub fn relax_some_until(scn: &Scenario, clock: &mut dyn Clock) -> (Vec<UavTable>
     let mut out = Vec::with_capacity(scn.uavs.len());
     let mut pace = Pace { clock, work: 0 };
     for ui in 0..scn.uavs.len() {
-        match relax_uav_until(scn, ui, &mut pace, Reach::Every) {
+        match relax_uav_until(scn, ui, &mut pace) {
             Some(t) => out.push(t),
             None => return (out, false),
         }
     }
     (out, true)
-}
-
-/// Tables for a first plan only, much cheaper than [`relax_until`] at
-/// scale: per route point only the `nearest` stations (horizontal
-/// distance, the cheap part of the geometry) are options, the cost-to-go is over those alone (so it is no
-/// lower bound: a UAV may do better through a station left out), and
-/// `by_value` stays empty (the joint search cannot use them; the
-/// construction can: [`super::construct`] reads only the options, their
-/// cost-to-go and the route sums). Every option is one the full table
-/// has too, with the same fields except `h` and `h_swaps`, so a plan built
-/// on them is a plan of the full problem. `None` when `clock` expired.
-///
-/// ```
-/// use planner::generate::{RandomParams, random};
-/// use planner::scenario::{MissionSource, build};
-/// use planner::search::relax::{relax, relax_nearest_until};
-/// let p = RandomParams { uavs: 4, stations: 10, ..RandomParams::default() };
-/// let file = random(&p).unwrap();
-/// let scn = build(&file, "r".as_ref(), MissionSource::Memory(&[]), "r").unwrap();
-/// let quick = relax_nearest_until(&scn, 2, &mut || false).unwrap();
-/// let full = relax(&scn);
-/// for (q, f) in quick.iter().zip(&full) {
-///     assert!(q.options.len() < f.options.len());
-///     // Fewer ways to finish: never cheaper than the true cost-to-go.
-///     assert!(q.start_h >= f.start_h);
-/// }
-/// ```
-pub fn relax_nearest_until(
-    scn: &Scenario,
-    nearest: usize,
-    clock: &mut dyn Clock,
-) -> Option<Vec<UavTable>> {
-    let mut out = Vec::with_capacity(scn.uavs.len());
-    let mut pace = Pace { clock, work: 0 };
-    for ui in 0..scn.uavs.len() {
-        out.push(relax_uav_until(
-            scn,
-            ui,
-            &mut pace,
-            Reach::Nearest(nearest.max(1)),
-        )?);
-    }
-    Some(out)
-}
-
-/// Which stations a table offers at each route point.
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum Reach {
-    /// Every one the UAV can use: the relaxation proper.
-    Every,
-    /// Only this many nearest (horizontal distance; ties: station order)
-    /// at each route point: first-plan tables.
-    Nearest(usize),
 }
 
 /// Build the table of UAV `ui` by dynamic programming over (k, station),
@@ -380,132 +327,7 @@ pub fn relax_uav(scn: &Scenario, ui: usize) -> UavTable {
         clock: &mut Never,
         work: 0,
     };
-    relax_uav_until(scn, ui, &mut pace, Reach::Every).unwrap_or_default()
-}
-
-/// The options of UAV `ui` ordered by (k, station) (those out of reach of
-/// every state left out: no plan could take them), and the ones that can
-/// be a best next swap: per k, those no other option at that k dominates.
-/// An option dominates another at the same k if it needs no more, costs no
-/// more and leaves no less budget: then every state that can take the other
-/// can take it, and its cost-to-go is no higher, so the other is never the
-/// unique cheapest next swap (it stays in the table: the joint search needs
-/// it when the better one's station is taken).
-fn build_options(
-    scn: &Scenario,
-    ui: usize,
-    cum_soc: &[f64],
-    pace: &mut Pace,
-    reach: Reach,
-) -> Option<(Vec<SwapOption>, Vec<u32>)> {
-    let u = &scn.uavs[ui];
-    let n = cum_soc.len() - 1;
-    let lim = scn.min_soc - SOC_EPS;
-    let usable: Vec<(usize, &Station)> = scn
-        .stations
-        .iter()
-        .enumerate()
-        // No pack, or a pad held for good (parked UAV): no options there.
-        .filter(|(_, st)| st.batteries > 0 && st.usable_for(u.id))
-        .collect();
-    // No state at Pk has more than this left above min_soc (a fresh pack
-    // after a swap at an earlier point, or the start): an option that needs
-    // more is never taken, and never fits another's budget. The margin
-    // keeps that true through rounding.
-    let reach_cap = (u.soc - scn.min_soc).max(1.0 - scn.min_soc) + SOC_EPS + 1e-9;
-    let per_k = match reach {
-        Reach::Every => usable.len(),
-        Reach::Nearest(m) => m.min(usable.len()),
-    };
-    let every: Vec<usize> = (0..usable.len()).collect();
-    let usable_xy: Vec<[f64; 2]> = usable
-        .iter()
-        .map(|(_, st)| [st.position.x, st.position.y])
-        .collect();
-    // Nearest: (squared horizontal distance, usable index) at this k.
-    let mut near: Vec<(f64, usize)> = Vec::with_capacity(usable.len());
-    let mut picked: Vec<usize> = Vec::with_capacity(per_k);
-    let mut options = Vec::with_capacity(n * per_k);
-    let mut front: Vec<u32> = Vec::with_capacity(usable.len());
-    let mut undominated = Vec::with_capacity(n * 2);
-    for (k, &c_k) in cum_soc.iter().enumerate().take(n) {
-        if pace.spend(usable.len()) {
-            return None;
-        }
-        if k == 0 && u.grounded {
-            continue; // it leaves for a station only from the air
-        }
-        front.clear();
-        let stations: &[usize] = if per_k < usable.len() {
-            // Only the geometry's cheap part for all: the nearest few by
-            // horizontal distance get their options computed.
-            let p = u.route.points[k].xy();
-            near.clear();
-            // The per_k least (distance, index), kept sorted: most stations
-            // fail the first comparison.
-            for (i, xy) in usable_xy.iter().enumerate() {
-                let d = (xy[0] - p.x) * (xy[0] - p.x) + (xy[1] - p.y) * (xy[1] - p.y);
-                if near.len() == per_k {
-                    if near.last().is_some_and(|&(worst, _)| d >= worst) {
-                        continue;
-                    }
-                    near.pop();
-                }
-                let mut at = near.len();
-                near.push((d, i));
-                while at > 0 && near[at - 1].0 > d {
-                    near[at] = near[at - 1];
-                    at -= 1;
-                }
-                near[at] = (d, i);
-            }
-            picked.clear();
-            picked.extend(near.iter().map(|&(_, i)| i));
-            picked.sort_unstable(); // (k, station) order
-            &picked
-        } else {
-            &every
-        };
-        for &(si, st) in stations.iter().map(|&i| &usable[i]) {
-            let to_t = u.time_to_station(k, st);
-            if let Some(max) = scn.max_leg_to_station_s
-                && to_t > max + TIME_EPS
-            {
-                continue;
-            }
-            let to_soc = u.soc_use(to_t);
-            if c_k + to_soc > c_k + reach_cap {
-                continue; // out of reach from any state at Pk
-            }
-            let back_t = u.time_from_station(k, st);
-            let back_soc = u.soc_use(back_t);
-            if 1.0 - back_soc < lim {
-                continue; // could not even fly back to Pk on a fresh battery
-            }
-            let o = SwapOption {
-                k: k as u32,
-                station: si as u16,
-                to_t,
-                back_t,
-                energy: to_soc + back_soc,
-                need: c_k + to_soc,
-                budget: c_k + (1.0 - back_soc) - scn.min_soc + SOC_EPS,
-                h: f64::INFINITY,
-                h_swaps: u32::MAX,
-            };
-            let dominates = |a: &SwapOption, b: &SwapOption| {
-                a.need <= b.need && a.energy <= b.energy && a.budget >= b.budget
-            };
-            if !front.iter().any(|&f| dominates(&options[f as usize], &o)) {
-                front.retain(|&f| !dominates(&o, &options[f as usize]));
-                front.push(options.len() as u32);
-            }
-            options.push(o);
-        }
-        // `front` holds indices in push order: (k, station) order.
-        undominated.extend_from_slice(&front);
-    }
-    Some((options, undominated))
+    relax_uav_until(scn, ui, &mut pace).unwrap_or_default()
 }
 
 /// A key whose integer order is `f64::total_cmp`'s order.
@@ -514,8 +336,8 @@ fn total_key(x: f64) -> i64 {
     b ^ ((((b >> 63) as u64) >> 1) as i64)
 }
 
-fn relax_uav_until(scn: &Scenario, ui: usize, pace: &mut Pace, reach: Reach) -> Option<UavTable> {
-    let u = &scn.uavs[ui];
+/// C[k] and T[k] of a UAV's route: SoC used and flight time from P0 to Pk.
+fn route_sums(u: &Uav) -> (Vec<f64>, Vec<f64>) {
     let n = u.route.last();
     let mut cum_soc = Vec::with_capacity(n + 1);
     let mut cum_t = Vec::with_capacity(n + 1);
@@ -527,7 +349,30 @@ fn relax_uav_until(scn: &Scenario, ui: usize, pace: &mut Pace, reach: Reach) -> 
         cum_t.push(t);
         cum_soc.push(c);
     }
-    let (mut options, undominated) = build_options(scn, ui, &cum_soc, pace, reach)?;
+    (cum_soc, cum_t)
+}
+
+fn relax_uav_until(scn: &Scenario, ui: usize, pace: &mut Pace) -> Option<UavTable> {
+    let (cum_soc, cum_t) = route_sums(&scn.uavs[ui]);
+    let (options, undominated) = build_options(scn, ui, &cum_soc, pace)?;
+    table_of(scn, ui, (cum_soc, cum_t), options, &undominated, pace, true)
+}
+
+/// The table of UAV `ui` from its options (ordered by (k, station)) and
+/// those of them no other at the same k dominates: the cost-to-go of every
+/// option by dynamic programming from the route's end backwards, and, if
+/// `sort`, the joint search's `by_value` order (else left empty).
+fn table_of(
+    scn: &Scenario,
+    ui: usize,
+    (cum_soc, cum_t): (Vec<f64>, Vec<f64>),
+    mut options: Vec<SwapOption>,
+    undominated: &[u32],
+    pace: &mut Pace,
+    sort: bool,
+) -> Option<UavTable> {
+    let u = &scn.uavs[ui];
+    let n = cum_soc.len() - 1;
     // Ranks by need among the options that can be a best next swap, so
     // that "need <= budget" is a prefix: a dominated option is never the
     // cheapest one that fits (its dominator fits too and costs no more),
@@ -590,7 +435,7 @@ fn relax_uav_until(scn: &Scenario, ui: usize, pace: &mut Pace, reach: Reach) -> 
 
     // Increasing value, ties by (k, station): the index order. The
     // construction alone does not need it.
-    let by_value = if reach == Reach::Every {
+    let by_value = if sort {
         let mut keyed: Vec<(i64, u32)> = (0..options.len() as u32)
             .filter(|&o| options[o as usize].h.is_finite())
             .map(|o| (total_key(options[o as usize].value()), o))
@@ -618,3 +463,8 @@ fn relax_uav_until(scn: &Scenario, ui: usize, pace: &mut Pace, reach: Reach) -> 
 
 #[cfg(test)]
 mod tests;
+
+mod nearest;
+mod options;
+pub use nearest::{FirstTables, relax_nearest_until};
+use options::{OptionRules, build_options, push_option};

@@ -27,11 +27,14 @@ fn every_station_gives_the_full_tables() {
     for seed in 1..=4 {
         let scn = fleet(seed, 6, 40, 5);
         let all = relax_nearest_until(&scn, usize::MAX, &mut Never).expect("no clock");
-        for (q, f) in all.iter().zip(relax(&scn)) {
+        for ((q, f), lower) in all.tables.iter().zip(relax(&scn)).zip(&all.lower) {
             assert_eq!(q.options, f.options, "seed {seed}");
             assert_eq!(q.start_h.to_bits(), f.start_h.to_bits());
             assert_eq!(q.start_swaps, f.start_swaps);
             assert!(q.by_value.is_empty());
+            // Every station computed exactly: the virtual option is the
+            // least to and back over them, below the table's own bound.
+            assert!(*lower <= f.start_h, "seed {seed}: {lower} > {}", f.start_h);
         }
     }
 }
@@ -43,7 +46,7 @@ fn nearest_options_are_full_options_and_never_cheaper() {
         let full = relax(&scn);
         for m in [1, 2, 4] {
             let quick = relax_nearest_until(&scn, m, &mut Never).expect("no clock");
-            for (u, (q, f)) in quick.iter().zip(&full).enumerate() {
+            for (u, (q, f)) in quick.tables.iter().zip(&full).enumerate() {
                 let mut per_k = std::collections::BTreeMap::new();
                 for o in &q.options {
                     *per_k.entry(o.k).or_insert(0usize) += 1;
@@ -66,6 +69,13 @@ fn nearest_options_are_full_options_and_never_cheaper() {
                 }
                 assert!(per_k.values().all(|&c| c <= m));
                 assert!(q.start_h >= f.start_h);
+                let lower = quick.lower[u];
+                assert!(
+                    lower <= f.start_h,
+                    "seed {seed} uav {u}: {lower} > {}",
+                    f.start_h
+                );
+                assert!(lower >= 0.0);
             }
         }
     }
@@ -76,7 +86,9 @@ fn a_quick_plan_is_valid_and_maps_onto_the_full_tables() {
     let mut found = 0;
     for seed in 1..=5 {
         let scn = fleet(seed, 12, 80, 8);
-        let Some(swaps) = quick_plan(&scn, &mut Never) else {
+        let first = quick_plan(&scn, &mut Never).expect("no clock");
+        assert_eq!(first.lower.len(), scn.uavs.len());
+        let Some(swaps) = first.swaps else {
             continue;
         };
         found += 1;
@@ -113,10 +125,53 @@ fn onto_refuses_what_is_not_an_option() {
 fn finished_tables_bound_the_fleet() {
     let scn = fleet(2, 8, 50, 5);
     let full = relax(&scn);
-    let all = finished_bound(&full);
+    let lower = relax_nearest_until(&scn, 2, &mut Never)
+        .expect("no clock")
+        .lower;
+    let all = finished_bound(&full, None);
     for m in 0..=full.len() {
-        let b = finished_bound(&full[..m]);
+        // Each finished table raises it: its start_h is at least the
+        // lower bound it replaces.
+        let b = finished_bound(&full[..m], Some(&lower));
         assert!(b <= all + 1e-12);
+        assert!(b >= finished_bound(&full[..m], None));
+        if m > 0 {
+            assert!(b >= finished_bound(&full[..m - 1], Some(&lower)) - 1e-12);
+        }
     }
-    assert_eq!(finished_bound(&[]), 0.0);
+    assert_eq!(finished_bound(&[], None), 0.0);
+}
+
+/// The lower bound on instances with heights: surveys fly high above the
+/// stations' pads, and the virtual option's height must stay below every
+/// station's.
+#[test]
+fn the_lower_bound_holds_with_vertical_rates() {
+    use crate::generate::SurveyParams;
+    use crate::generate::survey::{StationLayout, survey_scenario};
+    for (uavs, every) in [(4, None), (8, Some(20.0))] {
+        let p = SurveyParams {
+            uavs,
+            stations: uavs / 2,
+            batteries: 8,
+            station_layout: StationLayout::Between,
+            waypoint_every_m: every,
+            ..SurveyParams::default()
+        };
+        let scn = survey_scenario(&p).expect("survey");
+        let full = relax(&scn);
+        for m in [1, 2, 3] {
+            let first = relax_nearest_until(&scn, m, &mut Never).expect("no clock");
+            for (u, (l, f)) in first.lower.iter().zip(&full).enumerate() {
+                assert!(
+                    *l <= f.start_h,
+                    "{uavs} UAVs, m {m}, uav {u}: {l} > {}",
+                    f.start_h
+                );
+            }
+            // Not a trivial bound: most of the relaxation's.
+            let (l, f): (f64, f64) = (first.lower.iter().sum(), finished_bound(&full, None));
+            assert!(l >= 0.5 * f, "{uavs} UAVs, m {m}: {l} against {f}");
+        }
+    }
 }

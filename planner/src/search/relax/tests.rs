@@ -5,6 +5,7 @@
 
 use super::*;
 use crate::generate::{RandomParams, random};
+use crate::model::TIME_EPS;
 use crate::scenario::{MissionSource, build, from_toml, load};
 use crate::search::{Limits, Search};
 
