@@ -317,18 +317,13 @@ impl Planner {
         clock: &mut dyn Clock,
     ) -> (SearchResult, Option<improve::Decisions>) {
         let collect = |search: &Search| collect_best(scn, search);
-        let (built, effort) =
-            construct::construct(scn, tables, construct::Budget::default(), clock);
-        // The first plan before the tables, if cheaper (or the only one).
-        let built = match (built, self.seed.take()) {
-            (Some(b), Some(s)) => Some(
-                if improve::plan_energy(tables, &s) < improve::plan_energy(tables, &b) {
-                    s
-                } else {
-                    b
-                },
-            ),
-            (b, s) => b.or(s),
+        // The first plan before the tables, when there is one: at that
+        // scale the construction on the full tables mostly gives the same
+        // plan (surveys of 64-128 UAVs) or one 3 % cheaper (random
+        // 128x500x54) for 30-70 ms the improvement uses better.
+        let (built, effort) = match self.seed.take() {
+            Some(seed) => (Some(seed), construct::Effort::default()),
+            None => construct::construct(scn, tables, construct::Budget::default(), clock),
         };
         // The clock said its time is up once: every later run must know it.
         let mut expired = || true;

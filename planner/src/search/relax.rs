@@ -330,6 +330,39 @@ pub fn relax_uav(scn: &Scenario, ui: usize) -> UavTable {
     relax_uav_until(scn, ui, &mut pace).unwrap_or_default()
 }
 
+/// Sort by key, stably (ties keep their order): least significant byte
+/// first, skipping the bytes every key shares (most of a value's exponent).
+/// At 128 UAVs x 500 waypoints x 54 stations the tables' 3.5 million
+/// options made the comparison sort a third of the relaxation.
+fn radix_sort(v: &mut Vec<(u64, u32)>) {
+    if v.len() <= 64 {
+        v.sort_by_key(|e| e.0); // stable
+        return;
+    }
+    let mut counts = [[0usize; 256]; 8];
+    for &(key, _) in v.iter() {
+        for (byte, count) in counts.iter_mut().enumerate() {
+            count[((key >> (8 * byte)) & 0xff) as usize] += 1;
+        }
+    }
+    let mut buf = vec![(0u64, 0u32); v.len()];
+    for (byte, count) in counts.iter_mut().enumerate() {
+        if count.contains(&v.len()) {
+            continue; // one value of this byte: nothing moves
+        }
+        let mut at = 0;
+        for c in count.iter_mut() {
+            (*c, at) = (at, at + *c);
+        }
+        for &e in v.iter() {
+            let d = ((e.0 >> (8 * byte)) & 0xff) as usize;
+            buf[count[d]] = e;
+            count[d] += 1;
+        }
+        std::mem::swap(v, &mut buf);
+    }
+}
+
 /// A key whose integer order is `f64::total_cmp`'s order.
 fn total_key(x: f64) -> i64 {
     let b = x.to_bits() as i64;
@@ -436,11 +469,18 @@ fn table_of(
     // Increasing value, ties by (k, station): the index order. The
     // construction alone does not need it.
     let by_value = if sort {
-        let mut keyed: Vec<(i64, u32)> = (0..options.len() as u32)
+        // Unsigned keys in the same order; built in index order, so a
+        // stable sort by key alone breaks ties by index.
+        let mut keyed: Vec<(u64, u32)> = (0..options.len() as u32)
             .filter(|&o| options[o as usize].h.is_finite())
-            .map(|o| (total_key(options[o as usize].value()), o))
+            .map(|o| {
+                (
+                    (total_key(options[o as usize].value()) as u64) ^ (1 << 63),
+                    o,
+                )
+            })
             .collect();
-        keyed.sort_unstable();
+        radix_sort(&mut keyed);
         keyed.into_iter().map(|(_, o)| o).collect()
     } else {
         Vec::new()

@@ -444,3 +444,26 @@ fn an_expired_clock_stops_it_at_once() {
     assert!(relax_until(&scn, &mut clock).is_none());
     assert_eq!(checks, 1, "stopped at the first question");
 }
+
+#[test]
+fn radix_sort_is_the_comparison_sort() {
+    // Keys with many ties and with bytes all keys share, as values are:
+    // the same order as sorting (key, index) pairs.
+    let mut x = 0x2545_f491_4f6c_dd1du64;
+    for len in [0usize, 1, 5, 64, 65, 300, 5_000] {
+        let v: Vec<(u64, u32)> = (0..len as u32)
+            .map(|i| {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                let value = 1.0 + (x % 97) as f64 / 8.0; // ties, one exponent range
+                ((total_key(value) as u64) ^ (1 << 63), i)
+            })
+            .collect();
+        let mut expect = v.clone();
+        expect.sort_unstable();
+        let mut got = v;
+        radix_sort(&mut got);
+        assert_eq!(got, expect, "len {len}");
+    }
+}
