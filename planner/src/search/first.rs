@@ -24,7 +24,7 @@ use crate::model::Scenario;
 /// Stations per route point in the first-plan tables: the nearest few
 /// leave the construction a choice when the nearest one's windows or
 /// packs are taken.
-pub const NEAREST_STATIONS: usize = 4;
+pub const NEAREST_STATIONS: usize = 3;
 
 /// Fleets with at least this many route points x usable stations (over
 /// all UAVs) get a first plan before the relaxation when a time limit is
