@@ -200,3 +200,47 @@ fn a_deadline_before_the_first_plan_is_unsolved() {
     assert!(reason.contains("relaxation"), "{reason}");
     assert_eq!(sol.bound, 0.0, "nothing proven yet");
 }
+
+#[test]
+fn a_deadline_before_the_tables_could_end_improves_the_first_plan() {
+    // A limit of 1 ns: the full relaxation cannot end in time, so the
+    // first plan is improved on its own tables until the clock (300
+    // checks after the first plan) says stop.
+    let (file, scn) = fleet();
+    let q = quick_checks(&scn);
+    let mut planner = Planner::new(Limits {
+        time_limit: Some(Duration::from_nanos(1)),
+        ..Limits::default()
+    });
+    let mut clock = Checks {
+        asked: 0,
+        at: q + 300,
+    };
+    let sol = planner.solve_until(&scn, &mut clock);
+    assert_eq!(sol.status, PlanStatus::Feasible, "{:?}", sol.reason);
+    assert!(sol.stats.timed_out && sol.stats.constructed && sol.stats.expanded > 0);
+    let mut c = Checks {
+        asked: 0,
+        at: u64::MAX,
+    };
+    let first = quick_plan(&scn, &mut c).expect("no deadline");
+    let (_, traces) = validate(&scn, first.swaps.as_ref().expect("a first plan"));
+    let first_energy: f64 = traces
+        .iter()
+        .flatten()
+        .flat_map(|t| t.swaps.iter())
+        .map(|s| s.energy_soc)
+        .sum();
+    assert!(
+        sol.energy < first_energy - 1e-9,
+        "{} not below {first_energy}",
+        sol.energy
+    );
+    // Its bound: the first-plan lower bounds alone, below the relaxation.
+    assert_eq!(sol.bound, finished_bound(&[], Some(&first.lower)));
+    assert!(sol.bound <= finished_bound(&relax(&scn), None) + 1e-9);
+    let (violations, _) = validate(&scn, &sol.swaps);
+    assert!(violations.is_empty(), "{violations:?}");
+    let (code, out) = check_plan_py(&file, &scn, &sol);
+    assert_eq!(code, 0, "check_plan.py: {out}");
+}

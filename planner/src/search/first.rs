@@ -73,7 +73,18 @@ pub struct First {
     pub swaps: Option<Swaps>,
     /// [`relax::FirstTables::lower`].
     pub lower: Vec<f64>,
+    /// The first-plan tables the plan was built on.
+    pub tables: Vec<UavTable>,
+    /// Wall-clock time of those tables, ms: what the full relaxation will
+    /// take is about [`FULL_OVER_FIRST`] times this.
+    pub tables_ms: f64,
 }
+
+/// The full relaxation's time over the first-plan tables' (3 of 54-64
+/// stations per route point, no sort), measured at 64-128 UAVs: 7-12.
+/// A deadline nearer than this many times the tables' time is spent on
+/// improving the first plan on its own tables instead.
+pub const FULL_OVER_FIRST: f64 = 6.0;
 
 /// A valid plan from the construction on the first-plan tables of
 /// [`NEAREST_STATIONS`] stations per route point, and the lower bounds
@@ -97,7 +108,9 @@ pub struct First {
 /// assert!(first.lower.iter().sum::<f64>() <= exact);
 /// ```
 pub fn quick_plan(scn: &Scenario, clock: &mut dyn Clock) -> Option<First> {
+    let t0 = std::time::Instant::now();
     let first = relax::relax_nearest_until(scn, NEAREST_STATIONS, clock)?;
+    let tables_ms = t0.elapsed().as_secs_f64() * 1e3;
     let (plan, effort) =
         construct::construct(scn, &first.tables, construct::Budget::default(), clock);
     tracing::debug!(
@@ -110,7 +123,21 @@ pub fn quick_plan(scn: &Scenario, clock: &mut dyn Clock) -> Option<First> {
     Some(First {
         swaps: plan.map(|p| swaps_of(&first.tables, &p)),
         lower: first.lower,
+        tables: first.tables,
+        tables_ms,
     })
+}
+
+/// Give first-plan tables the joint search's `by_value` order (increasing
+/// value, ties by index), so that [`super::improve`] can re-plan groups of
+/// UAVs on them: their cost-to-go is no lower bound, so such a search
+/// may miss a cheaper plan, but every plan it returns is valid (its
+/// options are real ones, its windows and packs checked as always).
+pub fn order_for_search(tables: &mut [UavTable]) {
+    for t in tables {
+        t.by_value = relax::by_value_of(&t.options);
+        t.index_by_value();
+    }
 }
 
 /// `plan` as `(k, station index)` per UAV.

@@ -153,7 +153,7 @@ impl Planner {
         let t0 = Instant::now();
         let mut stats = SolveStats::default();
         // Large fleets under a deadline: a first plan before the tables.
-        let quick = if self.limits.time_limit.is_some() && first::worth_it(scn) {
+        let mut quick = if self.limits.time_limit.is_some() && first::worth_it(scn) {
             first::quick_plan(scn, clock)
         } else {
             None
@@ -161,6 +161,15 @@ impl Planner {
         if quick.as_ref().is_some_and(|q| q.swaps.is_some()) {
             stats.first_plan_ms = Some(t0.elapsed().as_secs_f64() * 1e3);
             stats.constructed = true;
+        }
+        // A deadline the full relaxation would not meet: improve the first
+        // plan on its own tables instead.
+        if let (Some(limit), Some(q)) = (self.limits.time_limit, quick.as_mut())
+            && q.swaps.is_some()
+            && t0.elapsed().as_secs_f64() * 1e3 + q.tables_ms * first::FULL_OVER_FIRST
+                > limit.as_secs_f64() * 1e3
+        {
+            return self.improve_first(scn, q, stats, t0, clock);
         }
         let t_relax = Instant::now();
         let (tables, complete) = relax::relax_some_until(scn, clock);
@@ -299,6 +308,47 @@ impl Planner {
             .map_or("time given".to_string(), |t| {
                 format!("time limit of {} ms", t.as_millis())
             })
+    }
+
+    /// The first plan improved on its own tables until `clock` expires
+    /// (groups of UAVs re-planned as [`Planner::improve_and_prove`] does),
+    /// with the first-plan lower bounds as its bound.
+    fn improve_first(
+        &mut self,
+        scn: &Scenario,
+        q: &mut first::First,
+        mut stats: SolveStats,
+        t0: Instant,
+        clock: &mut dyn Clock,
+    ) -> Solution {
+        let swaps = q.swaps.take().expect("a first plan");
+        first::order_for_search(&mut q.tables);
+        let mut plan = first::onto(&q.tables, &swaps).expect("built on these tables");
+        self.search.prepare(scn, &q.tables, &self.limits);
+        let sub_limits = Limits {
+            max_nodes: self.limits.max_nodes.min(IMPROVE_NODES),
+            dive_steps: self.limits.dive_steps.min(IMPROVE_DIVE),
+            ..self.limits
+        };
+        let e = improve::improve(
+            scn,
+            &q.tables,
+            &mut self.search,
+            &sub_limits,
+            &mut plan,
+            improve::Budget {
+                group: IMPROVE_GROUP,
+                passes: IMPROVE_PASSES,
+                expansions: IMPROVE_BUDGET,
+            },
+            clock,
+        );
+        stats.expanded += e.expanded;
+        stats.generated += e.generated;
+        stats.timed_out = true; // the tables were never built in full
+        stats.solve_ms = t0.elapsed().as_secs_f64() * 1e3;
+        let bound = first::finished_bound(&[], Some(&q.lower));
+        checked_solution(scn, first::swaps_of(&q.tables, &plan), false, bound, stats)
     }
 
     /// Construct a first plan ([`construct`]); without one, dive for it

@@ -330,6 +330,24 @@ pub fn relax_uav(scn: &Scenario, ui: usize) -> UavTable {
     relax_uav_until(scn, ui, &mut pace).unwrap_or_default()
 }
 
+/// Option indices with finite h by increasing value, ties by index: the
+/// order [`UavTable::by_value`] holds.
+pub(crate) fn by_value_of(options: &[SwapOption]) -> Vec<u32> {
+    // Unsigned keys in the same order; built in index order, so a stable
+    // sort by key alone breaks ties by index.
+    let mut keyed: Vec<(u64, u32)> = (0..options.len() as u32)
+        .filter(|&o| options[o as usize].h.is_finite())
+        .map(|o| {
+            (
+                (total_key(options[o as usize].value()) as u64) ^ (1 << 63),
+                o,
+            )
+        })
+        .collect();
+    radix_sort(&mut keyed);
+    keyed.into_iter().map(|(_, o)| o).collect()
+}
+
 /// Sort by key, stably (ties keep their order): least significant byte
 /// first, skipping the bytes every key shares (most of a value's exponent).
 /// At 128 UAVs x 500 waypoints x 54 stations the tables' 3.5 million
@@ -469,19 +487,7 @@ fn table_of(
     // Increasing value, ties by (k, station): the index order. The
     // construction alone does not need it.
     let by_value = if sort {
-        // Unsigned keys in the same order; built in index order, so a
-        // stable sort by key alone breaks ties by index.
-        let mut keyed: Vec<(u64, u32)> = (0..options.len() as u32)
-            .filter(|&o| options[o as usize].h.is_finite())
-            .map(|o| {
-                (
-                    (total_key(options[o as usize].value()) as u64) ^ (1 << 63),
-                    o,
-                )
-            })
-            .collect();
-        radix_sort(&mut keyed);
-        keyed.into_iter().map(|(_, o)| o).collect()
+        by_value_of(&options)
     } else {
         Vec::new()
     };
