@@ -84,7 +84,7 @@ pub struct First {
 /// stations per route point, no sort), measured at 64-128 UAVs: 7-12.
 /// A deadline nearer than this many times the tables' time is spent on
 /// improving the first plan on its own tables instead.
-pub const FULL_OVER_FIRST: f64 = 6.0;
+pub const FULL_OVER_FIRST: f64 = 8.0;
 
 /// A valid plan from the construction on the first-plan tables of
 /// [`NEAREST_STATIONS`] stations per route point, and the lower bounds

@@ -322,6 +322,13 @@ impl Planner {
         clock: &mut dyn Clock,
     ) -> Solution {
         let swaps = q.swaps.take().expect("a first plan");
+        let bound = first::finished_bound(&[], Some(&q.lower));
+        stats.timed_out = true; // the tables are never built in full
+        if clock.expired() {
+            // No time for the order and the arena (5-10 ms at 128 UAVs).
+            stats.solve_ms = t0.elapsed().as_secs_f64() * 1e3;
+            return checked_solution(scn, swaps, false, bound, stats);
+        }
         first::order_for_search(&mut q.tables);
         let mut plan = first::onto(&q.tables, &swaps).expect("built on these tables");
         self.search.prepare(scn, &q.tables, &self.limits);
@@ -345,9 +352,7 @@ impl Planner {
         );
         stats.expanded += e.expanded;
         stats.generated += e.generated;
-        stats.timed_out = true; // the tables were never built in full
         stats.solve_ms = t0.elapsed().as_secs_f64() * 1e3;
-        let bound = first::finished_bound(&[], Some(&q.lower));
         checked_solution(scn, first::swaps_of(&q.tables, &plan), false, bound, stats)
     }
 
