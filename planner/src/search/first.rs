@@ -86,6 +86,14 @@ pub struct First {
 /// improving the first plan on its own tables instead.
 pub const FULL_OVER_FIRST: f64 = 8.0;
 
+/// With a first plan, the share of the time limit the full relaxation may
+/// take: past it the search after it would have next to nothing of its
+/// own share (70 % of the limit, `bound/phase.rs`), so the relaxation
+/// stops and the first plan is improved on its own tables instead (random
+/// 128x500x54 on a loaded machine: a 650-730 ms relaxation where 8 times
+/// the first-plan tables' time said 400).
+pub const RELAX_SHARE: f64 = 0.5;
+
 /// A valid plan from the construction on the first-plan tables of
 /// [`NEAREST_STATIONS`] stations per route point, and the lower bounds
 /// that come with those tables; `None` when `clock` expired first. The

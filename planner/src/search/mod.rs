@@ -169,11 +169,38 @@ impl Planner {
             && t0.elapsed().as_secs_f64() * 1e3 + q.tables_ms * first::FULL_OVER_FIRST
                 > limit.as_secs_f64() * 1e3
         {
-            return self.improve_first(scn, q, stats, t0, clock);
+            let bound = first::finished_bound(&[], Some(&q.lower));
+            return self.improve_first(scn, q, stats, t0, clock, bound);
         }
+        // With a first plan the relaxation may take the first part of the
+        // limit only: ending later, it would leave the search nothing.
+        let cutoff = quick
+            .as_ref()
+            .filter(|q| q.swaps.is_some())
+            .and(self.limits.time_limit)
+            .and_then(|l| t0.checked_add(l.mul_f64(first::RELAX_SHARE)));
+        let mut cut = false;
         let t_relax = Instant::now();
-        let (tables, complete) = relax::relax_some_until(scn, clock);
+        let (tables, complete) = {
+            let mut relax_clock = || {
+                if clock.expired() {
+                    return true;
+                }
+                cut = cutoff.is_some_and(|at| Instant::now() >= at);
+                cut
+            };
+            relax::relax_some_until(scn, &mut relax_clock)
+        };
         stats.relaxation_ms = t_relax.elapsed().as_secs_f64() * 1e3;
+        if !complete
+            && cut
+            && let Some(q) = quick.as_mut()
+        {
+            // Time is left, not enough for the search: the first plan,
+            // improved on its own tables, bounded by the tables done too.
+            let bound = first::finished_bound(&tables, Some(&q.lower));
+            return self.improve_first(scn, q, stats, t0, clock, bound);
+        }
         let no_plan = |status, reason: String, stats: SolveStats, bound| Solution {
             status,
             swaps: vec![Vec::new(); scn.uavs.len()],
@@ -312,7 +339,7 @@ impl Planner {
 
     /// The first plan improved on its own tables until `clock` expires
     /// (groups of UAVs re-planned as [`Planner::improve_and_prove`] does),
-    /// with the first-plan lower bounds as its bound.
+    /// with `bound` (proven) as its bound.
     fn improve_first(
         &mut self,
         scn: &Scenario,
@@ -320,9 +347,9 @@ impl Planner {
         mut stats: SolveStats,
         t0: Instant,
         clock: &mut dyn Clock,
+        bound: f64,
     ) -> Solution {
         let swaps = q.swaps.take().expect("a first plan");
-        let bound = first::finished_bound(&[], Some(&q.lower));
         stats.timed_out = true; // the tables are never built in full
         if clock.expired() {
             // No time for the order and the arena (5-10 ms at 128 UAVs).
