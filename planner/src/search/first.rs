@@ -19,7 +19,9 @@ use super::clock::Clock;
 use super::construct;
 use super::improve::Decisions;
 use super::relax::{self, UavTable};
-use crate::model::Scenario;
+use super::{Solution, SolveStats, joint};
+use crate::model::{Scenario, validate};
+use shared_types::PlanStatus;
 
 /// Stations per route point in the first-plan tables: the nearest few
 /// leave the construction a choice when the nearest one's windows or
@@ -217,6 +219,60 @@ pub fn finished_bound(tables: &[UavTable], lower: Option<&[f64]>) -> f64 {
     let done: f64 = tables.iter().map(|t| t.start_h).sum();
     let rest: f64 = lower.map_or(0.0, |l| l.iter().skip(tables.len()).sum());
     done + rest
+}
+
+/// `swaps` checked by the model (a plan it refuses is an internal error,
+/// reported `Unsolved`, never flown), with its energy and status:
+/// `Optimal` when the search was `complete` or the proven `bound` reaches
+/// the energy, else `Feasible`.
+pub(super) fn checked_solution(
+    scn: &Scenario,
+    swaps: Swaps,
+    complete: bool,
+    bound: f64,
+    stats: SolveStats,
+) -> Solution {
+    let (violations, traces) = validate(scn, &swaps);
+    if !violations.is_empty() {
+        // The search and the model disagree: a bug, never a plan to fly.
+        let list: Vec<String> = violations.iter().map(|v| v.to_string()).collect();
+        tracing::error!(violations = ?list, "planner produced an invalid plan");
+        return Solution {
+            status: PlanStatus::Unsolved,
+            swaps: vec![Vec::new(); scn.uavs.len()],
+            energy: f64::INFINITY,
+            bound,
+            reason: Some(format!(
+                "internal error: the plan found breaks the model: {}",
+                list.join("; ")
+            )),
+            stats,
+        };
+    }
+    let energy = traces
+        .iter()
+        .flatten()
+        .flat_map(|t| t.swaps.iter())
+        .map(|s| s.energy_soc)
+        .sum::<f64>();
+    let status = if complete || energy <= bound + joint::ENERGY_EPS {
+        PlanStatus::Optimal
+    } else {
+        PlanStatus::Feasible
+    };
+    let bound = if status == PlanStatus::Optimal {
+        energy
+    } else {
+        bound
+    };
+    Solution {
+        status,
+        swaps,
+        energy,
+        bound,
+        reason: None,
+        stats,
+    }
 }
 
 #[cfg(test)]

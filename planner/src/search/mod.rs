@@ -7,6 +7,7 @@ mod clock;
 pub mod construct;
 mod explain;
 pub mod first;
+mod first_phase;
 pub mod improve;
 pub mod joint;
 pub mod partial;
@@ -20,7 +21,7 @@ pub use joint::{Limits, Search, SearchResult, SubProblem};
 pub use relax::{SwapOption, UavTable};
 use shared_types::PlanStatus;
 
-use crate::model::{Scenario, validate};
+use crate::model::Scenario;
 
 /// The planner's answer for a scenario.
 #[derive(Debug, Clone)]
@@ -151,56 +152,12 @@ impl Planner {
     /// ```
     pub fn solve_until(&mut self, scn: &Scenario, clock: &mut dyn Clock) -> Solution {
         let t0 = Instant::now();
-        let mut stats = SolveStats::default();
-        // Large fleets under a deadline: a first plan before the tables.
-        let mut quick = if self.limits.time_limit.is_some() && first::worth_it(scn) {
-            first::quick_plan(scn, clock)
-        } else {
-            None
+        // The first plan before the tables (large fleets under a deadline),
+        // and the tables, or the answer when the deadline came first.
+        let (tables, quick, mut stats) = match self.first_and_tables(scn, t0, clock) {
+            Ok(ready) => ready,
+            Err(answer) => return *answer,
         };
-        if quick.as_ref().is_some_and(|q| q.swaps.is_some()) {
-            stats.first_plan_ms = Some(t0.elapsed().as_secs_f64() * 1e3);
-            stats.constructed = true;
-        }
-        // A deadline the full relaxation would not meet: improve the first
-        // plan on its own tables instead.
-        if let (Some(limit), Some(q)) = (self.limits.time_limit, quick.as_mut())
-            && q.swaps.is_some()
-            && t0.elapsed().as_secs_f64() * 1e3 + q.tables_ms * first::FULL_OVER_FIRST
-                > limit.as_secs_f64() * 1e3
-        {
-            let bound = first::finished_bound(&[], Some(&q.lower));
-            return self.improve_first(scn, q, stats, t0, clock, bound);
-        }
-        // With a first plan the relaxation may take the first part of the
-        // limit only: ending later, it would leave the search nothing.
-        let cutoff = quick
-            .as_ref()
-            .filter(|q| q.swaps.is_some())
-            .and(self.limits.time_limit)
-            .and_then(|l| t0.checked_add(l.mul_f64(first::RELAX_SHARE)));
-        let mut cut = false;
-        let t_relax = Instant::now();
-        let (tables, complete) = {
-            let mut relax_clock = || {
-                if clock.expired() {
-                    return true;
-                }
-                cut = cutoff.is_some_and(|at| Instant::now() >= at);
-                cut
-            };
-            relax::relax_some_until(scn, &mut relax_clock)
-        };
-        stats.relaxation_ms = t_relax.elapsed().as_secs_f64() * 1e3;
-        if !complete
-            && cut
-            && let Some(q) = quick.as_mut()
-        {
-            // Time is left, not enough for the search: the first plan,
-            // improved on its own tables, bounded by the tables done too.
-            let bound = first::finished_bound(&tables, Some(&q.lower));
-            return self.improve_first(scn, q, stats, t0, clock, bound);
-        }
         let no_plan = |status, reason: String, stats: SolveStats, bound| Solution {
             status,
             swaps: vec![Vec::new(); scn.uavs.len()],
@@ -209,30 +166,11 @@ impl Planner {
             reason: Some(reason),
             stats,
         };
-        if !complete {
-            stats.timed_out = true;
-            stats.solve_ms = t0.elapsed().as_secs_f64() * 1e3;
-            // The tables of the UAVs done so far, and the first plan's
-            // lower bounds for the others.
-            let lower = quick.as_ref().map(|q| &q.lower[..]);
-            let bound = first::finished_bound(&tables, lower);
-            if let Some(swaps) = quick.and_then(|q| q.swaps) {
-                return checked_solution(scn, swaps, false, bound, stats);
-            }
-            let reason = format!(
-                "the {} ran out during the per-UAV relaxation, before any search \
-                 (proven lower bound {bound:.6} SoC); raise --time-limit-ms",
-                self.time_given()
-            );
-            return no_plan(PlanStatus::Unsolved, reason, stats, bound);
-        }
         if let Some(reason) = explain::before_search(scn, &tables) {
             stats.solve_ms = t0.elapsed().as_secs_f64() * 1e3;
             return no_plan(PlanStatus::Infeasible, reason, stats, f64::INFINITY);
         }
-        self.seed = quick
-            .and_then(|q| q.swaps)
-            .and_then(|q| first::onto(&tables, &q));
+        self.seed = quick.and_then(|q| first::onto(&tables, &q));
         self.search.prepare(scn, &tables, &self.limits);
         let (mut r, plan) = self.search_then_bound(scn, &tables, &mut stats, t0, clock);
         self.seed = None;
@@ -269,61 +207,7 @@ impl Planner {
                 no_plan(PlanStatus::Unsolved, reason, stats, r.bound)
             };
         };
-        checked_solution(scn, swaps, r.complete, r.bound, stats)
-    }
-}
-
-/// `swaps` checked by the model (a plan it refuses is an internal error,
-/// reported `Unsolved`, never flown), with its energy and status:
-/// `Optimal` when the search was `complete` or the proven `bound` reaches
-/// the energy, else `Feasible`.
-fn checked_solution(
-    scn: &Scenario,
-    swaps: first::Swaps,
-    complete: bool,
-    bound: f64,
-    stats: SolveStats,
-) -> Solution {
-    let (violations, traces) = validate(scn, &swaps);
-    if !violations.is_empty() {
-        // The search and the model disagree: a bug, never a plan to fly.
-        let list: Vec<String> = violations.iter().map(|v| v.to_string()).collect();
-        tracing::error!(violations = ?list, "planner produced an invalid plan");
-        return Solution {
-            status: PlanStatus::Unsolved,
-            swaps: vec![Vec::new(); scn.uavs.len()],
-            energy: f64::INFINITY,
-            bound,
-            reason: Some(format!(
-                "internal error: the plan found breaks the model: {}",
-                list.join("; ")
-            )),
-            stats,
-        };
-    }
-    let energy = traces
-        .iter()
-        .flatten()
-        .flat_map(|t| t.swaps.iter())
-        .map(|s| s.energy_soc)
-        .sum::<f64>();
-    let status = if complete || energy <= bound + joint::ENERGY_EPS {
-        PlanStatus::Optimal
-    } else {
-        PlanStatus::Feasible
-    };
-    let bound = if status == PlanStatus::Optimal {
-        energy
-    } else {
-        bound
-    };
-    Solution {
-        status,
-        swaps,
-        energy,
-        bound,
-        reason: None,
-        stats,
+        first::checked_solution(scn, swaps, r.complete, r.bound, stats)
     }
 }
 
@@ -335,52 +219,6 @@ impl Planner {
             .map_or("time given".to_string(), |t| {
                 format!("time limit of {} ms", t.as_millis())
             })
-    }
-
-    /// The first plan improved on its own tables until `clock` expires
-    /// (groups of UAVs re-planned as [`Planner::improve_and_prove`] does),
-    /// with `bound` (proven) as its bound.
-    fn improve_first(
-        &mut self,
-        scn: &Scenario,
-        q: &mut first::First,
-        mut stats: SolveStats,
-        t0: Instant,
-        clock: &mut dyn Clock,
-        bound: f64,
-    ) -> Solution {
-        let swaps = q.swaps.take().expect("a first plan");
-        stats.timed_out = true; // the tables are never built in full
-        if clock.expired() {
-            // No time for the order and the arena (5-10 ms at 128 UAVs).
-            stats.solve_ms = t0.elapsed().as_secs_f64() * 1e3;
-            return checked_solution(scn, swaps, false, bound, stats);
-        }
-        first::order_for_search(&mut q.tables);
-        let mut plan = first::onto(&q.tables, &swaps).expect("built on these tables");
-        self.search.prepare(scn, &q.tables, &self.limits);
-        let sub_limits = Limits {
-            max_nodes: self.limits.max_nodes.min(IMPROVE_NODES),
-            dive_steps: self.limits.dive_steps.min(IMPROVE_DIVE),
-            ..self.limits
-        };
-        let e = improve::improve(
-            scn,
-            &q.tables,
-            &mut self.search,
-            &sub_limits,
-            &mut plan,
-            improve::Budget {
-                group: IMPROVE_GROUP,
-                passes: IMPROVE_PASSES,
-                expansions: IMPROVE_BUDGET,
-            },
-            clock,
-        );
-        stats.expanded += e.expanded;
-        stats.generated += e.generated;
-        stats.solve_ms = t0.elapsed().as_secs_f64() * 1e3;
-        checked_solution(scn, first::swaps_of(&q.tables, &plan), false, bound, stats)
     }
 
     /// Construct a first plan ([`construct`]); without one, dive for it
