@@ -6,6 +6,8 @@ pub mod bound;
 mod clock;
 pub mod construct;
 mod explain;
+pub mod first;
+mod first_phase;
 pub mod improve;
 pub mod joint;
 pub mod partial;
@@ -19,7 +21,7 @@ pub use joint::{Limits, Search, SearchResult, SubProblem};
 pub use relax::{SwapOption, UavTable};
 use shared_types::PlanStatus;
 
-use crate::model::{Scenario, validate};
+use crate::model::Scenario;
 
 /// The planner's answer for a scenario.
 #[derive(Debug, Clone)]
@@ -61,6 +63,9 @@ pub struct SolveStats {
 pub struct Planner {
     search: Search,
     pub limits: Limits,
+    /// This solve's first plan from [`first::quick_plan`] on the full
+    /// tables, for [`Planner::search_phases`] to start from.
+    seed: Option<improve::Decisions>,
 }
 
 impl Planner {
@@ -68,6 +73,7 @@ impl Planner {
         Planner {
             search: Search::default(),
             limits,
+            seed: None,
         }
     }
 
@@ -146,11 +152,11 @@ impl Planner {
     /// ```
     pub fn solve_until(&mut self, scn: &Scenario, clock: &mut dyn Clock) -> Solution {
         let t0 = Instant::now();
-        let tables = relax::relax_until(scn, clock);
-        let relaxation_ms = t0.elapsed().as_secs_f64() * 1e3;
-        let mut stats = SolveStats {
-            relaxation_ms,
-            ..SolveStats::default()
+        // The first plan before the tables (large fleets under a deadline),
+        // and the tables, or the answer when the deadline came first.
+        let (tables, quick, mut stats) = match self.first_and_tables(scn, t0, clock) {
+            Ok(ready) => ready,
+            Err(answer) => return *answer,
         };
         let no_plan = |status, reason: String, stats: SolveStats, bound| Solution {
             status,
@@ -160,36 +166,21 @@ impl Planner {
             reason: Some(reason),
             stats,
         };
-        let Some(tables) = tables else {
-            stats.timed_out = true;
-            stats.solve_ms = relaxation_ms;
-            let reason = format!(
-                "the {} ran out during the per-UAV relaxation, before any search; \
-                 raise --time-limit-ms",
-                self.time_given()
-            );
-            return no_plan(PlanStatus::Unsolved, reason, stats, 0.0);
-        };
         if let Some(reason) = explain::before_search(scn, &tables) {
             stats.solve_ms = t0.elapsed().as_secs_f64() * 1e3;
             return no_plan(PlanStatus::Infeasible, reason, stats, f64::INFINITY);
         }
+        self.seed = quick.and_then(|q| first::onto(&tables, &q));
         self.search.prepare(scn, &tables, &self.limits);
-        let (r, plan) = self.search_then_bound(scn, &tables, &mut stats, t0, clock);
+        let (mut r, plan) = self.search_then_bound(scn, &tables, &mut stats, t0, clock);
+        self.seed = None;
+        if !r.complete {
+            // The relaxation's own sum is proven too, and is sometimes
+            // higher than what a short search settled for.
+            r.bound = r.bound.max(first::finished_bound(&tables, None));
+        }
         stats.timed_out = r.timed_out;
-        let swaps = plan.map(|plan| {
-            plan.iter()
-                .enumerate()
-                .map(|(u, opts)| {
-                    opts.iter()
-                        .map(|&o| {
-                            let o = &tables[u].options[o as usize];
-                            (o.k as usize, o.station as usize)
-                        })
-                        .collect::<Vec<_>>()
-                })
-                .collect::<Vec<_>>()
-        });
+        let swaps = plan.map(|plan| first::swaps_of(&tables, &plan));
         stats.solve_ms = t0.elapsed().as_secs_f64() * 1e3;
         let Some(swaps) = swaps else {
             return if r.complete {
@@ -216,45 +207,7 @@ impl Planner {
                 no_plan(PlanStatus::Unsolved, reason, stats, r.bound)
             };
         };
-        let (violations, traces) = validate(scn, &swaps);
-        if !violations.is_empty() {
-            // The search and the model disagree: a bug, never a plan to fly.
-            let list: Vec<String> = violations.iter().map(|v| v.to_string()).collect();
-            tracing::error!(violations = ?list, "planner produced an invalid plan");
-            return no_plan(
-                PlanStatus::Unsolved,
-                format!(
-                    "internal error: the plan found breaks the model: {}",
-                    list.join("; ")
-                ),
-                stats,
-                r.bound,
-            );
-        }
-        let energy = traces
-            .iter()
-            .flatten()
-            .flat_map(|t| t.swaps.iter())
-            .map(|s| s.energy_soc)
-            .sum::<f64>();
-        let status = if r.complete || energy <= r.bound + joint::ENERGY_EPS {
-            PlanStatus::Optimal
-        } else {
-            PlanStatus::Feasible
-        };
-        let bound = if status == PlanStatus::Optimal {
-            energy
-        } else {
-            r.bound
-        };
-        Solution {
-            status,
-            swaps,
-            energy,
-            bound,
-            reason: None,
-            stats,
-        }
+        first::checked_solution(scn, swaps, r.complete, r.bound, stats)
     }
 }
 
@@ -284,8 +237,14 @@ impl Planner {
         clock: &mut dyn Clock,
     ) -> (SearchResult, Option<improve::Decisions>) {
         let collect = |search: &Search| collect_best(scn, search);
-        let (built, effort) =
-            construct::construct(scn, tables, construct::Budget::default(), clock);
+        // The first plan before the tables, when there is one: at that
+        // scale the construction on the full tables mostly gives the same
+        // plan (surveys of 64-128 UAVs) or one 3 % cheaper (random
+        // 128x500x54) for 30-70 ms the improvement uses better.
+        let (built, effort) = match self.seed.take() {
+            Some(seed) => (Some(seed), construct::Effort::default()),
+            None => construct::construct(scn, tables, construct::Budget::default(), clock),
+        };
         // The clock said its time is up once: every later run must know it.
         let mut expired = || true;
         let clock: &mut dyn Clock = if effort.timed_out {
@@ -294,7 +253,9 @@ impl Planner {
             clock
         };
         if let Some(plan) = built {
-            stats.first_plan_ms = Some(t0.elapsed().as_secs_f64() * 1e3);
+            stats
+                .first_plan_ms
+                .get_or_insert(t0.elapsed().as_secs_f64() * 1e3);
             stats.constructed = true;
             // The dive, for a plan cheaper than the one built, when there is
             // no deadline (with one it mostly ate the improvement's time:

@@ -20,7 +20,7 @@
 //! Only a pad held for good (`free_at_s` infinite) drops its options.
 
 use super::clock::{Clock, Never};
-use crate::model::{SOC_EPS, Scenario, Station, TIME_EPS};
+use crate::model::{SOC_EPS, Scenario, Uav};
 
 /// A swap a UAV may make, with the static facts the search needs.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -285,12 +285,39 @@ pub fn relax(scn: &Scenario) -> Vec<UavTable> {
 /// assert!(relax_until(&scn, &mut || false).is_some());
 /// ```
 pub fn relax_until(scn: &Scenario, clock: &mut dyn Clock) -> Option<Vec<UavTable>> {
+    let (tables, complete) = relax_some_until(scn, clock);
+    complete.then_some(tables)
+}
+
+/// [`relax_until`], keeping what was done: the tables of the first UAVs
+/// (scenario order) finished before `clock` expired, and whether that is
+/// every UAV. Each finished table's `start_h` is that UAV's own optimum,
+/// so their sum is a proven lower bound even when the rest is missing
+/// (a UAV's detour energy is never negative): what a solve whose deadline
+/// came during the relaxation can still report with its first plan.
+///
+/// ```
+/// use planner::generate::{RandomParams, random};
+/// use planner::scenario::{MissionSource, build};
+/// use planner::search::relax::{relax, relax_some_until};
+/// let file = random(&RandomParams::default()).unwrap();
+/// let scn = build(&file, "r".as_ref(), MissionSource::Memory(&[]), "r").unwrap();
+/// let (none, complete) = relax_some_until(&scn, &mut || true);
+/// assert!(!complete && none.len() < scn.uavs.len());
+/// let (all, complete) = relax_some_until(&scn, &mut || false);
+/// assert!(complete && all.len() == scn.uavs.len());
+/// assert_eq!(all[0].start_h, relax(&scn)[0].start_h);
+/// ```
+pub fn relax_some_until(scn: &Scenario, clock: &mut dyn Clock) -> (Vec<UavTable>, bool) {
     let mut out = Vec::with_capacity(scn.uavs.len());
     let mut pace = Pace { clock, work: 0 };
     for ui in 0..scn.uavs.len() {
-        out.push(relax_uav_until(scn, ui, &mut pace)?);
+        match relax_uav_until(scn, ui, &mut pace) {
+            Some(t) => out.push(t),
+            None => return (out, false),
+        }
     }
-    Some(out)
+    (out, true)
 }
 
 /// Build the table of UAV `ui` by dynamic programming over (k, station),
@@ -303,86 +330,55 @@ pub fn relax_uav(scn: &Scenario, ui: usize) -> UavTable {
     relax_uav_until(scn, ui, &mut pace).unwrap_or_default()
 }
 
-/// The options of UAV `ui` ordered by (k, station) (those out of reach of
-/// every state left out: no plan could take them), and the ones that can
-/// be a best next swap: per k, those no other option at that k dominates.
-/// An option dominates another at the same k if it needs no more, costs no
-/// more and leaves no less budget: then every state that can take the other
-/// can take it, and its cost-to-go is no higher, so the other is never the
-/// unique cheapest next swap (it stays in the table: the joint search needs
-/// it when the better one's station is taken).
-fn build_options(
-    scn: &Scenario,
-    ui: usize,
-    cum_soc: &[f64],
-    pace: &mut Pace,
-) -> Option<(Vec<SwapOption>, Vec<u32>)> {
-    let u = &scn.uavs[ui];
-    let n = cum_soc.len() - 1;
-    let lim = scn.min_soc - SOC_EPS;
-    let usable: Vec<(usize, &Station)> = scn
-        .stations
-        .iter()
-        .enumerate()
-        // No pack, or a pad held for good (parked UAV): no options there.
-        .filter(|(_, st)| st.batteries > 0 && st.usable_for(u.id))
+/// Option indices with finite h by increasing value, ties by index: the
+/// order [`UavTable::by_value`] holds.
+pub(crate) fn by_value_of(options: &[SwapOption]) -> Vec<u32> {
+    // Unsigned keys in the same order; built in index order, so a stable
+    // sort by key alone breaks ties by index.
+    let mut keyed: Vec<(u64, u32)> = (0..options.len() as u32)
+        .filter(|&o| options[o as usize].h.is_finite())
+        .map(|o| {
+            (
+                (total_key(options[o as usize].value()) as u64) ^ (1 << 63),
+                o,
+            )
+        })
         .collect();
-    // No state at Pk has more than this left above min_soc (a fresh pack
-    // after a swap at an earlier point, or the start): an option that needs
-    // more is never taken, and never fits another's budget. The margin
-    // keeps that true through rounding.
-    let reach_cap = (u.soc - scn.min_soc).max(1.0 - scn.min_soc) + SOC_EPS + 1e-9;
-    let mut options = Vec::with_capacity(n * usable.len());
-    let mut front: Vec<u32> = Vec::with_capacity(usable.len());
-    let mut undominated = Vec::with_capacity(n * 2);
-    for (k, &c_k) in cum_soc.iter().enumerate().take(n) {
-        if pace.spend(usable.len()) {
-            return None;
-        }
-        if k == 0 && u.grounded {
-            continue; // it leaves for a station only from the air
-        }
-        front.clear();
-        for &(si, st) in &usable {
-            let to_t = u.time_to_station(k, st);
-            if let Some(max) = scn.max_leg_to_station_s
-                && to_t > max + TIME_EPS
-            {
-                continue;
-            }
-            let to_soc = u.soc_use(to_t);
-            if c_k + to_soc > c_k + reach_cap {
-                continue; // out of reach from any state at Pk
-            }
-            let back_t = u.time_from_station(k, st);
-            let back_soc = u.soc_use(back_t);
-            if 1.0 - back_soc < lim {
-                continue; // could not even fly back to Pk on a fresh battery
-            }
-            let o = SwapOption {
-                k: k as u32,
-                station: si as u16,
-                to_t,
-                back_t,
-                energy: to_soc + back_soc,
-                need: c_k + to_soc,
-                budget: c_k + (1.0 - back_soc) - scn.min_soc + SOC_EPS,
-                h: f64::INFINITY,
-                h_swaps: u32::MAX,
-            };
-            let dominates = |a: &SwapOption, b: &SwapOption| {
-                a.need <= b.need && a.energy <= b.energy && a.budget >= b.budget
-            };
-            if !front.iter().any(|&f| dominates(&options[f as usize], &o)) {
-                front.retain(|&f| !dominates(&o, &options[f as usize]));
-                front.push(options.len() as u32);
-            }
-            options.push(o);
-        }
-        // `front` holds indices in push order: (k, station) order.
-        undominated.extend_from_slice(&front);
+    radix_sort(&mut keyed);
+    keyed.into_iter().map(|(_, o)| o).collect()
+}
+
+/// Sort by key, stably (ties keep their order): least significant byte
+/// first, skipping the bytes every key shares (most of a value's exponent).
+/// At 128 UAVs x 500 waypoints x 54 stations the tables' 3.5 million
+/// options made the comparison sort a third of the relaxation.
+fn radix_sort(v: &mut Vec<(u64, u32)>) {
+    if v.len() <= 64 {
+        v.sort_by_key(|e| e.0); // stable
+        return;
     }
-    Some((options, undominated))
+    let mut counts = [[0usize; 256]; 8];
+    for &(key, _) in v.iter() {
+        for (byte, count) in counts.iter_mut().enumerate() {
+            count[((key >> (8 * byte)) & 0xff) as usize] += 1;
+        }
+    }
+    let mut buf = vec![(0u64, 0u32); v.len()];
+    for (byte, count) in counts.iter_mut().enumerate() {
+        if count.contains(&v.len()) {
+            continue; // one value of this byte: nothing moves
+        }
+        let mut at = 0;
+        for c in count.iter_mut() {
+            (*c, at) = (at, at + *c);
+        }
+        for &e in v.iter() {
+            let d = ((e.0 >> (8 * byte)) & 0xff) as usize;
+            buf[count[d]] = e;
+            count[d] += 1;
+        }
+        std::mem::swap(v, &mut buf);
+    }
 }
 
 /// A key whose integer order is `f64::total_cmp`'s order.
@@ -391,8 +387,8 @@ fn total_key(x: f64) -> i64 {
     b ^ ((((b >> 63) as u64) >> 1) as i64)
 }
 
-fn relax_uav_until(scn: &Scenario, ui: usize, pace: &mut Pace) -> Option<UavTable> {
-    let u = &scn.uavs[ui];
+/// C[k] and T[k] of a UAV's route: SoC used and flight time from P0 to Pk.
+fn route_sums(u: &Uav) -> (Vec<f64>, Vec<f64>) {
     let n = u.route.last();
     let mut cum_soc = Vec::with_capacity(n + 1);
     let mut cum_t = Vec::with_capacity(n + 1);
@@ -404,7 +400,30 @@ fn relax_uav_until(scn: &Scenario, ui: usize, pace: &mut Pace) -> Option<UavTabl
         cum_t.push(t);
         cum_soc.push(c);
     }
-    let (mut options, undominated) = build_options(scn, ui, &cum_soc, pace)?;
+    (cum_soc, cum_t)
+}
+
+fn relax_uav_until(scn: &Scenario, ui: usize, pace: &mut Pace) -> Option<UavTable> {
+    let (cum_soc, cum_t) = route_sums(&scn.uavs[ui]);
+    let (options, undominated) = build_options(scn, ui, &cum_soc, pace)?;
+    table_of(scn, ui, (cum_soc, cum_t), options, &undominated, pace, true)
+}
+
+/// The table of UAV `ui` from its options (ordered by (k, station)) and
+/// those of them no other at the same k dominates: the cost-to-go of every
+/// option by dynamic programming from the route's end backwards, and, if
+/// `sort`, the joint search's `by_value` order (else left empty).
+fn table_of(
+    scn: &Scenario,
+    ui: usize,
+    (cum_soc, cum_t): (Vec<f64>, Vec<f64>),
+    mut options: Vec<SwapOption>,
+    undominated: &[u32],
+    pace: &mut Pace,
+    sort: bool,
+) -> Option<UavTable> {
+    let u = &scn.uavs[ui];
+    let n = cum_soc.len() - 1;
     // Ranks by need among the options that can be a best next swap, so
     // that "need <= budget" is a prefix: a dominated option is never the
     // cheapest one that fits (its dominator fits too and costs no more),
@@ -465,13 +484,13 @@ fn relax_uav_until(scn: &Scenario, ui: usize, pace: &mut Pace) -> Option<UavTabl
     let start_h = finish_energy(start_budget).min(h);
     let start_swaps = finish_swaps(start_budget).min(swaps);
 
-    // Increasing value, ties by (k, station): the index order.
-    let mut keyed: Vec<(i64, u32)> = (0..options.len() as u32)
-        .filter(|&o| options[o as usize].h.is_finite())
-        .map(|o| (total_key(options[o as usize].value()), o))
-        .collect();
-    keyed.sort_unstable();
-    let by_value = keyed.into_iter().map(|(_, o)| o).collect();
+    // Increasing value, ties by (k, station): the index order. The
+    // construction alone does not need it.
+    let by_value = if sort {
+        by_value_of(&options)
+    } else {
+        Vec::new()
+    };
     let mut table = UavTable {
         n,
         cum_soc,
@@ -490,3 +509,8 @@ fn relax_uav_until(scn: &Scenario, ui: usize, pace: &mut Pace) -> Option<UavTabl
 
 #[cfg(test)]
 mod tests;
+
+mod nearest;
+mod options;
+pub use nearest::{FirstTables, relax_nearest_until};
+use options::{OptionRules, build_options, push_option};
