@@ -134,6 +134,11 @@ fn a_run_keeps_to_its_own_node_budget_within_the_reserve() {
     };
     let r = search.run(&scn, &tables, &small);
     assert!(!r.complete && !r.timed_out, "stopped by its budget");
-    // 100 nodes of 56 bytes, not the 64 MiB reserved.
-    assert!(r.peak_bytes < 100 * 56 + 4096, "{} bytes", r.peak_bytes);
+    // 100 nodes (each with its open-list entry and stored lookahead) and
+    // the root's lookahead, not the 64 MiB reserved.
+    assert!(
+        r.peak_bytes < 100 * Limits::BYTES_PER_NODE + 4096,
+        "{} bytes",
+        r.peak_bytes
+    );
 }

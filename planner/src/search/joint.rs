@@ -35,12 +35,17 @@
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
+mod lookahead;
+mod looks;
 mod scratch;
+#[cfg(test)]
+mod tests;
 mod windows;
 
 use super::clock::{Clock, Never, Timer};
 use super::relax::UavTable;
 use crate::model::Scenario;
+use looks::NO_LOOKS;
 
 /// Objective values closer than this are equal (SoC).
 pub const ENERGY_EPS: f64 = 1e-9;
@@ -57,9 +62,6 @@ pub(crate) struct Node {
     g: f64,
     /// g + lookahead bound of every open UAV.
     f: f64,
-    /// f without the branching UAV's lookahead: a child that adds value v
-    /// to that UAV has f >= base + v.
-    base: f64,
     /// Station arrival time of this swap; unused for FINISH and the root.
     arrive: f64,
     /// Accumulated delay of `uav` after this decision.
@@ -71,6 +73,10 @@ pub(crate) struct Node {
     /// UAV whose decision the children add; NO_UAV when all are done.
     branch: u16,
     depth: u32,
+    /// The looks that changed at this node ([`looks`]): `looks_len` of
+    /// them from `looks_at` in the look arena, or [`looks::NO_LOOKS`].
+    looks_at: u32,
+    looks_len: u16,
 }
 
 /// An entry of the open list.
@@ -186,8 +192,12 @@ pub struct Limits {
 }
 
 impl Limits {
-    /// Bytes one node costs in the arena and the open list.
-    pub const BYTES_PER_NODE: usize = std::mem::size_of::<Node>() + std::mem::size_of::<Cursor>();
+    /// Bytes one node costs in the arena, the open list and the arena of
+    /// its lookahead ([`looks`]: what changed at the node, reserved for
+    /// [`looks::LOOKS_PER_NODE`] UAVs).
+    pub const BYTES_PER_NODE: usize = std::mem::size_of::<Node>()
+        + std::mem::size_of::<Cursor>()
+        + looks::LOOKS_PER_NODE * looks::LOOK_BYTES;
 
     /// Nodes that fit in `bytes`.
     pub fn nodes_for_bytes(bytes: usize) -> usize {
@@ -248,6 +258,15 @@ struct Scratch {
     used: Vec<u32>,
     refusals: Refusals,
     lookahead_scan: u32,
+    /// Position of each active UAV in `active`.
+    pos_of: Vec<u16>,
+    /// The lookahead of every node, per UAV ([`looks`]).
+    looks: looks::LookStore,
+    /// Tests: check every incremental bound against the full one.
+    #[cfg(test)]
+    verify: bool,
+    #[cfg(test)]
+    verified: u64,
 }
 
 /// Read-only inputs of a run.
@@ -291,6 +310,11 @@ impl Search {
         // One more than the swaps, for the window a lookahead tries out.
         self.sc.windows.reserve(scn.stations.len(), max_swaps + 1);
         reserve_exact(&mut self.sc.active, scn.uavs.len());
+        self.sc.pos_of.clear();
+        self.sc.pos_of.resize(scn.uavs.len(), 0);
+        // The arena's nodes or the dive's, whichever is more.
+        let stored = self.max_nodes.max(max_depth + 1);
+        self.sc.looks.reserve(scn.uavs.len(), stored);
         reserve_exact(&mut self.best, max_depth);
         self.sc.states.clear();
         self.sc.states.resize(scn.uavs.len(), UavState::START);
@@ -318,6 +342,7 @@ impl Search {
     pub fn reserved_bytes(&self) -> usize {
         self.nodes.capacity() * std::mem::size_of::<Node>()
             + self.heap.capacity() * std::mem::size_of::<Cursor>()
+            + self.sc.looks.bytes()
     }
 
     /// Run the search on the whole problem. Allocates nothing: every buffer
@@ -448,11 +473,27 @@ impl Search {
         }
         result.peak_bytes = self.nodes.len() * std::mem::size_of::<Node>()
             + self.peak_heap * std::mem::size_of::<Cursor>()
-            + self.peak_dive * (std::mem::size_of::<Node>() + std::mem::size_of::<u32>());
+            + self.peak_dive * (std::mem::size_of::<Node>() + std::mem::size_of::<u32>())
+            + self.sc.looks.peak_bytes();
+        tracing::debug!(
+            nodes = self.nodes.len(),
+            looks_bytes = self.sc.looks.peak_bytes(),
+            scratch_bounds = self.sc.looks.scratch_bounds,
+            rescans = self.sc.looks.rescans,
+            unstored = self.sc.looks.unstored,
+            "lookahead"
+        );
         result
     }
 
     fn astar(&mut self, w: World, root: Node, result: &mut SearchResult, clock: &mut dyn Clock) {
+        // What the dive stored is gone; the root's looks come first.
+        let root_looks = if root.looks_len == NO_LOOKS {
+            0
+        } else {
+            root.looks_len as usize
+        };
+        self.sc.looks.keep(root_looks);
         self.nodes.push(root);
         self.heap.push(Cursor {
             key: root.f,
@@ -502,6 +543,8 @@ impl Search {
                 break;
             }
             let id = self.nodes.len() as u32;
+            let mut child = child;
+            (child.looks_at, child.looks_len) = self.sc.looks.store_trial();
             self.nodes.push(child);
             result.generated += 1;
             self.heap.push(Cursor {
@@ -556,6 +599,8 @@ impl Search {
                         record_goal(&mut self.best, &self.dive, at, &child);
                         self.best_energy = child.f;
                     } else if self.dive.len() < self.dive.capacity() {
+                        let mut child = child;
+                        (child.looks_at, child.looks_len) = self.sc.looks.store_trial();
                         self.dive.push(child);
                         self.dive_next.push(0);
                         self.peak_dive = self.peak_dive.max(self.dive.len());
@@ -564,6 +609,9 @@ impl Search {
                 None => {
                     if from == 0 {
                         self.sc.note_dead_end(&top, result);
+                    }
+                    if top.looks_len != NO_LOOKS {
+                        self.sc.looks.truncate(top.looks_at); // a stack
                     }
                     self.dive.pop();
                     self.dive_next.pop();
@@ -578,7 +626,6 @@ impl Search {
         let mut root = Node {
             g: 0.0,
             f: 0.0,
-            base: 0.0,
             arrive: f64::NAN,
             delay: 0.0,
             parent: UNSET,
@@ -586,11 +633,14 @@ impl Search {
             uav: NO_UAV,
             branch: NO_UAV,
             depth: 0,
+            looks_at: 0,
+            looks_len: NO_LOOKS,
         };
-        let (f, branch, branch_look) = self.sc.bound(w, None);
+        self.sc.ensure_looks(w);
+        let (f, branch, _) = self.sc.bound_of_looks();
         root.f = f;
         root.branch = branch;
-        root.base = f - branch_look;
+        (root.looks_at, root.looks_len) = self.sc.looks.store_cur();
         root
     }
 }

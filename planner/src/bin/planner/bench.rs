@@ -50,6 +50,11 @@ pub struct BenchArgs {
     /// (park-px4 has none: it is solved to the end).
     #[arg(long, default_value_t = 1000)]
     fleet_limit_ms: u64,
+    /// Instead of the tables above: the joint A* alone (a dive, then A*
+    /// with this many nodes) on random and survey fleets of 6-128 UAVs,
+    /// timed: nodes per second.
+    #[arg(long)]
+    search_nodes: Option<usize>,
 }
 
 /// Default location of the shared data, as every tool of the project finds it.
@@ -66,6 +71,9 @@ pub fn run(a: BenchArgs) -> anyhow::Result<Outcome> {
     }
     if a.fleets {
         return fleets(limits, &a.limits_ms);
+    }
+    if let Some(nodes) = a.search_nodes {
+        return crate::bench_nodes::run(nodes);
     }
     if a.replan {
         return crate::bench_replan::run(
@@ -222,7 +230,7 @@ fn fleets(limits: Limits, limits_ms: &[u64]) -> anyhow::Result<Outcome> {
 /// The survey fleet of the scale benchmarks (issue 11 item 6): `uavs`
 /// rectangles of 400 m x 250 m in 25 m transects with a waypoint every 9 m,
 /// one station per two UAVs between the rectangles, 8 packs each.
-fn fleet_survey(uavs: usize) -> SurveyParams {
+pub fn fleet_survey(uavs: usize) -> SurveyParams {
     SurveyParams {
         name: format!("survey-{uavs}"),
         uavs,
@@ -258,7 +266,8 @@ fn gap(sol: &Solution) -> String {
     }
 }
 
-fn random_scenario(p: &RandomParams) -> anyhow::Result<Scenario> {
+/// A scenario of the paper's random family, in memory.
+pub fn random_scenario(p: &RandomParams) -> anyhow::Result<Scenario> {
     let file = random(p).map_err(anyhow::Error::msg)?;
     Ok(build(
         &file,

@@ -5,6 +5,7 @@
 
 mod bench;
 mod bench_ipc;
+mod bench_nodes;
 mod bench_replan;
 mod check_config_cmd;
 mod demo_cmd;

@@ -2,8 +2,11 @@
 //! bound of the joint A* ([`super`]): the per-node work, apart from the
 //! search loops that drive it.
 
+#[cfg(test)]
+use super::NO_UAV;
+use super::looks::NO_LOOKS;
 use super::{
-    Cand, DeadEnd, ENERGY_EPS, FINISH, NO_UAV, Node, ROOT, Refusals, Scratch, SearchResult, UNSET,
+    Cand, DeadEnd, ENERGY_EPS, FINISH, Node, ROOT, Refusals, Scratch, SearchResult, UNSET,
     UavState, UavTable, World,
 };
 
@@ -43,9 +46,10 @@ impl UavState {
 }
 
 /// How a candidate scan ended.
-enum Scan {
-    /// A valid candidate at this position.
-    Found(u32, Cand),
+pub(super) enum Scan {
+    /// A valid candidate at this position, and the candidates examined by
+    /// then (it included).
+    Found(u32, Cand, u32),
     /// None left.
     Exhausted,
     /// Stopped at the scan limit; the value is a lower bound on what is left.
@@ -66,11 +70,15 @@ impl Scratch {
             }
         }
         self.windows.set_fixed(w.sub.fixed);
+        for (i, &u) in self.active.iter().enumerate() {
+            self.pos_of[u as usize] = i as u16;
+        }
+        self.looks.start_run(self.active.len());
     }
 
     /// Read the state of the chain ending at `from` (UNSET: the root):
-    /// the active UAVs' states and the chain's windows (the rest was set
-    /// by [`Scratch::start_run`]).
+    /// the active UAVs' states, the chain's windows, and the looks its
+    /// nodes stored (the rest was set by [`Scratch::start_run`]).
     pub(super) fn walk(&mut self, w: World, nodes: &[Node], from: u32) {
         for &ui in &self.active {
             let ui = ui as usize;
@@ -79,9 +87,11 @@ impl Scratch {
         self.windows.clear_chain();
         self.used.copy_from_slice(w.sub.fixed_used);
         self.refusals = Refusals::default();
+        self.looks.begin_walk();
         let mut i = from;
         while i != UNSET {
             let n = &nodes[i as usize];
+            self.looks.read(n.looks_at, n.looks_len);
             if n.opt != ROOT {
                 let u = n.uav as usize;
                 if self.states[u].node == UNSET {
@@ -105,11 +115,21 @@ impl Scratch {
             }
             i = n.parent;
         }
+        self.looks.end_walk();
     }
 
     /// The first valid next decision of UAV `u` in state `st`, from
-    /// candidate position `from` on, examining at most `limit` candidates.
-    fn scan(&mut self, w: World, u: u16, st: &UavState, from: u32, limit: u32) -> Scan {
+    /// candidate position `from` on, examining at most `limit` candidates
+    /// (`examined` of them already, by a scan this one resumes).
+    pub(super) fn scan(
+        &mut self,
+        w: World,
+        u: u16,
+        st: &UavState,
+        from: u32,
+        examined: u32,
+        limit: u32,
+    ) -> Scan {
         let t = &w.tables[u as usize];
         let mut pos = from;
         if pos == 0 {
@@ -121,7 +141,7 @@ impl Scratch {
                     arrive: f64::NAN,
                     delay: st.delay,
                 };
-                return Scan::Found(0, c);
+                return Scan::Found(0, c, examined);
             }
             pos = 1;
         }
@@ -133,7 +153,7 @@ impl Scratch {
             r => (st.next_k, r as u32 - 1),
         };
         let len = t.by_value.len();
-        let mut examined = 0u32;
+        let mut examined = examined;
         while (pos as usize - 1) < len {
             let i = pos as usize - 1;
             if examined >= limit {
@@ -184,14 +204,18 @@ impl Scratch {
                 arrive,
                 delay: st.delay + o.to_t + o.back_t + station.swap_time_s,
             };
-            return Scan::Found(pos, c);
+            return Scan::Found(pos, c, examined);
         }
         Scan::Exhausted
     }
 
+    /// The reference the incremental bound ([`Scratch::bound_child`]) is
+    /// tested against: every open UAV scanned from scratch.
+    ///
     /// Lookahead bound of every open UAV with the chain's windows, UAV
     /// `changed.0` in state `changed.1`: (sum, UAV to branch on, its share).
     /// The sum is inf when some open UAV has no valid next decision.
+    #[cfg(test)]
     pub(super) fn bound(&mut self, w: World, changed: Option<(u16, UavState)>) -> (f64, u16, f64) {
         let mut sum = 0.0;
         let mut branch = NO_UAV;
@@ -206,8 +230,8 @@ impl Scratch {
             if st.finished {
                 continue;
             }
-            let look = match self.scan(w, ui as u16, &st, 0, self.lookahead_scan) {
-                Scan::Found(_, c) => c.value,
+            let look = match self.scan(w, ui as u16, &st, 0, 0, self.lookahead_scan) {
+                Scan::Found(_, c, _) => c.value,
                 Scan::Limit(lb) => lb,
                 Scan::Exhausted => return (f64::INFINITY, NO_UAV, 0.0),
             };
@@ -223,7 +247,9 @@ impl Scratch {
 
     /// The next child of `node` (at index `at`) from candidate position
     /// `from` on that could beat `best`: (position, key for its later
-    /// siblings, child). Needs [`Scratch::walk`] of `at`.
+    /// siblings, child). Needs [`Scratch::walk`] of `at`; the child's
+    /// looks are left in the trial, for
+    /// [`super::looks::LookStore::store_trial`].
     pub(super) fn next_child(
         &mut self,
         w: World,
@@ -233,15 +259,22 @@ impl Scratch {
         best: f64,
     ) -> Option<(u32, f64, Node)> {
         let u = node.branch;
+        // Its looks, before the child's window is given out; the scans
+        // leave the refusals of this UAV's own candidates (for a dead end)
+        // as they were.
+        let saved = self.refusals;
+        self.ensure_looks(w);
+        self.refusals = saved;
+        let base = self.base(node);
         let st = self.states[u as usize];
         let tmax = w.scn.uavs[u as usize].max_flight_time_s;
         let mut pos = from;
         loop {
-            let Scan::Found(p, c) = self.scan(w, u, &st, pos, u32::MAX) else {
+            let Scan::Found(p, c, _) = self.scan(w, u, &st, pos, 0, u32::MAX) else {
                 return None;
             };
             pos = p + 1;
-            let key = node.base + c.value;
+            let key = base + c.value;
             if key >= best - ENERGY_EPS {
                 return None; // it and every later candidate cannot improve
             }
@@ -267,7 +300,10 @@ impl Scratch {
                 self.used[s as usize] += 1;
             }
             let saved = self.refusals;
-            let (look, branch, branch_look) = self.bound(w, Some((u, next)));
+            let bound = self.bound_child(w, (u, next), window);
+            #[cfg(test)]
+            self.verify_child(w, (u, next), bound);
+            let (look, branch, _) = bound;
             self.refusals = saved;
             if let Some((s, _)) = window {
                 self.windows.pop();
@@ -281,7 +317,8 @@ impl Scratch {
             let child = Node {
                 g,
                 f,
-                base: f - branch_look,
+                looks_at: 0,
+                looks_len: NO_LOOKS,
                 arrive: c.arrive,
                 delay: c.delay,
                 parent: at,

@@ -91,7 +91,7 @@ impl StationWindows {
 
     /// Whether `win` at station `s` overlaps a window given out there.
     pub(super) fn clash(&self, s: u16, win: [f64; 2]) -> bool {
-        let overlaps = |x: &[f64; 2]| x[0] < win[1] - TIME_EPS && win[0] < x[1] - TIME_EPS;
+        let overlaps = |x: &[f64; 2]| overlap(x, &win);
         let mut i = self.head[s as usize];
         while i != NONE {
             let (_, x, prev) = &self.chain[i as usize];
@@ -114,6 +114,12 @@ impl StationWindows {
         }
         false
     }
+}
+
+/// Whether two blocking windows overlap (touching ones do not): the test
+/// [`StationWindows::clash`] makes against each window given out.
+pub(super) fn overlap(x: &[f64; 2], win: &[f64; 2]) -> bool {
+    x[0] < win[1] - TIME_EPS && win[0] < x[1] - TIME_EPS
 }
 
 #[cfg(test)]
