@@ -274,7 +274,8 @@ impl Planner {
     /// scratch with that plan as the incumbent, which either proves it
     /// optimal, finds better, or leaves a proven bound. When `clock`
     /// expires, the phases left are skipped: the plan is the best so far,
-    /// the bound the best proven by a whole-problem run.
+    /// the bound the best proven by a whole-problem run. `planned` is set
+    /// once a plan is in hand (the bound's share of the time waits for it).
     fn search_phases(
         &mut self,
         scn: &Scenario,
@@ -282,7 +283,9 @@ impl Planner {
         stats: &mut SolveStats,
         t0: Instant,
         clock: &mut dyn Clock,
+        planned: &std::sync::atomic::AtomicBool,
     ) -> (SearchResult, Option<improve::Decisions>) {
+        let planned_now = || planned.store(true, std::sync::atomic::Ordering::Relaxed);
         let collect = |search: &Search| collect_best(scn, search);
         let (built, effort) =
             construct::construct(scn, tables, construct::Budget::default(), clock);
@@ -294,6 +297,7 @@ impl Planner {
             clock
         };
         if let Some(plan) = built {
+            planned_now();
             stats.first_plan_ms = Some(t0.elapsed().as_secs_f64() * 1e3);
             stats.constructed = true;
             // The dive, for a plan cheaper than the one built, when there is
@@ -341,6 +345,7 @@ impl Planner {
         stats.generated += r.generated;
         stats.peak_arena_bytes = stats.peak_arena_bytes.max(r.peak_bytes);
         if r.found {
+            planned_now();
             stats.first_plan_ms = Some(t0.elapsed().as_secs_f64() * 1e3);
         }
         if r.complete || !r.found {

@@ -54,12 +54,24 @@ use crate::model::Scenario;
 pub const GRIDS: usize = 6;
 /// Delay states with a time price; each is half a slot wide.
 pub const DELAY_STATES: usize = 8;
-/// Share of a time limit the search keeps; the bound gets the rest.
-pub const SEARCH_SHARE: f64 = 0.7;
+/// Share of a time limit the search keeps once it has a plan; the bound
+/// gets the rest.
+pub const SEARCH_SHARE: f64 = 0.5;
 
 /// Step scale of the first step: small, so that the first few steps
 /// (all a short limit allows at 32 UAVs) do not overshoot.
 const THETA_START: f64 = 0.1;
+/// Step scale of the first step when the incumbent is within
+/// [`TIGHT_GAP`] of the first evaluation: Polyak's step towards a target
+/// that close to the optimum may be taken nearly whole (the survey fleets:
+/// 3.8 % above the first evaluation, proven optimal in 3 evaluations
+/// instead of 7, BENCHMARKS.md "Incremental lookahead"). Farther off (the
+/// congested random fleets: 80-150 %), the target overstates the optimum
+/// and long steps overshoot, so the scale starts at [`THETA_START`].
+const THETA_TIGHT: f64 = 1.0;
+/// Relative gap between the incumbent and the first evaluation under which
+/// the step scale starts at [`THETA_TIGHT`].
+const TIGHT_GAP: f64 = 0.1;
 /// Step scale growth after a step that raised the bound, and its cap.
 const THETA_GROW: f64 = 1.5;
 const THETA_MAX: f64 = 2.0;
@@ -117,6 +129,9 @@ pub struct StationBound {
     /// Swaps per station and arrivals per slot of the last evaluation.
     used: Vec<u32>,
     hits: Vec<u32>,
+    /// Whether evaluations without time prices may solve one delay state
+    /// for all (off in a test that compares both ways).
+    may_be_flat: bool,
 }
 
 impl StationBound {
@@ -168,6 +183,7 @@ impl StationBound {
             mu: vec![0.0; capacity.slots],
             used: vec![0; scn.stations.len()],
             hits: vec![0; capacity.slots],
+            may_be_flat: true,
             capacity,
             uavs,
         })
@@ -221,6 +237,9 @@ impl StationBound {
                 report.bound = value; // some UAV cannot finish alone
                 break;
             }
+            if report.iterations == 1 && incumbent - value <= TIGHT_GAP * value.abs() {
+                theta = THETA_TIGHT;
+            }
             if value > report.bound + 1e-12 {
                 report.bound = value;
                 stall = 0;
@@ -273,6 +292,7 @@ impl StationBound {
             capacity: &self.capacity,
             swap_s: &self.swap_s,
             delays: self.delays,
+            flat: self.may_be_flat && self.mu.iter().all(|&m| m == 0.0),
         };
         for (u, dp) in self.uavs.iter().enumerate() {
             if clock.expired() {

@@ -1,8 +1,10 @@
 //! The bound's place in a solve: the search gets [`SEARCH_SHARE`] of a
-//! time limit, the station bound the rest (without a limit, the work of
-//! [`Budget::default`], less with a small node budget), and the reported
-//! bound is the larger of the two proven ones.
+//! time limit, or until its first plan when that comes later (a share is
+//! never the reason for no plan), the station bound the rest (without a
+//! limit, the work of [`Budget::default`], less with a small node budget),
+//! and the reported bound is the larger of the two proven ones.
 
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use super::{Budget, SEARCH_SHARE, station_bound};
@@ -31,15 +33,16 @@ impl Planner {
             .time_limit
             .and_then(|l| t0.checked_add(l.mul_f64(SEARCH_SHARE)));
         let mut expired = false;
+        let planned = AtomicBool::new(false);
         let (mut r, plan) = {
             let mut search_clock = || {
                 if clock.expired() {
                     expired = true;
                     return true;
                 }
-                split.is_some_and(|at| Instant::now() >= at)
+                split.is_some_and(|at| Instant::now() >= at) && planned.load(Ordering::Relaxed)
             };
-            self.search_phases(scn, tables, stats, t0, &mut search_clock)
+            self.search_phases(scn, tables, stats, t0, &mut search_clock, &planned)
         };
         if r.complete || expired {
             return (r, plan);

@@ -98,6 +98,10 @@ pub(super) struct Prices<'a> {
     /// Per station: `swap_time_s`.
     pub swap_s: &'a [f64],
     pub delays: Delays,
+    /// Every time price is 0 (the first evaluation): every delay state
+    /// then costs the same, so the program runs for state 0 alone and
+    /// copies it to the others (the same numbers, a ninth of the work).
+    pub flat: bool,
 }
 
 impl Prices<'_> {
@@ -176,15 +180,17 @@ impl UavDp {
     /// Solve with `prices`: exact on the delay grid, allocation-free.
     pub(super) fn solve(&self, t: &UavTable, p: Prices, sc: &mut Scratch) -> Choice {
         let states = p.delays.count + 1;
+        // States the program computes: with no time price all are state 0.
+        let computed = if p.flat { 1 } else { states };
         let n = t.options.len();
-        for d in 0..states {
+        for d in 0..computed {
             sc.trees[d * sc.stride..d * sc.stride + n + 1].fill((f64::INFINITY, NONE));
         }
         let cost = |o: usize| t.options[o].energy + p.lambda[t.options[o].station as usize];
         for &(lo, hi) in self.groups.iter().rev() {
             // Options of one k cannot follow each other: compute, then offer.
             for o in lo as usize..hi as usize {
-                for d in 0..states {
+                for d in 0..computed {
                     let (v, s) = if self.finish[o] {
                         (0.0, NONE)
                     } else {
@@ -198,11 +204,17 @@ impl UavDp {
             for o in lo as usize..hi as usize {
                 let c = cost(o);
                 let q = p.shift(t, o);
-                for d in 0..states {
+                for d in 0..computed {
                     let r = (d + q).min(states - 1);
                     let (mut best, mut which) = (f64::INFINITY, 0u32);
                     for j in 0..3u32 {
-                        let v = sc.h[o * states + (r + j as usize).min(states - 1)];
+                        // Flat: every state's cost to go is state 0's.
+                        let at = if p.flat {
+                            0
+                        } else {
+                            (r + j as usize).min(states - 1)
+                        };
+                        let v = sc.h[o * states + at];
                         if v < best {
                             (best, which) = (v, j);
                         }
@@ -213,6 +225,13 @@ impl UavDp {
                         offer(tree, self.rank[o] as usize, (v, o as u32 * 4 + which));
                     }
                 }
+            }
+        }
+        if p.flat {
+            for o in 0..n {
+                let (h, succ) = (sc.h[o * states], sc.succ[o * states]);
+                sc.h[o * states + 1..(o + 1) * states].fill(h);
+                sc.succ[o * states + 1..(o + 1) * states].fill(succ);
             }
         }
         let mut best = Choice {

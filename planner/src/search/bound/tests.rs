@@ -139,3 +139,41 @@ fn ascent_on_the_issue_fleets() {
         }
     }
 }
+
+#[test]
+fn without_time_prices_one_delay_state_gives_what_all_of_them_give() {
+    // The first evaluation (every price 0) solves delay state 0 alone and
+    // copies it; the same value, swaps and slot hits as all 9 states
+    // solved, also with battery prices that are not 0.
+    let survey = crate::generate::survey::survey_scenario(&crate::generate::SurveyParams {
+        uavs: 8,
+        stations: 4,
+        batteries: 8,
+        station_layout: crate::generate::survey::StationLayout::Between,
+        waypoint_every_m: Some(9.0),
+        ..crate::generate::SurveyParams::default()
+    })
+    .expect("survey");
+    let wide = scenario(&RandomParams {
+        seed: 1,
+        uavs: 16,
+        waypoints: 50,
+        stations: 5,
+        ..RandomParams::default()
+    });
+    for scn in [congested(), wide, survey] {
+        let tables = relax(&scn);
+        let mut flat = StationBound::new(&scn, &tables);
+        let mut full = StationBound::new(&scn, &tables);
+        full.may_be_flat = false;
+        for lambda in [0.0, 0.01] {
+            flat.lambda.fill(lambda);
+            full.lambda.fill(lambda);
+            let a = flat.evaluate(&scn, &tables, &mut Never).expect("no clock");
+            let b = full.evaluate(&scn, &tables, &mut Never).expect("no clock");
+            assert_eq!(a.to_bits(), b.to_bits(), "{a} against {b}");
+            assert_eq!(flat.used, full.used);
+            assert_eq!(flat.hits, full.hits);
+        }
+    }
+}
