@@ -274,8 +274,8 @@ impl Planner {
     /// scratch with that plan as the incumbent, which either proves it
     /// optimal, finds better, or leaves a proven bound. When `clock`
     /// expires, the phases left are skipped: the plan is the best so far,
-    /// the bound the best proven by a whole-problem run. `planned` is set
-    /// once a plan is in hand (the bound's share of the time waits for it).
+    /// the bound the best proven by a whole-problem run. `planned` gets the
+    /// time of the first plan (the bound's share of the time follows it).
     fn search_phases(
         &mut self,
         scn: &Scenario,
@@ -283,9 +283,9 @@ impl Planner {
         stats: &mut SolveStats,
         t0: Instant,
         clock: &mut dyn Clock,
-        planned: &std::sync::atomic::AtomicBool,
+        planned: &std::cell::Cell<Option<Instant>>,
     ) -> (SearchResult, Option<improve::Decisions>) {
-        let planned_now = || planned.store(true, std::sync::atomic::Ordering::Relaxed);
+        let planned_now = || planned.set(Some(Instant::now()));
         let collect = |search: &Search| collect_best(scn, search);
         let (built, effort) =
             construct::construct(scn, tables, construct::Budget::default(), clock);

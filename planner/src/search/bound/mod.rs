@@ -54,9 +54,11 @@ use crate::model::Scenario;
 pub const GRIDS: usize = 6;
 /// Delay states with a time price; each is half a slot wide.
 pub const DELAY_STATES: usize = 8;
-/// Share of a time limit the search keeps once it has a plan; the bound
-/// gets the rest.
+/// Share of the time left after the first plan that the search keeps
+/// (improving the plan, then A*); the bound gets the rest.
 pub const SEARCH_SHARE: f64 = 0.5;
+/// Share of a time limit the search keeps while it has no plan.
+pub const NO_PLAN_SHARE: f64 = 0.7;
 
 /// Step scale of the first step: small, so that the first few steps
 /// (all a short limit allows at 32 UAVs) do not overshoot.

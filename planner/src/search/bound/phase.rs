@@ -1,13 +1,14 @@
-//! The bound's place in a solve: the search gets [`SEARCH_SHARE`] of a
-//! time limit, or until its first plan when that comes later (a share is
-//! never the reason for no plan), the station bound the rest (without a
-//! limit, the work of [`Budget::default`], less with a small node budget),
-//! and the reported bound is the larger of the two proven ones.
+//! The bound's place in a solve: the search gets its first plan and then
+//! [`SEARCH_SHARE`] of the time left after it (a late first plan still
+//! gets improved), or [`NO_PLAN_SHARE`] of the limit while it has none,
+//! the station bound the rest (without a limit, the work of
+//! [`Budget::default`], less with a small node budget), and the reported
+//! bound is the larger of the two proven ones.
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::cell::Cell;
 use std::time::Instant;
 
-use super::{Budget, SEARCH_SHARE, station_bound};
+use super::{Budget, NO_PLAN_SHARE, SEARCH_SHARE, station_bound};
 use crate::model::Scenario;
 use crate::search::joint::ENERGY_EPS;
 use crate::search::{Clock, Planner, SearchResult, SolveStats, UavTable, improve};
@@ -28,19 +29,24 @@ impl Planner {
         t0: Instant,
         clock: &mut dyn Clock,
     ) -> (SearchResult, Option<improve::Decisions>) {
-        let split = self
-            .limits
-            .time_limit
-            .and_then(|l| t0.checked_add(l.mul_f64(SEARCH_SHARE)));
+        let end = self.limits.time_limit.and_then(|l| t0.checked_add(l));
         let mut expired = false;
-        let planned = AtomicBool::new(false);
+        // When the first plan came, and so when the search's share ends.
+        let planned: Cell<Option<Instant>> = Cell::new(None);
         let (mut r, plan) = {
             let mut search_clock = || {
                 if clock.expired() {
                     expired = true;
                     return true;
                 }
-                split.is_some_and(|at| Instant::now() >= at) && planned.load(Ordering::Relaxed)
+                let Some(end) = end else {
+                    return false;
+                };
+                let split = match planned.get() {
+                    Some(at) => at + end.saturating_duration_since(at).mul_f64(SEARCH_SHARE),
+                    None => t0 + end.saturating_duration_since(t0).mul_f64(NO_PLAN_SHARE),
+                };
+                Instant::now() >= split
             };
             self.search_phases(scn, tables, stats, t0, &mut search_clock, &planned)
         };
