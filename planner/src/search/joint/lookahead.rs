@@ -36,10 +36,14 @@ impl Scratch {
         for i in 0..self.active.len() {
             let u = self.active[i];
             let st = self.states[u as usize];
-            self.looks.cur[i] = if st.finished {
+            let look = if st.finished {
                 Look::SETTLED
             } else {
                 self.look(w, u, &st, 0, 0)
+            };
+            self.looks.cur[i] = Look {
+                at: i as u16,
+                ..look
             };
         }
         self.looks.scratch();
@@ -82,8 +86,8 @@ impl Scratch {
     /// hand): UAV `changed.0` now in state `changed.1`, and `given` the
     /// window it took (its pack already counted in `used`, the window
     /// pushed). Only that UAV is scanned again, and the UAVs whose
-    /// candidate the window overlaps or whose station it emptied; the
-    /// child's looks are left in the trial.
+    /// candidate the window overlaps or whose station it emptied; their
+    /// looks are left in the trial (the others are the parent's).
     pub(super) fn bound_child(
         &mut self,
         w: World,
@@ -108,11 +112,15 @@ impl Scratch {
             let u = self.active[i];
             let st = if u == cu { cs } else { self.states[u as usize] };
             if st.finished {
-                self.looks.set_trial(i, Look::SETTLED);
+                if u == cu {
+                    self.looks.set_trial(i, Look::SETTLED); // it finished now
+                }
                 continue;
             }
             let look = if u == cu {
-                self.look(w, u, &st, 0, 0)
+                let look = self.look(w, u, &st, 0, 0);
+                self.looks.set_trial(i, look);
+                look
             } else {
                 let p = self.looks.cur[i];
                 let taken = p.station == gs
@@ -127,12 +135,13 @@ impl Scratch {
                     });
                 if taken {
                     self.looks.rescans += 1;
-                    self.look(w, u, &st, p.resume, p.examined)
+                    let look = self.look(w, u, &st, p.resume, p.examined);
+                    self.looks.set_trial(i, look);
+                    look
                 } else {
-                    p
+                    p // the parent's, unchanged: nothing to store
                 }
             };
-            self.looks.set_trial(i, look);
             if look.value == f64::INFINITY {
                 return (f64::INFINITY, NO_UAV, 0.0);
             }

@@ -96,7 +96,8 @@ pub(super) struct LookStore {
     seen: Vec<u32>,
     walk: u32,
     found: usize,
-    /// The child being bounded: its looks, and which differ from `cur`.
+    /// The child being bounded: its looks that may differ from `cur` (the
+    /// others are `cur`'s), and which of them do.
     pub trial: Vec<Look>,
     diff: Vec<u16>,
     /// Active UAVs of the run.
@@ -207,7 +208,8 @@ impl LookStore {
         self.diff.clear();
     }
 
-    /// The child's look of active UAV `i`.
+    /// The child's look of active UAV `i`, when it may differ from the
+    /// parent's.
     pub fn set_trial(&mut self, i: usize, mut look: Look) {
         look.at = i as u16;
         self.trial[i] = look;
@@ -245,7 +247,11 @@ impl LookStore {
             return (0, NO_LOOKS);
         }
         if self.from_scratch {
-            self.arena.extend_from_slice(&self.trial[..self.width]);
+            // The parent's looks, `at` set, and the child's own over them.
+            self.arena.extend_from_slice(&self.cur[..self.width]);
+            for &i in &self.diff {
+                self.arena[at + i as usize] = self.trial[i as usize];
+            }
         } else {
             for &i in &self.diff {
                 self.arena.push(self.trial[i as usize]);
