@@ -9,8 +9,9 @@
 //!
 //! Nodes live in an arena reserved once; each holds its parent's index and
 //! the one decision it adds, and the state of a node (where each UAV is, the
-//! windows and batteries each station has given out) is read by walking its
-//! chain to the root. That walk is over the chain only: the UAVs that do
+//! windows and batteries each station has given out, and each UAV's
+//! lookahead answer, stored where it changed: [`looks`]) is read by walking
+//! its chain to the root. That walk is over the chain only: the UAVs that do
 //! not plan in a run (improving 4 of 128) are set up once per run, their
 //! fixed windows sorted per station once ([`windows`]), and a clash test
 //! reads only its station's windows near its own, by binary search. The open list is a binary heap of small cursors
