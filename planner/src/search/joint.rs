@@ -10,7 +10,7 @@
 //! Nodes live in an arena reserved once; each holds its parent's index and
 //! the one decision it adds, and the state of a node (where each UAV is, the
 //! windows and batteries each station has given out, and each UAV's
-//! lookahead answer, stored where it changed: [`looks`]) is read by walking
+//! lookahead answer, stored where it changed: `joint/looks.rs`) is read by walking
 //! its chain to the root. That walk is over the chain only: the UAVs that do
 //! not plan in a run (improving 4 of 128) are set up once per run, their
 //! fixed windows sorted per station once ([`windows`]), and a clash test
@@ -194,8 +194,8 @@ pub struct Limits {
 
 impl Limits {
     /// Bytes one node costs in the arena, the open list and the arena of
-    /// its lookahead ([`looks`]: what changed at the node, reserved for
-    /// [`looks::LOOKS_PER_NODE`] UAVs).
+    /// its lookahead (what changed at the node, `joint/looks.rs`: reserved
+    /// for 2 UAVs).
     pub const BYTES_PER_NODE: usize = std::mem::size_of::<Node>()
         + std::mem::size_of::<Cursor>()
         + looks::LOOKS_PER_NODE * looks::LOOK_BYTES;
