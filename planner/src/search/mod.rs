@@ -227,7 +227,8 @@ impl Planner {
     /// scratch with that plan as the incumbent, which either proves it
     /// optimal, finds better, or leaves a proven bound. When `clock`
     /// expires, the phases left are skipped: the plan is the best so far,
-    /// the bound the best proven by a whole-problem run.
+    /// the bound the best proven by a whole-problem run. `planned` gets the
+    /// time of the first plan (the bound's share of the time follows it).
     fn search_phases(
         &mut self,
         scn: &Scenario,
@@ -235,7 +236,9 @@ impl Planner {
         stats: &mut SolveStats,
         t0: Instant,
         clock: &mut dyn Clock,
+        planned: &std::cell::Cell<Option<Instant>>,
     ) -> (SearchResult, Option<improve::Decisions>) {
+        let planned_now = || planned.set(Some(Instant::now()));
         let collect = |search: &Search| collect_best(scn, search);
         // The first plan before the tables, when there is one: at that
         // scale the construction on the full tables mostly gives the same
@@ -253,6 +256,7 @@ impl Planner {
             clock
         };
         if let Some(plan) = built {
+            planned_now();
             stats
                 .first_plan_ms
                 .get_or_insert(t0.elapsed().as_secs_f64() * 1e3);
@@ -302,6 +306,7 @@ impl Planner {
         stats.generated += r.generated;
         stats.peak_arena_bytes = stats.peak_arena_bytes.max(r.peak_bytes);
         if r.found {
+            planned_now();
             stats.first_plan_ms = Some(t0.elapsed().as_secs_f64() * 1e3);
         }
         if r.complete || !r.found {
