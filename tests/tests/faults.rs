@@ -103,7 +103,7 @@ fn planner_killed_and_restarted() {
 /// 3. No planner at all: the bridge's guard alone sends each UAV to a
 ///    station before its reserve.
 #[test]
-#[ignore = "known failure (issue 9): SoC holds (0.21); with pads contended a guard wait for a held pad takes longer than counted and a UAV lands where it is"]
+#[ignore = "flaky (issue 9): SoC holds (0.22-0.23); passed 1 of 2 runs with the hold by a held pad (2026-12-22 12:02 passed; 12:17 UTC failed: with all pads held a UAV with no hold by a pad in reach goes home, mission unfinished)"]
 fn planner_absent_guard_alone() {
     let mut setup = Setup::survey("planner absent");
     setup.planner = false;
@@ -174,7 +174,6 @@ fn bridge_killed_swapping() {
 }
 
 #[test]
-#[ignore = "flaky (issue 9): passed 4 runs in a row, then failed in a clean-clone CI run of 19:44 (see BENCHMARKS)"]
 fn bridge_killed_taking_off() {
     bridge_killed_in(SwapPhase::Starting);
 }
@@ -183,7 +182,7 @@ fn bridge_killed_taking_off() {
 ///     swaps needed): the UAVs swap what there is and then wait on a pad
 ///     each, with the reason reported, none below min SoC.
 #[test]
-#[ignore = "known failure (issue 9): SoC holds (0.21-0.25); a UAV with no free pad in reach lands where it is, mission unfinished"]
+#[ignore = "flaky (issue 9): SoC holds (0.24-0.25); passed 1 of 3 runs on 2026-12-22 (the others: a UAV with no pad free or held in reach goes home, mission unfinished)"]
 fn stations_with_too_few_batteries() {
     let mut setup = Setup::survey("too few batteries");
     setup.fleet = survey_params(|p| p.uavs = 3);
@@ -230,7 +229,7 @@ fn stations_with_too_few_batteries() {
 /// 5b. One station with no battery at all: it is still published (0
 ///     charged), and no UAV is sent there for a swap it cannot make.
 #[test]
-#[ignore = "known failure (issue 9): SoC holds (0.20-0.21); a guard wait for a held pad takes longer than counted and a UAV lands where it is"]
+#[ignore = "flaky (issue 9): SoC holds (0.21-0.23); passed 2 of 3 runs on 2026-12-22 (12:17 UTC: two UAVs with no pad in reach at 0.29 land where they are, mission unfinished)"]
 fn station_with_no_battery() {
     let mut setup = Setup::survey("station with no battery");
     if sim_has("--batteries") {
@@ -257,7 +256,6 @@ fn station_with_no_battery() {
 /// 6. UAV 1 drains 30 % faster than its deployment says: the live planner
 ///    learns it from the SoC history and plans its swaps earlier.
 #[test]
-#[ignore = "flaky (issue 9): SoC holds (0.20-0.22); passed in 1 of the last 2 runs, in the other a UAV found no free pad in reach and landed where it was"]
 fn one_uav_draining_faster() {
     let mut setup = Setup::survey("UAV 1 drains 1.3x");
     if sim_has("--drain-factor") {
@@ -311,7 +309,6 @@ fn field(line: &str, key: &str) -> Option<u64> {
 /// 7. UAV 4 joins 300 s into the run (its telemetry appears then): the
 ///    planner plans it in, and it never shares a pad with the others.
 #[test]
-#[ignore = "flaky (issue 9): SoC holds (0.21-0.22); passed 3 of 4 runs, in the 4th the guard\'s wait for a held pad took longer than counted and the joining UAV landed where it was"]
 fn uav_joining_mid_flight() {
     if !sim_has("--join-at") {
         eprintln!(
@@ -349,7 +346,6 @@ fn uav_joining_mid_flight() {
 ///    bridge waits (within its swap time limit) and the planner replans
 ///    with the pads held longer.
 #[test]
-#[ignore = "flaky (issue 9): SoC holds (0.20-0.21); passed in 1 of the last 2 runs, in the other a UAV found no free pad in reach and landed where it was"]
 fn swap_taking_three_times_as_long() {
     let mut setup = Setup::survey("swaps take 3x");
     if sim_has("--swap-time-factor") {
