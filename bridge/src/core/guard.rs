@@ -11,9 +11,13 @@
 //!    `free_at_s`), held where the UAV is ([`SwapPhase::WaitPad`]);
 //! 2. else to the pad it reaches best, to land and wait there for a pack
 //!    to charge ([`SafeChoice::WaitForPack`]);
-//! 3. else home or down ([`SafeChoice::Abort`]: the deployment's
+//! 3. else, with `bridge.relaunch`, to hold by a held pad, landing there
+//!    when the wait outlasts the charge, to hop onto it once free
+//!    ([`SafeChoice::HoldOrLand`], [`super::hold_or_land`]);
+//! 4. else home or down ([`SafeChoice::Abort`]: the deployment's
 //!    `bridge.on_failure`, RTL when that is "hold"), before the vehicle's own
-//!    battery failsafe.
+//!    battery failsafe; sent home or down, a UAV is sent out again once a
+//!    pad is in reach ([`super::relaunch`]).
 //!
 //! The first of these it reaches above the live reserve is taken once the
 //! reserve is near (or would be out of reach from its next waypoint); a
