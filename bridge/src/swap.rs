@@ -1320,14 +1320,9 @@ impl SwapExecutor {
         // At the stand-off on the side it comes from; one already closer
         // backs out to it (never hovering over a pad another UAV uses).
         let d = p.x.hypot(p.y);
-        let (ux, uy) = if d > 1.0 {
-            (p.x / d, p.y / d)
-        } else {
-            (1.0, 0.0)
-        };
         let hold = ((d - HOLD_STANDOFF_M).abs() > 1.0).then(|| {
-            let at = droneport_model::Point::new(ux * HOLD_STANDOFF_M, uy * HOLD_STANDOFF_M, 0.0);
-            frame.to_geodetic(&at)
+            let pad = droneport_model::Point::zeros();
+            frame.to_geodetic(&droneport_model::live::hold_point(pad, p, 0.0))
         });
         match hold.map(|g| Command::reposition(g[0], g[1], self.cruise_amsl as f32, None)) {
             Some(Ok(c)) => self.send(now, c, out),

@@ -13,7 +13,7 @@
 //! the guard's margin, and the relaunch takes it there once the pad is
 //! free. Its mission goes on either way.
 
-use droneport_model::live::{HOLD_STANDOFF_M, SOC_REPORT_STEP, hop_cruise_z};
+use droneport_model::live::{SOC_REPORT_STEP, hold_point, hop_cruise_z};
 use droneport_model::{LegShape, Point, Scenario, Uav};
 
 use super::guard::RESERVE_MARGIN;
@@ -37,22 +37,6 @@ pub struct HoldOrLand {
     pub land_floor: f64,
     /// SoC on the pad if the holder leaves when counted (`free_at_s`).
     pub counted_soc: f64,
-}
-
-/// Where the UAV at `from` waits for `pad`: [`HOLD_STANDOFF_M`] from it on
-/// the side it comes from, at `z` (the bridge's WaitPad reposition).
-pub fn hold_point(pad: Point, from: Point, z: f64) -> Point {
-    let d = (from.xy() - pad.xy()).norm();
-    let (ux, uy) = if d > 1.0 {
-        ((from.x - pad.x) / d, (from.y - pad.y) / d)
-    } else {
-        (1.0, 0.0)
-    };
-    Point::new(
-        pad.x + ux * HOLD_STANDOFF_M,
-        pad.y + uy * HOLD_STANDOFF_M,
-        z,
-    )
 }
 
 /// The best [`HoldOrLand`] for UAV `u` leaving from Pk, reached `t_k` s

@@ -62,9 +62,10 @@ pub enum RelaunchChoice {
     Swap {
         station: u8,
         predicted_soc: f64,
-        /// The take-off altitude: the live scenario's z of P1, or a hop's
-        /// (`droneport_model::live::HOP_ALT_M` over a pad close by).
-        cruise_z: f64,
+        /// The take-off's climb from where it stands, metres: to the live
+        /// scenario's z of P1, or a hop's (`droneport_model::live::HOP_ALT_M`
+        /// over a pad close by).
+        climb_m: f64,
         /// No pack there now: land on the pad and wait for one to charge.
         wait_for_pack: bool,
     },
@@ -88,7 +89,7 @@ pub fn relaunch_choice(
         return Some(RelaunchChoice::Resume { predicted_end: end });
     }
     let (p0, mission_z) = (u.route.points[0], u.route.points[1].z);
-    // (station, SoC on arrival, altitude, no pack: wait on the pad).
+    // (station, SoC on arrival, climb, no pack: wait on the pad).
     let options: Vec<(u8, f64, f64, bool)> = scn
         .stations
         .iter()
@@ -99,7 +100,12 @@ pub fn relaunch_choice(
         .map(|st| {
             let cruise_z = hop_cruise_z(p0, st.position, mission_z);
             let left = u.soc - u.soc_use(u.time_to_station_from_ground(cruise_z, st));
-            (st.id, left, cruise_z, avail(st.id).packs == 0)
+            (
+                st.id,
+                left,
+                (cruise_z - p0.z).max(0.0),
+                avail(st.id).packs == 0,
+            )
         })
         .collect();
     tracing::debug!(
@@ -115,10 +121,10 @@ pub fn relaunch_choice(
         .filter(|o| o.1 >= floor)
         .max_by(|a, b| b.3.cmp(&a.3).then(a.1.total_cmp(&b.1)))
         .map(
-            |(station, predicted_soc, cruise_z, wait_for_pack)| RelaunchChoice::Swap {
+            |(station, predicted_soc, climb_m, wait_for_pack)| RelaunchChoice::Swap {
                 station,
                 predicted_soc,
-                cruise_z,
+                climb_m,
                 wait_for_pack,
             },
         )
@@ -204,7 +210,7 @@ impl Bridge {
                     Some(RelaunchChoice::Swap {
                         station,
                         predicted_soc,
-                        cruise_z,
+                        climb_m,
                         wait_for_pack,
                     }) => {
                         let reason = format!(
@@ -213,10 +219,7 @@ impl Bridge {
                              {predicted_soc:.2} SoC on arrival from the ground: taking off \
                              for it"
                         );
-                        let climb = (cruise_z
-                            - scn.uavs[scn.uav_index(id).expect("judged")].route.points[0].z)
-                            .max(0.0);
-                        let climb_s = climb / f64::from(s.mpc_tko_speed.max(0.3)) + 60.0;
+                        let climb_s = climb_m / f64::from(s.mpc_tko_speed.max(0.3)) + 60.0;
                         let until = now.saturating_add(scaled_ms(
                             (climb_s * 1000.0) as Millis,
                             self.opts.time_scale,
@@ -225,7 +228,7 @@ impl Bridge {
                             station,
                             wait_for_pack,
                             predicted_soc,
-                            climb_to_rel_m: s.rel_alt_m + climb,
+                            climb_to_rel_m: s.rel_alt_m + climb_m,
                             until,
                             reason: reason.clone(),
                         };

@@ -98,6 +98,29 @@ fn plan(id: u64, based_on: u64, swaps: Vec<PlanSwap>) -> PlanMsg {
     }
 }
 
+/// The picker's context and one vehicle's input, as the tests feed them.
+fn parts<'a>(
+    d: &'a Deployment,
+    m: &'a MissionMsg,
+    s: &'a VehicleState,
+) -> (ExecContext<'a>, VehicleInput<'a>) {
+    let ctx = ExecContext {
+        deployment: d,
+        local: GCS,
+        timeouts: SwapTimeouts::default(),
+        time_scale: 1.0,
+        world: None,
+    };
+    let input = VehicleInput {
+        state: s,
+        home: Some([49.72, 13.36, 0.0]),
+        mission: Some(m),
+        downloading: false,
+        autopilot: None,
+    };
+    (ctx, input)
+}
+
 struct T {
     d: Deployment,
     m: MissionMsg,
@@ -119,39 +142,13 @@ impl T {
     }
 
     fn pick(&mut self, p: &PlanMsg, s: &VehicleState) {
-        let ctx = ExecContext {
-            deployment: &self.d,
-            local: GCS,
-            timeouts: SwapTimeouts::default(),
-            time_scale: 1.0,
-            world: None,
-        };
-        let input = VehicleInput {
-            state: s,
-            home: Some([49.72, 13.36, 0.0]),
-            mission: Some(&self.m),
-            downloading: false,
-            autopilot: None,
-        };
+        let (ctx, input) = parts(&self.d, &self.m, s);
         ctx.pick(p, &input, &mut self.ex);
     }
 
     /// The reserve guard's swap to `station`, leaving now.
     fn guard(&mut self, station: u8, predicted_soc: f64, s: &VehicleState) {
-        let ctx = ExecContext {
-            deployment: &self.d,
-            local: GCS,
-            timeouts: SwapTimeouts::default(),
-            time_scale: 1.0,
-            world: None,
-        };
-        let input = VehicleInput {
-            state: s,
-            home: Some([49.72, 13.36, 0.0]),
-            mission: Some(&self.m),
-            downloading: false,
-            autopilot: None,
-        };
+        let (ctx, input) = parts(&self.d, &self.m, s);
         ctx.guard(station, false, predicted_soc, "test", &input, &mut self.ex);
     }
 

@@ -86,6 +86,30 @@ pub fn hop_cruise_z(ground: Point, pad: Point, mission_z: f64) -> f64 {
     }
 }
 
+/// Where a UAV at `from` waits for `pad` another UAV holds (the bridge's
+/// WaitPad, and the guard's hold by a held pad): [`HOLD_STANDOFF_M`] from
+/// it on the side it comes from, at `z`; one over the pad backs out east.
+///
+/// ```
+/// use droneport_model::{Point, live};
+/// let pad = Point::new(300.0, 0.0, 0.0);
+/// let h = live::hold_point(pad, Point::new(0.0, 0.0, 30.0), 30.0);
+/// assert!((h - Point::new(275.0, 0.0, 30.0)).norm() < 1e-9);
+/// ```
+pub fn hold_point(pad: Point, from: Point, z: f64) -> Point {
+    let d = (from.xy() - pad.xy()).norm();
+    let (ux, uy) = if d > 1.0 {
+        ((from.x - pad.x) / d, (from.y - pad.y) / d)
+    } else {
+        (1.0, 0.0)
+    };
+    Point::new(
+        pad.x + ux * HOLD_STANDOFF_M,
+        pad.y + uy * HOLD_STANDOFF_M,
+        z,
+    )
+}
+
 /// Horizontal distance from a pad within which an airborne UAV is in the
 /// pad's air column (taking off from it, landing on it, hovering over it):
 /// the pad is not free for another UAV until it is out of it.

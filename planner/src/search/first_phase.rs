@@ -5,10 +5,7 @@
 
 use std::time::Instant;
 
-use super::{
-    Clock, IMPROVE_BUDGET, IMPROVE_DIVE, IMPROVE_GROUP, IMPROVE_NODES, IMPROVE_PASSES, Limits,
-    Planner, Solution, SolveStats, UavTable, first, improve, relax,
-};
+use super::{Clock, Planner, Solution, SolveStats, UavTable, first, relax};
 use crate::model::Scenario;
 use shared_types::PlanStatus;
 
@@ -124,26 +121,7 @@ impl Planner {
         first::order_for_search(&mut q.tables);
         let mut plan = first::onto(&q.tables, &swaps).expect("built on these tables");
         self.search.prepare(scn, &q.tables, &self.limits);
-        let sub_limits = Limits {
-            max_nodes: self.limits.max_nodes.min(IMPROVE_NODES),
-            dive_steps: self.limits.dive_steps.min(IMPROVE_DIVE),
-            ..self.limits
-        };
-        let e = improve::improve(
-            scn,
-            &q.tables,
-            &mut self.search,
-            &sub_limits,
-            &mut plan,
-            improve::Budget {
-                group: IMPROVE_GROUP,
-                passes: IMPROVE_PASSES,
-                expansions: IMPROVE_BUDGET,
-            },
-            clock,
-        );
-        stats.expanded += e.expanded;
-        stats.generated += e.generated;
+        self.improve_plan(scn, &q.tables, &mut plan, &mut stats, clock);
         stats.solve_ms = t0.elapsed().as_secs_f64() * 1e3;
         first::checked_solution(scn, first::swaps_of(&q.tables, &plan), false, bound, stats)
     }

@@ -360,26 +360,7 @@ impl Planner {
             };
             return (r, Some(plan));
         }
-        let sub_limits = Limits {
-            max_nodes: self.limits.max_nodes.min(IMPROVE_NODES),
-            dive_steps: self.limits.dive_steps.min(IMPROVE_DIVE),
-            ..self.limits
-        };
-        let e = improve::improve(
-            scn,
-            tables,
-            &mut self.search,
-            &sub_limits,
-            &mut plan,
-            improve::Budget {
-                group: IMPROVE_GROUP,
-                passes: IMPROVE_PASSES,
-                expansions: IMPROVE_BUDGET,
-            },
-            clock,
-        );
-        stats.expanded += e.expanded;
-        stats.generated += e.generated;
+        self.improve_plan(scn, tables, &mut plan, stats, clock);
         let incumbent = incumbent_of(&plan);
         if self.search.timed_out() {
             let r = SearchResult {
@@ -437,6 +418,42 @@ const IMPROVE_GROUP: usize = 4;
 const IMPROVE_PASSES: usize = 3;
 /// Expansions all re-plannings of one solve may use together.
 const IMPROVE_BUDGET: u64 = 300_000;
+
+impl Planner {
+    /// Re-plans groups of UAVs of `plan` against the others' fixed
+    /// windows ([`improve`]) with the solve's improvement budget, counting
+    /// its nodes in `stats`: the step both the first-plan path and the
+    /// search take.
+    fn improve_plan(
+        &mut self,
+        scn: &Scenario,
+        tables: &[UavTable],
+        plan: &mut improve::Decisions,
+        stats: &mut SolveStats,
+        clock: &mut dyn Clock,
+    ) {
+        let sub_limits = Limits {
+            max_nodes: self.limits.max_nodes.min(IMPROVE_NODES),
+            dive_steps: self.limits.dive_steps.min(IMPROVE_DIVE),
+            ..self.limits
+        };
+        let e = improve::improve(
+            scn,
+            tables,
+            &mut self.search,
+            &sub_limits,
+            plan,
+            improve::Budget {
+                group: IMPROVE_GROUP,
+                passes: IMPROVE_PASSES,
+                expansions: IMPROVE_BUDGET,
+            },
+            clock,
+        );
+        stats.expanded += e.expanded;
+        stats.generated += e.generated;
+    }
+}
 
 /// Plan with a fresh [`Planner`].
 pub fn solve(scn: &Scenario, limits: Limits) -> Solution {

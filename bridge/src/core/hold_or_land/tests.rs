@@ -1,6 +1,7 @@
 use droneport_model::{Point, Scenario, Station, Uav, VerticalRates};
 
 use super::*;
+use droneport_model::live::HOLD_STANDOFF_M;
 
 const HELD: PadAvailability = PadAvailability {
     pad_free: false,

@@ -46,13 +46,14 @@ fn a_station_reached_from_the_ground_with_the_margin_is_taken() {
     let RelaunchChoice::Swap {
         station,
         predicted_soc,
-        cruise_z,
+        climb_m,
         wait_for_pack: false,
     } = choice
     else {
         panic!("{choice:?}");
     };
-    assert_eq!((station, cruise_z), (201, 30.0));
+    // Standing at 0 m: up to the mission's 30 m.
+    assert_eq!((station, climb_m), (201, 30.0));
     assert!((predicted_soc - (0.45 - TO_201_S / 600.0)).abs() < 1e-9);
 }
 
@@ -159,13 +160,13 @@ fn landed_by_a_pad_it_hops_onto_it_low() {
     let Some(RelaunchChoice::Swap {
         station: 201,
         predicted_soc,
-        cruise_z,
+        climb_m,
         ..
     }) = got
     else {
         panic!("{got:?}");
     };
-    assert_eq!(cruise_z, 10.0);
+    assert_eq!(climb_m, 10.0);
     let hop = 10.0 / 1.5 + 5.0 + 10.0;
     assert!(
         (predicted_soc - (0.3 - hop / 600.0)).abs() < 1e-9,
