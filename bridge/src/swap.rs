@@ -1159,19 +1159,26 @@ impl SwapExecutor {
     fn on_view(&mut self, now: Millis, view: &VehicleView, out: &mut Outbox) {
         match self.phase {
             SwapPhase::WaitPad if self.pad_clear => self.leave(now, view, out),
-            SwapPhase::WaitPad if self.emergency && self.land_floor.is_some() => {
-                let floor = self.land_floor.unwrap_or(f64::INFINITY);
-                if f64::from(view.soc) <= floor || !view.soc.is_finite() {
-                    let reason = format!(
-                        "the pad of station {} is still held and the charge is down to what \
-                         landing here and the hop onto the pad need ({:.2}): landing where it \
-                         holds, to hop onto the pad once it is free",
-                        self.order.station, view.soc
-                    );
-                    self.on_failure = OnFailure::Land;
-                    self.fail(now, reason, view, out);
-                }
+            // Any wait with a landing floor (the bridge sets one on every
+            // wait by a held pad when it may relaunch): down where it holds
+            // while the hop onto the pad is still in the pack, rather than
+            // hovering on until only a field or home is left.
+            SwapPhase::WaitPad
+                if self
+                    .land_floor
+                    .is_some_and(|f| f64::from(view.soc) <= f || !view.soc.is_finite()) =>
+            {
+                let reason = format!(
+                    "the pad of station {} is still held and the charge is down to what \
+                     landing here and the hop onto the pad need ({:.2}): landing where it \
+                     holds, to hop onto the pad once it is free",
+                    self.order.station, view.soc
+                );
+                self.on_failure = OnFailure::Land;
+                self.fail(now, reason, view, out);
             }
+            // The guard's hold: it waits for the floor, whatever the count.
+            SwapPhase::WaitPad if self.emergency && self.land_floor.is_some() => {}
             SwapPhase::WaitPad if self.emergency => {
                 let left = predict_soc(view, &[], None, self.order.pad, self.model);
                 // Counted on min SoC or more: not below it. Counted on less
@@ -1219,9 +1226,11 @@ impl SwapExecutor {
                     Some(pk) => view.armed && view.in_mission_mode() && view.mission_seq > pk,
                     None => true,
                 };
-                // Early only to a clear pad: holding in the air for it
-                // would cost more than flying on to Pk.
-                if passed || self.pad_clear && self.pk_too_late(view) {
+                // Early when Pk is too late, even to a held pad: flown on
+                // to Pk, the UAV reached it with the pad out of reach (a
+                // pad about to free, the UAV landed in a field); held by
+                // the pad, it waits with what leaving early saved.
+                if passed || self.pk_too_late(view) {
                     self.leave(now, view, out);
                 }
             }
@@ -1401,16 +1410,18 @@ impl SwapExecutor {
         self.entered.push(self.phase);
     }
 
-    /// The reserve guard's swap: the SoC it counted on at the pad (a wait
-    /// there that takes longer gives up, [`EMERGENCY_WAIT_SLIP`]).
-    /// The guard's hold by a held pad ([`crate::core::hold_or_land`]):
-    /// while it waits there, it lands where it holds once the reported SoC
-    /// is at or below `floor` (the charge to land and hop onto the pad
-    /// later), instead of the counted-wait floor.
+    /// While it waits by its held pad ([`SwapPhase::WaitPad`]), it lands
+    /// where it holds once the reported SoC is at or below `floor`: the
+    /// charge to land and hop onto the pad later
+    /// ([`crate::core::hold_or_land::land_floor`]). The guard's hold by a
+    /// held pad waits for nothing else; any other wait lands at the floor
+    /// or gives up on its own count, whichever comes first.
     pub fn set_land_floor(&mut self, floor: f64) {
         self.land_floor = floor.is_finite().then_some(floor);
     }
 
+    /// The reserve guard's swap: the SoC it counted on at the pad (a wait
+    /// there that takes longer gives up, [`EMERGENCY_WAIT_SLIP`]).
     pub fn set_emergency_counted(&mut self, soc: f64) {
         self.emergency_counted = soc;
     }

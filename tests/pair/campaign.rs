@@ -102,6 +102,71 @@ fn draw(seed: u64, rng: &mut ChaCha8Rng) -> Case {
     }
 }
 
+/// The fewest of `c`'s UAVs that no plan can spare a down ending: the
+/// planning model, flying the drain and swap time the case's hardware
+/// faults give (the true flight time), with packs without end at every
+/// station (a relaxation: the stations' charging can only give fewer),
+/// finds a plan for the rest only once this many are left out (every
+/// subset tried, fleets of up to 3). So many UAVs may end down and
+/// disarmed with the reason reported (home, or where they stand) without
+/// a fault of ours; any more must finish or wait on a pad. The model
+/// leaves missions at waypoints only (20 m apart in these surveys): a
+/// bound, not an exact proof.
+pub fn fewest_left_out(c: &Case) -> usize {
+    let Ok(scn) = survey_scenario(&c.params) else {
+        return 0;
+    };
+    let swap_factor = if c.world_faults.swap_time_factor > 0.0 {
+        c.world_faults.swap_time_factor
+    } else {
+        1.0
+    };
+    let stations: Vec<_> = scn
+        .stations
+        .iter()
+        .map(|st| droneport_model::Station {
+            batteries: 1000,
+            swap_time_s: st.swap_time_s * swap_factor,
+            ..st.clone()
+        })
+        .collect();
+    let uavs: Vec<_> = scn
+        .uavs
+        .iter()
+        .map(|u| {
+            let drain = c
+                .world_faults
+                .drain_factor
+                .iter()
+                .find(|(id, _)| *id == u.id)
+                .map_or(1.0, |(_, f)| *f);
+            let mut u = u.clone();
+            u.max_flight_time_s /= drain;
+            u
+        })
+        .collect();
+    let n = uavs.len();
+    let feasible = |kept: u32| {
+        let one = droneport_model::Scenario {
+            uavs: (0..n)
+                .filter(|i| kept & (1 << i) != 0)
+                .map(|i| uavs[i].clone())
+                .collect(),
+            stations: stations.clone(),
+            ..scn.clone()
+        };
+        let sol = planner::search::Planner::new(planner::search::Limits::default()).solve(&one);
+        sol.status != shared_types::PlanStatus::Infeasible
+    };
+    (0..n)
+        .find(|&out| {
+            (0u32..1 << n)
+                .filter(|m| m.count_ones() as usize == n - out)
+                .any(feasible)
+        })
+        .unwrap_or(n)
+}
+
 /// Runs `seed`'s case to its end.
 pub fn run(seed: u64) -> (Case, Outcome) {
     let (c, mut pair) = pair_of(seed);

@@ -101,16 +101,22 @@ pub struct Outcome {
     /// UAVs landed and disarmed on a station pad without finishing
     /// (waiting for a pack), with the last reason the bridge gave.
     pub waiting: Vec<(u8, String)>,
+    /// UAVs landed and disarmed elsewhere (home, a field) without
+    /// finishing, with the last reason the bridge gave: safe, but only
+    /// right for a UAV whose mission cannot be completed at all (the
+    /// campaign's [`campaign::beyond_its_pack`]).
+    pub down: Vec<(u8, String)>,
     /// UAVs neither done nor waiting safely.
     pub unfinished: Vec<u8>,
 }
 
 impl Outcome {
-    /// Every invariant held and every UAV finished or waits safely.
+    /// Every invariant held and every UAV finished or waits on a pad.
     pub fn safe(&self) -> bool {
         self.invariants.soc_violation.is_none()
             && self.invariants.pad_violation.is_none()
             && self.unfinished.is_empty()
+            && self.down.is_empty()
     }
 }
 
@@ -558,14 +564,18 @@ impl Pair {
     pub fn outcome(&self) -> Outcome {
         let mut done = Vec::new();
         let mut waiting = Vec::new();
+        let mut down = Vec::new();
         let mut unfinished = Vec::new();
         for v in &self.world.vehicles {
+            let reason = self.last_reason.get(&v.sysid).cloned();
             if v.mission_done() && !v.armed {
                 done.push(v.sysid);
-            } else if let Some(_pad) = self.on_pad(v).filter(|_| !v.armed) {
-                match self.last_reason.get(&v.sysid) {
-                    Some(r) => waiting.push((v.sysid, r.clone())),
-                    None => unfinished.push(v.sysid),
+            } else if v.armed || v.landed != Landed::OnGround {
+                unfinished.push(v.sysid);
+            } else if let Some(r) = reason {
+                match self.on_pad(v) {
+                    Some(_) => waiting.push((v.sysid, r)),
+                    None => down.push((v.sysid, r)),
                 }
             } else {
                 unfinished.push(v.sysid);
@@ -578,6 +588,7 @@ impl Pair {
             t_s: self.now_ms as f64 / 1000.0,
             done,
             waiting,
+            down,
             unfinished,
         }
     }

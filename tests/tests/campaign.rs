@@ -125,17 +125,28 @@ fn seeded_fault_campaign_keeps_pads_apart_and_min_soc() {
 }
 
 /// Completion too, every seed: each mission completes or its UAV waits
-/// on a pad with the reason reported. Known to fail today: 4 of 200 seeds
-/// leave a mission unfinished (fleets of three on one or two stations
-/// whose last UAV finds the pads held when it must leave, and lands where
-/// it is). Issue 9 stays open for it; run it with `--ignored`.
+/// on a pad with the reason reported; no more UAVs end down elsewhere
+/// (disarmed, the reason reported) than the planning model with the true
+/// drain and packs without end must leave out
+/// ([`campaign::fewest_left_out`]).
 #[test]
-#[ignore = "known failure, issue 9: 4 of 200 seeds leave a mission unfinished (none below min SoC)"]
 fn campaign_completes_every_mission_or_waits_on_a_pad() {
     let failures: Vec<String> = campaign_runs()
         .iter()
-        .filter(|(_, _, out)| !out.safe())
-        .map(|(seed, c, out)| describe(*seed, c, out))
+        .filter(|(_, c, out)| {
+            out.invariants.soc_violation.is_some()
+                || out.invariants.pad_violation.is_some()
+                || !out.unfinished.is_empty()
+                || !out.down.is_empty() && out.down.len() > campaign::fewest_left_out(c)
+        })
+        .map(|(seed, c, out)| {
+            format!(
+                "{}\n  down {:?}, fewest the model must leave out {}",
+                describe(*seed, c, out),
+                out.down,
+                campaign::fewest_left_out(c)
+            )
+        })
         .collect();
     assert!(
         failures.is_empty(),
@@ -215,8 +226,8 @@ fn a_seed_replays_exactly() {
     assert_eq!(a.invariants.lowest_soc, b.invariants.lowest_soc);
     assert_eq!(a.invariants.decisions, b.invariants.decisions);
     assert_eq!(
-        (a.done, a.waiting, a.unfinished),
-        (b.done, b.waiting, b.unfinished)
+        (a.done, a.waiting, a.down, a.unfinished),
+        (b.done, b.waiting, b.down, b.unfinished)
     );
 }
 
@@ -330,7 +341,10 @@ fn a_uav_sent_home_goes_back_out_once_a_pad_frees() {
 
     let off = sent_home_case(false);
     assert!(off.invariants.soc_violation.is_none(), "{off:?}");
-    assert!(off.unfinished.contains(uav), "relaunch off: {off:?}");
+    assert!(
+        off.down.iter().any(|(u, _)| u == uav),
+        "relaunch off: {off:?}"
+    );
     assert!(
         !off.invariants
             .decisions

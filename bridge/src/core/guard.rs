@@ -99,8 +99,15 @@ impl SafeChoice {
         }
     }
 
-    /// The reason logged and published with the decision.
-    pub fn reason(&self, soc: f64, min_soc: f64) -> String {
+    /// The reason logged and published with the decision; `pad_free`:
+    /// the chosen station's pad is free now (else its holder's counted
+    /// wait is in the prediction).
+    pub fn reason(&self, soc: f64, min_soc: f64, pad_free: bool) -> String {
+        let pad = if pad_free {
+            "a free pad"
+        } else {
+            "a pad its holder leaves in time (the wait counted)"
+        };
         match self {
             SafeChoice::Swap {
                 station,
@@ -108,13 +115,13 @@ impl SafeChoice {
             } => format!(
                 "no plan covers the UAV and the reserve is near, or out of reach from its next \
                  waypoint (SoC {soc:.2}, min {min_soc:.2}): \
-                 station {station} has a free pad and a pack, {predicted_soc:.2} SoC on arrival"
+                 station {station} has {pad} and a pack, {predicted_soc:.2} SoC on arrival"
             ),
             SafeChoice::WaitForPack {
                 station,
                 predicted_soc,
             } => format!(
-                "no station with a pack is in reach (SoC {soc:.2}): landing on the free pad of \
+                "no station with a pack is in reach (SoC {soc:.2}): landing on {pad} of \
                  station {station} ({predicted_soc:.2} SoC on arrival) to wait for one to charge"
             ),
             SafeChoice::HoldOrLand {
@@ -189,13 +196,16 @@ pub fn safe_choice(
     (!no_better).then_some(choice)
 }
 
-/// For a UAV holding near `station` for its pad ([`SwapPhase::WaitPad`]):
+/// For a UAV whose swap at `station` waits for a pad another UAV holds
+/// (holding near it, [`SwapPhase::WaitPad`], or not yet left, `WaitPk`):
 /// another station to go to now, `(station, SoC predicted there)`, when the
 /// wait (the holder's swap and take-off, `free_at_s`) would end under the
-/// live reserve and that one has a free pad and a pack reached above it.
-/// Waiting on until the pad here is out of reach too would leave nothing (a
-/// UAV landed in a field while a second station stood free); `None` while
-/// waiting is as good.
+/// live reserve by the guard's margin even leaving now, and that one has a
+/// free pad and a pack reached above it (a held one is not: two held pads
+/// traded for each other every period). Waiting on until the pad here is out
+/// of reach too would leave nothing (a UAV landed in a field while a second
+/// station stood free; one flew on to its Pk for a pad the guard had given
+/// another UAV meanwhile); `None` while waiting is as good.
 pub fn better_than_waiting(
     scn: &Scenario,
     uav: u8,
@@ -310,7 +320,9 @@ fn choose(
         }) {
             return Some(wait.clone());
         }
-        if let Some(h) = hold_or_land(scn, u, 0, 0.0, avail).filter(|_| policy.relaunch) {
+        if let Some(h) =
+            hold_or_land(scn, policy.min_soc, u, 0, 0.0, avail).filter(|_| policy.relaunch)
+        {
             return Some(h.into());
         }
         let p0 = u.route.points[0];
@@ -336,7 +348,7 @@ fn choose(
     }
     if let SafeChoice::Abort { .. } = first
         && policy.relaunch
-        && let Some(h) = hold_or_land(scn, u, 0, 0.0, avail)
+        && let Some(h) = hold_or_land(scn, policy.min_soc, u, 0, 0.0, avail)
     {
         // Only home or down keeps the reserve: holding by a held pad
         // instead, now, or once it would be out of reach from the next
@@ -344,7 +356,7 @@ fn choose(
         let ahead = in_mission && u.route.last() > 0 && !u.ends_mission_at(1);
         let still = ahead
             && !near(first.predicted_soc())
-            && hold_or_land(scn, u, 1, u.leg_time(1), avail).is_some();
+            && hold_or_land(scn, policy.min_soc, u, 1, u.leg_time(1), avail).is_some();
         return (!still).then(|| h.into());
     }
     if near(first.predicted_soc()) || !in_mission {
@@ -376,20 +388,23 @@ fn options(
     avail: &impl Fn(u8) -> PadAvailability,
     on_failure: OnFailure,
 ) -> Vec<SafeChoice> {
-    // The most charge left; among those keeping the reserve, a pad no
-    // other UAV's planned swap counts on first (taking that one breaks
-    // the other's plan, which may leave it nothing).
+    // The most charge left; among those keeping the reserve (a held pad's
+    // counted wait with the guard's margin, as `better_than_waiting`
+    // judges a wait: else the two traded the UAV between two pads every
+    // period), a pad no other UAV's planned swap counts on first (taking
+    // that one breaks the other's plan, which may leave it nothing).
     let best = |ok: &dyn Fn(PadAvailability) -> bool| {
         let all = scn.stations.iter().filter_map(|st| {
             let a = avail(st.id);
+            let keeps = scn.min_soc + if a.pad_free { 0.0 } else { RESERVE_MARGIN };
             ok(a)
                 .then(|| left_via(u, k, t_k, st, a))
                 .flatten()
-                .map(|l| (st.id, l, a.expected))
+                .map(|l| (st.id, l, !a.expected && l >= keeps))
         });
         let most = |a: &(u8, f64, bool), b: &(u8, f64, bool)| a.1.total_cmp(&b.1);
         all.clone()
-            .filter(|(_, l, expected)| !expected && *l >= scn.min_soc)
+            .filter(|(_, _, first)| *first)
             .max_by(most)
             .or_else(|| all.max_by(most))
             .map(|(id, l, _)| (id, l))
@@ -708,7 +723,10 @@ mod tests {
         s.stations[1].free_at_s = 150.0;
         let no_201 = |id| if id == 202 { BUSY } else { NO_PACK };
         assert_eq!(better_than_waiting(&s, 1, 202, no_201), None);
+        // 201 held too, even for a short while: it waits on.
         let both = |_| BUSY;
+        s.stations[0].free_at_s = 40.0;
+        s.stations[0].held_by = Some(3);
         assert_eq!(better_than_waiting(&s, 1, 202, both), None);
     }
 
@@ -916,8 +934,20 @@ mod tests {
         assert!(
             choice(0.32, true, |_| BUSY)
                 .unwrap()
-                .reason(0.32, 0.2)
+                .reason(0.32, 0.2, false)
                 .contains("no free pad")
+        );
+        let held = SafeChoice::Swap {
+            station: 201,
+            predicted_soc: 0.3,
+        };
+        assert!(
+            held.reason(0.5, 0.2, false)
+                .contains("its holder leaves in time")
+        );
+        assert!(
+            held.reason(0.5, 0.2, true)
+                .contains("a free pad and a pack")
         );
     }
 }

@@ -9,9 +9,11 @@
 //! the hover: if the holder leaves in time the swap goes on as any other;
 //! if not, the UAV lands where it holds while it still has the charge for
 //! the hop (take-off to `HOP_ALT_M`, 25 m, down onto the pad) above the
-//! live reserve by
-//! the guard's margin, and the relaunch takes it there once the pad is
-//! free. Its mission goes on either way.
+//! deployment's min SoC by the guard's margin (the relaunch reserves the
+//! pad before it takes off: no other UAV can take it during the hop, so
+//! the live reserve's allowance for finding another is not needed), and
+//! the relaunch takes it there once the pad is free. Its mission goes on
+//! either way.
 
 use droneport_model::live::{SOC_REPORT_STEP, hold_point, hop_cruise_z};
 use droneport_model::{LegShape, Point, Scenario, Uav};
@@ -32,8 +34,8 @@ pub struct HoldOrLand {
     /// SoC on arrival at the holding point.
     pub at_hold_soc: f64,
     /// Land where it holds once the reported SoC is at or below this:
-    /// enough to land and then hop onto the pad above the live reserve by
-    /// the guard's margin, [`LAND_FLOOR_STEPS`] to spare.
+    /// enough to land and then hop onto the pad above the deployment's min
+    /// SoC by the guard's margin, [`LAND_FLOOR_STEPS`] to spare.
     pub land_floor: f64,
     /// SoC on the pad if the holder leaves when counted (`free_at_s`).
     pub counted_soc: f64,
@@ -44,9 +46,10 @@ pub struct HoldOrLand {
 /// the most hover is left after the counted wait (a held pad that frees
 /// when counted with a pack for it before one that does not); `None` when
 /// no holding point is reached with charge to hover at all above the
-/// landing floor.
+/// landing floor. `min_soc`: the deployment's (the hop's floor).
 pub fn hold_or_land(
     scn: &Scenario,
+    min_soc: f64,
     u: &Uav,
     k: usize,
     t_k: f64,
@@ -66,13 +69,9 @@ pub fn hold_or_land(
         .filter_map(|st| {
             let pad = st.position;
             let air = hold_point(pad, pk, pk.z);
-            let ground = Point::new(air.x, air.y, pad.z);
             let arrive = t_k + speeds.leg_time(&pk, &air, LegShape::LevelThenVertical);
             let at_hold_soc = u.soc - u.soc_use(arrive);
-            let land = speeds.leg_time(&air, &ground, LegShape::LevelThenVertical);
-            let hop = speeds.from_ground(&ground, hop_cruise_z(ground, pad, pk.z), &pad);
-            let land_floor =
-                scn.min_soc + RESERVE_MARGIN + u.soc_use(hop + land) + LAND_FLOOR_STEPS;
+            let land_floor = land_floor(u, k, air, pad, min_soc);
             // Hover left at the holding point, then the approach.
             let hover_s = (at_hold_soc - land_floor) * u.max_flight_time_s;
             let approach = speeds.leg_time(&air, &pad, LegShape::LevelThenVertical);
@@ -98,6 +97,18 @@ pub fn hold_or_land(
         })
         .max_by(|a, b| a.0.0.cmp(&b.0.0).then(a.0.1.total_cmp(&b.0.1)))
         .map(|(_, h)| h)
+}
+
+/// The SoC at which UAV `u`, holding at `air` (its route's speeds from
+/// Pk) by the held pad at `pad`, lands where it holds: enough to land and
+/// then hop onto the pad above `min_soc` (the deployment's) by the guard's
+/// margin, [`LAND_FLOOR_STEPS`] to spare.
+pub fn land_floor(u: &Uav, k: usize, air: Point, pad: Point, min_soc: f64) -> f64 {
+    let speeds = u.route.departure_speeds(k);
+    let ground = Point::new(air.x, air.y, pad.z);
+    let land = speeds.leg_time(&air, &ground, LegShape::LevelThenVertical);
+    let hop = speeds.from_ground(&ground, hop_cruise_z(ground, pad, air.z), &pad);
+    min_soc + RESERVE_MARGIN + u.soc_use(hop + land) + LAND_FLOOR_STEPS
 }
 
 #[cfg(test)]

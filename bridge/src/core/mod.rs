@@ -895,26 +895,37 @@ impl Bridge {
             })
     }
 
-    /// Every UAV holding for a held pad is sent to another free station
-    /// when its wait would end under the reserve and that one is reached
-    /// above it ([`guard::better_than_waiting`]): the executor alone waits
-    /// until its own pad is out of reach, when the others may be too.
+    /// Every UAV whose swap waits for a pad another UAV holds (holding
+    /// near it, or not yet left: a guard's swap may have taken the pad a
+    /// plan gave it) is sent to another station when its wait would end
+    /// under the reserve and that one is reached above it
+    /// ([`guard::better_than_waiting`]): the executor alone waits until its
+    /// own pad is out of reach, when the others may be too.
     fn wait_pass(&mut self, now: Millis) {
-        let waiting: Vec<(u8, u8)> = self
+        let waiting: Vec<(u8, u8, SwapPhase)> = self
             .execs
             .iter()
             .filter_map(|(id, ex)| {
                 let s = ex.swap.as_ref()?;
-                (s.phase() == SwapPhase::WaitPad).then_some((*id, s.order().station))
+                let station = s.order().station;
+                let held = match s.phase() {
+                    SwapPhase::WaitPad => true,
+                    SwapPhase::WaitPk => !self.availability(station, *id).pad_free,
+                    _ => false,
+                };
+                held.then_some((*id, station, s.phase()))
             })
             .collect();
-        for (id, station) in waiting {
+        for (id, station, phase) in waiting {
             let Ok((scn, _)) = self.world.scenario(&self.deployment) else {
                 return;
             };
             let Some((to, predicted_soc)) =
                 better_than_waiting(&scn, id, station, |st| self.availability(st, id))
             else {
+                if phase == SwapPhase::WaitPad && self.deployment.bridge.relaunch {
+                    self.set_wait_land_floor(&scn, id, station);
+                }
                 continue;
             };
             let soc = f64::from(self.vehicles[&id].current().soc);
@@ -933,7 +944,7 @@ impl Bridge {
             ex.on_outcome(
                 id,
                 crate::swap::SwapOutcome::Failed {
-                    phase: SwapPhase::WaitPad,
+                    phase,
                     reason: reason.clone(),
                     action: shared_types::ipc::SafeAction::DivertToStation,
                 },
@@ -943,6 +954,40 @@ impl Bridge {
             ctx.guard(to, false, predicted_soc, &reason, &VehicleInput::of(v), ex);
             self.set_pad_clear(id);
             self.swap_changes(now, id);
+        }
+    }
+
+    /// A UAV waiting by `station`'s held pad lands where it holds while
+    /// the charge still covers landing and the hop onto the pad
+    /// ([`hold_or_land::land_floor`], counted from where it is): hovering
+    /// on until the executor gives up left only a field (a UAV landed 25 m
+    /// from a pad at 0.20, the hop out of reach for good). Only once it
+    /// is within a hop of the pad ([`droneport_model::live::HOP_RADIUS_M`]):
+    /// on its way to the holding point the wait's own count (or the
+    /// guard's hold's floor) decides; one landed where it entered the wait,
+    /// far off, and never got back. Set only while the charge is above it:
+    /// the executor lands as it crosses it.
+    fn set_wait_land_floor(&mut self, scn: &droneport_model::Scenario, id: u8, station: u8) {
+        let (Some(u), Some(st)) = (
+            scn.uav_index(id).map(|i| &scn.uavs[i]),
+            scn.stations.iter().find(|st| st.id == station),
+        ) else {
+            return;
+        };
+        let here = u.route.points[0];
+        if (here.xy() - st.position.xy()).norm() > droneport_model::live::HOP_RADIUS_M {
+            return;
+        }
+        let floor =
+            hold_or_land::land_floor(u, 0, here, st.position, self.deployment.planner.min_soc);
+        // Already under it (arrived low): landing would not leave the hop
+        // either; the wait's own count is all there is.
+        let soc = f64::from(self.vehicles[&id].current().soc);
+        if soc <= floor {
+            return;
+        }
+        if let Some(s) = self.execs.get_mut(&id).and_then(|ex| ex.swap.as_mut()) {
+            s.set_land_floor(floor);
         }
     }
 
@@ -1031,7 +1076,13 @@ impl Bridge {
             };
             self.execs.get_mut(&id).expect("configured").bridge_hold = false;
             let soc = f64::from(self.vehicles[&id].current().soc);
-            let reason = choice.reason(soc, self.deployment.planner.min_soc);
+            let pad_free = match &choice {
+                SafeChoice::Swap { station, .. } | SafeChoice::WaitForPack { station, .. } => {
+                    self.availability(*station, id).pad_free
+                }
+                _ => false,
+            };
+            let reason = choice.reason(soc, self.deployment.planner.min_soc, pad_free);
             if let Some(u) = scn.uav_index(id).map(|i| &scn.uavs[i]) {
                 tracing::info!(
                     uav = id,

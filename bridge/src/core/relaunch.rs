@@ -11,7 +11,11 @@
 //! - a station no other UAV's planned swap counts on has a free pad and a
 //!   pack, reached from the ground (take-off to the resume waypoint's
 //!   altitude, or `HOP_ALT_M` for a pad within `HOP_RADIUS_M`, level,
-//!   down) above the live reserve by the guard's margin:
+//!   down) above the deployment's min SoC by the guard's margin (its pad
+//!   and pack are reserved from the moment it is chosen,
+//!   [`super::reservations::pad_holder`]: no other UAV takes them during
+//!   the climb, so the live reserve's allowance for finding another pad is
+//!   not needed):
 //!   its mission is started (PX4 takes off vertically to the resume
 //!   waypoint's altitude), and once it is up there the guard's swap to
 //!   that station is taken on ([`Relaunch`]), as for any airborne UAV;
@@ -73,19 +77,20 @@ pub enum RelaunchChoice {
 
 /// The choice for grounded UAV `uav` of `scn` (the live scenario), or
 /// `None` while staying on the ground is all there is. `avail` says what
-/// each station offers it.
+/// each station offers it; `min_soc` is the deployment's (a hop's floor,
+/// with the guard's margin; a mission resumed keeps the live reserve).
 pub fn relaunch_choice(
     scn: &Scenario,
     uav: u8,
+    min_soc: f64,
     avail: impl Fn(u8) -> PadAvailability,
 ) -> Option<RelaunchChoice> {
     let u = &scn.uavs[scn.uav_index(uav)?];
     if !u.grounded || u.route.points.len() < 2 {
         return None;
     }
-    let floor = scn.min_soc + RESERVE_MARGIN;
     let end = u.soc - u.soc_use(u.original_time());
-    if end >= floor {
+    if end >= scn.min_soc + RESERVE_MARGIN {
         return Some(RelaunchChoice::Resume { predicted_end: end });
     }
     let (p0, mission_z) = (u.route.points[0], u.route.points[1].z);
@@ -108,6 +113,7 @@ pub fn relaunch_choice(
             )
         })
         .collect();
+    let floor = min_soc + RESERVE_MARGIN;
     tracing::debug!(
         uav,
         soc = u.soc,
@@ -188,7 +194,9 @@ impl Bridge {
                 let Ok((scn, _)) = self.world.scenario(&self.deployment) else {
                     continue;
                 };
-                let choice = relaunch_choice(&scn, id, |st| self.availability(st, id));
+                let choice = relaunch_choice(&scn, id, self.deployment.planner.min_soc, |st| {
+                    self.availability(st, id)
+                });
                 let ex = self.execs.get_mut(&id).expect("configured");
                 ex.guard_at = now.saturating_add(scaled_ms(GUARD_RETRY_MS, self.opts.time_scale));
                 let soc = f64::from(s.soc);

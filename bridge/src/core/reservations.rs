@@ -2,7 +2,10 @@
 //!
 //! A pad is held by exactly one UAV from the moment it leaves for the
 //! station ([`SwapPhase::ToStation`]) until it has taken off again (the end
-//! of [`SwapPhase::Starting`]), or by a UAV standing on it without a swap
+//! of [`SwapPhase::Starting`]), by a UAV relaunched toward it from the
+//! ground from the moment the relaunch is chosen (its hop is budgeted to
+//! the deployment's min SoC, with no allowance for finding another pad),
+//! or by a UAV standing on it without a swap
 //! (a failed swap, a landing by hand), in its air column, or flying an
 //! RTL that lands on it ([`occupies`]). A charged pack is booked with the
 //! pad until the station has handed it over and its own report shows it
@@ -117,6 +120,17 @@ pub fn pad_holder<'a>(
     // A swap leaving at once holds the pad only if no swap under way does.
     let mut claim = None;
     for v in vehicles {
+        if v.exec
+            .relaunch
+            .as_ref()
+            .is_some_and(|r| r.station == station)
+        {
+            return Some(PadHolder {
+                uav: v.state.sysid,
+                swapping: false,
+                parked: false,
+            });
+        }
         if let Some(s) = &v.exec.swap
             && s.order().station == station
             && s.holds_pad()
@@ -160,7 +174,8 @@ pub fn other_occupant<'a>(
 }
 
 /// Packs of `station` booked and not yet gone from its reports: swaps on
-/// their way in or being exchanged, and recent hand-overs.
+/// their way in or being exchanged, relaunches toward it for a pack, and
+/// recent hand-overs.
 pub fn booked_packs<'a>(
     station: u8,
     execs: impl IntoIterator<Item = &'a VehicleExec>,
@@ -168,8 +183,15 @@ pub fn booked_packs<'a>(
 ) -> u8 {
     let swaps = execs
         .into_iter()
-        .filter_map(|ex| ex.swap.as_ref())
-        .filter(|s| s.order().station == station && books_pack(s.phase()))
+        .filter(|ex| {
+            ex.swap
+                .as_ref()
+                .is_some_and(|s| s.order().station == station && books_pack(s.phase()))
+                || ex
+                    .relaunch
+                    .as_ref()
+                    .is_some_and(|r| r.station == station && !r.wait_for_pack)
+        })
         .count();
     let handed = handovers.iter().filter(|h| h.station == station).count();
     u8::try_from(swaps + handed).unwrap_or(u8::MAX)
@@ -230,6 +252,49 @@ mod tests {
             assert!(!holds_pad(p), "{p:?}");
         }
         assert!(books_pack(Swapping) && !books_pack(CheckMission) && !books_pack(WaitPad));
+    }
+
+    /// A relaunch holds its pad and books its pack from the moment it is
+    /// chosen, on the ground far from the pad: no other UAV takes either
+    /// during the take-off.
+    #[test]
+    fn a_relaunch_holds_its_pad_and_books_a_pack_from_the_ground() {
+        let mut s = VehicleState::unknown(3);
+        s.landed_state = LANDED_ON_GROUND;
+        s.local_enu_m = [500.0, 0.0, 0.0];
+        let relaunch = |wait_for_pack| crate::core::relaunch::Relaunch {
+            station: 201,
+            wait_for_pack,
+            predicted_soc: 0.3,
+            climb_to_rel_m: 10.0,
+            until: 1000,
+            reason: String::new(),
+        };
+        let mut ex = VehicleExec::default();
+        ex.relaunch = Some(relaunch(false));
+        fn user<'a>(state: &'a VehicleState, exec: &'a VehicleExec) -> PadUser<'a> {
+            PadUser {
+                state,
+                home_enu: None,
+                exec,
+            }
+        }
+        let pad = [0.0, 0.0, 0.0];
+        let h = pad_holder(201, pad, [user(&s, &ex)]);
+        assert_eq!(h.map(|h| (h.uav, h.parked)), Some((3, false)));
+        assert_eq!(
+            pad_holder(202, pad, [user(&s, &ex)]),
+            None,
+            "another station"
+        );
+        assert_eq!(booked_packs(201, [&ex], &[]), 1);
+        assert_eq!(booked_packs(202, [&ex], &[]), 0);
+        // Going to wait on the pad for a charge: the pad, no pack.
+        ex.relaunch = Some(relaunch(true));
+        assert!(pad_holder(201, pad, [user(&s, &ex)]).is_some());
+        assert_eq!(booked_packs(201, [&ex], &[]), 0);
+        ex.relaunch = None;
+        assert_eq!(pad_holder(201, pad, [user(&s, &ex)]), None);
     }
 
     #[test]

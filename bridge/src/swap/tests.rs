@@ -973,13 +973,31 @@ fn a_swap_leaves_before_pk_once_pk_no_longer_keeps_the_reserve() {
         reserve: (now + at_pk) / 2.0,
         ..model()
     });
-    // Not while its pad is held: flying on to Pk beats holding for it.
-    h.ex.set_pad_clear(false);
-    h.tick(100);
-    assert_eq!(h.ex.phase(), SwapPhase::WaitPk);
     h.ex.set_pad_clear(true);
     h.tick(100);
     assert_eq!(h.ex.phase(), SwapPhase::ToStation);
+}
+
+#[test]
+fn a_swap_whose_pk_is_too_late_leaves_to_hold_by_its_held_pad() {
+    // As above, but the pad is held: flown on to Pk the pad would be out
+    // of reach once free; it leaves now and holds by it.
+    let view = flying(2, 0.6);
+    let mut h = Harness::with(view, executor(&view, mission(), 4), 4);
+    let now = predict_soc(&h.view, &[], None, PAD, model()).unwrap();
+    let at_pk = predict_soc(&h.view, &mission(), Some(4), PAD, model()).unwrap();
+    h.ex.set_model(FlightModel {
+        reserve: (now + at_pk) / 2.0,
+        ..model()
+    });
+    h.ex.set_pad_clear(false);
+    h.tick(100);
+    assert_eq!(h.ex.phase(), SwapPhase::WaitPad);
+    // With the reserve kept from Pk it flies on to Pk instead.
+    let mut h = Harness::with(view, executor(&view, mission(), 4), 4);
+    h.ex.set_pad_clear(false);
+    h.tick(100);
+    assert_eq!(h.ex.phase(), SwapPhase::WaitPk);
 }
 
 /// The reserve guard's swap of a UAV flying its RTL (seq 5: no waypoint

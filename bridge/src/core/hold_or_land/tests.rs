@@ -53,7 +53,7 @@ fn the_hold_point_is_25_m_from_the_pad_on_the_side_the_uav_comes_from() {
 fn the_floor_leaves_the_landing_and_the_hop_above_the_reserve_and_margin() {
     let s = scn(0.6, 400.0);
     let u = &s.uavs[0];
-    let h = hold_or_land(&s, u, 0, 0.0, &|_| HELD).expect("a hold");
+    let h = hold_or_land(&s, s.min_soc, u, 0, 0.0, &|_| HELD).expect("a hold");
     assert_eq!(h.station, 201);
     // 275 m level: 55 s. Landing 30 s; the hop at 10 m: up 6.7 s, 25 m
     // 5 s, down 10 s.
@@ -66,20 +66,32 @@ fn the_floor_leaves_the_landing_and_the_hop_above_the_reserve_and_margin() {
     // Landed at the floor, the hop leaves the reserve and margin and a step.
     let after_hop = h.land_floor - (30.0 + hop) / 600.0;
     assert!(after_hop >= s.min_soc + RESERVE_MARGIN + SOC_REPORT_STEP - 1e-9);
+    // The live reserve above the deployment's min (0.25 vs 0.2): the hop
+    // onto a pad reserved before take-off needs only the deployment's.
+    let mut live = s.clone();
+    live.min_soc = 0.25;
+    let h2 = hold_or_land(&live, 0.2, &live.uavs[0], 0, 0.0, &|_| HELD).expect("a hold");
+    assert!((h2.land_floor - floor).abs() < 1e-9, "{h2:?}");
 }
 
 #[test]
 fn no_hold_without_hover_left_or_by_a_free_pad() {
     // Arriving under the floor: nothing.
     let s = scn(0.40, 100.0);
-    assert_eq!(hold_or_land(&s, &s.uavs[0], 0, 0.0, &|_| HELD), None);
+    assert_eq!(
+        hold_or_land(&s, s.min_soc, &s.uavs[0], 0, 0.0, &|_| HELD),
+        None
+    );
     // A free pad is a swap, not a hold.
     let s = scn(0.6, 100.0);
     let free = PadAvailability {
         pad_free: true,
         ..HELD
     };
-    assert_eq!(hold_or_land(&s, &s.uavs[0], 0, 0.0, &|_| free), None);
+    assert_eq!(
+        hold_or_land(&s, s.min_soc, &s.uavs[0], 0, 0.0, &|_| free),
+        None
+    );
 }
 
 #[test]
@@ -92,15 +104,17 @@ fn a_pad_that_frees_with_a_pack_is_held_by_first_else_the_nearest_held_one() {
     far.held_by = Some(3);
     s.stations.push(far);
     let u = &s.uavs[0];
-    let h = hold_or_land(&s, u, 0, 0.0, &|_| HELD).expect("a hold");
+    let h = hold_or_land(&s, s.min_soc, u, 0, 0.0, &|_| HELD).expect("a hold");
     assert_eq!(h.station, 202, "{h:?}");
     // 202 with no pack for it: neither counts, landed by the nearer (as
     // safe as at home, onto the pad once it frees).
     let no_pack = PadAvailability { packs: 0, ..HELD };
-    let h = hold_or_land(&s, u, 0, 0.0, &|id| if id == 202 { no_pack } else { HELD });
+    let h = hold_or_land(&s, s.min_soc, u, 0, 0.0, &|id| {
+        if id == 202 { no_pack } else { HELD }
+    });
     assert_eq!(h.map(|h| h.station), Some(201));
     // Both free when counted: the one with the most hover left after it.
     s.stations[0].free_at_s = 60.0;
-    let h = hold_or_land(&s, u, 0, 0.0, &|_| HELD).expect("a hold");
+    let h = hold_or_land(&s, s.min_soc, u, 0, 0.0, &|_| HELD).expect("a hold");
     assert_eq!(h.station, 201, "{h:?}");
 }

@@ -42,7 +42,7 @@ const TO_201_S: f64 = 110.0;
 #[test]
 fn a_station_reached_from_the_ground_with_the_margin_is_taken() {
     let s = scn(0.45);
-    let choice = relaunch_choice(&s, 1, |_| FREE).expect("a station in reach");
+    let choice = relaunch_choice(&s, 1, 0.2, |_| FREE).expect("a station in reach");
     let RelaunchChoice::Swap {
         station,
         predicted_soc,
@@ -61,8 +61,14 @@ fn a_station_reached_from_the_ground_with_the_margin_is_taken() {
 fn no_station_above_the_reserve_and_its_margin_keeps_it_on_the_ground() {
     // 110 s is 0.183 SoC: arriving at 0.2 + margin needs 0.413.
     let need = 0.2 + RESERVE_MARGIN + TO_201_S / 600.0;
-    assert_eq!(relaunch_choice(&scn(need - 0.002), 1, |_| FREE), None);
-    assert!(relaunch_choice(&scn(need + 0.002), 1, |_| FREE).is_some());
+    assert_eq!(relaunch_choice(&scn(need - 0.002), 1, 0.2, |_| FREE), None);
+    assert!(relaunch_choice(&scn(need + 0.002), 1, 0.2, |_| FREE).is_some());
+    // The live reserve higher (0.26): the hop still needs only the
+    // deployment's min and the margin (its pad is reserved at take-off).
+    let mut live = scn(need + 0.002);
+    live.min_soc = 0.26;
+    assert!(relaunch_choice(&live, 1, 0.2, |_| FREE).is_some());
+    assert_eq!(relaunch_choice(&live, 1, 0.26, |_| FREE), None);
 }
 
 #[test]
@@ -80,7 +86,7 @@ fn a_busy_pad_or_one_a_plan_counts_on_is_not_taken_a_pad_with_no_pack_last() {
     ] {
         // 201 unusable: 202 (900 m, 230 s, 0.383) is reached at 0.217,
         // under the reserve and its margin.
-        let got = relaunch_choice(&s, 1, |id| if id == 201 { a } else { FREE });
+        let got = relaunch_choice(&s, 1, 0.2, |id| if id == 201 { a } else { FREE });
         assert_eq!(got, None, "{a:?}");
     }
     // With the charge for 202, a plan counting on 201 sends it there.
@@ -88,7 +94,12 @@ fn a_busy_pad_or_one_a_plan_counts_on_is_not_taken_a_pad_with_no_pack_last() {
         expected: true,
         ..FREE
     };
-    let got = relaunch_choice(&scn(0.7), 1, |id| if id == 201 { expected } else { FREE });
+    let got = relaunch_choice(
+        &scn(0.7),
+        1,
+        0.2,
+        |id| if id == 201 { expected } else { FREE },
+    );
     assert!(
         matches!(got, Some(RelaunchChoice::Swap { station: 202, .. })),
         "{got:?}"
@@ -96,7 +107,12 @@ fn a_busy_pad_or_one_a_plan_counts_on_is_not_taken_a_pad_with_no_pack_last() {
     // 201 free with no pack: the pack at 202 first; without it, onto
     // 201's pad to wait for one to charge.
     let no_pack = PadAvailability { packs: 0, ..FREE };
-    let got = relaunch_choice(&scn(0.7), 1, |id| if id == 201 { no_pack } else { FREE });
+    let got = relaunch_choice(
+        &scn(0.7),
+        1,
+        0.2,
+        |id| if id == 201 { no_pack } else { FREE },
+    );
     assert!(
         matches!(
             got,
@@ -108,7 +124,7 @@ fn a_busy_pad_or_one_a_plan_counts_on_is_not_taken_a_pad_with_no_pack_last() {
         ),
         "{got:?}"
     );
-    let got = relaunch_choice(&scn(0.7), 1, |_| no_pack);
+    let got = relaunch_choice(&scn(0.7), 1, 0.2, |_| no_pack);
     assert!(
         matches!(
             got,
@@ -127,7 +143,7 @@ fn a_mission_its_charge_finishes_is_resumed() {
     // The mission left takes 20 s up and 3000 m: 620 s, 1.03 SoC.
     let s = scn(1.0);
     assert!(matches!(
-        relaunch_choice(&s, 1, |_| FREE),
+        relaunch_choice(&s, 1, 0.2, |_| FREE),
         Some(RelaunchChoice::Swap { .. })
     ));
     let mut short = scn(0.5);
@@ -135,7 +151,7 @@ fn a_mission_its_charge_finishes_is_resumed() {
     short.uavs[0].route.speeds.truncate(2);
     short.uavs[0].route.holds.truncate(2);
     short.uavs[0].route.seqs.truncate(2);
-    let got = relaunch_choice(&short, 1, |_| FREE);
+    let got = relaunch_choice(&short, 1, 0.2, |_| FREE);
     assert!(
         matches!(got, Some(RelaunchChoice::Resume { .. })),
         "{got:?}"
@@ -146,8 +162,8 @@ fn a_mission_its_charge_finishes_is_resumed() {
 fn an_airborne_uav_is_no_relaunch() {
     let mut s = scn(0.6);
     s.uavs[0].grounded = false;
-    assert_eq!(relaunch_choice(&s, 1, |_| FREE), None);
-    assert_eq!(relaunch_choice(&scn(0.6), 9, |_| FREE), None);
+    assert_eq!(relaunch_choice(&s, 1, 0.2, |_| FREE), None);
+    assert_eq!(relaunch_choice(&scn(0.6), 9, 0.2, |_| FREE), None);
 }
 
 #[test]
@@ -156,7 +172,7 @@ fn landed_by_a_pad_it_hops_onto_it_low() {
     // (5 s), down 10 m (10 s), not up to the mission's 30 m.
     let mut s = scn(0.3);
     s.stations[0].position = Point::new(25.0, 0.0, 0.0);
-    let got = relaunch_choice(&s, 1, |_| FREE);
+    let got = relaunch_choice(&s, 1, 0.2, |_| FREE);
     let Some(RelaunchChoice::Swap {
         station: 201,
         predicted_soc,
