@@ -3,6 +3,17 @@
 
 pub mod pair;
 
+/// Whether a UAV standing disarmed `off_m` from a station's pad (not on
+/// it), whose last reason from the bridge is `reason`, waits at that
+/// station: landed where it held for the pad, within a hop of it
+/// (`droneport_model::live::HOP_RADIUS_M`), to be hopped onto it by the
+/// bridge once it frees. A pad takes one UAV; the next one waits there.
+/// What the fault tests and the campaign accept besides a completed
+/// mission and a UAV on a pad.
+pub fn waits_by_pad(off_m: f64, reason: &str) -> bool {
+    off_m <= droneport_model::live::HOP_RADIUS_M && reason.contains("to hop on once free")
+}
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 

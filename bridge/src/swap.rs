@@ -514,6 +514,9 @@ pub struct SwapExecutor {
     emergency_counted: f64,
     /// See [`SwapExecutor::set_land_floor`].
     land_floor: Option<f64>,
+    /// WaitPad: the descent to the holding altitude
+    /// ([`droneport_model::live::hold_z`]) sent, once at the holding point.
+    held_low: bool,
     /// Why the swap waits where it is (published with its phase).
     note: Option<String>,
     /// Land and wait on the pad for a pack to charge: no time limit on
@@ -673,6 +676,7 @@ impl SwapExecutor {
             emergency,
             emergency_counted: f64::INFINITY,
             land_floor: None,
+            held_low: false,
             note: None,
             wait_for_pack: false,
             planner_epoch: 0,
@@ -1157,6 +1161,9 @@ impl SwapExecutor {
     }
 
     fn on_view(&mut self, now: Millis, view: &VehicleView, out: &mut Outbox) {
+        if self.phase == SwapPhase::WaitPad && !self.held_low && self.cmd.is_none() {
+            self.hold_low(now, view, out);
+        }
         match self.phase {
             SwapPhase::WaitPad if self.pad_clear => self.leave(now, view, out),
             // Any wait with a landing floor (the bridge sets one on every
@@ -1168,10 +1175,10 @@ impl SwapExecutor {
                     .land_floor
                     .is_some_and(|f| f64::from(view.soc) <= f || !view.soc.is_finite()) =>
             {
+                // What it does first: swap_status carries 64 bytes of it.
                 let reason = format!(
-                    "the pad of station {} is still held and the charge is down to what \
-                     landing here and the hop onto the pad need ({:.2}): landing where it \
-                     holds, to hop onto the pad once it is free",
+                    "landing by the held pad {} to hop on once free: the charge \
+                     is down to what landing here and the hop onto the pad need ({:.2})",
                     self.order.station, view.soc
                 );
                 self.on_failure = OnFailure::Land;
@@ -1314,9 +1321,48 @@ impl SwapExecutor {
         }
     }
 
+    /// The altitude AMSL it waits at by the pad
+    /// ([`droneport_model::live::hold_z`]): the pad's (its height above the
+    /// deployment origin over the mission's home, as [`predict_soc`] counts
+    /// it) plus the hop's, never above its cruise.
+    fn hold_amsl(&self, view: &VehicleView) -> f64 {
+        let Some(home) = self.home.map(|h| h[2]).or(view.home_amsl_m) else {
+            return self.cruise_amsl;
+        };
+        let pad = droneport_model::Point::new(0.0, 0.0, home + self.order.pad[2]);
+        droneport_model::live::hold_z(pad, self.cruise_amsl)
+    }
+
+    /// At the holding point (within a couple of metres of the stand-off,
+    /// never nearer the pad), down to the holding altitude where it is: the
+    /// approach and a landing there are then short (PX4 descends slowly
+    /// near the ground). Flown there at cruise: never low across the field.
+    fn hold_low(&mut self, now: Millis, view: &VehicleView, out: &mut Outbox) {
+        let frame = EnuFrame::new([self.order.pad[0], self.order.pad[1], 0.0]);
+        let p = frame.to_local(view.lat_deg, view.lon_deg, 0.0);
+        if (p.x.hypot(p.y) - HOLD_STANDOFF_M).abs() > 2.0 {
+            return;
+        }
+        self.held_low = true;
+        let alt = self.hold_amsl(view);
+        if view.alt_amsl_m <= alt + 1.0 {
+            return;
+        }
+        info!(
+            uav = self.order.uav,
+            station = self.order.station,
+            alt_amsl = alt,
+            "holding by the pad: down to the holding altitude"
+        );
+        if let Ok(c) = Command::reposition(view.lat_deg, view.lon_deg, alt as f32, None) {
+            self.send(now, c, out);
+        }
+    }
+
     /// Waits for the pad at [`HOLD_STANDOFF_M`] from it, on the way there
-    /// at cruise altitude (where it is, when nearer already), until it is
-    /// clear: the approach left once the holder has taken off is short.
+    /// at cruise altitude (where it is, when nearer already), then at the
+    /// holding altitude, until it is clear: the approach left once the
+    /// holder has taken off is short.
     fn hold_for_pad(&mut self, now: Millis, view: &VehicleView, out: &mut Outbox) {
         info!(
             uav = self.order.uav,
@@ -1324,6 +1370,7 @@ impl SwapExecutor {
             "pad reserved by another UAV or no pack for this one: holding near it until it is free"
         );
         self.enter(SwapPhase::WaitPad, now, None);
+        self.held_low = false;
         let frame = EnuFrame::new([self.order.pad[0], self.order.pad[1], 0.0]);
         let p = frame.to_local(view.lat_deg, view.lon_deg, 0.0);
         // At the stand-off on the side it comes from; one already closer
@@ -1460,17 +1507,18 @@ impl SwapExecutor {
             self.deadline = None;
             return;
         }
-        match Command::reposition(
-            self.order.pad[0],
-            self.order.pad[1],
-            self.cruise_amsl as f32,
-            None,
-        ) {
+        // From the hold, level at its altitude; else at cruise.
+        let alt = if self.phase == SwapPhase::WaitPad && self.held_low {
+            self.hold_amsl(view).min(self.cruise_amsl)
+        } else {
+            self.cruise_amsl
+        };
+        match Command::reposition(self.order.pad[0], self.order.pad[1], alt as f32, None) {
             Ok(c) => {
                 info!(
                     uav = self.order.uav,
                     station = self.order.station,
-                    alt_amsl = self.cruise_amsl,
+                    alt_amsl = alt,
                     "leaving the mission for the station"
                 );
                 self.soc_left = view.soc;

@@ -353,20 +353,22 @@ impl Uav {
     /// Time in the air from leaving Pk to landing on a station whose pad
     /// another UAV holds for `wait_s` more from then: straight there when
     /// the pad is free by the time it arrives, else held
-    /// [`live::HOLD_STANDOFF_M`] from it (the bridge's WaitPad, at Pk's
-    /// altitude) until it is, and then the approach from there, level and
-    /// down onto the pad: a wait counted as "the longer of the flight and
-    /// the wait" missed the approach, and UAVs waiting on it ran short.
+    /// [`live::HOLD_STANDOFF_M`] from it (the bridge's WaitPad, at
+    /// [`live::hold_z`]) until it is, and then the approach from there,
+    /// level and down onto the pad: a wait counted as "the longer of the
+    /// flight and the wait" missed the approach, and UAVs waiting on it ran
+    /// short.
     ///
     /// ```
     /// use droneport_model::{Point, Station, Uav, VerticalRates};
     /// let mut u = Uav::on_points(1, 5.0, 600.0, 0.4, vec![Point::new(0.0, 0.0, 30.0), Point::new(0.0, 100.0, 30.0)]);
     /// u.route.speeds.iter_mut().for_each(|s| s.vertical = Some(VerticalRates { climb_mps: 1.5, descent_mps: 1.0 }));
     /// let st = Station::free(201, Point::new(100.0, 0.0, 0.0), 1, 60.0);
-    /// // 100 m level (20 s), 30 m down (30 s); from the hold: 25 m (5 s), down (30 s).
+    /// // 100 m level (20 s), 30 m down (30 s); from the hold at 10 m:
+    /// // 25 m (5 s), down 10 m (10 s).
     /// assert_eq!(u.time_to_held_station(0, &st, 0.0), 50.0);
     /// assert_eq!(u.time_to_held_station(0, &st, 10.0), 50.0);
-    /// assert_eq!(u.time_to_held_station(0, &st, 100.0), 100.0 + 35.0);
+    /// assert_eq!(u.time_to_held_station(0, &st, 100.0), 100.0 + 15.0);
     /// ```
     pub fn time_to_held_station(&self, k: usize, station: &Station, wait_s: f64) -> f64 {
         let direct = self.time_to_station(k, station);
@@ -377,7 +379,7 @@ impl Uav {
         let pk = r.points[k];
         let pad = station.position;
         let standoff = live::HOLD_STANDOFF_M.min((pk.xy() - pad.xy()).norm());
-        let hold = Point::new(pad.x + standoff, pad.y, pk.z);
+        let hold = Point::new(pad.x + standoff, pad.y, live::hold_z(pad, pk.z));
         let approach = r
             .departure_speeds(k)
             .leg_time(&hold, &pad, LegShape::LevelThenVertical);

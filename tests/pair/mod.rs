@@ -99,7 +99,8 @@ pub struct Outcome {
     /// UAVs whose mission was flown to its end.
     pub done: Vec<u8>,
     /// UAVs landed and disarmed on a station pad without finishing
-    /// (waiting for a pack), with the last reason the bridge gave.
+    /// (waiting for a pack), or by one to hop onto it
+    /// ([`crate::waits_by_pad`]), with the last reason the bridge gave.
     pub waiting: Vec<(u8, String)>,
     /// UAVs landed and disarmed elsewhere (home, a field) without
     /// finishing, with the last reason the bridge gave: safe, but only
@@ -573,8 +574,13 @@ impl Pair {
             } else if v.armed || v.landed != Landed::OnGround {
                 unfinished.push(v.sysid);
             } else if let Some(r) = reason {
+                let by_pad = self.world.stations.iter().any(|st| {
+                    let off = (v.pos.x - st.position.x).hypot(v.pos.y - st.position.y);
+                    crate::waits_by_pad(off, &r)
+                });
                 match self.on_pad(v) {
                     Some(_) => waiting.push((v.sysid, r)),
+                    None if by_pad => waiting.push((v.sysid, r)),
                     None => down.push((v.sysid, r)),
                 }
             } else {

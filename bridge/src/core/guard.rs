@@ -639,14 +639,15 @@ mod tests {
     #[test]
     fn waiting_for_a_near_pad_counts_its_wait() {
         // 201 (150 m, 30 s) is held for another 60 s: waiting 25 m from it
-        // and then the approach (25 m level and 30 m down, 3-D: 7.8 s)
-        // costs 0.113, still better than 202 (600 m, 0.2).
+        // (down at 10 m over the pad) and then the approach (25 m level and
+        // 10 m down, 3-D: 5.4 s) costs 0.109, still better than 202 (600 m,
+        // 0.2).
         let mut s = scn(0.32);
         s.stations[0].free_at_s = 60.0;
         s.stations[0].held_by = Some(2);
         let busy_201 = |id| if id == 201 { BUSY } else { ALL };
         let c = safe_choice(&s, 1, true, busy_201, RTL);
-        let approach = 25f64.hypot(30.0) / 5.0;
+        let approach = 25f64.hypot(10.0) / 5.0;
         let counted = 0.32 - (60.0 + approach) / 600.0;
         assert!(
             matches!(c, Some(SafeChoice::Swap { station: 201, predicted_soc }) if (predicted_soc - counted).abs() < 1e-6),
@@ -673,10 +674,11 @@ mod tests {
             relaunch: true,
             ..RTL
         };
+        s.uavs[0].soc = 0.29;
         let c = safe_choice(&s, 1, true, busy_201, relaunch);
         assert!(
             matches!(c, Some(SafeChoice::Abort { .. })),
-            "0.32: no hover left: {c:?}"
+            "0.29: no hover left: {c:?}"
         );
         // (Off its mission: on it, it flies on while the hold is still
         // there from its next waypoint.)
@@ -690,9 +692,10 @@ mod tests {
         else {
             panic!("{c:?}");
         };
-        // Without vertical rates, 3-D legs at 5 m/s: down 30 m (6 s), the
-        // hop up 10 m (2 s), 25 m across and 10 m down (5.4 s).
-        let land_and_hop = 6.0 + 2.0 + 25f64.hypot(10.0) / 5.0;
+        // Without vertical rates, 3-D legs at 5 m/s: down 10 m from the
+        // holding altitude (2 s), the hop up 10 m (2 s), 25 m across and
+        // 10 m down (5.4 s).
+        let land_and_hop = 2.0 + 2.0 + 25f64.hypot(10.0) / 5.0;
         let floor = 0.2
             + RESERVE_MARGIN
             + land_and_hop / 600.0

@@ -15,7 +15,7 @@
 //! the relaunch takes it there once the pad is free. Its mission goes on
 //! either way.
 
-use droneport_model::live::{SOC_REPORT_STEP, hold_point, hop_cruise_z};
+use droneport_model::live::{SOC_REPORT_STEP, hold_point, hold_z, hop_cruise_z};
 use droneport_model::{LegShape, Point, Scenario, Uav};
 
 use super::guard::RESERVE_MARGIN;
@@ -68,7 +68,7 @@ pub fn hold_or_land(
         })
         .filter_map(|st| {
             let pad = st.position;
-            let air = hold_point(pad, pk, pk.z);
+            let air = hold_point(pad, pk, hold_z(pad, pk.z));
             let arrive = t_k + speeds.leg_time(&pk, &air, LegShape::LevelThenVertical);
             let at_hold_soc = u.soc - u.soc_use(arrive);
             let land_floor = land_floor(u, k, air, pad, min_soc);

@@ -975,7 +975,9 @@ impl Bridge {
             return;
         };
         let here = u.route.points[0];
-        if (here.xy() - st.position.xy()).norm() > droneport_model::live::HOP_RADIUS_M {
+        let off_m = (here.xy() - st.position.xy()).norm();
+        tracing::debug!(uav = id, station, off_m, "waiting by a held pad");
+        if off_m > droneport_model::live::HOP_RADIUS_M {
             return;
         }
         let floor =

@@ -148,6 +148,7 @@ impl SwapExecutor {
             emergency: rec.emergency,
             emergency_counted: f64::INFINITY,
             land_floor: rec.land_floor,
+            held_low: false,
             note: None,
             wait_for_pack: rec.wait_for_pack,
             survey_flown: rec.survey_flown,

@@ -941,6 +941,51 @@ fn a_uav_on_its_way_backs_out_when_another_is_over_the_pad() {
     assert_eq!(h.ex.phase(), SwapPhase::ToStation);
 }
 
+/// Waiting for a held pad: flown to the stand-off at cruise, it goes down
+/// there to the holding altitude (the pad's + `HOP_ALT_M`: PX4 lands
+/// slowly, and the approach and a landing from there are short), and once
+/// the pad is clear it flies to it level at that altitude.
+#[test]
+fn a_uav_waiting_for_a_pad_holds_low_at_the_stand_off() {
+    use droneport_model::live::HOP_ALT_M;
+    let mut h = Harness::new(flying(3, 0.6));
+    h.ex.set_pad_clear(false);
+    h.feed(reached(3));
+    assert_eq!(h.ex.phase(), SwapPhase::WaitPad);
+    let frame = EnuFrame::new([PAD[0], PAD[1], 0.0]);
+    let reposition = |h: &Harness| {
+        let MavMessage::COMMAND_INT(r) = h.sent.last().expect("a command") else {
+            panic!("{:?}", h.sent)
+        };
+        assert_eq!(r.command, M::MAV_CMD_DO_REPOSITION);
+        (f64::from(r.x) / 1e7, f64::from(r.y) / 1e7, f64::from(r.z))
+    };
+    let (lat, lon, alt) = reposition(&h);
+    assert_eq!(alt, 430.0, "to the stand-off at cruise");
+    // Not yet there: nothing more.
+    let sent = h.sent.len();
+    h.tick(100);
+    assert_eq!(h.sent.len(), sent);
+    // At the stand-off: down to 10 m over the pad (home 400 m AMSL, the
+    // pad at the home's height).
+    h.view.lat_deg = lat;
+    h.view.lon_deg = lon;
+    h.view.custom_mode = HOLD_MODE;
+    h.tick(100);
+    let (lat2, lon2, alt) = reposition(&h);
+    assert!((alt - (400.0 + HOP_ALT_M)).abs() < 1e-3, "{alt}");
+    let at = frame.to_local(lat2, lon2, 0.0);
+    assert!((at.x.hypot(at.y) - HOLD_STANDOFF_M).abs() < 0.5, "{at:?}");
+    // Down there, the pad clear: level to the pad at that altitude.
+    h.view.alt_amsl_m = 400.0 + HOP_ALT_M;
+    h.ex.set_pad_clear(true);
+    h.tick(100);
+    assert_eq!(h.ex.phase(), SwapPhase::ToStation);
+    let (lat3, lon3, alt) = reposition(&h);
+    assert!((alt - (400.0 + HOP_ALT_M)).abs() < 1e-3, "{alt}");
+    assert!(frame.to_local(lat3, lon3, 0.0).xy().norm() < 0.5);
+}
+
 /// Its ACK lost, MISSION_START is seen working all the same: armed in
 /// AUTO.MISSION after it, the UAV is on its way back.
 #[test]

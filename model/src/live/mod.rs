@@ -56,9 +56,9 @@ pub fn live_reserve(d: &Deployment) -> f64 {
     d.planner.min_soc + extra
 }
 
-/// Where a UAV waits for a pad another UAV holds: this far from it (m), on
-/// its way there at cruise altitude, clear of the pad the holder lands on
-/// and climbs off (the bridge's WaitPad).
+/// Where a UAV waits for a pad another UAV holds: this far from it (m),
+/// clear of the pad the holder lands on and climbs off (the bridge's
+/// WaitPad), [`hold_z`] high.
 pub const HOLD_STANDOFF_M: f64 = 25.0;
 /// A UAV standing within [`HOP_RADIUS_M`] of a pad (landed by it to wait,
 /// [`HOLD_STANDOFF_M`] away) hops onto it this high above the pad, not at
@@ -84,6 +84,22 @@ pub fn hop_cruise_z(ground: Point, pad: Point, mission_z: f64) -> f64 {
     } else {
         mission_z
     }
+}
+
+/// The altitude a UAV waits at by a held pad: [`HOP_ALT_M`] above the pad,
+/// never above its cruise altitude `cruise_z`. PX4 descends at
+/// MPC_LAND_SPEED near the ground (0.7 m/s): from 30 m the approach once
+/// the pad frees was 48 s, the landing where it holds 43 s; from 10 m they
+/// are 19 s and 14 s, which is the hover a UAV waiting gains (the descent
+/// itself is flown while it waits).
+///
+/// ```
+/// use droneport_model::{Point, live};
+/// assert_eq!(live::hold_z(Point::new(0.0, 0.0, 2.0), 30.0), 12.0);
+/// assert_eq!(live::hold_z(Point::new(0.0, 0.0, 0.0), 8.0), 8.0);
+/// ```
+pub fn hold_z(pad: Point, cruise_z: f64) -> f64 {
+    cruise_z.min(pad.z + HOP_ALT_M)
 }
 
 /// Where a UAV at `from` waits for `pad` another UAV holds (the bridge's

@@ -82,6 +82,12 @@ pub enum End {
         station: u8,
         reason: String,
     },
+    /// Landed and disarmed by the station's pad (held by another) to hop
+    /// onto it once free ([`droneport_tests::waits_by_pad`]).
+    WaitsByPad {
+        station: u8,
+        reason: String,
+    },
     /// Anything else, described.
     Unsafe(String),
 }
@@ -286,9 +292,20 @@ impl Monitor {
             return End::Unsafe("never seen".into());
         };
         let pad = self.scn.stations.iter().find(|st| u.on_pad(st));
+        let by = u.reason.as_ref().and_then(|r| {
+            let down = !v.is_armed() && v.landed_state == ON_GROUND;
+            self.scn
+                .stations
+                .iter()
+                .find(|st| down && droneport_tests::waits_by_pad(dist_xy(v, st), r))
+        });
         match (pad, &u.reason) {
             (Some(st), Some(r)) if !v.is_armed() => End::WaitsOnPad {
                 station: st.id,
+                reason: r.clone(),
+            },
+            (None, Some(r)) if by.is_some() => End::WaitsByPad {
+                station: by.map_or(0, |st| st.id),
                 reason: r.clone(),
             },
             _ => End::Unsafe(format!(

@@ -55,16 +55,16 @@ fn the_floor_leaves_the_landing_and_the_hop_above_the_reserve_and_margin() {
     let u = &s.uavs[0];
     let h = hold_or_land(&s, s.min_soc, u, 0, 0.0, &|_| HELD).expect("a hold");
     assert_eq!(h.station, 201);
-    // 275 m level: 55 s. Landing 30 s; the hop at 10 m: up 6.7 s, 25 m
-    // 5 s, down 10 s.
-    assert!((h.at_hold_soc - (0.6 - 55.0 / 600.0)).abs() < 1e-9, "{h:?}");
+    // 275 m level: 55 s, down to 10 m over the pad: 20 s. Landing 10 s;
+    // the hop at 10 m: up 6.7 s, 25 m 5 s, down 10 s.
+    assert!((h.at_hold_soc - (0.6 - 75.0 / 600.0)).abs() < 1e-9, "{h:?}");
     let hop = 10.0 / 1.5 + 5.0 + 10.0;
-    let floor = 0.2 + RESERVE_MARGIN + (30.0 + hop) / 600.0 + 3.0 * SOC_REPORT_STEP;
+    let floor = 0.2 + RESERVE_MARGIN + (10.0 + hop) / 600.0 + 3.0 * SOC_REPORT_STEP;
     assert!((h.land_floor - floor).abs() < 1e-9, "{h:?}");
-    // Holder gone at 400 s: 345 s of hover and the approach (35 s).
-    assert!((h.counted_soc - (h.at_hold_soc - (345.0 + 35.0) / 600.0)).abs() < 1e-9);
+    // Holder gone at 400 s: 325 s of hover and the approach (15 s).
+    assert!((h.counted_soc - (h.at_hold_soc - (325.0 + 15.0) / 600.0)).abs() < 1e-9);
     // Landed at the floor, the hop leaves the reserve and margin and a step.
-    let after_hop = h.land_floor - (30.0 + hop) / 600.0;
+    let after_hop = h.land_floor - (10.0 + hop) / 600.0;
     assert!(after_hop >= s.min_soc + RESERVE_MARGIN + SOC_REPORT_STEP - 1e-9);
     // The live reserve above the deployment's min (0.25 vs 0.2): the hop
     // onto a pad reserved before take-off needs only the deployment's.
