@@ -544,8 +544,11 @@ pub struct SwapExecutor {
 /// where the UAV holds (its choice already counted the wait). Not at the
 /// live reserve: a plan may count on a wait that ends near it, and giving
 /// up there at once left a UAV with no pad in reach (fault test, bridge
-/// killed in ToStation).
-pub const WAIT_PAD_MARGIN: f64 = 0.0;
+/// killed in ToStation). One report step: given up, the UAV lands where it
+/// holds (10 m over the pad's ground, `live::hold_z`), which costs about
+/// what the approach does; at zero it landed at min SoC as the whole-percent
+/// report rounds it, its true charge up to a step under.
+pub const WAIT_PAD_MARGIN: f64 = droneport_model::live::SOC_REPORT_STEP;
 
 pub use droneport_model::live::HOLD_STANDOFF_M;
 
@@ -1191,7 +1194,9 @@ impl SwapExecutor {
                 // Counted on min SoC or more: not below it. Counted on less
                 // (the least bad there was): not much below that.
                 let floor = if self.emergency_counted >= self.model.min_soc {
-                    self.model.min_soc
+                    // The landing where it holds costs about the approach:
+                    // a report step to spare, as a plan's wait.
+                    self.model.min_soc + WAIT_PAD_MARGIN
                 } else {
                     self.emergency_counted - EMERGENCY_WAIT_SLIP
                 };
