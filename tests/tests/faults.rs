@@ -181,7 +181,7 @@ fn bridge_killed_taking_off() {
 ///     swaps needed): the UAVs swap what there is and then wait on a pad
 ///     each, with the reason reported, none below min SoC.
 #[test]
-#[ignore = "flaky (issue 9): SoC holds (0.20-0.25); passed 5 of 8 runs on 2026-12-22 afternoon (the others: a guard's wait for a held pad overran and the UAV, under the charge to land and hop, landed where it held)"]
+#[ignore = "flaky (issue 9): SoC holds (0.20-0.25); passed 5 of 9 runs on 2026-12-22 afternoon (the others: a guard's wait for a held pad overran and the UAV, under the charge to land and hop, landed where it held)"]
 fn stations_with_too_few_batteries() {
     let mut setup = Setup::survey("too few batteries");
     setup.fleet = survey_params(|p| p.uavs = 3);
@@ -228,7 +228,7 @@ fn stations_with_too_few_batteries() {
 /// 5b. One station with no battery at all: it is still published (0
 ///     charged), and no UAV is sent there for a swap it cannot make.
 #[test]
-#[ignore = "flaky (issue 9): SoC holds (0.20-0.22); passed the last of 8 runs on 2026-12-22 afternoon, 3 of the failures now count as waiting by a held pad (the others: a UAV arriving by a held pad under the charge to land and hop waits on and lands where it is)"]
+#[ignore = "flaky (issue 9): SoC holds (0.20-0.22); passed the last 2 of 9 runs on 2026-12-22 afternoon, 3 of the failures now count as waiting by a held pad (the others: a UAV arriving by a held pad under the charge to land and hop waits on and lands where it is)"]
 fn station_with_no_battery() {
     let mut setup = Setup::survey("station with no battery");
     if sim_has("--batteries") {
@@ -255,7 +255,7 @@ fn station_with_no_battery() {
 /// 6. UAV 1 drains 30 % faster than its deployment says: the live planner
 ///    learns it from the SoC history and plans its swaps earlier.
 #[test]
-#[ignore = "flaky (issue 9): SoC holds (0.22-0.23); passed 7 of 8 runs on 2026-12-22 afternoon (the other: a UAV the plan left out, every pad held for 150-205 s, landed where it was at 0.38)"]
+#[ignore = "flaky (issue 9): SoC holds (0.22-0.23); passed 8 of 9 runs on 2026-12-22 afternoon (the other: a UAV the plan left out, every pad held for 150-205 s, landed where it was at 0.38)"]
 fn one_uav_draining_faster() {
     let mut setup = Setup::survey("UAV 1 drains 1.3x");
     if sim_has("--drain-factor") {

@@ -920,9 +920,17 @@ impl Bridge {
             let Ok((scn, _)) = self.world.scenario(&self.deployment) else {
                 return;
             };
-            let Some((to, predicted_soc)) =
-                better_than_waiting(&scn, id, station, |st| self.availability(st, id))
-            else {
+            // Not yet left: never onto a pad another plan counts on (a
+            // chain of swaps taken from each other's plans).
+            let avail = |st: u8| {
+                let a = self.availability(st, id);
+                let taken = phase == SwapPhase::WaitPk && a.expected && st != station;
+                PadAvailability {
+                    pad_free: a.pad_free && !taken,
+                    ..a
+                }
+            };
+            let Some((to, predicted_soc)) = better_than_waiting(&scn, id, station, avail) else {
                 if phase == SwapPhase::WaitPad && self.deployment.bridge.relaunch {
                     self.set_wait_land_floor(&scn, id, station);
                 }
