@@ -1250,8 +1250,7 @@ impl SwapExecutor {
             // it, one still climbing out): never descend onto it.
             SwapPhase::ToStation if !self.pad_clear => self.hold_for_pad(now, view, out),
             SwapPhase::ToStation if self.cmd_accepted => {
-                let frame = EnuFrame::new([self.order.pad[0], self.order.pad[1], 0.0]);
-                let p = frame.to_local(view.lat_deg, view.lon_deg, 0.0);
+                let p = self.off_pad(view);
                 if p.x.hypot(p.y) <= ARRIVE_RADIUS_M {
                     info!(
                         uav = self.order.uav,
@@ -1326,6 +1325,16 @@ impl SwapExecutor {
         }
     }
 
+    /// East-north-up metres around the pad, on the ground (heights apart).
+    fn pad_frame(&self) -> EnuFrame {
+        EnuFrame::new([self.order.pad[0], self.order.pad[1], 0.0])
+    }
+
+    /// Where the UAV is from its pad, horizontally (metres east, north).
+    fn off_pad(&self, view: &VehicleView) -> droneport_model::Point {
+        self.pad_frame().to_local(view.lat_deg, view.lon_deg, 0.0)
+    }
+
     /// The altitude AMSL it waits at by the pad
     /// ([`droneport_model::live::hold_z`]): the pad's (its height above the
     /// deployment origin over the mission's home, as [`predict_soc`] counts
@@ -1343,8 +1352,7 @@ impl SwapExecutor {
     /// approach and a landing there are then short (PX4 descends slowly
     /// near the ground). Flown there at cruise: never low across the field.
     fn hold_low(&mut self, now: Millis, view: &VehicleView, out: &mut Outbox) {
-        let frame = EnuFrame::new([self.order.pad[0], self.order.pad[1], 0.0]);
-        let p = frame.to_local(view.lat_deg, view.lon_deg, 0.0);
+        let p = self.off_pad(view);
         if (p.x.hypot(p.y) - HOLD_STANDOFF_M).abs() > 2.0 {
             return;
         }
@@ -1376,7 +1384,7 @@ impl SwapExecutor {
         );
         self.enter(SwapPhase::WaitPad, now, None);
         self.held_low = false;
-        let frame = EnuFrame::new([self.order.pad[0], self.order.pad[1], 0.0]);
+        let frame = self.pad_frame();
         let p = frame.to_local(view.lat_deg, view.lon_deg, 0.0);
         // At the stand-off on the side it comes from; one already closer
         // backs out to it (never hovering over a pad another UAV uses).
@@ -1514,7 +1522,7 @@ impl SwapExecutor {
         }
         // From the hold, level at its altitude; else at cruise.
         let alt = if self.phase == SwapPhase::WaitPad && self.held_low {
-            self.hold_amsl(view).min(self.cruise_amsl)
+            self.hold_amsl(view)
         } else {
             self.cruise_amsl
         };

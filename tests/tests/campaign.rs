@@ -138,19 +138,24 @@ fn seeded_fault_campaign_keeps_pads_apart_and_min_soc() {
 fn campaign_completes_every_mission_or_waits_on_a_pad() {
     let failures: Vec<String> = campaign_runs()
         .iter()
-        .filter(|(_, c, out)| {
-            out.invariants.soc_violation.is_some()
+        .filter_map(|(seed, c, out)| {
+            // Solved only for a seed with a UAV down elsewhere, and once.
+            let excused = if out.down.is_empty() {
+                0
+            } else {
+                campaign::fewest_left_out(c)
+            };
+            let failed = out.invariants.soc_violation.is_some()
                 || out.invariants.pad_violation.is_some()
                 || !out.unfinished.is_empty()
-                || !out.down.is_empty() && out.down.len() > campaign::fewest_left_out(c)
-        })
-        .map(|(seed, c, out)| {
-            format!(
-                "{}\n  down {:?}, fewest the model must leave out {}",
-                describe(*seed, c, out),
-                out.down,
-                campaign::fewest_left_out(c)
-            )
+                || out.down.len() > excused;
+            failed.then(|| {
+                format!(
+                    "{}\n  down {:?}, fewest the model must leave out {excused}",
+                    describe(*seed, c, out),
+                    out.down,
+                )
+            })
         })
         .collect();
     assert!(

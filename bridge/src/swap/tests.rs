@@ -99,6 +99,19 @@ impl Harness {
         Self::with(view, ex, 3)
     }
 
+    /// The last command sent, which must be a DO_REPOSITION: its target's
+    /// (lat, lon, alt AMSL) and where that is from the pad, metres east and
+    /// north.
+    fn last_reposition(&self) -> ([f64; 3], droneport_model::Point) {
+        let MavMessage::COMMAND_INT(r) = self.sent.last().expect("a command") else {
+            panic!("{:?}", self.sent)
+        };
+        assert_eq!(r.command, M::MAV_CMD_DO_REPOSITION);
+        let (lat, lon) = (f64::from(r.x) / 1e7, f64::from(r.y) / 1e7);
+        let off = EnuFrame::new([PAD[0], PAD[1], 0.0]).to_local(lat, lon, 0.0);
+        ([lat, lon, f64::from(r.z)], off)
+    }
+
     /// Armed in Mission mode, in the air, flying to `seq`: how PX4 looks
     /// once MISSION_START took it off the pad.
     fn taken_off(&mut self, seq: u16) {
@@ -886,12 +899,8 @@ fn a_held_pad_is_waited_for_near_it_then_approached() {
     assert_eq!(h.ex.phase(), SwapPhase::WaitPad);
     // The hold: a reposition at cruise altitude, HOLD_STANDOFF_M from the
     // pad on the line from the UAV to it (not where the UAV is).
-    let MavMessage::COMMAND_INT(r) = h.sent.last().expect("a command") else {
-        panic!("{:?}", h.sent)
-    };
-    assert_eq!(r.command, M::MAV_CMD_DO_REPOSITION);
+    let (_, hold) = h.last_reposition();
     let frame = EnuFrame::new([PAD[0], PAD[1], 0.0]);
-    let hold = frame.to_local(f64::from(r.x) / 1e7, f64::from(r.y) / 1e7, 0.0);
     assert!(
         (hold.x.hypot(hold.y) - HOLD_STANDOFF_M).abs() < 0.5,
         "{hold:?}"
@@ -903,10 +912,7 @@ fn a_held_pad_is_waited_for_near_it_then_approached() {
     h.ex.set_pad_clear(true);
     h.tick(100);
     assert_eq!(h.ex.phase(), SwapPhase::ToStation);
-    let MavMessage::COMMAND_INT(r) = h.sent.last().expect("a command") else {
-        panic!("{:?}", h.sent)
-    };
-    let pad = frame.to_local(f64::from(r.x) / 1e7, f64::from(r.y) / 1e7, 0.0);
+    let (_, pad) = h.last_reposition();
     assert!(pad.x.hypot(pad.y) < 0.5, "{pad:?}");
 }
 
@@ -926,12 +932,7 @@ fn a_uav_on_its_way_backs_out_when_another_is_over_the_pad() {
     h.tick(100);
     assert_eq!(h.ex.phase(), SwapPhase::WaitPad);
     assert!(!h.commands().contains(&M::MAV_CMD_NAV_LAND));
-    let MavMessage::COMMAND_INT(r) = h.sent.last().expect("a command") else {
-        panic!("{:?}", h.sent)
-    };
-    assert_eq!(r.command, M::MAV_CMD_DO_REPOSITION);
-    let frame = EnuFrame::new([PAD[0], PAD[1], 0.0]);
-    let hold = frame.to_local(f64::from(r.x) / 1e7, f64::from(r.y) / 1e7, 0.0);
+    let (_, hold) = h.last_reposition();
     assert!(
         (hold.x.hypot(hold.y) - HOLD_STANDOFF_M).abs() < 0.5 && hold.y > 0.0,
         "backs out north, the side it came from: {hold:?}"
@@ -952,15 +953,7 @@ fn a_uav_waiting_for_a_pad_holds_low_at_the_stand_off() {
     h.ex.set_pad_clear(false);
     h.feed(reached(3));
     assert_eq!(h.ex.phase(), SwapPhase::WaitPad);
-    let frame = EnuFrame::new([PAD[0], PAD[1], 0.0]);
-    let reposition = |h: &Harness| {
-        let MavMessage::COMMAND_INT(r) = h.sent.last().expect("a command") else {
-            panic!("{:?}", h.sent)
-        };
-        assert_eq!(r.command, M::MAV_CMD_DO_REPOSITION);
-        (f64::from(r.x) / 1e7, f64::from(r.y) / 1e7, f64::from(r.z))
-    };
-    let (lat, lon, alt) = reposition(&h);
+    let ([lat, lon, alt], _) = h.last_reposition();
     assert_eq!(alt, 430.0, "to the stand-off at cruise");
     // Not yet there: nothing more.
     let sent = h.sent.len();
@@ -972,18 +965,17 @@ fn a_uav_waiting_for_a_pad_holds_low_at_the_stand_off() {
     h.view.lon_deg = lon;
     h.view.custom_mode = HOLD_MODE;
     h.tick(100);
-    let (lat2, lon2, alt) = reposition(&h);
+    let ([_, _, alt], at) = h.last_reposition();
     assert!((alt - (400.0 + HOP_ALT_M)).abs() < 1e-3, "{alt}");
-    let at = frame.to_local(lat2, lon2, 0.0);
     assert!((at.x.hypot(at.y) - HOLD_STANDOFF_M).abs() < 0.5, "{at:?}");
     // Down there, the pad clear: level to the pad at that altitude.
     h.view.alt_amsl_m = 400.0 + HOP_ALT_M;
     h.ex.set_pad_clear(true);
     h.tick(100);
     assert_eq!(h.ex.phase(), SwapPhase::ToStation);
-    let (lat3, lon3, alt) = reposition(&h);
+    let ([_, _, alt], pad) = h.last_reposition();
     assert!((alt - (400.0 + HOP_ALT_M)).abs() < 1e-3, "{alt}");
-    assert!(frame.to_local(lat3, lon3, 0.0).xy().norm() < 0.5);
+    assert!(pad.xy().norm() < 0.5, "{pad:?}");
 }
 
 /// Its ACK lost, MISSION_START is seen working all the same: armed in
